@@ -1,0 +1,1 @@
+"""Software PLC and rig simulator: the far side of the drivers' wires."""

@@ -1,0 +1,3 @@
+from rig_daq.cli.main import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""The `rig-daq` command line."""

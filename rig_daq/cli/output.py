@@ -1,0 +1,51 @@
+"""Readable tables and JSON for the command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+
+def fmt(value: Any) -> str:
+    """A cell: floats with two decimals (small ones with three significant digits)."""
+    if value is None:
+        return "never"
+    if isinstance(value, float) and math.isfinite(value):
+        return f"{value:.3g}" if value and abs(value) < 0.01 else f"{value:.2f}"
+    return str(value)
+
+
+def table(rows: Iterable[Sequence[Any]], header: Sequence[str] | None = None) -> str:
+    """Rows aligned in columns: text left, numbers right."""
+    cells = [[fmt(c) for c in row] for row in rows]
+    if header:
+        cells.insert(0, list(header))
+    widths = [max(len(r[i]) for r in cells) for i in range(len(cells[0]))]
+    numeric = [all(_is_number(r[i]) for r in cells[1 if header else 0:]) for i in range(len(widths))]
+    lines = []
+    for n, row in enumerate(cells):
+        lines.append("  ".join(c.rjust(w) if numeric[i] else c.ljust(w)
+                               for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip())
+        if header and n == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return text == "never"
+    return True
+
+
+def emit_json(data: Any) -> None:
+    json.dump(data, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def note(message: str) -> None:
+    print(f"note: {message}", file=sys.stderr)

@@ -1,0 +1,22 @@
+"""The lumped-mass thermal model of the wheel assembly (SPEC 3-5)."""
+
+from . import profiles
+from .max_tyre import MaxTyreModel, max_tyre_model
+from .model import WheelModel, wheel_model, wheel_parameters
+from .network import Link, ThermalNetwork
+from .parameters import (
+    ThermalParameters,
+    UnknownWheel,
+    all_wheels,
+    derived_wheels,
+    limits_c,
+    material,
+    tested_wheels,
+    wheel_spec,
+)
+
+__all__ = [
+    "Link", "MaxTyreModel", "ThermalNetwork", "ThermalParameters", "UnknownWheel", "WheelModel",
+    "all_wheels", "derived_wheels", "limits_c", "material", "max_tyre_model", "profiles",
+    "tested_wheels", "wheel_model", "wheel_parameters", "wheel_spec",
+]

@@ -1,0 +1,219 @@
+"""A linear lumped thermal network B·dT/dt + A·T = C(t), stepped exactly.
+
+A is symmetric and B diagonal, so B^-1/2·A·B^-1/2 has a real orthonormal eigenbasis: in its
+modal coordinates every mode relaxes on its own towards its steady value, and a step of any
+length with inputs held constant is exact (the matrix exponential, one exp per mode).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import brentq
+from scipy.signal import lfilter
+
+
+@dataclass(frozen=True)
+class Link:
+    """A heat path between two bodies; positive flow is from ``hot`` to ``cold``."""
+
+    hot: str
+    cold: str
+    U: float
+
+
+def as_time_grid(t_s: object) -> np.ndarray:
+    """A 1-D, finite, strictly increasing time grid in seconds, or ValueError."""
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError(f"time grid must be a non-empty 1-D array of seconds, got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("time grid contains NaN or infinite values")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        raise ValueError(f"time grid must be strictly increasing: t[{k}]={t[k]} then t[{k + 1}]={t[k + 1]}")
+    return t
+
+
+def as_power_profile(power_w: object, n: int, name: str = "braking power") -> np.ndarray:
+    """A scalar or n values of non-negative power in W, held over each interval."""
+    p = np.asarray(power_w, dtype=float)
+    if p.ndim == 0:
+        p = np.full(n, float(p))
+    if p.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or one value per time point ({n}), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    if np.any(p < 0):
+        raise ValueError(f"{name} must be >= 0 W, got {p.min():g} W")
+    return p
+
+
+class ThermalNetwork:
+    """Bodies with capacities, heat paths between them and to ambient air, and heat sources.
+
+    One input, the braking power, enters ``braking_node``; ``heat_w`` are constant sources.
+    """
+
+    def __init__(
+        self,
+        capacity_j_per_c: Mapping[str, float],
+        links: Sequence[Link],
+        air_w_per_c: Mapping[str, float],
+        heat_w: Mapping[str, float],
+        braking_node: str,
+    ) -> None:
+        self.states = tuple(capacity_j_per_c)
+        index = {s: i for i, s in enumerate(self.states)}
+        n = len(self.states)
+        self.links = tuple(links)
+        self.air_w_per_c = np.array([air_w_per_c.get(s, 0.0) for s in self.states])
+        self.heat_w = np.array([heat_w.get(s, 0.0) for s in self.states])
+        self.capacity = np.array([capacity_j_per_c[s] for s in self.states], dtype=float)
+        if np.any(self.capacity <= 0):
+            raise ValueError("every thermal capacity must be > 0 J/°C")
+        A = np.diag(self.air_w_per_c.astype(float))
+        for link in self.links:
+            i, j = index[link.hot], index[link.cold]
+            A[i, i] += link.U
+            A[j, j] += link.U
+            A[i, j] -= link.U
+            A[j, i] -= link.U
+        self.A = A
+        self.B = np.diag(self.capacity)
+        self.braking_input = np.zeros(n)
+        self.braking_input[index[braking_node]] = 1.0
+        self._index = index
+        # Modal form: T = P z, z = Pinv T, dz/dt = -λ z + G C.
+        root = np.sqrt(self.capacity)
+        lam, V = np.linalg.eigh(A / np.outer(root, root))
+        if np.any(lam <= 0):
+            raise ValueError("the network has no path to ambient: no steady state exists")
+        self.rates_per_s = lam
+        self._P = V / root[:, None]
+        self._Pinv = V.T * root[None, :]
+        self._G = V.T / root[None, :]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return tuple(f"{s}_c" for s in self.states)
+
+    @property
+    def time_constants_s(self) -> np.ndarray:
+        """Modal time constants, slowest first."""
+        return np.sort(1.0 / self.rates_per_s)[::-1]
+
+    def load_vector(self, braking_power_w: float, ambient_c: float = 25.0) -> np.ndarray:
+        """C: heat into each body with every body at 0 °C (W)."""
+        return self.air_w_per_c * ambient_c + self.heat_w + self.braking_input * braking_power_w
+
+    def _modal_target(self, braking_power_w: np.ndarray | float, ambient_c: float) -> np.ndarray:
+        const = self._G @ (self.air_w_per_c * ambient_c + self.heat_w) / self.rates_per_s
+        per_watt = self._G @ self.braking_input / self.rates_per_s
+        return const + np.multiply.outer(braking_power_w, per_watt)
+
+    def steady_temperatures(self, braking_power_w: float, ambient_c: float = 25.0) -> np.ndarray:
+        return np.linalg.solve(self.A, self.load_vector(braking_power_w, ambient_c))
+
+    def heat_flows_w(self, temperatures_c: np.ndarray, ambient_c: float = 25.0) -> dict[str, float]:
+        """Flow on every path, hot→cold (W), named ``hot_cold`` and ``body_air``."""
+        T = np.asarray(temperatures_c, dtype=float)
+        flows = {f"{k.hot}_{k.cold}": k.U * (T[self._index[k.hot]] - T[self._index[k.cold]]) for k in self.links}
+        for s, u in zip(self.states, self.air_w_per_c, strict=True):
+            if u:
+                flows[f"{s}_air"] = u * (T[self._index[s]] - ambient_c)
+        return {k: float(v) for k, v in flows.items()}
+
+    def steady_state(self, braking_power_w: float, ambient_c: float = 25.0) -> dict[str, dict[str, float]]:
+        """Steady temperatures (°C) and heat flows (W) at a constant braking power."""
+        as_power_profile(braking_power_w, 1)
+        T = self.steady_temperatures(braking_power_w, ambient_c)
+        return {
+            "temperature_c": {s: float(v) for s, v in zip(self.states, T, strict=True)},
+            "heat_flow_w": self.heat_flows_w(T, ambient_c),
+        }
+
+    def _initial(self, initial_c: object, ambient_c: float) -> np.ndarray:
+        if initial_c is None:
+            return self.steady_temperatures(0.0, ambient_c)
+        T0 = np.asarray(initial_c, dtype=float)
+        if T0.shape != (len(self.states),) or not np.all(np.isfinite(T0)):
+            raise ValueError(f"initial temperatures must be {len(self.states)} finite values in °C, "
+                             f"order {', '.join(self.states)}")
+        return T0
+
+    def step(self, temperatures_c: np.ndarray, dt_s: float, braking_power_w: float,
+             ambient_c: float = 25.0) -> np.ndarray:
+        """Exact state after ``dt_s`` seconds with the inputs held constant."""
+        if not dt_s > 0:
+            raise ValueError(f"time step must be > 0 s, got {dt_s}")
+        target = self._modal_target(braking_power_w, ambient_c)
+        z = self._Pinv @ np.asarray(temperatures_c, dtype=float)
+        decay = np.exp(-self.rates_per_s * dt_s)
+        return self._P @ (target + decay * (z - target))
+
+    def simulate_array(self, t_s: object, braking_power_w: object, initial_c: object = None,
+                       ambient_c: float = 25.0) -> np.ndarray:
+        """Temperatures (len(t) × states, °C); power held over [t_k, t_k+1)."""
+        t = as_time_grid(t_s)
+        p = as_power_profile(braking_power_w, t.size)
+        z0 = self._Pinv @ self._initial(initial_c, ambient_c)
+        target = self._modal_target(p, ambient_c)  # (N, n): each interval's modal steady state
+        Z = np.empty_like(target)
+        h = np.diff(t)
+        if h.size and np.allclose(h, h[0], rtol=1e-9, atol=0.0):
+            # Uniform grid: each mode is a first-order recursion z+ = a z + (1-a) target,
+            # which scipy's lfilter runs in C.
+            a = np.exp(-self.rates_per_s * h[0])
+            gain = -np.expm1(-self.rates_per_s * h[0])
+            for i in range(Z.shape[1]):
+                Z[:, i] = lfilter([0.0, gain[i]], [1.0, -a[i]], target[:, i], zi=[z0[i]])[0]
+        else:
+            decay = np.exp(-np.multiply.outer(h, self.rates_per_s))
+            Z[0] = z0
+            for k in range(h.size):
+                Z[k + 1] = target[k] + decay[k] * (Z[k] - target[k])
+        return Z @ self._P.T
+
+    def simulate(self, t_s: object, braking_power_w: object, initial_c: object = None,
+                 ambient_c: float = 25.0) -> pd.DataFrame:
+        """Temperatures on ``t_s`` as a DataFrame indexed by ``t_s``, columns ``<state>_c``."""
+        T = self.simulate_array(t_s, braking_power_w, initial_c, ambient_c)
+        return pd.DataFrame(T, index=pd.Index(as_time_grid(t_s), name="t_s"), columns=list(self.columns))
+
+    def time_to_limit(self, braking_power_w: float, limits_c: Mapping[str, float],
+                      initial_c: object = None, ambient_c: float = 25.0) -> dict[str, float | None]:
+        """Seconds until each limited state first reaches its limit at constant power.
+
+        0.0 when it is already at or above it; None when it never gets there.
+        """
+        as_power_profile(braking_power_w, 1)
+        T0 = self._initial(initial_c, ambient_c)
+        z0 = self._Pinv @ T0
+        target = self._modal_target(float(braking_power_w), ambient_c)
+
+        def temperature(t: np.ndarray | float) -> np.ndarray:
+            decay = np.exp(-np.multiply.outer(t, self.rates_per_s))
+            return (target + decay * (z0 - target)) @ self._P.T
+
+        horizon = 40.0 / self.rates_per_s.min()
+        grid = np.concatenate([[0.0], np.geomspace(1e-3 / self.rates_per_s.max(), horizon, 6000)])
+        path = temperature(grid)
+        out: dict[str, float | None] = {}
+        for state, limit in limits_c.items():
+            j = self._index[state]
+            if T0[j] >= limit:
+                out[state] = 0.0
+                continue
+            above = np.nonzero(path[:, j] >= limit)[0]
+            if above.size == 0:
+                out[state] = None
+                continue
+            k = int(above[0])
+            out[state] = float(brentq(lambda s, j=j, lim=limit: temperature(s)[j] - lim,
+                                      grid[k - 1], grid[k], xtol=1e-6, rtol=1e-12))
+        return out
