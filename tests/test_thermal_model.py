@@ -193,3 +193,17 @@ def test_bad_power_and_initial_are_refused():
         m.simulate([0.0, 30.0], 1.0, initial_c=[25.0, 25.0])
     with pytest.raises(ValueError, match=">= 0 W"):
         m.steady_state(-5.0)
+
+
+@pytest.mark.parametrize("overrides, hours", [({}, 4), ({}, 200), ({"U_vs": 1e6}, 4)])
+@pytest.mark.parametrize("uniform", [True, False])
+def test_every_stepping_path_matches_the_closed_form(overrides, hours, uniform):
+    """Array input (recursion: one-pass, lfilter or loop) against the scalar closed form."""
+    m = wheel_model("dual-steel", dof=5, **overrides)
+    t = np.arange(0, hours * HOUR + 1, 60.0)
+    if not uniform:
+        t = np.unique(np.concatenate([t, np.random.default_rng(3).uniform(0, hours * HOUR, 300)]))
+    initial = np.array([20.0, 35.0, 50.0, 30.0, 28.0])
+    closed = m.simulate(t, 2500.0, initial_c=initial).to_numpy()
+    recursive = m.simulate(t, np.full(t.size, 2500.0), initial_c=initial).to_numpy()
+    np.testing.assert_allclose(recursive, closed, atol=1e-8)

@@ -16,6 +16,10 @@ from scipy.optimize import brentq
 from scipy.signal import lfilter
 
 
+# Largest λ·(t_end − t_start) for the one-pass closed form; exp(500) ≈ 1e217 is far from overflow.
+_MAX_DECADES = 500.0
+
+
 @dataclass(frozen=True)
 class Link:
     """A heat path between two bodies; positive flow is from ``hot`` to ``cold``."""
@@ -27,16 +31,20 @@ class Link:
 
 def as_time_grid(t_s: object) -> np.ndarray:
     """A 1-D, finite, strictly increasing time grid in seconds, or ValueError."""
+    return _grid(t_s)[0]
+
+
+def _grid(t_s: object) -> tuple[np.ndarray, np.ndarray]:
     t = np.asarray(t_s, dtype=float)
     if t.ndim != 1 or t.size == 0:
         raise ValueError(f"time grid must be a non-empty 1-D array of seconds, got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
+    if not np.isfinite(t).all():
         raise ValueError("time grid contains NaN or infinite values")
-    steps = np.diff(t)
-    if np.any(steps <= 0):
-        k = int(np.argmax(steps <= 0))
+    h = np.diff(t)
+    if h.size and h.min() <= 0:
+        k = int(np.argmax(h <= 0))
         raise ValueError(f"time grid must be strictly increasing: t[{k}]={t[k]} then t[{k + 1}]={t[k + 1]}")
-    return t
+    return t, h
 
 
 def as_power_profile(power_w: object, n: int, name: str = "braking power") -> np.ndarray:
@@ -46,9 +54,9 @@ def as_power_profile(power_w: object, n: int, name: str = "braking power") -> np
         p = np.full(n, float(p))
     if p.shape != (n,):
         raise ValueError(f"{name} must be a scalar or one value per time point ({n}), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise ValueError(f"{name} contains NaN or infinite values")
-    if np.any(p < 0):
+    if p.min() < 0:
         raise ValueError(f"{name} must be >= 0 W, got {p.min():g} W")
     return p
 
@@ -97,6 +105,10 @@ class ThermalNetwork:
         self._P = V / root[:, None]
         self._Pinv = V.T * root[None, :]
         self._G = V.T / root[None, :]
+        self._target_heat = self._G @ self.heat_w / lam
+        self._target_per_ambient_c = self._G @ self.air_w_per_c / lam
+        self._target_per_watt = self._G @ self.braking_input / lam
+        self._column_index = pd.Index(self.columns)  # built once: a list costs pandas 20 µs a call
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -112,9 +124,9 @@ class ThermalNetwork:
         return self.air_w_per_c * ambient_c + self.heat_w + self.braking_input * braking_power_w
 
     def _modal_target(self, braking_power_w: np.ndarray | float, ambient_c: float) -> np.ndarray:
-        const = self._G @ (self.air_w_per_c * ambient_c + self.heat_w) / self.rates_per_s
-        per_watt = self._G @ self.braking_input / self.rates_per_s
-        return const + np.multiply.outer(braking_power_w, per_watt)
+        """Modal steady state for each braking power (one row per value of an array)."""
+        const = self._target_heat + ambient_c * self._target_per_ambient_c
+        return const + np.multiply.outer(braking_power_w, self._target_per_watt)
 
     def steady_temperatures(self, braking_power_w: float, ambient_c: float = 25.0) -> np.ndarray:
         return np.linalg.solve(self.A, self.load_vector(braking_power_w, ambient_c))
@@ -136,6 +148,11 @@ class ThermalNetwork:
             "temperature_c": {s: float(v) for s, v in zip(self.states, T, strict=True)},
             "heat_flow_w": self.heat_flows_w(T, ambient_c),
         }
+
+    def _initial_modal(self, initial_c: object, ambient_c: float) -> np.ndarray:
+        if initial_c is None:  # free-roll steady state
+            return self._modal_target(0.0, ambient_c)
+        return self._Pinv @ self._initial(initial_c, ambient_c)
 
     def _initial(self, initial_c: object, ambient_c: float) -> np.ndarray:
         if initial_c is None:
@@ -159,31 +176,46 @@ class ThermalNetwork:
     def simulate_array(self, t_s: object, braking_power_w: object, initial_c: object = None,
                        ambient_c: float = 25.0) -> np.ndarray:
         """Temperatures (len(t) × states, °C); power held over [t_k, t_k+1)."""
-        t = as_time_grid(t_s)
-        p = as_power_profile(braking_power_w, t.size)
-        z0 = self._Pinv @ self._initial(initial_c, ambient_c)
-        target = self._modal_target(p, ambient_c)  # (N, n): each interval's modal steady state
-        Z = np.empty_like(target)
-        h = np.diff(t)
-        if h.size and np.allclose(h, h[0], rtol=1e-9, atol=0.0):
-            # Uniform grid: each mode is a first-order recursion z+ = a z + (1-a) target,
-            # which scipy's lfilter runs in C.
-            a = np.exp(-self.rates_per_s * h[0])
-            gain = -np.expm1(-self.rates_per_s * h[0])
-            for i in range(Z.shape[1]):
-                Z[:, i] = lfilter([0.0, gain[i]], [1.0, -a[i]], target[:, i], zi=[z0[i]])[0]
-        else:
-            decay = np.exp(-np.multiply.outer(h, self.rates_per_s))
-            Z[0] = z0
-            for k in range(h.size):
-                Z[k + 1] = target[k] + decay[k] * (Z[k] - target[k])
-        return Z @ self._P.T
+        return self._simulate(*_grid(t_s), braking_power_w, initial_c, ambient_c)
 
     def simulate(self, t_s: object, braking_power_w: object, initial_c: object = None,
                  ambient_c: float = 25.0) -> pd.DataFrame:
         """Temperatures on ``t_s`` as a DataFrame indexed by ``t_s``, columns ``<state>_c``."""
-        T = self.simulate_array(t_s, braking_power_w, initial_c, ambient_c)
-        return pd.DataFrame(T, index=pd.Index(as_time_grid(t_s), name="t_s"), columns=list(self.columns))
+        t, h = _grid(t_s)
+        T = self._simulate(t, h, braking_power_w, initial_c, ambient_c)
+        return pd.DataFrame(T, index=pd.Index(t, name="t_s", copy=False), columns=self._column_index, copy=False)
+
+    def _simulate(self, t: np.ndarray, h: np.ndarray, braking_power_w: object, initial_c: object,
+                  ambient_c: float) -> np.ndarray:
+        z0 = self._initial_modal(initial_c, ambient_c)
+        lam = self.rates_per_s
+        if np.ndim(braking_power_w) == 0:
+            # One constant input: the closed-form trajectory, exact on any grid.
+            target = self._modal_target(float(as_power_profile(braking_power_w, 1)[0]), ambient_c)
+            return (target + np.exp(np.multiply.outer(t[0] - t, lam)) * (z0 - target)) @ self._P.T
+        target = self._modal_target(as_power_profile(braking_power_w, t.size), ambient_c)
+        # z_k+1 = target_k + a_k·(z_k − target_k), a_k = exp(−λ·h_k), per mode.
+        uniform = h.size > 0 and h.max() - h.min() <= 1e-9 * h[0]
+        gain = -np.expm1(-lam * h[0]) if uniform else -np.expm1(-np.multiply.outer(h, lam))  # 1 − a
+        if lam.max() * (t[-1] - t[0]) <= _MAX_DECADES:
+            # Closed form in one vectorised pass, any grid: E_k = exp(−λ·(t_k − t_0)),
+            # z_n = E_n·(z_0 + Σ_j<n (1 − a_j)·target_j / E_j+1).
+            E = np.exp(np.multiply.outer(t[0] - t, lam))
+            Z = np.empty_like(E)
+            Z[0] = 0.0
+            np.cumsum(target[:-1] * gain / E[1:], axis=0, out=Z[1:])
+            Z += z0
+            Z *= E
+        elif uniform:
+            # Stiff or long, uniform grid: each mode's first-order recursion in C (scipy's lfilter).
+            Z = np.column_stack([lfilter([0.0, g], [1.0, g - 1.0], target[:, i], zi=[z0[i]])[0]
+                                 for i, g in enumerate(gain)])
+        else:
+            Z = np.empty_like(target)
+            Z[0] = z0
+            for k in range(h.size):
+                Z[k + 1] = target[k] + (1.0 - gain[k]) * (Z[k] - target[k])
+        return Z @ self._P.T
 
     def time_to_limit(self, braking_power_w: float, limits_c: Mapping[str, float],
                       initial_c: object = None, ambient_c: float = 25.0) -> dict[str, float | None]:
