@@ -27,12 +27,12 @@ AMBIENT_C = 25.0
 DURATION_S = 4 * 3600.0
 
 
-def median_time(fn, repeats: int) -> tuple[float, object]:
-    fn()  # warm-up: caches and first-call costs are not the figure
+def median_time(repeats: int, fn, *args, **kwargs) -> tuple[float, object]:
+    fn(*args, **kwargs)  # warm-up: caches and first-call costs are not the figure
     times, result = [], None
     for _ in range(repeats):
         start = time.perf_counter()
-        result = fn()
+        result = fn(*args, **kwargs)
         times.append(time.perf_counter() - start)
     return statistics.median(times), result
 
@@ -62,14 +62,12 @@ def main() -> None:
         for step in (30.0, 1.0):
             t = np.arange(0.0, DURATION_S + step / 2, step)
             u = np.column_stack([np.full(t.size, POWER_W), np.ones(t.size)])
-            ours_s, ours = median_time(lambda t=t: m.simulate(t, POWER_W, ambient_c=AMBIENT_C), args.repeats)
-            lsim_s, lsim_out = median_time(
-                lambda t=t, u=u, s=sys_scipy: signal.lsim(s, u, t, X0=initial, interp=False), args.repeats)
+            ours_s, ours = median_time(args.repeats, m.simulate, t, POWER_W, ambient_c=AMBIENT_C)
+            lsim_s, lsim_out = median_time(args.repeats, signal.lsim, sys_scipy, u, t, X0=initial, interp=False)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                ctrl_s, ctrl_out = median_time(
-                    lambda t=t, u=u, s=sys_control: control.forced_response(s, t, u.T, X0=initial),
-                    args.repeats)
+                ctrl_s, ctrl_out = median_time(args.repeats, control.forced_response, sys_control, t, u.T,
+                                               X0=initial)
             d_lsim = float(np.max(np.abs(ours.to_numpy() - lsim_out[1])))
             d_ctrl = float(np.max(np.abs(ours.to_numpy() - np.asarray(ctrl_out.outputs).T)))
             worst = max(worst, d_lsim, d_ctrl)
@@ -95,9 +93,8 @@ def main() -> None:
             t = np.arange(0.0, DURATION_S + step / 2, step)
             p = profiles.linear_drift(t, 2506.0, 2703.0)
             u = np.column_stack([p, np.ones(t.size)])
-            ours_s, ours = median_time(lambda t=t, p=p: m.simulate(t, p, ambient_c=AMBIENT_C), args.repeats)
-            lsim_s, out = median_time(
-                lambda t=t, u=u, s=sys_scipy: signal.lsim(s, u, t, X0=initial, interp=False), args.repeats)
+            ours_s, ours = median_time(args.repeats, m.simulate, t, p, ambient_c=AMBIENT_C)
+            lsim_s, out = median_time(args.repeats, signal.lsim, sys_scipy, u, t, X0=initial, interp=False)
             drift_ratios.append(lsim_s / ours_s)
             diff = float(np.max(np.abs(ours.to_numpy() - out[1])))
             print(f"{name:18s} {step:5.0f} {ours_s * 1e3:8.3f} {lsim_s * 1e3:8.3f} {lsim_s / ours_s:6.1f} {diff:9.2e}")

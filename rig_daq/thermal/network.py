@@ -15,7 +15,6 @@ import pandas as pd
 from scipy.optimize import brentq
 from scipy.signal import lfilter
 
-
 # Largest λ·(t_end − t_start) for the one-pass closed form; exp(500) ≈ 1e217 is far from overflow.
 _MAX_DECADES = 500.0
 
