@@ -1,0 +1,112 @@
+"""CAN thermocouple module (modelled on the CSS Electronics CANmod.temp) via python-can + cantools.
+
+The shipped DBC (canmod_temp.dbc) is the one definition of the frames, for this reader and the
+simulator's sender. Frames are drained from the bus on each read() instead of by a Notifier
+thread: a read then sees exactly what was sent before it, which keeps the simulated clock's
+lockstep deterministic, and a real bus buffers far more than the 10 Hz frames between reads.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from importlib import resources
+
+import can
+import cantools
+
+from drivers.clock import REAL_CLOCK, Clock
+from drivers.config import CanThermocoupleConfig
+
+from .sample import TcSample, TcStatus
+
+MODULE_STATUS = {0: TcStatus.OK, 1: TcStatus.COLD_JUNCTION_ERROR, 2: TcStatus.OPEN_CIRCUIT, 3: TcStatus.OUT_OF_RANGE}
+CHANNELS = (1, 2, 3, 4)
+
+
+@cache
+def database() -> cantools.database.can.Database:
+    path = resources.files("drivers.thermocouples").joinpath("canmod_temp.dbc")
+    return cantools.database.load_string(path.read_text(), database_format="dbc")
+
+
+def standard_message() -> cantools.database.can.Message:
+    return database().get_message_by_name("CANmodTemp_Standard")
+
+
+def high_res_message() -> cantools.database.can.Message:
+    return database().get_message_by_name("CANmodTemp_HighRes")
+
+
+def decode(frame_id: int, data: bytes) -> list[tuple[int, float, int, float]]:
+    """(module channel, °C, module status, cold junction °C) for each channel a frame carries."""
+    message = database().get_message_by_frame_id(frame_id)
+    values = message.decode(bytes(data), decode_choices=False)
+    if message.name == "CANmodTemp_HighRes":
+        return [(int(values["Channel"]), float(values["Temp"]), int(values["Status"]), float(values["CJTemp"]))]
+    return [(ch, float(values[f"Ch{ch}Temp"]), int(values[f"Ch{ch}Status"]), float(values["CJTemp"]))
+            for ch in CHANNELS]
+
+
+class CanThermocouples:
+    """Latest reading of each configured channel; high-resolution frames win over standard ones."""
+
+    def __init__(self, config: CanThermocoupleConfig | None = None, bus: can.BusABC | None = None,
+                 clock: Clock = REAL_CLOCK) -> None:
+        self.config = config or CanThermocoupleConfig()
+        bad = {n: c for n, c in self.config.channels.items() if c not in CHANNELS}
+        if bad:
+            raise ValueError(f"thermocouple channels {bad} are not module channels {CHANNELS}")
+        self.channels = tuple(self.config.channels)
+        self.clock = clock
+        self._owns_bus = bus is None
+        self._bus = bus or can.Bus(interface=self.config.interface, channel=self.config.channel,
+                                   bitrate=self.config.bitrate)
+        self._ids = {standard_message().frame_id, high_res_message().frame_id}
+        self._latest: dict[int, tuple[float, float, int, float, bool]] = {}
+        self.bad_frames = 0
+        self.last_error = ""
+
+    def _drain(self) -> None:
+        while (msg := self._bus.recv(timeout=0)) is not None:
+            if msg.arbitration_id not in self._ids or msg.is_error_frame:
+                continue
+            now = self.clock.now()
+            try:
+                readings = decode(msg.arbitration_id, msg.data)
+            except Exception as exc:  # cantools raises several types for a short or bad payload
+                self.bad_frames += 1
+                self.last_error = f"undecodable frame 0x{msg.arbitration_id:X} {bytes(msg.data).hex()}: {exc}"
+                continue
+            high_res = msg.arbitration_id == high_res_message().frame_id
+            for ch, temp, status, cj in readings:
+                previous = self._latest.get(ch)
+                if not high_res and previous is not None and previous[4] and now - previous[0] < \
+                        self.config.frame_timeout_s:
+                    continue  # keep the finer reading while it is fresh
+                self._latest[ch] = (now, temp, status, cj, high_res)
+
+    def read(self) -> dict[str, TcSample]:
+        self._drain()
+        now = self.clock.now()
+        out = {}
+        for name, ch in self.config.channels.items():
+            latest = self._latest.get(ch)
+            if latest is None or now - latest[0] > self.config.frame_timeout_s:
+                age = "no frame yet" if latest is None else f"last frame {now - latest[0]:.1f} s ago"
+                out[name] = TcSample(now, name, math.nan, TcStatus.STALE, detail=age)
+                continue
+            t, temp, status, cj, _ = latest
+            state = MODULE_STATUS[status]
+            out[name] = TcSample(t, name, temp if state is TcStatus.OK else math.nan, state, cj)
+        return out
+
+    def close(self) -> None:
+        if self._owns_bus:
+            self._bus.shutdown()
+
+    def __enter__(self) -> CanThermocouples:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

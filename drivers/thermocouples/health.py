@@ -1,0 +1,51 @@
+"""Per-channel checks on top of a source's own status: frozen channels and implausible jumps."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from .sample import TcSample, TcStatus
+
+
+@dataclass(frozen=True)
+class HealthLimits:
+    frozen_after_s: float = 30.0        # a live J junction with its noise never holds this long...
+    frozen_band_c: float = 0.01         # ...within this band (below the high-resolution LSB of 0.0078 °C ×2)
+    max_rate_c_per_s: float = 5.0       # the brake heats at < 0.1 °C/s at 4 kW: 5 °C/s is a fault
+    jump_margin_c: float = 5.0          # allowance for noise and the ±2.2 °C accuracy
+    plausible_c: tuple[float, float] = (-40.0, 600.0)
+
+
+class ChannelHealth:
+    """Watches one channel's OK samples; flags FROZEN or IMPLAUSIBLE ones."""
+
+    def __init__(self, limits: HealthLimits | None = None) -> None:
+        self.limits = limits or HealthLimits()
+        self._window: deque[tuple[float, float]] = deque()
+        self._last: tuple[float, float] | None = None
+
+    def check(self, sample: TcSample) -> TcSample:
+        if not sample.ok:
+            return sample
+        lim = self.limits
+        t, value = sample.t_s, sample.temperature_c
+        low, high = lim.plausible_c
+        if not (math.isfinite(value) and low <= value <= high):
+            return sample.flagged(TcStatus.IMPLAUSIBLE, f"{value:.1f} °C is outside [{low:g}, {high:g}] °C")
+        if self._last is not None:
+            t0, v0 = self._last
+            allowed = lim.max_rate_c_per_s * max(t - t0, 0.0) + lim.jump_margin_c
+            if abs(value - v0) > allowed:
+                return sample.flagged(TcStatus.IMPLAUSIBLE,
+                                      f"jumped {value - v0:+.1f} °C in {t - t0:.2f} s (allowed {allowed:.1f})")
+        self._last = (t, value)
+        self._window.append((t, value))
+        while self._window and self._window[0][0] < t - lim.frozen_after_s:
+            self._window.popleft()
+        span = self._window[-1][0] - self._window[0][0]
+        values = [v for _, v in self._window]
+        if span >= lim.frozen_after_s * 0.999 and max(values) - min(values) <= lim.frozen_band_c:
+            return sample.flagged(TcStatus.FROZEN, f"unchanged within {lim.frozen_band_c:g} °C for {span:.0f} s")
+        return sample
