@@ -1,0 +1,93 @@
+"""Watches the camera's export folder: each new, complete export once, in order.
+
+A file counts as complete when a JPEG ends with its end-of-image marker, or when any file's
+size and modification time are unchanged since the previous poll (FLIR Tools writes in place).
+A malformed file becomes an Export with its error, and the watcher goes on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from drivers.clock import REAL_CLOCK, Clock
+from drivers.config import CameraConfig
+
+from .flir import CameraFileError, Thermogram, read_export
+
+
+@dataclass(frozen=True)
+class Export:
+    path: Path
+    t_s: float
+    thermogram: Thermogram | None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.thermogram is not None
+
+
+def _complete_jpeg(path: Path, size: int) -> bool:
+    if size < 4:
+        return False
+    with path.open("rb") as handle:
+        handle.seek(-2, 2)
+        return handle.read(2) == b"\xff\xd9"
+
+
+class ExportWatcher:
+    def __init__(self, config: CameraConfig | None = None, clock: Clock = REAL_CLOCK,
+                 directory: str | Path | None = None) -> None:
+        self.config = config or CameraConfig()
+        self.directory = Path(directory if directory is not None else self.config.export_dir)
+        self.clock = clock
+        self._done: set[str] = set()
+        self._pending: dict[str, tuple[int, int]] = {}
+        self.started_at = clock.now()
+        self.last_export_at: float | None = None
+        self.errors = 0
+
+    def silent_for_s(self) -> float:
+        """Seconds since the last export arrived (since the watcher started, before the first)."""
+        return self.clock.now() - (self.last_export_at if self.last_export_at is not None else self.started_at)
+
+    def stalled(self, intervals: float = 2.0) -> bool:
+        """True when nothing arrived for more than ``intervals`` export intervals."""
+        return self.silent_for_s() > intervals * self.config.interval_s
+
+    def _ready(self, path: Path) -> bool:
+        try:
+            stat = path.stat()
+        except FileNotFoundError:
+            return False
+        signature = (stat.st_size, stat.st_mtime_ns)
+        if path.suffix.lower() in (".jpg", ".jpeg") and _complete_jpeg(path, stat.st_size):
+            return True
+        previous = self._pending.get(path.name)
+        self._pending[path.name] = signature
+        return previous == signature and stat.st_size > 0
+
+    def poll(self) -> list[Export]:
+        """New complete exports since the last poll, oldest first."""
+        if not self.directory.is_dir():
+            return []
+        candidates = [p for p in self.directory.glob(self.config.pattern)
+                      if p.name not in self._done and not p.name.startswith(".")]
+        candidates.sort(key=lambda p: (p.stat().st_mtime_ns, p.name))
+        out = []
+        for path in candidates:
+            if not self._ready(path):
+                continue
+            self._done.add(path.name)
+            self._pending.pop(path.name, None)
+            now = self.clock.now()
+            self.last_export_at = now
+            try:
+                thermogram = read_export(path, self.config.emissivity, self.config.reflected_c)
+            except CameraFileError as exc:
+                self.errors += 1
+                out.append(Export(path, now, None, str(exc)))
+                continue
+            out.append(Export(path, now, thermogram))
+        return out
