@@ -142,8 +142,12 @@ def _build(cls: type, raw: dict[str, Any], where: str) -> Any:
             values[name] = Range(float(value[0]), float(value[1]), current.unit)
         elif isinstance(current, tuple):
             values[name] = _tuple_like(current, value, key)
-        elif isinstance(current, bool) or current is None or isinstance(current, str | dict):
-            if current is not None and not isinstance(value, type(current)):
+        elif current is None:  # optional numbers (camera overrides)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{key} must be a number, got {value!r}")
+            values[name] = float(value)
+        elif isinstance(current, bool | str | dict):
+            if not isinstance(value, type(current)):
                 raise ConfigError(f"{key} must be a {type(current).__name__}, got {value!r}")
             values[name] = value
         elif isinstance(current, int | float):

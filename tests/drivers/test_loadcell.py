@@ -16,7 +16,8 @@ def test_register_codec_round_trip(data_type, word_order, scale):
     cfg = LoadCellConfig(data_type=data_type, word_order=word_order, scale=scale)
     regs = encode_force_n(cfg, 20010.0)
     assert all(0 <= r <= 0xFFFF for r in regs)
-    assert decode_force_n(cfg, regs) == pytest.approx(20010.0, abs=scale / 2 + 1e-3 * 20010.0 * (data_type == "float32"))
+    tolerance = 1e-3 if data_type == "float32" else scale / 2   # float32 rounding, or one count
+    assert decode_force_n(cfg, regs) == pytest.approx(20010.0, abs=tolerance)
 
 
 @pytest.mark.parametrize("data_type, word_order, register_type", [
