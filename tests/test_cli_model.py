@@ -107,3 +107,24 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, fragment, tmp_pat
     assert fragment in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_camera_stats_and_annotate(tmp_path):
+    import numpy as np
+
+    from plc_sim.flir_export import write_flir_jpeg
+    img = np.full((480, 640), 30.0)
+    img[300:324, 280:360] = 85.0
+    img[262:286, 280:360] = 70.0
+    image = write_flir_jpeg(tmp_path / "IR_0001.jpg", img)
+    out = rig_daq("camera", "stats", str(image), "--json")
+    assert out.returncode == 0, out.stderr
+    stats = json.loads(out.stdout)[0]
+    assert stats["tyre_max_c"] == pytest.approx(85.0, abs=0.05) and stats["rim_c"] == pytest.approx(70.0, abs=0.05)
+    png = tmp_path / "check.png"
+    assert rig_daq("camera", "annotate", str(image), "--out", str(png)).returncode == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    bad = tmp_path / "bad.jpg"
+    bad.write_bytes(b"nope")
+    out = rig_daq("camera", "stats", str(bad))
+    assert out.returncode == 2 and "bad.jpg: not a JPEG" in out.stderr

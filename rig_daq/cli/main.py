@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import model
+from . import camera, model
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -29,6 +29,7 @@ def build_parser() -> Parser:
     parser.add_argument("--version", action="version", version=f"rig-daq {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     model.register(commands)
+    camera.register(commands)
     return parser
 
 

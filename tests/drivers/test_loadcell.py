@@ -67,3 +67,20 @@ def test_bad_config_is_refused():
         LoadCell(LoadCellConfig(data_type="float16"))
     with pytest.raises(ValueError, match="register_type"):
         LoadCell(LoadCellConfig(register_type="coil"))
+
+
+def test_silent_device_times_out(port):
+    """A TCP peer that accepts and never answers: the read gives up within the timeout."""
+    import socket
+    import time
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", port))
+    listener.listen()
+    try:
+        with LoadCell(LoadCellConfig(port=port, timeout_s=0.3)) as cell:
+            start = time.monotonic()
+            sample = cell.read()
+            assert time.monotonic() - start < 2.0
+        assert not sample.ok and "connection lost" in sample.error
+    finally:
+        listener.close()
