@@ -34,18 +34,20 @@ def standard_message() -> cantools.database.can.Message:
     return database().get_message_by_name("CANmodTemp_Standard")
 
 
-def high_res_message() -> cantools.database.can.Message:
-    return database().get_message_by_name("CANmodTemp_HighRes")
+HIGH_RES = {"CANmodTemp_HighRes12": (1, 2), "CANmodTemp_HighRes34": (3, 4)}
+
+
+def high_res_messages() -> list[cantools.database.can.Message]:
+    return [database().get_message_by_name(name) for name in HIGH_RES]
 
 
 def decode(frame_id: int, data: bytes) -> list[tuple[int, float, int, float]]:
     """(module channel, °C, module status, cold junction °C) for each channel a frame carries."""
     message = database().get_message_by_frame_id(frame_id)
     values = message.decode(bytes(data), decode_choices=False)
-    if message.name == "CANmodTemp_HighRes":
-        return [(int(values["Channel"]), float(values["Temp"]), int(values["Status"]), float(values["CJTemp"]))]
+    channels = HIGH_RES.get(message.name, CHANNELS)
     return [(ch, float(values[f"Ch{ch}Temp"]), int(values[f"Ch{ch}Status"]), float(values["CJTemp"]))
-            for ch in CHANNELS]
+            for ch in channels]
 
 
 class CanThermocouples:
@@ -62,7 +64,8 @@ class CanThermocouples:
         self._owns_bus = bus is None
         self._bus = bus or can.Bus(interface=self.config.interface, channel=self.config.channel,
                                    bitrate=self.config.bitrate)
-        self._ids = {standard_message().frame_id, high_res_message().frame_id}
+        self._high_res_ids = {m.frame_id for m in high_res_messages()}
+        self._ids = {standard_message().frame_id} | self._high_res_ids
         self._latest: dict[int, tuple[float, float, int, float, bool]] = {}
         self.bad_frames = 0
         self.last_error = ""
@@ -78,7 +81,7 @@ class CanThermocouples:
                 self.bad_frames += 1
                 self.last_error = f"undecodable frame 0x{msg.arbitration_id:X} {bytes(msg.data).hex()}: {exc}"
                 continue
-            high_res = msg.arbitration_id == high_res_message().frame_id
+            high_res = msg.arbitration_id in self._high_res_ids
             for ch, temp, status, cj in readings:
                 previous = self._latest.get(ch)
                 if not high_res and previous is not None and previous[4] and now - previous[0] < \

@@ -97,7 +97,7 @@ def test_high_resolution_frames_win_and_stale_channels_are_flagged(bus_pair):
 def test_bad_frame_is_counted_not_fatal(bus_pair):
     module_bus, daq_bus = bus_pair
     with CanThermocouples(CanThermocoupleConfig(), bus=daq_bus) as tcs:
-        module_bus.send(can.Message(arbitration_id=0x311, data=b"\x02", is_extended_id=False))
+        module_bus.send(can.Message(arbitration_id=0x311, data=b"\x02", is_extended_id=False))  # short
         module_bus.send(can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False))
         CanModuleSender(module_bus).send({1: (30.0, "ok")}, 25.0)
         got = tcs.read()
