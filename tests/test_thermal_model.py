@@ -207,3 +207,12 @@ def test_every_stepping_path_matches_the_closed_form(overrides, hours, uniform):
     closed = m.simulate(t, 2500.0, initial_c=initial).to_numpy()
     recursive = m.simulate(t, np.full(t.size, 2500.0), initial_c=initial).to_numpy()
     np.testing.assert_allclose(recursive, closed, atol=1e-8)
+
+
+def test_step_with_replaced_heat_sources_is_the_model_with_those_sources():
+    m = wheel_model("single-steel")
+    changed = wheel_model("single-steel", Q_hysteresis=350.0, Q_friction=5.0)
+    T0 = np.array([30.0, 60.0, 45.0, 40.0])
+    a = m.step(T0, 900.0, 2000.0, heat_w={"tyre": 350.0, "beam": 5.0})
+    b = changed.step(T0, 900.0, 2000.0)
+    np.testing.assert_allclose(a, b, atol=1e-10)

@@ -11,8 +11,10 @@ DB12 RIG_ACT   written by the PLC: measurements, status and alarm bits, heartbea
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal
 
 from snap7 import util
@@ -21,6 +23,7 @@ Kind = Literal["REAL", "INT", "UINT", "DINT", "UDINT", "BOOL"]
 _SIZE = {"REAL": 4, "INT": 2, "UINT": 2, "DINT": 4, "UDINT": 4, "BOOL": 1}
 _GET = {"REAL": util.get_real, "INT": util.get_int, "UINT": util.get_uint, "DINT": util.get_dint,
         "UDINT": util.get_udint}
+_STRUCT = {"REAL": "f", "INT": "h", "UINT": "H", "DINT": "i", "UDINT": "I"}
 _SET = {"REAL": util.set_real, "INT": util.set_int, "UINT": util.set_uint, "DINT": util.set_dint,
         "UDINT": util.set_udint}
 
@@ -83,13 +86,47 @@ class DataBlock:
     def names(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.fields)
 
+    @cached_property
+    def _numbers(self) -> tuple[struct.Struct, tuple[Field, ...]]:
+        """One big-endian struct over every non-BOOL field (BOOL bytes left as padding).
+
+        The simulated PLC encodes DB12 every scan (288,000 times in an 8 h test): one
+        struct call instead of a snap7.util call per field.
+        """
+        fields = tuple(sorted((f for f in self.fields if f.kind != "BOOL"), key=lambda f: f.offset))
+        fmt, at = ">", 0
+        for f in fields:
+            fmt += "x" * (f.offset - at) + _STRUCT[f.kind]
+            at = f.offset + f.size
+        return struct.Struct(fmt), fields
+
+    @cached_property
+    def _bits(self) -> tuple[Field, ...]:
+        return tuple(f for f in self.fields if f.kind == "BOOL")
+
     def decode(self, buf: bytes | bytearray) -> dict[str, Any]:
         if len(buf) < self.size:
             raise ValueError(f"DB{self.number} {self.name}: {len(buf)} bytes, the map needs {self.size}")
-        return {f.name: f.get(buf) for f in self.fields}
+        packer, fields = self._numbers
+        values = dict(zip((f.name for f in fields), packer.unpack_from(buf), strict=True))
+        for f in self._bits:
+            values[f.name] = bool(buf[f.offset] >> f.bit & 1)
+        return values
 
     def encode(self, values: Mapping[str, Any], buf: bytearray | None = None) -> bytearray:
+        """Write ``values`` into ``buf`` (a new zeroed image if None); other fields keep their bytes."""
         buf = bytearray(self.size) if buf is None else buf
+        packer, fields = self._numbers
+        if all(f.name in values for f in fields):
+            bits = {f.offset: buf[f.offset] for f in self._bits}
+            packer.pack_into(buf, 0, *(float(values[f.name]) if f.kind == "REAL" else int(values[f.name])
+                                       for f in fields))
+            for offset, byte in bits.items():
+                buf[offset] = byte
+            for f in self._bits:
+                if f.name in values:
+                    f.set(buf, values[f.name])
+            return buf
         for name, value in values.items():
             self.field(name).set(buf, value)
         return buf

@@ -163,11 +163,21 @@ class ThermalNetwork:
         return T0
 
     def step(self, temperatures_c: np.ndarray, dt_s: float, braking_power_w: float,
-             ambient_c: float = 25.0) -> np.ndarray:
-        """Exact state after ``dt_s`` seconds with the inputs held constant."""
+             ambient_c: float = 25.0, heat_w: Mapping[str, float] | None = None) -> np.ndarray:
+        """Exact state after ``dt_s`` seconds with the inputs held constant.
+
+        ``heat_w`` replaces the constant sources of the named bodies for this step (a plant whose
+        tyre hysteresis follows load and speed, say).
+        """
         if not dt_s > 0:
             raise ValueError(f"time step must be > 0 s, got {dt_s}")
         target = self._modal_target(braking_power_w, ambient_c)
+        if heat_w:
+            change = np.zeros(len(self.states))
+            for body, watts in heat_w.items():
+                i = self._index[body]
+                change[i] = watts - self.heat_w[i]
+            target = target + self._G @ change / self.rates_per_s
         z = self._Pinv @ np.asarray(temperatures_c, dtype=float)
         decay = np.exp(-self.rates_per_s * dt_s)
         return self._P @ (target + decay * (z - target))

@@ -145,3 +145,25 @@ def test_missing_db_is_a_map_error(port):
                 plc.read_measurements()
             with pytest.raises(PlcMapError, match="DB11"):
                 plc.write_parameters(brake_kp=1.0)
+
+
+def test_block_codec_agrees_with_snap7_util_field_by_field():
+    import random
+
+    rng = random.Random(4)
+    for block in (COMMANDS, PARAMETERS, MEASUREMENTS):
+        values = {}
+        for f in block.fields:
+            values[f.name] = {"REAL": rng.uniform(-1e4, 1e4), "INT": rng.randint(-32768, 32767),
+                              "UINT": rng.randint(0, 65535), "DINT": rng.randint(-2**31, 2**31 - 1),
+                              "UDINT": rng.randint(0, 2**32 - 1), "BOOL": rng.random() < 0.5}[f.kind]
+        fast = block.encode(values)
+        slow = bytearray(block.size)
+        for f in block.fields:
+            f.set(slow, values[f.name])
+        assert fast == slow
+        decoded = block.decode(bytes(fast))
+        for f in block.fields:
+            assert decoded[f.name] == pytest.approx(f.get(slow)), f.name
+        partial = block.encode({block.fields[-1].name: values[block.fields[-1].name]}, bytearray(fast))
+        assert partial == fast

@@ -1,0 +1,211 @@
+"""The rig's physics: drive and rollers, brake booster and friction, hydraulic cylinder, and the
+lumped thermal model of the wheel (rig_daq.thermal) stepped exactly.
+
+Inputs per step come from the PLC (drive command, PPR pressure, DCV/PCV); outputs are the true
+values that the sensors then measure.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from statistics import fmean
+from typing import Any
+
+import numpy as np
+
+from rig_daq.thermal import max_tyre_model, profiles, wheel_model, wheel_spec
+from rig_daq.thermal.max_tyre import MaxTyreModel
+from rig_daq.thermal.parameters import derivation, tested_wheels
+
+HOUR = 3600.0
+
+
+@cache
+def constants() -> dict[str, Any]:
+    return tomllib.loads(resources.files("plc_sim").joinpath("data/plant.toml").read_text())
+
+
+def _references(wheel: str) -> list[str]:
+    return [wheel] if wheel in tested_wheels() else list(derivation(wheel)["references"])
+
+
+def tyre_radius_m(tyre_size: str) -> float:
+    """Unloaded radius from an ETRTO size such as 315/80 R22.5."""
+    match = re.fullmatch(r"\s*(\d+)/(\d+)\s*R\s*(\d+(?:\.\d+)?)\s*", tyre_size)
+    if not match:
+        raise ValueError(f"not an ETRTO tyre size: {tyre_size!r}")
+    width_mm, aspect, rim_in = float(match[1]), float(match[2]), float(match[3])
+    return (rim_in * 25.4 / 2 + width_mm * aspect / 100) / 1000
+
+
+def wheel_radius_m(wheel: str) -> float:
+    return fmean(tyre_radius_m(wheel_spec(w).tyre_size) for w in _references(wheel))
+
+
+def driveline_slope_w_per_c(wheel: str) -> float:
+    """How fast the driveline losses fall as the tyre warms (W/°C), from the drift of SPEC 2.
+
+    The measured braking power under constant driving power rose from ``start`` to ``at_4h``; the
+    model under that linear drift gives the tyre's rise over the same 4 h; their ratio is the
+    slope. Derived wheels take the mean of their references.
+    """
+    slopes = []
+    for name in _references(wheel):
+        drift = wheel_spec(name).braking_power_w
+        m = wheel_model(name)
+        t = np.arange(0.0, 4 * HOUR + 1, 30.0)
+        tyre = m.simulate(t, profiles.linear_drift(t, drift["start"], drift["at_4h"]))["tyre_c"]
+        slopes.append((drift["at_4h"] - drift["start"]) / (tyre.iloc[-1] - tyre.iloc[0]))
+    return fmean(slopes)
+
+
+def max_tyre_for(wheel: str) -> MaxTyreModel:
+    """SPEC 5 fit; derived wheels have none, so they use their references' mean (a stand-in)."""
+    if wheel in tested_wheels():
+        return max_tyre_model(wheel)
+    fits = [max_tyre_model(w) for w in _references(wheel)]
+    return MaxTyreModel(fmean(f.tau1_s for f in fits), fmean(f.tau2_s for f in fits), fmean(f.K_w_per_c for f in fits))
+
+
+@dataclass
+class PlantInputs:
+    drive_on: bool = False
+    speed_setpoint_kmh: float = 0.0
+    ramp_kmh_per_s: float = 1.0
+    ppr_command_bar: float = 0.0
+    dcv_state: int = 0
+    pcv_pct: float = 0.0
+
+
+class Plant:
+    """True state of the rig; `step(dt, inputs)` advances it."""
+
+    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = 25.0) -> None:
+        c = constants()
+        self.wheel = wheel
+        self.model = wheel_model(wheel, dof=dof)
+        self.ambient_c = ambient_c
+        self.temperatures_c = np.full(len(self.model.states), float(ambient_c))  # cold start
+        self._index = {s: i for i, s in enumerate(self.model.states)}
+        self._friction_body = self._index["virtual" if dof == 5 else "shoe"]
+        self.wheel_radius_m = wheel_radius_m(wheel)
+        self.rated_force_n = c["rated"]["axle_force_n"]
+        self.rated_speed_kmh = c["rated"]["speed_kmh"]
+        self.brake = c["brake"]
+        self.hydraulics = c["hydraulics"]
+        drive = c["drive"]
+        self.motor_rad_per_m = drive["motor_turns_per_roller_turn"] / drive["roller_radius_m"]
+        self.running_band_kmh = drive["running_band_kmh"]
+        # Driveline losses: the configured value at the free-roll steady state, falling as the tyre warms.
+        self.driveline_slope = driveline_slope_w_per_c(wheel)
+        self.tyre_free_roll_c = self.model.steady_state(0.0, ambient_c)["temperature_c"]["tyre"]
+        self.driveline_at_free_roll_w = c["driveline"]["loss_at_free_roll_w"]
+        self.max_tyre = max_tyre_for(wheel)
+        self._max_tyre_state = np.zeros(2)
+        self.thermal_step_s = c["scan"]["thermal_step_s"]
+        self._held = [0.0, 0.0, 0.0]  # seconds, braking energy (J), load·speed ratio × seconds
+        self._max_tyre_base_c: float | None = None
+        # true values
+        self.speed_kmh = 0.0
+        self.pressure_bar = 0.0
+        self.cylinder_m = 0.0
+        self.braking_power_w = 0.0
+        self.driving_power_w = 0.0
+        self.motor_torque_nm = 0.0
+        self.brake_override_w: float | None = None
+
+    # -- derived quantities ---------------------------------------------------------------
+    @property
+    def axle_force_n(self) -> float:
+        return self.hydraulics["stiffness_n_per_m"] * self.cylinder_m
+
+    @property
+    def load_speed_ratio(self) -> float:
+        """Axle force × speed over the rated point: scales hysteresis and bearing heat."""
+        return (self.axle_force_n / self.rated_force_n) * (self.speed_kmh / self.rated_speed_kmh)
+
+    def friction_ratio(self) -> float:
+        b = self.brake
+        over = self.temperatures_c[self._friction_body] - b["fade_start_c"]
+        return max(b["fade_floor"], 1.0 - b["fade_per_c"] * over) if over > 0 else 1.0
+
+    def free_roll_power_w(self) -> float:
+        p = self.model.parameters
+        wheel_heat = (p.Q_hysteresis + p.Q_friction) * self.load_speed_ratio
+        tyre = self.temperatures_c[self._index["tyre"]]
+        driveline = self.driveline_at_free_roll_w + self.driveline_slope * (self.tyre_free_roll_c - tyre)
+        return wheel_heat + max(driveline, 0.0) * self.speed_kmh / self.rated_speed_kmh
+
+    def temperature(self, body: str) -> float:
+        return float(self.temperatures_c[self._index[body]])
+
+    @property
+    def max_tyre_c(self) -> float:
+        """Region A1: the tyre average until the brakes first act, then base + SPEC 5 rise."""
+        if self._max_tyre_base_c is None:
+            return self.temperature("tyre")
+        return self._max_tyre_base_c + float(self._max_tyre_state[1])
+
+    # -- time step -------------------------------------------------------------------------
+    def step(self, dt_s: float, inputs: PlantInputs) -> None:
+        b = self.brake
+        # drive: ramp towards the setpoint (or to a stop)
+        target = inputs.speed_setpoint_kmh if inputs.drive_on else 0.0
+        change = inputs.ramp_kmh_per_s * dt_s
+        self.speed_kmh += max(-change, min(change, target - self.speed_kmh))
+        # hydraulics: DCV direction, PCV rate
+        rate = inputs.dcv_state * max(0.0, min(inputs.pcv_pct, 100.0)) / 100.0 * self.hydraulics["max_rate_m_per_s"]
+        self.cylinder_m = max(0.0, self.cylinder_m + rate * dt_s)
+        # brake booster: first-order lag to the regulator command
+        alpha = 1.0 - math.exp(-dt_s / b["pressure_time_constant_s"])
+        self.pressure_bar += (max(inputs.ppr_command_bar, 0.0) - self.pressure_bar) * alpha
+        wheel_rad_s = self.speed_kmh / 3.6 / self.wheel_radius_m
+        torque = b["torque_nm_per_bar"] * max(self.pressure_bar - b["threshold_bar"], 0.0) * self.friction_ratio()
+        braking = torque * wheel_rad_s if self.brake_override_w is None else self.brake_override_w
+        self.braking_power_w = braking if self.speed_kmh > 0 else 0.0
+        # heat: braking into the friction body, hysteresis and bearings scaled by load × speed;
+        # the thermal model (time constants of 10 min and more) steps on the interval's mean inputs
+        held = self._held
+        held[0] += dt_s
+        held[1] += self.braking_power_w * dt_s
+        held[2] += self.load_speed_ratio * dt_s
+        if held[0] >= self.thermal_step_s - 1e-9:
+            self._step_thermal(held[0], held[1] / held[0], held[2] / held[0])
+            held[:] = (0.0, 0.0, 0.0)
+        # drive holds the speed: it supplies the free-roll losses plus the braking power
+        self.driving_power_w = self.free_roll_power_w() + self.braking_power_w if self.speed_kmh > 0 else 0.0
+        motor_rad_s = self.speed_kmh / 3.6 * self.motor_rad_per_m
+        self.motor_torque_nm = self.driving_power_w / motor_rad_s if motor_rad_s > 0 else 0.0
+
+    def _step_thermal(self, dt_s: float, braking_power_w: float, load_speed_ratio: float) -> None:
+        p = self.model.parameters
+        self.temperatures_c = self.model.step(
+            self.temperatures_c, dt_s, braking_power_w, self.ambient_c,
+            heat_w={"tyre": p.Q_hysteresis * load_speed_ratio, "beam": p.Q_friction * load_speed_ratio})
+        self._step_max_tyre(dt_s, braking_power_w)
+
+    def _step_max_tyre(self, dt_s: float, braking_power_w: float) -> None:
+        if self._max_tyre_base_c is None:
+            if braking_power_w <= 0.0:
+                return
+            self._max_tyre_base_c = self.temperature("tyre")
+        m = self.max_tyre
+        # the two cascaded lags of SPEC 5, exact for the held input (x1 → x2, both from rest)
+        a1, a2 = math.exp(-dt_s / m.tau1_s), math.exp(-dt_s / m.tau2_s)
+        x1, x2 = self._max_tyre_state
+        u = braking_power_w / m.K_w_per_c
+        x1_new = u + (x1 - u) * a1
+        if abs(m.tau1_s - m.tau2_s) < 1e-9 * m.tau1_s:
+            x2_new = u + (x2 - u) * a2 + (x1 - u) * (dt_s / m.tau2_s) * a2
+        else:
+            x2_new = u + (x2 - u) * a2 + (x1 - u) * m.tau1_s / (m.tau1_s - m.tau2_s) * (a1 - a2)
+        self._max_tyre_state[:] = (x1_new, x2_new)
+
+    @property
+    def drive_running(self) -> bool:
+        return self.speed_kmh > 0.0

@@ -1,0 +1,143 @@
+"""The software PLC: one scan cycle reads DB10/DB11, runs the drive, load and brake loops and the
+heartbeat watchdog, steps the plant and writes DB12 — the same map the real S7-1200 serves."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.config import RigLimits
+from drivers.s7.dbmap import COMMANDS, MEASUREMENTS, PARAMETERS
+
+from .pid import Pid
+from .plant import Plant, PlantInputs, constants
+from .s7_server import S7Server
+
+
+@dataclass
+class PlcFaults:
+    """Faults the PLC side can be given (scriptable from tests)."""
+
+    ppr_limit_bar: float | None = None     # regulator cannot exceed this (supply lost): saturates
+    heartbeat_lost: bool = False           # heartbeat writes no longer reach the PLC
+
+
+class SoftPlc:
+    def __init__(self, server: S7Server, plant: Plant, rng: np.random.Generator,
+                 limits: RigLimits | None = None) -> None:
+        self.server = server
+        self.plant = plant
+        self.rng = rng
+        self.limits = limits or RigLimits()
+        self.faults = PlcFaults()
+        c = constants()
+        self.noise = c["sensors"]
+        server.write(PARAMETERS, c["plc_defaults"])
+        self.t_s = 0.0
+        self.scan_count = 0
+        self.brake_pid = Pid(0.0, 0.0)
+        self.load_pid = Pid(0.0, 0.0, out_min=-100.0, out_max=100.0)
+        self._commands_raw = b""
+        self._parameters_raw = b""
+        self.commands: dict = {}
+        self.parameters: dict = {}
+        self._last_heartbeat: int | None = None
+        self._heartbeat_at = 0.0
+        self._reset_was = False
+        self.safe_state = False
+        self.alarm_watchdog = False
+        self.alarm_overload = False
+        self._brake_enabled = False
+        self.inputs = PlantInputs()
+
+    def _read_blocks(self) -> None:
+        raw = bytes(self.server.areas[COMMANDS.number])
+        if raw != self._commands_raw:
+            self._commands_raw, self.commands = raw, COMMANDS.decode(raw)
+        raw = bytes(self.server.areas[PARAMETERS.number])
+        if raw != self._parameters_raw:
+            self._parameters_raw, p = raw, PARAMETERS.decode(raw)
+            self.parameters = p
+            self.brake_pid.kp, self.brake_pid.ki, self.brake_pid.kd = p["brake_kp"], p["brake_ki"], p["brake_kd"]
+            self.load_pid.kp, self.load_pid.ki, self.load_pid.kd = p["load_kp"], p["load_ki"], p["load_kd"]
+
+    def _watchdog(self) -> None:
+        cmd, beat = self.commands, self.commands["heartbeat"]
+        if not self.faults.heartbeat_lost and beat != self._last_heartbeat:
+            self._last_heartbeat, self._heartbeat_at = beat, self.t_s
+        active = cmd["drive_on"] or cmd["load_on"] or cmd["brake_loop_on"]
+        timeout = self.parameters["watchdog_timeout_s"]
+        if active and timeout > 0 and self.t_s - self._heartbeat_at > timeout and not self.safe_state:
+            self.safe_state = self.alarm_watchdog = True
+        if cmd["reset"] and not self._reset_was and self.t_s - self._heartbeat_at <= timeout:
+            self.safe_state = self.alarm_watchdog = self.alarm_overload = False  # acknowledged, heartbeat alive
+        self._reset_was = cmd["reset"]
+
+    def scan(self, dt_s: float) -> None:
+        self._read_blocks()
+        self._watchdog()
+        cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5)
+        measured_force = plant.axle_force_n + noise[0] * self.noise["loadcell_noise_n"]
+        measured_power = plant.driving_power_w + noise[1] * self.noise["power_noise_w"] if plant.drive_running else 0.0
+        if measured_force > self.limits.axle_force_n.high * 1.1:
+            self.alarm_overload = self.safe_state = True
+        inputs = self.inputs
+        inputs.drive_on = bool(cmd["drive_on"])
+        inputs.speed_setpoint_kmh = max(0.0, min(cmd["speed_setpoint_kmh"], self.limits.speed_kmh.high))
+        inputs.ramp_kmh_per_s = par["speed_ramp_kmh_per_s"] if par["speed_ramp_kmh_per_s"] > 0 else 1.0
+        # axle load: DCV direction and PCV rate from the force PID; unload in the safe state
+        if cmd["load_on"] and not self.safe_state:
+            error = cmd["force_setpoint_n"] - measured_force
+            if abs(error) <= par["force_deadband_n"]:
+                inputs.dcv_state, inputs.pcv_pct = 0, 0.0
+            else:
+                u = self.load_pid.update(error, dt_s)
+                inputs.dcv_state, inputs.pcv_pct = (1 if u > 0 else -1), abs(u)
+        else:
+            self.load_pid.reset(0.0)
+            inputs.dcv_state, inputs.pcv_pct = (-1, 100.0) if plant.cylinder_m > 0 else (0, 0.0)
+        # braking pressure: PID on driving power, only while the drive turns and nothing tripped
+        enabled = cmd["brake_loop_on"] and plant.drive_running and not self.safe_state
+        high = par["ppr_max_bar"] if self.faults.ppr_limit_bar is None else min(par["ppr_max_bar"],
+                                                                                 self.faults.ppr_limit_bar)
+        self.brake_pid.out_min, self.brake_pid.out_max = par["ppr_min_bar"], high
+        if enabled:
+            error = cmd["power_setpoint_w"] - measured_power
+            if not self._brake_enabled:
+                self.brake_pid.reset(inputs.ppr_command_bar, error)  # bumpless
+            inputs.ppr_command_bar = self.brake_pid.update(error, dt_s)
+        else:
+            inputs.ppr_command_bar = 0.0
+            self.brake_pid.saturated = False
+        self._brake_enabled = enabled
+        plant.step(dt_s, inputs)
+        self.t_s += dt_s
+        self.scan_count += 1
+        self._write_measurements(measured_force, measured_power, noise)
+
+    def _write_measurements(self, force_n: float, power_w: float, noise: np.ndarray) -> None:
+        plant, inputs, n = self.plant, self.inputs, self.noise
+        running = abs(plant.speed_kmh - inputs.speed_setpoint_kmh) <= constants()["drive"]["running_band_kmh"]
+        values = {
+            "speed_kmh": max(plant.speed_kmh + noise[2] * n["speed_noise_kmh"], 0.0) if plant.drive_running else 0.0,
+            "driving_power_w": power_w,
+            "motor_torque_nm": plant.motor_torque_nm,
+            "braking_pressure_bar": max(plant.pressure_bar + noise[3] * n["pressure_noise_bar"], 0.0),
+            "axle_force_n": force_n,
+            "ppr_command_bar": inputs.ppr_command_bar,
+            "pcv_command_pct": inputs.pcv_pct,
+            "dcv_state": inputs.dcv_state,
+            "drive_running": bool(inputs.drive_on and running and plant.drive_running),
+            "load_active": bool(self.commands["load_on"] and not self.safe_state),
+            "brake_loop_active": self._brake_enabled,
+            "safe_state": self.safe_state,
+            "alarm_watchdog": self.alarm_watchdog,
+            "alarm_ppr_saturated": self.brake_pid.saturated,
+            "alarm_overload": self.alarm_overload,
+            "alarm_drive_fault": False,
+            "heartbeat_echo": self._last_heartbeat or 0,
+            "scan_count": self.scan_count % 2**32,
+        }
+        with self.server.locked(MEASUREMENTS) as area:
+            MEASUREMENTS.encode(values, area)

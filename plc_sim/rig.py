@@ -1,0 +1,189 @@
+"""The whole simulated rig on the real wires: snap7 server, Modbus server, CAN frames, camera
+exports, around the soft PLC and the plant. `advance(dt)` moves it forward in scan cycles."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import can
+import numpy as np
+
+from drivers.camera.regions import TyreGeometry
+from drivers.config import CameraConfig, RigConfig
+
+from .can_module import CanModuleSender
+from .flir_export import write_flir_jpeg
+from .modbus_server import LoadCellServer
+from .plant import Plant, constants
+from .plc import SoftPlc
+from .s7_server import S7Server
+from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    wheel: str = "dual-steel"
+    dof: int = 4
+    ambient_c: float = 25.0
+    seed: int = 0
+    scan_s: float | None = None               # default: plant.toml [scan] period_s
+    camera_size: tuple[int, int] = (640, 480)  # width, height (T640)
+    camera_raw_format: str = "png"            # as a T640 stores it; "raw" writes faster
+    can_interface: str = "virtual"
+    can_channel: str = "rig"
+    can_high_resolution: bool = True
+
+
+def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
+    """The camera geometry of a 640×480 config scaled to another image size."""
+    fx, fy = width / 640.0, height / 480.0
+
+    def point(p: tuple[int, int]) -> tuple[int, int]:
+        return (min(int(round(p[0] * fx)), width - 1), min(int(round(p[1] * fy)), height - 1))
+
+    def rect(r: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        return (int(round(r[0] * fx)), int(round(r[1] * fy)), max(1, int(round(r[2] * fx))),
+                max(1, int(round(r[3] * fy))))
+
+    return replace(config, line_l1=(point(config.line_l1[0]), point(config.line_l1[1])),
+                   region_a1=rect(config.region_a1), region_a2=rect(config.region_a2))
+
+
+@dataclass
+class RigFaults:
+    thermocouple_open: frozenset[str] = frozenset()
+    thermocouple_frozen: dict[str, float] | None = None
+    camera_stopped: bool = False
+
+
+class SimulatedRig:
+    """Servers answer on ``config``'s ports and folders; the service connects as to the real rig."""
+
+    def __init__(self, config: RigConfig, options: SimOptions | None = None) -> None:
+        self.options = options or SimOptions()
+        self.config = config
+        opts = self.options
+        self.scan_s = opts.scan_s or constants()["scan"]["period_s"]
+        self.rng = np.random.default_rng(opts.seed)
+        self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
+        self.s7 = S7Server(config.plc.port).start()
+        self.plc = SoftPlc(self.s7, self.plant, self.rng, config.limits)
+        self.loadcell = LoadCellServer(config.loadcell).start()
+        self.can_bus = can.Bus(interface=opts.can_interface, channel=opts.can_channel)
+        self.can_sender = CanModuleSender(self.can_bus, high_resolution=opts.can_high_resolution)
+        self.thermocouples = Thermocouples(self.rng)
+        self.export_dir = Path(config.camera.export_dir)
+        self.geometry = TyreGeometry.from_config(config.camera)
+        width, height = opts.camera_size
+        self.geometry.check((height, width), f"simulated {width}×{height} camera (scale the geometry of "
+                                             "a 640×480 config with plc_sim.rig.scaled_camera)")
+        self.faults = RigFaults()
+        self.t_s = 0.0
+        self._scans = 0
+        self._next_camera_s = 0.0
+        self._image_number = 0
+        self._next_loadcell_s = 0.0
+        self.lock = threading.RLock()
+        s = constants()["sensors"]
+        self.camera_interval_s = s["camera_interval_s"]
+        self.camera_noise_c = s["camera_noise_c"]
+        self.channels = dict(config.can_thermocouples.channels)
+
+    # -- stepping ---------------------------------------------------------------------------
+    def advance(self, dt_s: float) -> None:
+        """Run scan cycles until ``dt_s`` more seconds have passed."""
+        with self.lock:
+            end = self.t_s + dt_s
+            while self.t_s < end - 1e-9:
+                step = min(self.scan_s, end - self.t_s)
+                self.plc.scan(step)
+                self.t_s += step
+                self._scans += 1
+                self._send_thermocouples()
+                if self.t_s >= self._next_loadcell_s - 1e-9:
+                    self.loadcell.set_force_n(self.plant.axle_force_n + self.rng.standard_normal()
+                                              * constants()["sensors"]["loadcell_noise_n"])
+                    self._next_loadcell_s += 1.0
+                if self.t_s >= self._next_camera_s - 1e-9:
+                    self._export_image()
+                    self._next_camera_s += self.camera_interval_s
+
+    def _send_thermocouples(self) -> None:
+        readings = self.thermocouples.read_c(self.plant)
+        frozen = self.faults.thermocouple_frozen or {}
+        frames = {}
+        for name, channel in self.channels.items():
+            if name not in THERMOCOUPLES:
+                continue
+            if name in self.faults.thermocouple_open:
+                frames[channel] = (0.0, "open_circuit")
+            else:
+                frames[channel] = (frozen.get(name, readings[name]), "ok")
+        self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c)
+
+    def camera_targets(self) -> dict[str, float]:
+        return {"tyre_avg_c": self.plant.temperature("tyre"), "tyre_max_c": self.plant.max_tyre_c,
+                "rim_c": self.plant.temperature("rim")}
+
+    def _export_image(self) -> None:
+        if self.faults.camera_stopped:
+            return
+        width, height = self.options.camera_size
+        img = tyre_image((height, width), self.geometry, self.camera_targets(), self.plant.ambient_c,
+                         self.rng, self.camera_noise_c)
+        self._image_number += 1
+        write_flir_jpeg(self.export_dir / f"IR_{self._image_number:05d}.jpg", img,
+                        raw_format=self.options.camera_raw_format)
+
+    # -- faults -----------------------------------------------------------------------------
+    def drop_s7(self) -> None:
+        """The PLC's Ethernet link goes down (the server stops answering connections)."""
+        self.s7.stop()
+
+    def restore_s7(self) -> None:
+        if not self.s7.running:
+            self.s7.start()
+
+    def freeze_s7(self) -> None:
+        self.s7.freeze()
+
+    def thaw_s7(self) -> None:
+        self.s7.thaw()
+
+    def open_thermocouple(self, name: str) -> None:
+        self.faults.thermocouple_open = self.faults.thermocouple_open | {name}
+
+    def freeze_thermocouple(self, name: str) -> None:
+        frozen = dict(self.faults.thermocouple_frozen or {})
+        frozen[name] = self.thermocouples.read_c(self.plant)[name]
+        self.faults.thermocouple_frozen = frozen
+
+    def stop_camera(self) -> None:
+        self.faults.camera_stopped = True
+
+    def loadcell_offline(self) -> None:
+        self.loadcell.stop()
+
+    def loadcell_online(self) -> None:
+        if not self.loadcell.running:
+            self.loadcell.start()
+
+    def saturate_ppr(self, limit_bar: float = 0.5) -> None:
+        self.plc.faults.ppr_limit_bar = limit_bar
+
+    def stop_heartbeat(self) -> None:
+        """Heartbeat writes stop reaching the PLC, as if the service had died."""
+        self.plc.faults.heartbeat_lost = True
+
+    def close(self) -> None:
+        self.s7.stop()
+        self.loadcell.close()
+        self.can_bus.shutdown()
+
+    def __enter__(self) -> SimulatedRig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
