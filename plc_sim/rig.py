@@ -80,6 +80,7 @@ class SimulatedRig:
         self.geometry.check((height, width), f"simulated {width}×{height} camera (scale the geometry of "
                                              "a 640×480 config with plc_sim.rig.scaled_camera)")
         self.faults = RigFaults()
+        self.last_export: tuple[Path, float, dict[str, float]] | None = None
         self.t_s = 0.0
         self._scans = 0
         self._next_camera_s = 0.0
@@ -134,8 +135,10 @@ class SimulatedRig:
         img = tyre_image((height, width), self.geometry, self.camera_targets(), self.plant.ambient_c,
                          self.rng, self.camera_noise_c)
         self._image_number += 1
-        write_flir_jpeg(self.export_dir / f"IR_{self._image_number:05d}.jpg", img,
-                        raw_format=self.options.camera_raw_format)
+        targets = self.camera_targets()
+        path = write_flir_jpeg(self.export_dir / f"IR_{self._image_number:05d}.jpg", img,
+                               raw_format=self.options.camera_raw_format)
+        self.last_export = (path, self.t_s, targets)
 
     # -- faults -----------------------------------------------------------------------------
     def drop_s7(self) -> None:

@@ -42,10 +42,10 @@ class ChannelHealth:
                                       f"jumped {value - v0:+.1f} °C in {t - t0:.2f} s (allowed {allowed:.1f})")
         self._last = (t, value)
         self._window.append((t, value))
-        while self._window and self._window[0][0] < t - lim.frozen_after_s:
-            self._window.popleft()
-        span = self._window[-1][0] - self._window[0][0]
-        values = [v for _, v in self._window]
-        if span >= lim.frozen_after_s * 0.999 and max(values) - min(values) <= lim.frozen_band_c:
+        window = self._window
+        while len(window) > 1 and window[1][0] <= t - lim.frozen_after_s:
+            window.popleft()  # keep one sample at or before t − frozen_after_s: the window spans it
+        span = t - window[0][0]
+        if span >= lim.frozen_after_s and max(v for _, v in window) - min(v for _, v in window) <= lim.frozen_band_c:
             return sample.flagged(TcStatus.FROZEN, f"unchanged within {lim.frozen_band_c:g} °C for {span:.0f} s")
         return sample

@@ -1,0 +1,77 @@
+"""Run the simulated rig on its own: `python -m plc_sim --wheel dual-steel --speed 60 …`.
+
+The S7 server, the Modbus server and the camera export folder are reachable from other
+processes (point `rig-daq` at them with a rig.toml); CAN frames go to the python-can bus named
+by --can-interface/--can-channel (the default virtual bus only reaches this process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+import threading
+
+from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, RigConfig
+from rig_daq.thermal import all_wheels
+
+from .clock import ScaledClock
+from .rig import SimOptions, SimulatedRig, scaled_camera
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m plc_sim", description="the simulated brake test rig")
+    parser.add_argument("--wheel", choices=all_wheels(), default="dual-steel")
+    parser.add_argument("--dof", type=int, choices=(4, 5), default=4)
+    parser.add_argument("--ambient", type=float, default=25.0, metavar="C")
+    parser.add_argument("--s7-port", type=int, default=10102)
+    parser.add_argument("--modbus-port", type=int, default=15020)
+    parser.add_argument("--export-dir", default="camera", metavar="DIR")
+    parser.add_argument("--camera-size", default="640x480", metavar="WxH")
+    parser.add_argument("--can-interface", default="virtual")
+    parser.add_argument("--can-channel", default="rig")
+    parser.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--status-every", type=float, default=10.0, metavar="S", help="real seconds between lines")
+    args = parser.parse_args(argv)
+    try:
+        width, height = (int(v) for v in args.camera_size.lower().split("x"))
+    except ValueError:
+        parser.error(f"--camera-size must look like 640x480, got {args.camera_size!r}")
+    if args.speed <= 0:
+        parser.error("--speed must be > 0")
+    camera = scaled_camera(CameraConfig(export_dir=args.export_dir), width, height)
+    config = RigConfig(plc=PlcConfig(port=args.s7_port), loadcell=LoadCellConfig(port=args.modbus_port),
+                       camera=camera)
+    options = SimOptions(wheel=args.wheel, dof=args.dof, ambient_c=args.ambient, seed=args.seed,
+                         camera_size=(width, height), can_interface=args.can_interface, can_channel=args.can_channel)
+    try:
+        rig = SimulatedRig(config, options)
+    except (OSError, ValueError) as exc:
+        print(f"plc_sim: error: {exc}", file=sys.stderr)
+        return 1
+    clock = ScaledClock(rig, args.speed).start()
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    print(f"plc_sim: {args.wheel} rig at {args.speed:g}× real time — S7 on 127.0.0.1:{args.s7_port}, "
+          f"Modbus on 127.0.0.1:{args.modbus_port}, exports in {args.export_dir}, "
+          f"CAN {args.can_interface}:{args.can_channel}. Ctrl-C stops.", flush=True)
+    print(f"plc_sim: camera geometry {dataclasses.asdict(camera)}", flush=True)
+    try:
+        while not done.wait(args.status_every):
+            p = rig.plant
+            print(f"t={rig.t_s / 3600:6.2f} h  speed {p.speed_kmh:5.1f} km/h  force {p.axle_force_n:7.0f} N  "
+                  f"power {p.driving_power_w:6.0f} W  brake {p.braking_power_w:6.0f} W  "
+                  f"shoe {p.temperature('shoe'):6.1f} °C  tyre {p.temperature('tyre'):5.1f} °C"
+                  f"{'  SAFE STATE' if rig.plc.safe_state else ''}", flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        clock.stop()
+        rig.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
