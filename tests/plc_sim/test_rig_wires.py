@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from drivers.camera.regions import TyreGeometry, tyre_statistics
 from drivers.camera import read_flir_jpeg_flyr
+from drivers.camera.regions import TyreGeometry, tyre_statistics
 from drivers.camera.watcher import ExportWatcher
 from drivers.loadcell import LoadCell
 from drivers.s7 import PlcUnavailable
@@ -134,7 +134,7 @@ def test_saturated_ppr_raises_its_alarm(rig, plc, clock):
 
 
 def test_images_decode_with_flyr_to_what_the_plant_wrote(rig, plc, clock, sim_config):
-    start_braking(clock, plc, seconds=600)
+    start_braking(clock, plc, seconds=1200)
     path, _, targets = rig.last_export
     image = read_flir_jpeg_flyr(path)
     stats = tyre_statistics(image.celsius, TyreGeometry.from_config(sim_config.camera))
