@@ -25,7 +25,8 @@ class CanModuleSender:
 
     def frames(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> list[can.Message]:
         if self.high_resolution:
-            groups = [(database().get_message_by_name(name), channels, 1 / 128) for name, channels in HIGH_RES.items()]
+            groups = [(database().get_message_by_name(name), channels, 1 / 128)
+                      for name, channels in HIGH_RES.items()]
             cj = _clip(cold_junction_c, -256, 255)
         else:
             groups = [(standard_message(), CHANNELS, 1.0)]

@@ -1,0 +1,74 @@
+"""`python -m plc_sim` as a separate process, reached over its real sockets; and the clocks."""
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from drivers.config import LoadCellConfig, PlcConfig
+from drivers.loadcell import LoadCell
+from drivers.s7 import PlcClient, PlcUnavailable
+from plc_sim.clock import ScaledClock, SimClock
+from tests.conftest import free_port
+
+from .conftest import make_rig
+
+
+def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
+    s7_port, modbus_port = free_port(), free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "plc_sim", "--wheel", "single-steel", "--s7-port", str(s7_port),
+         "--modbus-port", str(modbus_port), "--export-dir", str(tmp_path), "--camera-size", "160x120",
+         "--speed", "10", "--status-every", "0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                plc = PlcClient(PlcConfig(port=s7_port, read_timeout_s=1.0)).connect()
+                break
+            except PlcUnavailable:
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise
+                time.sleep(0.2)
+        with plc:
+            plc.write_setpoints(speed_kmh=20.0, axle_force_n=20000.0)
+            plc.write_commands(drive_on=True, load_on=True)
+            end = time.monotonic() + 30
+            m = plc.read_measurements()
+            while time.monotonic() < end and not (m["drive_running"] and m["axle_force_n"] > 19000):
+                plc.beat()               # every 0.1 s real = 1 s simulated, inside the 2 s watchdog
+                time.sleep(0.1)
+                m = plc.read_measurements()
+            assert m["drive_running"] and m["speed_kmh"] == pytest.approx(20.0, abs=0.3)
+            assert not m["safe_state"]
+            with LoadCell(LoadCellConfig(port=modbus_port)) as cell:
+                assert cell.read().force_n > 15000
+        assert list(tmp_path.glob("IR_*.jpg"))
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "single-steel rig at 10× real time" in out and "t=" in out
+
+
+def test_lockstep_clock_advances_exactly(sim_config):
+    with make_rig(sim_config) as rig:
+        clock = SimClock(rig)
+        clock.sleep(12.34)
+        assert clock.now() == pytest.approx(12.34)
+        assert rig.plc.scan_count == 124    # 123 full scans and the remainder
+
+
+def test_scaled_clock_runs_at_its_speed(sim_config):
+    with make_rig(sim_config) as rig:
+        clock = ScaledClock(rig, speed=50.0).start()
+        try:
+            start_real, start_sim = time.monotonic(), clock.now()
+            clock.sleep(20.0)                           # 0.4 s of real time
+            ratio = (clock.now() - start_sim) / (time.monotonic() - start_real)
+        finally:
+            clock.stop()
+    assert 35 < ratio < 55
+    with pytest.raises(ValueError):
+        ScaledClock(rig, speed=0)
