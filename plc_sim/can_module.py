@@ -39,7 +39,8 @@ class CanModuleSender:
                 values[f"Ch{ch}Status"] = STATUS_CODE[status]
                 value = _clip(temp if status == "ok" else 0.0, -2048, 2047)
                 values[f"Ch{ch}Temp"] = round(value / step) * step
-            out.append(can.Message(arbitration_id=message.frame_id, data=message.encode(values, strict=False), is_extended_id=False))
+            data = message.encode(values, strict=False)  # values are clipped above; skip cantools' checks
+            out.append(can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False))
         return out
 
     def send(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> None:
