@@ -83,6 +83,7 @@ class CanThermocoupleConfig:
     bitrate: int = 500000
     channels: dict[str, int] = field(default_factory=lambda: {"beam": 1, "shoe": 2, "bolt": 3})
     frame_timeout_s: float = 1.0
+    options: dict[str, Any] = field(default_factory=dict)   # extra python-can Bus arguments (host, port…)
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,28 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class ProtocolConfig:
+    """The alpine-braking protocol (SPEC 2) and its tolerances; limits default to SPEC 2's."""
+
+    speed_kmh: float = 20.0
+    axle_force_n: float = 20000.0
+    free_roll_h: float = 4.0
+    braking_h: float = 4.0
+    max_braking_power_w: float = 4000.0      # SPEC 2: limited to 4 kW for safety
+    load_tolerance_pct: float = 2.0          # to reach before going on
+    load_fault_pct: float = 5.0              # sustained deviation that aborts
+    load_fault_s: float = 10.0
+    speed_tolerance_kmh: float = 0.5
+    settle_s: float = 5.0                    # a target must hold this long to count as reached
+    reach_timeout_s: float = 180.0
+    free_roll_average_min: float = 10.0      # free-roll power = mean of this last stretch
+    plc_lost_abort_s: float = 5.0
+    camera_silent_intervals: float = 2.0
+    ppr_saturated_abort_s: float = 30.0
+    thermocouple_source: str = "can"         # can | ni
+
+
+@dataclass(frozen=True)
 class RigConfig:
     plc: PlcConfig = PlcConfig()
     limits: RigLimits = RigLimits()
@@ -117,6 +140,7 @@ class RigConfig:
     can_thermocouples: CanThermocoupleConfig = CanThermocoupleConfig()
     ni_thermocouples: NiThermocoupleConfig = NiThermocoupleConfig()
     camera: CameraConfig = CameraConfig()
+    protocol: ProtocolConfig = ProtocolConfig()
 
 
 _SECTIONS = {f.name: f.type for f in dataclasses.fields(RigConfig)}

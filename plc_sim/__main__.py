@@ -2,7 +2,8 @@
 
 The S7 server, the Modbus server and the camera export folder are reachable from other
 processes (point `rig-daq` at them with a rig.toml); CAN frames go to the python-can bus named
-by --can-interface/--can-channel (the default virtual bus only reaches this process).
+by --can-interface/--can-channel (the default virtual bus only reaches this process; with
+`--can-interface socketcand --can-channel PORT` they are served over loopback TCP).
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--modbus-port", type=int, default=15020)
     parser.add_argument("--export-dir", default="camera", metavar="DIR")
     parser.add_argument("--camera-size", default="640x480", metavar="WxH")
-    parser.add_argument("--can-interface", default="virtual")
+    parser.add_argument("--can-interface", default="virtual",
+                        help="python-can interface, or socketcand to serve frames on TCP port --can-channel")
     parser.add_argument("--can-channel", default="rig")
     parser.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     parser.add_argument("--seed", type=int, default=0)

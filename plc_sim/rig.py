@@ -20,6 +20,7 @@ from .plant import Plant, constants
 from .plc import SoftPlc
 from .s7_server import S7Server
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
+from .socketcand import SocketcandServer
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,7 @@ class SimOptions:
     scan_s: float | None = None               # default: plant.toml [scan] period_s
     camera_size: tuple[int, int] = (640, 480)  # width, height (T640)
     camera_raw_format: str = "png"            # as a T640 stores it; "raw" writes faster
-    can_interface: str = "virtual"
+    can_interface: str = "virtual"            # or "socketcand": serve CAN on TCP port can_channel
     can_channel: str = "rig"
     can_high_resolution: bool = True
 
@@ -71,7 +72,10 @@ class SimulatedRig:
         self.s7 = S7Server(config.plc.port).start()
         self.plc = SoftPlc(self.s7, self.plant, self.rng, config.limits)
         self.loadcell = LoadCellServer(config.loadcell).start()
-        self.can_bus = can.Bus(interface=opts.can_interface, channel=opts.can_channel)
+        if opts.can_interface == "socketcand":   # serve CAN over loopback TCP to other processes
+            self.can_bus = SocketcandServer(int(opts.can_channel))
+        else:
+            self.can_bus = can.Bus(interface=opts.can_interface, channel=opts.can_channel)
         self.can_sender = CanModuleSender(self.can_bus, high_resolution=opts.can_high_resolution)
         self.thermocouples = Thermocouples(self.rng)
         self.export_dir = Path(config.camera.export_dir)

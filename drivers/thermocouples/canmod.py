@@ -62,8 +62,15 @@ class CanThermocouples:
         self.channels = tuple(self.config.channels)
         self.clock = clock
         self._owns_bus = bus is None
-        self._bus = bus or can.Bus(interface=self.config.interface, channel=self.config.channel,
-                                   bitrate=self.config.bitrate)
+        if bus is None:
+            options = {"bitrate": self.config.bitrate, **self.config.options}
+            if self.config.interface in ("virtual", "socketcand"):
+                options.pop("bitrate")
+            try:
+                bus = can.Bus(interface=self.config.interface, channel=self.config.channel, **options)
+            except (can.CanError, OSError, ValueError, ImportError) as exc:
+                raise OSError(f"cannot open CAN bus {self.config.interface}:{self.config.channel}: {exc}") from exc
+        self._bus = bus
         self._high_res_ids = {m.frame_id for m in high_res_messages()}
         self._ids = {standard_message().frame_id} | self._high_res_ids
         self._latest: dict[int, tuple[float, float, int, float, bool]] = {}

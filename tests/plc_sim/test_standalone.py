@@ -72,3 +72,23 @@ def test_scaled_clock_runs_at_its_speed(sim_config):
     assert 35 < ratio < 55
     with pytest.raises(ValueError):
         ScaledClock(rig, speed=0)
+
+
+def test_socketcand_carries_thermocouple_frames_to_python_can(sim_config):
+    import dataclasses
+
+    from drivers.thermocouples import CanThermocouples, TcStatus
+
+    port = free_port()
+    with make_rig(sim_config, can_interface="socketcand", can_channel=str(port)) as rig:
+        cfg = dataclasses.replace(sim_config.can_thermocouples, interface="socketcand", channel="can0",
+                                  options={"host": "127.0.0.1", "port": port})
+        with CanThermocouples(cfg) as tcs:
+            time.sleep(0.2)   # the server's greeting pause
+            rig.advance(0.5)
+            time.sleep(0.2)
+            got = tcs.read()
+        assert {s.status for s in got.values()} == {TcStatus.OK}
+        assert got["shoe"].temperature_c == pytest.approx(25.0, abs=3.0)
+    with pytest.raises(OSError, match="cannot open CAN bus"):
+        CanThermocouples(dataclasses.replace(cfg, interface="no-such-interface"))

@@ -1,0 +1,71 @@
+"""CAN over TCP for the standalone simulator: a small socketcand server on loopback.
+
+A python-can virtual bus only reaches its own process; a lab's CAN-to-Ethernet gateway speaks
+socketcand, and python-can has its client (interface "socketcand"). This server speaks the part
+of that protocol the client uses: greeting, open, rawmode, then "< frame ID SECS DATA >" lines.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import can
+
+_GREETING_PAUSE_S = 0.05  # the client reads "< ok >" by itself: keep frames out of that read
+
+
+class SocketcandServer:
+    """Accepts clients on 127.0.0.1:port; `send(msg)` forwards a frame to every client in raw mode."""
+
+    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+        self._listener = socket.create_server((host, port))
+        self.port = self._listener.getsockname()[1]
+        self._clients: list[socket.socket] = []
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+        threading.Thread(target=self._accept, name="socketcand", daemon=True).start()
+
+    def _accept(self) -> None:
+        while not self._closed.is_set():
+            try:
+                conn, _ = self._listener.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._handshake, args=(conn,), daemon=True).start()
+
+    def _handshake(self, conn: socket.socket) -> None:
+        try:
+            conn.sendall(b"< hi >")
+            for expected in (b"< open", b"< rawmode"):
+                request = conn.recv(256)
+                if not request.startswith(expected):
+                    conn.close()
+                    return
+                conn.sendall(b"< ok >")
+            time.sleep(_GREETING_PAUSE_S)
+        except OSError:
+            conn.close()
+            return
+        with self._lock:
+            self._clients.append(conn)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
+        line = f"< frame {ident} {time.time():.6f} {bytes(msg.data).hex().upper()} >".encode()
+        with self._lock:
+            for conn in list(self._clients):
+                try:
+                    conn.sendall(line)
+                except OSError:
+                    self._clients.remove(conn)
+                    conn.close()
+
+    def shutdown(self) -> None:
+        self._closed.set()
+        self._listener.close()
+        with self._lock:
+            for conn in self._clients:
+                conn.close()
+            self._clients.clear()
