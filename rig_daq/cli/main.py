@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import camera, model
+from . import camera, model, run
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -30,6 +30,7 @@ def build_parser() -> Parser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     model.register(commands)
     camera.register(commands)
+    run.register(commands)
     return parser
 
 

@@ -1,0 +1,148 @@
+"""`rig-daq run`: the alpine-braking test against the simulator (--sim) or the rig (--config)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from drivers.config import RigConfig, load_config
+from drivers.s7 import PlcError
+from rig_daq.acquisition import SimSettings, connect_rig, simulated_rig
+from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
+from rig_daq.runfolder import active_run, recover_interrupted
+from rig_daq.thermal import all_wheels
+
+from .output import emit_json, table
+
+EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    p = commands.add_parser("run", help="run the alpine-braking test and write a run folder",
+                            description="Run the alpine-braking test (SPEC 2): checks, 20 kN, 20 km/h, free roll, "
+                                        "braking at constant driving power, safe stop. Exit 0 completed, 3 aborted "
+                                        "by a limit or fault, 1 error, 2 bad usage.")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--sim", action="store_true", help="against the in-process simulator, on simulated time")
+    where.add_argument("--config", type=Path, metavar="rig.toml", help="the lab rig described in this file")
+    p.add_argument("--wheel", required=True, choices=all_wheels(), metavar="WHEEL", help=", ".join(all_wheels()))
+    p.add_argument("--power", required=True, type=float, metavar="WATTS", help="braking power (W)")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="data folder; the run gets a folder in it")
+    p.add_argument("--free-roll-h", type=float, metavar="H", help="free-roll time (default 4 h)")
+    p.add_argument("--braking-h", type=float, metavar="H", help="braking time (default 4 h)")
+    p.add_argument("--ambient", type=float, metavar="C", help="simulated ambient (°C, --sim only; default 25)")
+    p.add_argument("--dof", type=int, choices=(4, 5), default=4, help="simulated plant model (--sim only)")
+    p.add_argument("--seed", type=int, default=0, help="simulator noise seed (--sim only)")
+    p.add_argument("--operator", default="", help="who runs the test")
+    p.add_argument("--notes", default="", help="free text kept in run.json")
+    p.add_argument("--brake-limit", type=float, metavar="C", help="lower the 300 °C brake limit")
+    p.add_argument("--tyre-limit", type=float, metavar="C", help="lower the 80 °C tyre limit")
+    p.add_argument("--override-limits", metavar="REASON", help="allow raising a limit; the reason is logged")
+    p.add_argument("--json", action="store_true", help="print run.json at the end (progress goes to stderr)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.set_defaults(handler=_run, prog=p.prog)
+
+
+class Progress:
+    """A live line on a terminal; otherwise a line per phase and every 15 minutes of test time."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._shown_at = 0.0
+        self._phase = None
+        self._line_t = -1e9
+
+    def __call__(self, s: dict) -> None:
+        if self.quiet:
+            return
+        line = (f"{s['phase']:>9s}  t={s['t_s'] / 3600:5.2f} h  shoe {_f(s['shoe_c'])} °C  "
+                f"tyre {_f(s['tyre_avg_c'])} °C  speed {_f(s['speed_kmh'])} km/h  load {_f(s['axle_force_n'], 0)} N  "
+                f"braking {_f(s['braking_power_w'], 0)} W")
+        if self.tty:
+            now = time.monotonic()
+            if now - self._shown_at >= 0.2 or s["phase"] != self._phase:
+                print("\r" + line, end="", file=sys.stderr, flush=True)
+                self._shown_at = now
+        elif s["phase"] != self._phase or s["t_s"] - self._line_t >= 900:
+            print(line, file=sys.stderr, flush=True)
+            self._line_t = s["t_s"]
+        self._phase = s["phase"]
+
+    def close(self) -> None:
+        if self.tty and not self.quiet:
+            print(file=sys.stderr)
+
+
+def _f(value: float | None, digits: int = 1) -> str:
+    return "  —  " if value is None else f"{value:.{digits}f}"
+
+
+def _summary(meta: dict, folder: Path) -> None:
+    plc = pd.read_csv(folder / "plc.csv")
+    tcs = pd.read_csv(folder / "thermocouples.csv", usecols=["t_s", "shoe_c"])
+    thermal = pd.read_csv(folder / "thermal.csv")
+    braking = plc.loc[plc["phase"] == "braking", "braking_power_w"].dropna()
+    minute = 60
+    rows = [("outcome", meta["outcome"]), ("reason", meta["abort_reason"] or "—"),
+            ("run folder", str(folder)), ("test time", f"{plc['t_s'].iloc[-1] / 3600:.2f} h" if len(plc) else "—"),
+            ("free-roll power", _f(meta["setpoints"]["free_roll_power_w"]) + " W")]
+    if len(braking) > 2 * minute:
+        rows += [("braking power, first 5 min", f"{braking.iloc[:5 * minute].mean():.0f} W"),
+                 ("braking power, last 5 min", f"{braking.iloc[-5 * minute:].mean():.0f} W")]
+    rows += [("max shoe", f"{tcs['shoe_c'].max():.1f} °C (limit {meta['limits']['brake_c']:g})"),
+             ("max tyre (L1)", f"{thermal['tyre_avg_c'].max():.1f} °C (limit {meta['limits']['tyre_c']:g})"
+              if len(thermal) else "—"),
+             ("samples", f"plc {len(plc)}, thermocouples {len(tcs)}, camera {len(thermal)}")]
+    print(table(rows))
+
+
+def _run(args: argparse.Namespace) -> int:
+    if not args.sim and (args.ambient is not None or args.dof != 4):
+        raise ValueError("--ambient and --dof describe the simulator: use them with --sim")
+    config = RigConfig() if args.sim else load_config(args.config)
+    request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
+                          args.brake_limit, args.tyre_limit, args.override_limits)
+    try:
+        validate(request, config.protocol)
+    except RequestError as exc:
+        raise ValueError(str(exc)) from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    for run in recover_interrupted(args.out):
+        print(f"note: run {run['id']} was interrupted; marked so in its run.json", file=sys.stderr)
+    busy = active_run(args.out)
+    if busy is not None:
+        print(f"{args.prog}: error: run {busy['id']} is in progress (pid {busy['pid']}); one test at a time",
+              file=sys.stderr)
+        return EXIT_ERROR
+    progress = Progress(args.quiet)
+    try:
+        if args.sim:
+            settings = SimSettings(wheel=args.wheel, dof=args.dof, ambient_c=25.0 if args.ambient is None
+                                   else args.ambient, seed=args.seed)
+            with simulated_rig(config, settings) as io:
+                meta = {"clock": "simulated", "simulator": {"wheel": args.wheel, "dof": args.dof,
+                                                            "ambient_c": settings.ambient_c, "seed": args.seed}}
+                result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
+        else:
+            io = connect_rig(config)
+            try:
+                meta = {"clock": "real", "config": str(args.config)}
+                result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
+            finally:
+                io.close()
+    except PlcError as exc:
+        progress.close()
+        print(f"{args.prog}: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    progress.close()
+    folder = args.out / result["id"]
+    if args.json:
+        emit_json(result)
+    else:
+        _summary(result, folder)
+    return EXIT_COMPLETED if result["outcome"] == "completed" else EXIT_ABORTED

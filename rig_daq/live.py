@@ -1,0 +1,56 @@
+"""Live samples to any number of subscribers; a slow one loses its oldest items, never slows the rig."""
+
+from __future__ import annotations
+
+import queue
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass
+class Subscription:
+    queue: queue.Queue = field(default_factory=lambda: queue.Queue(maxsize=2000))
+    dropped: int = 0
+
+    def get(self, timeout: float | None = None) -> tuple[str, dict[str, Any]] | None:
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+
+class Broadcaster:
+    def __init__(self) -> None:
+        self._subscribers: list[Subscription] = []
+        self._lock = threading.Lock()
+        self.published = 0
+
+    def subscribe(self, maxsize: int = 2000) -> Subscription:
+        sub = Subscription(queue.Queue(maxsize=maxsize))
+        with self._lock:
+            self._subscribers.append(sub)
+        return sub
+
+    def unsubscribe(self, sub: Subscription) -> None:
+        with self._lock:
+            if sub in self._subscribers:
+                self._subscribers.remove(sub)
+
+    def publish(self, kind: str, data: dict[str, Any]) -> None:
+        self.published += 1
+        with self._lock:
+            subscribers = list(self._subscribers)
+        for sub in subscribers:
+            try:
+                sub.queue.put_nowait((kind, data))
+            except queue.Full:
+                try:
+                    sub.queue.get_nowait()
+                except queue.Empty:
+                    pass
+                sub.dropped += 1
+                try:
+                    sub.queue.put_nowait((kind, data))
+                except queue.Full:
+                    pass

@@ -1,0 +1,31 @@
+"""The phases of the alpine-braking test (SPEC 2), in order."""
+
+from __future__ import annotations
+
+import enum
+
+
+class Phase(enum.Enum):
+    IDLE = "idle"
+    CHECKS = "checks"
+    LOADING = "loading"
+    SPIN_UP = "spin-up"
+    FREE_ROLL = "free-roll"
+    BRAKING = "braking"
+    STOPPING = "stopping"
+    DONE = "done"
+    ABORTED = "aborted"
+
+
+# What may follow what: a fault or limit may send any moving phase to STOPPING.
+NEXT = {
+    Phase.IDLE: {Phase.CHECKS},
+    Phase.CHECKS: {Phase.LOADING, Phase.ABORTED, Phase.STOPPING},
+    Phase.LOADING: {Phase.SPIN_UP, Phase.STOPPING},
+    Phase.SPIN_UP: {Phase.FREE_ROLL, Phase.STOPPING},
+    Phase.FREE_ROLL: {Phase.BRAKING, Phase.STOPPING},
+    Phase.BRAKING: {Phase.STOPPING},
+    Phase.STOPPING: {Phase.DONE, Phase.ABORTED},
+    Phase.DONE: set(),
+    Phase.ABORTED: set(),
+}

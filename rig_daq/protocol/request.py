@@ -1,0 +1,75 @@
+"""What a technician asks for, checked before anything moves: wheel, power, durations, limits."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from drivers.config import ProtocolConfig
+from rig_daq.thermal import all_wheels, limits_c
+
+
+class RequestError(ValueError):
+    """A test request that cannot run; lists every problem, changes nothing."""
+
+
+@dataclass(frozen=True)
+class TestRequest:
+    wheel: str
+    braking_power_w: float
+    free_roll_h: float | None = None          # None: the config's (SPEC 2: 4 h)
+    braking_h: float | None = None
+    operator: str = ""
+    notes: str = ""
+    brake_limit_c: float | None = None        # None: SPEC 2's 300 °C; lower is always allowed
+    tyre_limit_c: float | None = None         # None: SPEC 2's 80 °C
+    limit_override: str | None = None         # reason, required to raise a limit (logged)
+
+    __test__ = False  # not a pytest test class
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Limits:
+    brake_c: float
+    tyre_c: float
+    raised: bool
+    override: str | None
+
+
+def _finite(value: float | None) -> bool:
+    return value is None or (isinstance(value, int | float) and math.isfinite(value))
+
+
+def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestRequest, Limits]:
+    """The request with its defaults filled in, and its limits; RequestError lists what is wrong."""
+    problems = []
+    if request.wheel not in all_wheels():
+        problems.append(f"unknown wheel {request.wheel!r}; choose from {', '.join(all_wheels())}")
+    p = request.braking_power_w
+    if not _finite(p) or p is None or not 0 < p <= protocol.max_braking_power_w:
+        problems.append(f"braking power must be > 0 and <= {protocol.max_braking_power_w:g} W, got {p!r}")
+    free_roll = protocol.free_roll_h if request.free_roll_h is None else request.free_roll_h
+    braking = protocol.braking_h if request.braking_h is None else request.braking_h
+    for name, value in (("free-roll time", free_roll), ("braking time", braking)):
+        if not _finite(value) or not 0 < value <= 48:
+            problems.append(f"{name} must be > 0 and <= 48 h, got {value!r}")
+    spec = limits_c()
+    brake = spec["shoe"] if request.brake_limit_c is None else request.brake_limit_c
+    tyre = spec["tyre"] if request.tyre_limit_c is None else request.tyre_limit_c
+    raised = False
+    for name, value, default in (("brake limit", brake, spec["shoe"]), ("tyre limit", tyre, spec["tyre"])):
+        if not _finite(value) or value <= 0:
+            problems.append(f"{name} must be a positive temperature in °C, got {value!r}")
+        elif value > default:
+            raised = True
+            if not (request.limit_override or "").strip():
+                problems.append(f"{name} {value:g} °C is above the {default:g} °C of the protocol: raising it "
+                                "needs an explicit override with a reason")
+    if problems:
+        raise RequestError("; ".join(problems))
+    filled = TestRequest(request.wheel, float(p), float(free_roll), float(braking), request.operator, request.notes,
+                         float(brake), float(tyre), request.limit_override)
+    return filled, Limits(float(brake), float(tyre), raised, request.limit_override if raised else None)

@@ -1,0 +1,214 @@
+"""The run folder: run.json, one CSV per source, events, and the camera images ingested.
+
+Rows are flushed to the OS every second of the run and fsync'd at most once a second of wall
+time, so a crash loses at most about the last second and every file stays readable by pandas.
+A lock file holds the service's pid while a run is live: a folder whose run.json still says
+"running" but whose lock is stale is an interrupted run, and is marked so on the next start.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+COLUMNS = {
+    "plc.csv": ("t_s", "utc", "phase", "speed_kmh", "driving_power_w", "braking_power_w", "motor_torque_nm",
+                "braking_pressure_bar", "axle_force_n", "ppr_command_bar", "pcv_command_pct", "dcv_state",
+                "drive_running", "load_active", "brake_loop_active", "safe_state", "alarm_watchdog",
+                "alarm_ppr_saturated", "alarm_overload", "alarm_drive_fault"),
+    "thermocouples.csv": ("t_s", "utc", "beam_c", "shoe_c", "bolt_c", "beam_status", "shoe_status", "bolt_status",
+                          "cold_junction_c"),
+    "thermal.csv": ("t_s", "utc", "file", "tyre_avg_c", "tyre_max_c", "rim_c"),
+    "loadcell.csv": ("t_s", "utc", "axle_force_n", "ok"),
+    "events.csv": ("t_s", "utc", "kind", "message"),
+}
+RUN_JSON, LOCK = "run.json", "run.lock"
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.4f}"
+    text = str(value)
+    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
+
+
+class CsvLog:
+    """One CSV file, t_s first; rows are whole lines."""
+
+    def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
+        self.path = path
+        self.columns = columns
+        self._file = path.open("a", encoding="utf-8", newline="")
+        if self._file.tell() == 0:
+            self._file.write(",".join(columns) + "\n")
+        self.rows = 0
+
+    def write(self, values: list[Any]) -> None:
+        self._file.write(",".join(_cell(v) for v in values) + "\n")
+        self.rows += 1
+
+    def flush(self, sync: bool) -> None:
+        self._file.flush()
+        if sync:
+            os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def utc_iso(moment: datetime) -> str:
+    return moment.strftime("%Y-%m-%dT%H:%M:%S.") + f"{moment.microsecond // 1000:03d}Z"
+
+
+class RunFolder:
+    """Files of one run; `t_s` is seconds since the start on the run's clock."""
+
+    def __init__(self, path: Path, meta: dict[str, Any]) -> None:
+        self.path = path
+        self.meta = meta
+        self.started = datetime.now(UTC)
+        path.mkdir(parents=True, exist_ok=False)
+        (path / "camera").mkdir()
+        (path / LOCK).write_text(str(os.getpid()))
+        self.meta.update(started_utc=utc_iso(self.started), ended_utc=None, outcome="running",
+                         abort_reason=None, abort_t_s=None)
+        self.save()
+        self.logs = {name: CsvLog(path / name, cols) for name, cols in COLUMNS.items()}
+        self._synced_at = time.monotonic()
+
+    @classmethod
+    def create(cls, data_dir: str | Path, run_id: str, meta: dict[str, Any]) -> RunFolder:
+        return cls(Path(data_dir) / run_id, {"id": run_id, **meta})
+
+    def utc(self, t_s: float) -> str:
+        return utc_iso(self.started + timedelta(seconds=t_s))
+
+    def row(self, name: str, t_s: float, values: list[Any]) -> None:
+        self.logs[name].write([round(t_s, 3), self.utc(t_s), *values])
+
+    def event(self, t_s: float, kind: str, message: str) -> None:
+        self.row("events.csv", t_s, [kind, message])
+
+    def ingest_image(self, source: Path) -> str:
+        """Keep a copy of a camera export in the run folder (hard link when the disk allows)."""
+        target = self.path / "camera" / source.name
+        try:
+            os.link(source, target)
+        except OSError:
+            shutil.copy2(source, target)
+        return f"camera/{source.name}"
+
+    def flush(self) -> None:
+        now = time.monotonic()
+        sync = now - self._synced_at >= 1.0
+        for log in self.logs.values():
+            log.flush(sync)
+        if sync:
+            self._synced_at = now
+
+    def save(self, **changes: Any) -> None:
+        self.meta.update(changes)
+        _write_json(self.path / RUN_JSON, self.meta)
+
+    def finish(self, outcome: str, reason: str | None = None, t_s: float | None = None) -> dict[str, Any]:
+        for log in self.logs.values():
+            log.close()
+        self.save(outcome=outcome, abort_reason=reason, abort_t_s=None if t_s is None else round(t_s, 3),
+                  ended_utc=utc_iso(datetime.now(UTC)))
+        (self.path / LOCK).unlink(missing_ok=True)
+        return dict(self.meta)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _lock_pid(folder: Path) -> int | None:
+    try:
+        return int((folder / LOCK).read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def read_run(folder: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((folder / RUN_JSON).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def active_run(data_dir: str | Path) -> dict[str, Any] | None:
+    """The run a live process is executing in ``data_dir``, if any."""
+    for folder in sorted(Path(data_dir).glob("*/")):
+        pid = _lock_pid(folder)
+        if pid is not None and _alive(pid):
+            run = read_run(folder)
+            if run is not None and run.get("outcome") == "running":
+                return {**run, "pid": pid}
+    return None
+
+
+def recover_interrupted(data_dir: str | Path) -> list[dict[str, Any]]:
+    """Mark runs left "running" by a process that is gone as "interrupted"; returns them."""
+    found = []
+    for folder in sorted(Path(data_dir).glob("*/")):
+        run = read_run(folder)
+        if run is None or run.get("outcome") != "running":
+            continue
+        pid = _lock_pid(folder)
+        if pid is not None and _alive(pid):
+            continue
+        last_t = _last_t_s(folder / "plc.csv")
+        ended = datetime.fromtimestamp(max(p.stat().st_mtime for p in folder.iterdir()), UTC)
+        run.update(outcome="interrupted", ended_utc=utc_iso(ended), abort_t_s=last_t,
+                   abort_reason="the service stopped during the run (crash, kill or power cut); "
+                                f"data up to t_s={last_t} is on disk")
+        _write_json(folder / RUN_JSON, run)
+        (folder / LOCK).unlink(missing_ok=True)
+        found.append(run)
+    return found
+
+
+def _last_t_s(csv_path: Path) -> float | None:
+    try:
+        with csv_path.open("rb") as handle:
+            handle.seek(0, os.SEEK_END)
+            handle.seek(max(0, handle.tell() - 4096))
+            lines = handle.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        try:
+            return float(line.split(",", 1)[0])
+        except ValueError:
+            continue
+    return None
+
+
+def list_runs(data_dir: str | Path) -> list[dict[str, Any]]:
+    return [run for folder in sorted(Path(data_dir).glob("*/")) if (run := read_run(folder)) is not None]
