@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import can
 
-from drivers.thermocouples.canmod import CHANNELS, HIGH_RES, database, standard_message
+from drivers.thermocouples.canmod import CHANNELS, HIGH_RES, codec, database, standard_message
 
 STATUS_CODE = {"ok": 0, "cold_junction_error": 1, "open_circuit": 2, "out_of_range": 3}
 
@@ -39,7 +39,7 @@ class CanModuleSender:
                 values[f"Ch{ch}Status"] = STATUS_CODE[status]
                 value = _clip(temp if status == "ok" else 0.0, -2048, 2047)
                 values[f"Ch{ch}Temp"] = round(value / step) * step
-            data = message.encode(values, strict=False)  # values are clipped above; skip cantools' checks
+            data = codec(message.frame_id).encode(values)
             out.append(can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False))
         return out
 

@@ -94,6 +94,7 @@ class SimulatedRig:
         s = constants()["sensors"]
         self.camera_interval_s = s["camera_interval_s"]
         self.camera_noise_c = s["camera_noise_c"]
+        self.loadcell_noise_n = s["loadcell_noise_n"]
         self.channels = dict(config.can_thermocouples.channels)
 
     # -- stepping ---------------------------------------------------------------------------
@@ -109,7 +110,7 @@ class SimulatedRig:
                 self._send_thermocouples()
                 if self.t_s >= self._next_loadcell_s - 1e-9:
                     self.loadcell.set_force_n(self.plant.axle_force_n + self.rng.standard_normal()
-                                              * constants()["sensors"]["loadcell_noise_n"])
+                                              * self.loadcell_noise_n)
                     self._next_loadcell_s += 1.0
                 if self.t_s >= self._next_camera_s - 1e-9:
                     self._export_image()

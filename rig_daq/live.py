@@ -37,8 +37,14 @@ class Broadcaster:
             if sub in self._subscribers:
                 self._subscribers.remove(sub)
 
+    @property
+    def listening(self) -> bool:
+        return bool(self._subscribers)
+
     def publish(self, kind: str, data: dict[str, Any]) -> None:
         self.published += 1
+        if not self._subscribers:
+            return
         with self._lock:
             subscribers = list(self._subscribers)
         for sub in subscribers:

@@ -13,12 +13,13 @@ import math
 import os
 import shutil
 import time
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 COLUMNS = {
-    "plc.csv": ("t_s", "utc", "phase", "speed_kmh", "driving_power_w", "braking_power_w", "motor_torque_nm",
+    "plc.csv": ("t_s", "utc", "phase", "speed_kmh", "driving_power_w", "braking_power_w", "free_roll_power_w",
+                "motor_torque_nm",
                 "braking_pressure_bar", "axle_force_n", "ppr_command_bar", "pcv_command_pct", "dcv_state",
                 "drive_running", "load_active", "brake_loop_active", "safe_state", "alarm_watchdog",
                 "alarm_ppr_saturated", "alarm_overload", "alarm_drive_fault"),
@@ -86,6 +87,8 @@ class RunFolder:
         self.path = path
         self.meta = meta
         self.started = datetime.now(UTC)
+        self._epoch = self.started.timestamp()
+        self._utc_second, self._utc_prefix = None, ""
         path.mkdir(parents=True, exist_ok=False)
         (path / "camera").mkdir()
         (path / LOCK).write_text(str(os.getpid()))
@@ -100,7 +103,14 @@ class RunFolder:
         return cls(Path(data_dir) / run_id, {"id": run_id, **meta})
 
     def utc(self, t_s: float) -> str:
-        return utc_iso(self.started + timedelta(seconds=t_s))
+        """ISO UTC with milliseconds of run time t_s; the seconds part is formatted once a second."""
+        epoch = self._epoch + t_s
+        whole = math.floor(epoch)
+        millis = min(int((epoch - whole) * 1000 + 0.5), 999)
+        if whole != self._utc_second:
+            self._utc_second = whole
+            self._utc_prefix = time.strftime("%Y-%m-%dT%H:%M:%S.", time.gmtime(whole))
+        return f"{self._utc_prefix}{millis:03d}Z"
 
     def row(self, name: str, t_s: float, values: list[Any]) -> None:
         self.logs[name].write([round(t_s, 3), self.utc(t_s), *values])
@@ -199,9 +209,10 @@ def _last_t_s(csv_path: Path) -> float | None:
         with csv_path.open("rb") as handle:
             handle.seek(0, os.SEEK_END)
             handle.seek(max(0, handle.tell() - 4096))
-            lines = handle.read().decode("utf-8", "replace").splitlines()
+            tail = handle.read().decode("utf-8", "replace")
     except OSError:
         return None
+    lines = tail.split("\n")[:-1]  # a cut-off last line (no newline) does not count
     for line in reversed(lines):
         try:
             return float(line.split(",", 1)[0])

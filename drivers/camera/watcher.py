@@ -47,6 +47,7 @@ class ExportWatcher:
         self.started_at = clock.now()
         self.last_export_at: float | None = None
         self.errors = 0
+        self._listed_mtime_ns: int | None = None
 
     def silent_for_s(self) -> float:
         """Seconds since the last export arrived (since the watcher started, before the first)."""
@@ -70,8 +71,13 @@ class ExportWatcher:
 
     def poll(self) -> list[Export]:
         """New complete exports since the last poll, oldest first."""
-        if not self.directory.is_dir():
+        try:
+            mtime = self.directory.stat().st_mtime_ns
+        except OSError:
             return []
+        if mtime == self._listed_mtime_ns and not self._pending:
+            return []  # nothing created or renamed since the last listing (an 8 h run lists 960 files)
+        self._listed_mtime_ns = mtime
         candidates = [p for p in self.directory.glob(self.config.pattern)
                       if p.name not in self._done and not p.name.startswith(".")]
         candidates.sort(key=lambda p: (p.stat().st_mtime_ns, p.name))

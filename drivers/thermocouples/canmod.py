@@ -41,11 +41,47 @@ def high_res_messages() -> list[cantools.database.can.Message]:
     return [database().get_message_by_name(name) for name in HIGH_RES]
 
 
+class FrameCodec:
+    """Packs and unpacks one DBC message with plain integer arithmetic.
+
+    Built from cantools' parse of the DBC, so the DBC stays the one definition; used instead of
+    Message.encode/decode on the 10 Hz path, where cantools costs ~5–10 µs a frame and an 8 h
+    simulated test moves over half a million frames. Handles the layout this DBC uses: unsigned
+    little-endian signals in an 8-byte frame (checked).
+    """
+
+    def __init__(self, message: cantools.database.can.Message) -> None:
+        if message.length != 8 or any(s.byte_order != "little_endian" or s.is_signed for s in message.signals):
+            raise ValueError(f"{message.name}: FrameCodec handles unsigned little-endian 8-byte frames only")
+        self.message = message
+        self.frame_id = message.frame_id
+        self._signals = [(s.name, s.start, (1 << s.length) - 1, float(s.scale), float(s.offset))
+                         for s in message.signals]
+
+    def decode(self, data: bytes) -> dict[str, float]:
+        if len(data) != 8:
+            raise ValueError(f"{self.message.name} needs 8 bytes, got {len(data)}")
+        raw = int.from_bytes(data, "little")
+        return {name: ((raw >> start) & mask) * scale + offset for name, start, mask, scale, offset in self._signals}
+
+    def encode(self, values: dict[str, float]) -> bytes:
+        raw = 0
+        for name, start, mask, scale, offset in self._signals:
+            count = round((values[name] - offset) / scale)
+            raw |= min(max(count, 0), mask) << start
+        return raw.to_bytes(8, "little")
+
+
+@cache
+def codec(frame_id: int) -> FrameCodec:
+    return FrameCodec(database().get_message_by_frame_id(frame_id))
+
+
 def decode(frame_id: int, data: bytes) -> list[tuple[int, float, int, float]]:
     """(module channel, °C, module status, cold junction °C) for each channel a frame carries."""
-    message = database().get_message_by_frame_id(frame_id)
-    values = message.decode(bytes(data), decode_choices=False)
-    channels = HIGH_RES.get(message.name, CHANNELS)
+    frame = codec(frame_id)
+    values = frame.decode(bytes(data))
+    channels = HIGH_RES.get(frame.message.name, CHANNELS)
     return [(ch, float(values[f"Ch{ch}Temp"]), int(values[f"Ch{ch}Status"]), float(values["CJTemp"]))
             for ch in channels]
 
@@ -84,7 +120,7 @@ class CanThermocouples:
             now = self.clock.now()
             try:
                 readings = decode(msg.arbitration_id, msg.data)
-            except Exception as exc:  # cantools raises several types for a short or bad payload
+            except ValueError as exc:
                 self.bad_frames += 1
                 self.last_error = f"undecodable frame 0x{msg.arbitration_id:X} {bytes(msg.data).hex()}: {exc}"
                 continue

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 from .sample import TcSample, TcStatus
@@ -23,7 +22,7 @@ class ChannelHealth:
 
     def __init__(self, limits: HealthLimits | None = None) -> None:
         self.limits = limits or HealthLimits()
-        self._window: deque[tuple[float, float]] = deque()
+        self._anchor: tuple[float, float] | None = None   # (since, value) the channel has stayed near
         self._last: tuple[float, float] | None = None
 
     def check(self, sample: TcSample) -> TcSample:
@@ -41,11 +40,10 @@ class ChannelHealth:
                 return sample.flagged(TcStatus.IMPLAUSIBLE,
                                       f"jumped {value - v0:+.1f} °C in {t - t0:.2f} s (allowed {allowed:.1f})")
         self._last = (t, value)
-        self._window.append((t, value))
-        window = self._window
-        while len(window) > 1 and window[1][0] <= t - lim.frozen_after_s:
-            window.popleft()  # keep one sample at or before t − frozen_after_s: the window spans it
-        span = t - window[0][0]
-        if span >= lim.frozen_after_s and max(v for _, v in window) - min(v for _, v in window) <= lim.frozen_band_c:
-            return sample.flagged(TcStatus.FROZEN, f"unchanged within {lim.frozen_band_c:g} °C for {span:.0f} s")
+        # frozen: every sample since the anchor within the band of it (O(1) per sample)
+        if self._anchor is None or abs(value - self._anchor[1]) > lim.frozen_band_c:
+            self._anchor = (t, value)
+        elif t - self._anchor[0] >= lim.frozen_after_s:
+            return sample.flagged(TcStatus.FROZEN, f"unchanged within {lim.frozen_band_c:g} °C for "
+                                                   f"{t - self._anchor[0]:.0f} s")
         return sample

@@ -31,6 +31,31 @@ TICK_S = 0.1
 TICKS_PER_SECOND = 10
 THERMOCOUPLES = ("beam", "shoe", "bolt")
 THERMOCOUPLE_FAULT_S = 1.0   # a channel must be bad this long to stop the test (not one glitch)
+LOSS_FIT_SKIP_S = 300.0      # spin-up transients out of the free-roll loss fit
+LOSS_FIT_MIN_SPAN_C = 2.0    # below this tyre-temperature spread the losses are taken as constant
+
+
+class LossFit:
+    """Least-squares line of free-roll driving power against tyre temperature, in O(1) memory."""
+
+    def __init__(self) -> None:
+        self.n, self._sx, self._sy, self._sxx, self._sxy = 0, 0.0, 0.0, 0.0, 0.0
+        self._low, self._high = math.inf, -math.inf
+
+    def add(self, x: float, y: float) -> None:
+        self.n += 1
+        self._sx += x
+        self._sy += y
+        self._sxx += x * x
+        self._sxy += x * y
+        self._low, self._high = min(self._low, x), max(self._high, x)
+
+    def slope(self) -> float:
+        """W per °C; 0 when the tyre did not warm enough during free roll to tell."""
+        if self.n < 10 or self._high - self._low < LOSS_FIT_MIN_SPAN_C:
+            return 0.0
+        denominator = self.n * self._sxx - self._sx ** 2
+        return (self.n * self._sxy - self._sx * self._sy) / denominator if denominator > 0 else 0.0
 
 
 class Abort(Exception):
@@ -73,6 +98,9 @@ class AlpineTest:
         self.latest: dict[str, Any] = {}
         self.free_roll_power_w: float | None = None
         self._free_roll_window: deque[tuple[float, float]] = deque()
+        self._loss_fit = LossFit()
+        self._loss_slope_w_per_c = 0.0
+        self._loss_reference_c: float | None = None
         self._health = {name: ChannelHealth() for name in THERMOCOUPLES}
         self._bad_since: dict[str, float] = {}
         self._plc_lost_at: float | None = None
@@ -123,9 +151,14 @@ class AlpineTest:
         if not self._free_roll_window:
             raise Abort("no driving-power sample during free roll")
         self.free_roll_power_w = sum(v for _, v in self._free_roll_window) / len(self._free_roll_window)
+        self._loss_slope_w_per_c = self._loss_fit.slope()
+        self._loss_reference_c = self.latest.get("thermal", {}).get("tyre_avg_c")
         setpoint = self.free_roll_power_w + self.request.braking_power_w
         self.folder.save(setpoints={**self.folder.meta["setpoints"], "driving_power_setpoint_w": round(setpoint, 2),
-                                    "free_roll_power_w": round(self.free_roll_power_w, 2)})
+                                    "free_roll_power_w": round(self.free_roll_power_w, 2)},
+                         free_roll_losses={"w_per_tyre_c": round(self._loss_slope_w_per_c, 3),
+                                           "reference_tyre_c": self._loss_reference_c,
+                                           "samples": self._loss_fit.n})
         window_min = min(p.free_roll_average_min * 60, self.request.free_roll_h * 3600) / 60
         self.folder.event(self.t, "info", f"free-roll power {self.free_roll_power_w:.1f} W (mean of the last "
                                           f"{window_min:g} min); driving-power setpoint {setpoint:.1f} W")
@@ -230,8 +263,9 @@ class AlpineTest:
         self.folder.row("thermocouples.csv", t, [
             *(readings[n].temperature_c if n in readings else None for n in THERMOCOUPLES),
             *(readings[n].status.value if n in readings else "missing" for n in THERMOCOUPLES), cj])
-        self.broadcaster.publish("thermocouples",
-                                 {"t_s": t, **{f"{n}_c": s.temperature_c for n, s in readings.items()}})
+        if self.broadcaster.listening:
+            self.broadcaster.publish("thermocouples",
+                                     {"t_s": t, **{f"{n}_c": s.temperature_c for n, s in readings.items()}})
         if self.stopping:
             return
         shoe = readings.get("shoe")
@@ -267,10 +301,10 @@ class AlpineTest:
             self.folder.event(t, "gap", f"PLC link regained after {t - self._plc_lost_at:.1f} s")
             self._plc_lost_at = None
         self.plc_measurement = m
-        braking = m["driving_power_w"] - self.free_roll_power_w if self.phase is Phase.BRAKING and \
-            self.free_roll_power_w is not None else None
-        m["braking_power_w"] = braking
-        self.folder.row("plc.csv", t, [self.phase.value, m["speed_kmh"], m["driving_power_w"], braking,
+        free_roll = self.free_roll_losses_w() if self.phase is Phase.BRAKING else None
+        braking = None if free_roll is None else m["driving_power_w"] - free_roll
+        m["braking_power_w"], m["free_roll_power_w"] = braking, free_roll
+        self.folder.row("plc.csv", t, [self.phase.value, m["speed_kmh"], m["driving_power_w"], braking, free_roll,
                                        m["motor_torque_nm"], m["braking_pressure_bar"], m["axle_force_n"],
                                        m["ppr_command_bar"], m["pcv_command_pct"], m["dcv_state"],
                                        m["drive_running"], m["load_active"], m["brake_loop_active"], m["safe_state"],
@@ -278,6 +312,9 @@ class AlpineTest:
                                        m["alarm_drive_fault"]])
         self.broadcaster.publish("plc", {"t_s": t, "phase": self.phase.value, **m})
         if self.phase is Phase.FREE_ROLL:
+            tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
+            if tyre is not None and t - self.phase_started >= LOSS_FIT_SKIP_S:
+                self._loss_fit.add(tyre, m["driving_power_w"])
             window = self._free_roll_window
             window.append((t, m["driving_power_w"]))
             while window and window[0][0] < t - p.free_roll_average_min * 60:
@@ -358,6 +395,18 @@ class AlpineTest:
                     break
             else:
                 self.folder.event(self.t, "fault", f"safe stop: {what} not confirmed within {timeout:g} s")
+
+    def free_roll_losses_w(self) -> float | None:
+        """Free-roll power now: the end-of-free-roll mean, moved along the losses' measured
+        dependence on tyre temperature (fitted over the free roll, where all driving power is loss).
+        SPEC 2: the losses fall as the rig warms, so the braking power rises at constant driving power.
+        """
+        if self.free_roll_power_w is None:
+            return None
+        tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
+        if tyre is None or self._loss_reference_c is None:
+            return self.free_roll_power_w
+        return self.free_roll_power_w + self._loss_slope_w_per_c * (tyre - self._loss_reference_c)
 
     def _release_brake(self) -> None:
         self.io.plc.write_commands(brake_loop_on=False)

@@ -143,3 +143,20 @@ def test_ni_daqmx_absent_is_a_clear_message():
     else:  # a lab PC with NI hardware
         source.close()
         pytest.skip("NI-DAQmx and its driver are present: nothing to refuse")
+
+
+def test_fast_frame_codec_agrees_with_cantools():
+    import random
+
+    from drivers.thermocouples.canmod import codec, database
+    rng = random.Random(5)
+    for message in database().messages:
+        fast = codec(message.frame_id)
+        for _ in range(200):
+            values = {}
+            for s in message.signals:
+                count = rng.randint(0, (1 << s.length) - 1)
+                values[s.name] = count * s.scale + s.offset
+            assert fast.encode(values) == message.encode(values, scaling=True)
+            data = bytes(rng.randrange(256) for _ in range(8))
+            assert fast.decode(data) == pytest.approx(message.decode(data, decode_choices=False))

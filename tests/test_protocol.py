@@ -1,0 +1,159 @@
+"""The alpine-braking test end to end on the simulator: outcomes, limits, faults, run folder."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from drivers.config import ProtocolConfig
+from rig_daq.acquisition import SimSettings, simulated_rig
+from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
+from rig_daq.runfolder import active_run, recover_interrupted
+
+
+def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **request):
+    """Run a test on the lockstep simulator; ``inject(test, sim)`` is called every simulated second."""
+    with simulated_rig(settings=SimSettings(wheel=wheel)) as io:
+        test = AlpineTest(io, TestRequest(wheel, power, free_roll_h, braking_h, **request), tmp_path)
+        if inject is not None:
+            test.progress = lambda status: inject(test, io.simulator)
+        meta = test.run()
+        sim = io.simulator
+        return meta, tmp_path / meta["id"], sim.plc, sim.plant
+
+
+def read(folder, name):
+    return pd.read_csv(folder / name)
+
+
+def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", "dual-steel", "--power", "2500",
+                          "--out", str(tmp_path), "--json", "--operator", "ci"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    meta = json.loads(out.stdout)
+    assert meta["outcome"] == "completed" and meta["abort_reason"] is None
+    folder = tmp_path / meta["id"]
+    assert json.loads((folder / "run.json").read_text()) == meta
+    plc, tcs = read(folder, "plc.csv"), read(folder, "thermocouples.csv")
+    thermal, load, events = read(folder, "thermal.csv"), read(folder, "loadcell.csv"), read(folder, "events.csv")
+    for frame in (plc, tcs, thermal, load, events):
+        assert frame.columns[0] == "t_s" and frame["t_s"].is_monotonic_increasing
+    duration = tcs["t_s"].iloc[-1]
+    assert duration > 8 * 3600
+    assert len(tcs) == pytest.approx(duration * 10, abs=5)          # 10 Hz, no gap
+    assert len(plc) == pytest.approx(duration, abs=2) and len(load) == len(plc)
+    assert tcs["t_s"].diff().max() < 0.11 and plc["t_s"].diff().max() < 1.01
+    assert (tcs[["beam_status", "shoe_status", "bolt_status"]] == "ok").all().all()
+    assert len(thermal) == pytest.approx(duration / 30, abs=3)
+    assert len(list((folder / "camera").glob("IR_*.jpg"))) == len(thermal)
+    braking = plc[plc["phase"] == "braking"].set_index("t_s")["braking_power_w"]
+    assert braking.index[-1] - braking.index[0] == pytest.approx(4 * 3600, abs=2)
+    start = braking.iloc[60:360].mean()
+    end = braking.iloc[-300:].mean()
+    assert start == pytest.approx(2500.0, abs=50)
+    assert end - start == pytest.approx(2703 - 2506, rel=0.3)       # SPEC 2: dual steel drifts up ~200 W
+    assert tcs["shoe_c"].max() < 300 and thermal["tyre_avg_c"].max() < 80
+    phases = events.loc[events["kind"] == "phase", "message"].tolist()
+    assert phases == ["checks", "loading", "spin-up", "free-roll", "braking", "stopping", "done"]
+    assert meta["setpoints"]["free_roll_power_w"] > 0 and meta["operator"] == "ci"
+    last = plc.iloc[-1]
+    assert last["speed_kmh"] < 0.5 and last["axle_force_n"] < 500 and last["braking_pressure_bar"] < 0.1
+
+
+def test_dual_steel_at_4kw_completes_under_the_brake_limit(tmp_path):
+    meta, folder, plc, plant = run_test(tmp_path, "dual-steel", 4000, 4.0, 4.0)
+    assert meta["outcome"] == "completed", meta["abort_reason"]
+    shoe = read(folder, "thermocouples.csv")["shoe_c"]
+    assert 200 < shoe.max() < 300
+
+
+def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
+    meta, folder, plc, plant = run_test(tmp_path, "single-aluminium", 4000, 4.0, 4.0)
+    assert meta["outcome"] == "aborted" and "average tyre temperature" in meta["abort_reason"]
+    thermal = read(folder, "thermal.csv")
+    assert thermal["tyre_avg_c"].iloc[-1] > 80 or thermal["tyre_avg_c"].max() > 80
+    assert 4 * 3600 < meta["abort_t_s"] < 8 * 3600                  # during braking
+    assert not plc.safe_state and plant.braking_power_w == 0 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500
+
+
+def test_dual_cfrp_at_4kw_is_stopped_by_the_brake_limit(tmp_path):
+    meta, folder, plc, plant = run_test(tmp_path, "dual-cfrp", 4000, 4.0, 4.0)
+    assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("brake temperature")
+    tcs = read(folder, "thermocouples.csv")
+    at = tcs[tcs["t_s"] <= meta["abort_t_s"] + 1e-6]
+    assert at["shoe_c"].iloc[-1] > 300 and at["shoe_c"].iloc[:-1].max() <= 300
+    events = read(folder, "events.csv")
+    assert events["kind"].eq("limit").any()
+    assert plant.braking_power_w == 0
+
+
+def inject_at(braking_s, fault):
+    def inject(test, sim):
+        if test.phase.value == "braking" and test.t - test.phase_started >= braking_s and not getattr(sim, "hit", 0):
+            sim.hit = 1
+            fault(sim)
+    return inject
+
+
+@pytest.mark.parametrize("fault, reason", [
+    (lambda sim: sim.drop_s7(), "PLC unreachable"),
+    (lambda sim: sim.open_thermocouple("shoe"), "thermocouple shoe: open circuit"),
+    (lambda sim: sim.stop_camera(), "camera silent"),
+])
+def test_faults_mid_braking_end_in_the_safe_state(tmp_path, fault, reason):
+    meta, folder, plc, plant = run_test(tmp_path, "dual-steel", 2500, 0.2, 0.5, inject=inject_at(120, fault))
+    assert meta["outcome"] == "aborted" and reason in meta["abort_reason"], meta["abort_reason"]
+    plc_rows = read(folder, "plc.csv")
+    assert plc_rows["t_s"].iloc[-1] >= 0.2 * 3600 + 120 - 5          # data up to the fault is on disk
+    if reason == "PLC unreachable":
+        assert plc.safe_state and plc.alarm_watchdog                  # the PLC released on its own
+        for _ in range(300):
+            plant.step(0.1, plc.inputs)
+    assert plant.pressure_bar < 0.1 and plant.braking_power_w == 0.0
+    run = json.loads((folder / "run.json").read_text())
+    assert run["abort_reason"] == meta["abort_reason"] and run["abort_t_s"] > 0.2 * 3600
+
+
+def test_request_checks_and_limits():
+    config = ProtocolConfig()
+    with pytest.raises(RequestError, match="braking power must be > 0 and <= 4000 W"):
+        validate(TestRequest("dual-steel", 4500), config)
+    with pytest.raises(RequestError, match="unknown wheel"):
+        validate(TestRequest("dual-wood", 1000), config)
+    with pytest.raises(RequestError, match="free-roll time must be > 0"):
+        validate(TestRequest("dual-steel", 1000, free_roll_h=0), config)
+    with pytest.raises(RequestError, match="needs an explicit override"):
+        validate(TestRequest("dual-steel", 1000, brake_limit_c=350), config)
+    request, limits = validate(TestRequest("dual-steel", 1000, brake_limit_c=250, tyre_limit_c=70), config)
+    assert (limits.brake_c, limits.tyre_c, limits.raised) == (250, 70, False) and request.free_roll_h == 4.0
+    _, raised = validate(TestRequest("dual-steel", 1000, brake_limit_c=320, limit_override="drum replaced"), config)
+    assert raised.raised and raised.override == "drum replaced"
+
+
+def test_lowered_limit_stops_earlier_and_is_recorded(tmp_path):
+    meta, folder, _, _ = run_test(tmp_path, "dual-steel", 4000, 0.1, 1.0, brake_limit_c=150.0)
+    assert meta["outcome"] == "aborted" and "above the 150 °C limit" in meta["abort_reason"]
+    assert meta["limits"] == {"brake_c": 150.0, "tyre_c": 80.0, "raised": False, "override": None}
+
+
+def test_bad_request_creates_nothing(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", "dual-steel", "--power", "5000",
+                          "--out", str(tmp_path / "data")], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "<= 4000 W" in out.stderr
+    assert not (tmp_path / "data").exists()
+
+
+def test_interrupted_run_is_recognised(tmp_path):
+    folder = tmp_path / "20260101T000000Z-dual-steel-2500W"
+    folder.mkdir()
+    (folder / "run.json").write_text(json.dumps({"id": folder.name, "outcome": "running"}))
+    (folder / "run.lock").write_text("999999999")
+    (folder / "plc.csv").write_text("t_s,utc\n0.0,x\n1.0,y\n17.0,z\n18.")
+    assert active_run(tmp_path) is None
+    [run] = recover_interrupted(tmp_path)
+    assert run["outcome"] == "interrupted" and run["abort_t_s"] == 17.0
+    assert json.loads((folder / "run.json").read_text())["outcome"] == "interrupted"
+    assert not (folder / "run.lock").exists()
