@@ -1,0 +1,106 @@
+"""Killing the service mid-run: its files stay readable, the next start marks the run interrupted,
+and the PLC (the standalone simulator, another process) releases the brake on its watchdog."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+
+from drivers.config import CameraConfig, PlcConfig
+from drivers.s7 import PlcClient, PlcUnavailable
+from plc_sim.rig import scaled_camera
+from rig_daq.runfolder import recover_interrupted
+from tests.conftest import free_port
+
+
+def wait_for(predicate, timeout, what):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def rig_toml(path, s7, modbus, can_port, export_dir):
+    cam = scaled_camera(CameraConfig(export_dir=str(export_dir)), 160, 120)
+    path.write_text(f"""
+[plc]
+port = {s7}
+read_timeout_s = 0.5
+reconnect_attempts = 2
+reconnect_delay_s = 0.1
+[loadcell]
+port = {modbus}
+[can_thermocouples]
+interface = "socketcand"
+channel = "can0"
+options = {{ host = "127.0.0.1", port = {can_port} }}
+[camera]
+export_dir = "{export_dir}"
+line_l1 = {[list(p) for p in cam.line_l1]}
+region_a1 = {list(cam.region_a1)}
+region_a2 = {list(cam.region_a2)}
+[protocol]
+settle_s = 1.0
+free_roll_average_min = 0.1
+""")
+
+
+def test_kill_mid_braking(tmp_path):
+    s7, modbus, can_port = free_port(), free_port(), free_port()
+    export, out, config = tmp_path / "export", tmp_path / "runs", tmp_path / "rig.toml"
+    rig_toml(config, s7, modbus, can_port, export)
+    sim = subprocess.Popen([sys.executable, "-m", "plc_sim", "--s7-port", str(s7), "--modbus-port", str(modbus),
+                            "--export-dir", str(export), "--camera-size", "160x120", "--can-interface",
+                            "socketcand", "--can-channel", str(can_port), "--speed", "1"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    service = None
+    try:
+        wait_for(lambda: list(export.glob("IR_*.jpg")), 30, "the simulator's first export")
+        service = subprocess.Popen([sys.executable, "-m", "rig_daq", "run", "--config", str(config), "--wheel",
+                                    "dual-steel", "--power", "2500", "--out", str(out), "--free-roll-h", "0.003",
+                                    "--braking-h", "0.05", "--quiet"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        run_json = wait_for(lambda: next(out.glob("*/run.json"), None), 30, "run.json")
+        wait_for(lambda: json.loads(run_json.read_text()).get("phase") == "braking" or service.poll() is not None,
+                 120, "the braking phase")
+        assert service.poll() is None, service.communicate()[1][-2000:]
+        time.sleep(5)
+        service.send_signal(signal.SIGKILL)
+        service.wait(timeout=10)
+        folder = run_json.parent
+        # every file readable by pandas, data up to the kill
+        plc = pd.read_csv(folder / "plc.csv")
+        tcs = pd.read_csv(folder / "thermocouples.csv")
+        pd.read_csv(folder / "thermal.csv")
+        pd.read_csv(folder / "events.csv")
+        assert (plc["phase"] == "braking").sum() >= 3 and len(tcs) > 100
+        assert json.loads(run_json.read_text())["outcome"] == "running"
+        # the PLC, left without a heartbeat, goes to its safe state by itself
+        def safe():
+            try:
+                with PlcClient(PlcConfig(port=s7, read_timeout_s=1.0)) as plc_client:
+                    m = plc_client.read_measurements()
+            except PlcUnavailable:
+                return None
+            return m if m["safe_state"] and m["braking_pressure_bar"] < 0.1 else None
+        m = wait_for(safe, 20, "the PLC's safe state")
+        assert m["alarm_watchdog"] and not m["brake_loop_active"] and m["ppr_command_bar"] == 0
+        # the next start recognises the interrupted run
+        [run] = recover_interrupted(out)
+        assert run["outcome"] == "interrupted" and run["abort_t_s"] > 0
+        assert not (folder / "run.lock").exists()
+    finally:
+        if service is not None and service.poll() is None:
+            service.kill()
+        sim.send_signal(signal.SIGTERM)
+        try:
+            sim.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.kill(sim.pid, signal.SIGKILL)
