@@ -22,25 +22,27 @@ class CanModuleSender:
     def __init__(self, bus: can.BusABC, high_resolution: bool = True) -> None:
         self.bus = bus
         self.high_resolution = high_resolution
+        if high_resolution:
+            names = list(HIGH_RES.items())
+            self._groups = [(codec(database().get_message_by_name(n).frame_id), chs) for n, chs in names]
+            self._cj_range = (-256.0, 255.0)
+        else:
+            self._groups = [(codec(standard_message().frame_id), CHANNELS)]
+            self._cj_range = (-128.0, 127.0)
+        # the signal names of each channel, built once (this runs 10 times a simulated second)
+        self._names = {ch: (f"Ch{ch}Status", f"Ch{ch}Temp") for ch in CHANNELS}
 
     def frames(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> list[can.Message]:
-        if self.high_resolution:
-            groups = [(database().get_message_by_name(name), channels, 1 / 128)
-                      for name, channels in HIGH_RES.items()]
-            cj = _clip(cold_junction_c, -256, 255)
-        else:
-            groups = [(standard_message(), CHANNELS, 1.0)]
-            cj = round(_clip(cold_junction_c, -128, 127))
+        cj = _clip(cold_junction_c, *self._cj_range)
         out = []
-        for message, channels, step in groups:
+        for frame, channels in self._groups:
             values: dict[str, float] = {"CJTemp": cj}
             for ch in channels:
                 temp, status = readings.get(ch, (0.0, "open_circuit"))
-                values[f"Ch{ch}Status"] = STATUS_CODE[status]
-                value = _clip(temp if status == "ok" else 0.0, -2048, 2047)
-                values[f"Ch{ch}Temp"] = round(value / step) * step
-            data = codec(message.frame_id).encode(values)
-            out.append(can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False))
+                status_name, temp_name = self._names[ch]
+                values[status_name] = STATUS_CODE[status]
+                values[temp_name] = _clip(temp, -2048, 2047) if status == "ok" else 0.0
+            out.append(can.Message(arbitration_id=frame.frame_id, data=frame.encode(values), is_extended_id=False))
         return out
 
     def send(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> None:
