@@ -133,6 +133,16 @@ class ProtocolConfig:
 
 
 @dataclass(frozen=True)
+class ServiceConfig:
+    """`rig-daq serve`: where runs go and how clients prove who they are."""
+
+    data_dir: str = "runs"
+    host: str = "127.0.0.1"
+    port: int = 8000
+    token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins
+
+
+@dataclass(frozen=True)
 class RigConfig:
     plc: PlcConfig = PlcConfig()
     limits: RigLimits = RigLimits()
@@ -141,6 +151,7 @@ class RigConfig:
     ni_thermocouples: NiThermocoupleConfig = NiThermocoupleConfig()
     camera: CameraConfig = CameraConfig()
     protocol: ProtocolConfig = ProtocolConfig()
+    service: ServiceConfig = ServiceConfig()
 
 
 _SECTIONS = {f.name: f.type for f in dataclasses.fields(RigConfig)}
@@ -166,7 +177,13 @@ def _build(cls: type, raw: dict[str, Any], where: str) -> Any:
             values[name] = Range(float(value[0]), float(value[1]), current.unit)
         elif isinstance(current, tuple):
             values[name] = _tuple_like(current, value, key)
-        elif current is None:  # optional numbers (camera overrides)
+        elif current is None:  # optional values: numbers (camera overrides) or text (token)
+            hint = dataclasses.fields(cls)[[f.name for f in dataclasses.fields(cls)].index(name)].type
+            if "str" in str(hint):
+                if not isinstance(value, str):
+                    raise ConfigError(f"{key} must be a str, got {value!r}")
+                values[name] = value
+                continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ConfigError(f"{key} must be a number, got {value!r}")
             values[name] = float(value)

@@ -56,3 +56,21 @@ class ScaledClock:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5)
+
+
+class PacedSimClock(SimClock):
+    """Lockstep, but no faster than ``speed`` × real time: every sample still happens (a service
+    that cannot keep up slows the simulation instead of skipping samples)."""
+
+    def __init__(self, rig: SimulatedRig, speed: float) -> None:
+        super().__init__(rig)
+        if speed <= 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
+        self.speed = speed
+        self._real0, self._sim0 = time.monotonic(), rig.t_s
+
+    def sleep(self, dt_s: float) -> None:
+        super().sleep(dt_s)
+        ahead = (self.rig.t_s - self._sim0) / self.speed - (time.monotonic() - self._real0)
+        if ahead > 0:
+            time.sleep(ahead)

@@ -77,13 +77,13 @@ class SimSettings:
     seed: int = 0
     camera_size: tuple[int, int] = (160, 120)   # smaller than a T640 frame: 960 images in seconds
     camera_raw_format: str = "raw"
-    speed: float | None = None                  # None: lockstep; else × real time
+    speed: float | None = None                  # None: lockstep, flat out; else at most × real time
 
 
 @contextmanager
 def simulated_rig(base: RigConfig | None = None, settings: SimSettings | None = None) -> Iterator[RigIO]:
     """The in-process simulator and the drivers connected to it."""
-    from plc_sim.clock import ScaledClock, SimClock
+    from plc_sim.clock import PacedSimClock, SimClock
     from plc_sim.rig import SimOptions, SimulatedRig, scaled_camera
 
     base = base or RigConfig()
@@ -105,8 +105,7 @@ def simulated_rig(base: RigConfig | None = None, settings: SimSettings | None = 
         rig = SimulatedRig(config, SimOptions(
             wheel=settings.wheel, dof=settings.dof, ambient_c=settings.ambient_c, seed=settings.seed,
             camera_size=settings.camera_size, camera_raw_format=settings.camera_raw_format, can_channel=channel))
-        scaled = ScaledClock(rig, settings.speed).start() if settings.speed else None
-        clock = scaled or SimClock(rig)
+        clock = PacedSimClock(rig, settings.speed) if settings.speed else SimClock(rig)
         try:
             io = connect_rig(config, clock)
             io.simulator = rig
@@ -115,6 +114,4 @@ def simulated_rig(base: RigConfig | None = None, settings: SimSettings | None = 
             finally:
                 io.close()
         finally:
-            if scaled is not None:
-                scaled.stop()
             rig.close()

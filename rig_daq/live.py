@@ -14,8 +14,9 @@ class Subscription:
     dropped: int = 0
 
     def get(self, timeout: float | None = None) -> tuple[str, dict[str, Any]] | None:
+        """The next item; None if nothing came within ``timeout`` (0: do not wait)."""
         try:
-            return self.queue.get(timeout=timeout)
+            return self.queue.get_nowait() if timeout == 0 else self.queue.get(timeout=timeout)
         except queue.Empty:
             return None
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import camera, model, run
+from . import camera, model, run, serve
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -31,6 +31,7 @@ def build_parser() -> Parser:
     model.register(commands)
     camera.register(commands)
     run.register(commands)
+    serve.register(commands)
     return parser
 
 

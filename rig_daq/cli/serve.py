@@ -1,0 +1,168 @@
+"""`rig-daq serve` and the client commands that talk to it (start, status, abort, watch)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import sys
+from pathlib import Path
+
+from drivers.config import RigConfig, load_config
+
+from .output import emit_json, table
+
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    p = commands.add_parser("serve", help="serve tests over HTTP (REST API, OpenAPI at /docs)",
+                            description="Serve the rig over HTTP. Needs a token (RIG_DAQ_TOKEN or [service] token) "
+                                        "unless --sim, which makes one and prints it.")
+    p.add_argument("--sim", action="store_true", help="the rig is the in-process simulator")
+    p.add_argument("--config", type=Path, metavar="rig.toml")
+    p.add_argument("--data-dir", type=Path, metavar="DIR", help="where run folders go (default: the config's)")
+    p.add_argument("--host", help="bind address (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="TCP port (default 8000)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated time per real second (--sim; default 1)")
+    p.set_defaults(handler=_serve, prog=p.prog)
+
+    for name, helptext, handler in (("start", "start a test on a running server", _start),
+                                    ("status", "what the rig and the runs are doing", _status),
+                                    ("abort", "safe stop of the running (or the named) test", _abort),
+                                    ("watch", "live phase and temperatures of a test", _watch)):
+        c = commands.add_parser(name, help=helptext, description=helptext + " (token from RIG_DAQ_TOKEN)")
+        c.add_argument("--url", default=os.environ.get("RIG_DAQ_URL", DEFAULT_URL), help=f"default {DEFAULT_URL}")
+        c.set_defaults(handler=handler, prog=c.prog)
+        if name == "start":
+            c.add_argument("--wheel", required=True)
+            c.add_argument("--power", required=True, type=float, metavar="WATTS")
+            c.add_argument("--free-roll-h", type=float)
+            c.add_argument("--braking-h", type=float)
+            c.add_argument("--operator", default="")
+            c.add_argument("--notes", default="")
+        if name in ("abort", "watch"):
+            c.add_argument("run_id", nargs="?", help="default: the running test")
+        if name in ("start", "status"):
+            c.add_argument("--json", action="store_true")
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from rig_daq.service.app import create_app
+    from rig_daq.service.manager import RunManager
+
+    config = load_config(args.config) if args.config else RigConfig()
+    if not args.sim and args.config is None:
+        raise ValueError("give --config rig.toml for the lab rig, or --sim for the simulator")
+    if args.speed <= 0:
+        raise ValueError(f"--speed must be > 0, got {args.speed}")
+    token = os.environ.get("RIG_DAQ_TOKEN") or config.service.token
+    if not token:
+        if not args.sim:
+            raise ValueError("no token: set RIG_DAQ_TOKEN or [service] token in the config (the rig is not "
+                             "served without one)")
+        token = secrets.token_urlsafe(24)
+        print(f"rig-daq serve: simulator token {token}  (export RIG_DAQ_TOKEN={token})", flush=True)
+    host, port = args.host or config.service.host, args.port or config.service.port
+    data_dir = args.data_dir or Path(config.service.data_dir)
+    manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None)
+    for run in manager.interrupted:
+        print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
+    rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
+    print(f"rig-daq serve: http://{host}:{port} ({rig}), runs in {data_dir}", flush=True)
+    uvicorn.run(create_app(manager, token), host=host, port=port, log_level="warning")
+    return 0
+
+
+def _client(args: argparse.Namespace):
+    import httpx
+
+    token = os.environ.get("RIG_DAQ_TOKEN")
+    if not token:
+        raise ValueError("set RIG_DAQ_TOKEN to the server's token")
+    return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=10.0)
+
+
+def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | list | None:
+    import httpx
+
+    try:
+        with _client(args) as client:
+            response = client.request(method, path, **kwargs)
+    except httpx.HTTPError as exc:
+        raise OSError(f"cannot reach the server at {args.url}: {exc}") from None
+    if response.status_code >= 400:
+        detail = response.json().get("detail", response.text) if response.headers.get("content-type", "").startswith(
+            "application/json") else response.text
+        print(f"{args.prog}: error: {response.status_code}: {detail}", file=sys.stderr)
+        raise SystemExit(2 if response.status_code in (401, 404, 409, 422) else 1)
+    return response.json()
+
+
+def _start(args: argparse.Namespace) -> int:
+    body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
+            "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes}
+    created = _call(args, "POST", "/runs", json=body)
+    emit_json(created) if args.json else print(f"started {created['id']}  {created['url']}")
+    return 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    rig, runs = _call(args, "GET", "/rig"), _call(args, "GET", "/runs")
+    if args.json:
+        emit_json({"rig": rig, "runs": runs})
+        return 0
+    print(f"rig {rig['state']}, phase {rig['phase']}, run {rig['run_id'] or '—'}")
+    if rig["readings"]:
+        print(table([(k, v["value"], v["unit"], v["age_s"]) for k, v in rig["readings"].items()],
+                    header=("reading", "value", "unit", "age s")))
+    if runs:
+        print(table([(r["id"], r.get("outcome"), r.get("abort_reason") or "") for r in runs[-10:]],
+                    header=("run", "outcome", "reason")))
+    return 0
+
+
+def _active_id(args: argparse.Namespace) -> str:
+    if args.run_id:
+        return args.run_id
+    rig = _call(args, "GET", "/rig")
+    if rig["state"] != "running":
+        raise ValueError("no test is running; name a run")
+    return rig["run_id"]
+
+
+def _abort(args: argparse.Namespace) -> int:
+    meta = _call(args, "POST", f"/runs/{_active_id(args)}/abort")
+    print(f"{meta['id']}: {'safe stop requested' if meta.get('abort_requested') else meta.get('outcome')}")
+    return 0
+
+
+def _watch(args: argparse.Namespace) -> int:
+    import httpx
+
+    run_id = _active_id(args)
+    try:
+        with _client(args) as client, client.stream("GET", f"/runs/{run_id}/stream", timeout=None) as response:
+            if response.status_code != 200:
+                print(f"{args.prog}: error: {response.status_code}", file=sys.stderr)
+                return 2
+            event, shown = None, {}
+            for line in response.iter_lines():
+                if line.startswith("event: "):
+                    event = line[7:]
+                elif line.startswith("data: ") and event:
+                    data = json.loads(line[6:])
+                    if event == "end":
+                        print(f"\n{run_id}: {data['outcome']} {data.get('abort_reason') or ''}".rstrip())
+                        return 0 if data["outcome"] == "completed" else 3
+                    shown.update({k: v for k, v in data.items() if v is not None})
+                    print(f"\r{shown.get('phase', ''):>9s} t={shown.get('t_s', 0) / 3600:5.2f} h  "
+                          f"shoe {shown.get('shoe_c', float('nan')):6.1f} °C  "
+                          f"tyre {shown.get('tyre_avg_c', float('nan')):5.1f} °C  "
+                          f"speed {shown.get('speed_kmh', float('nan')):5.1f} km/h", end="", flush=True)
+    except httpx.HTTPError as exc:
+        raise OSError(f"stream from {args.url} broke: {exc}") from None
+    return 0

@@ -1,0 +1,1 @@
+"""The REST service (FastAPI on uvicorn) around the alpine-braking test."""

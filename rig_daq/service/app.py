@@ -1,0 +1,142 @@
+"""The REST API: start, watch, abort and download tests. OpenAPI at /docs.
+
+No `from __future__ import annotations` here: FastAPI reads these annotations at run time.
+"""
+
+import asyncio
+import json
+import math
+import secrets
+from typing import Annotated, Any
+
+from fastapi import Depends, FastAPI, HTTPException, Request, status
+from fastapi.responses import FileResponse, StreamingResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import BaseModel, Field
+
+from rig_daq import __version__
+from rig_daq.protocol import RequestError, TestRequest
+
+from .manager import Busy, RunManager
+
+STREAM_POLL_S = 0.02   # a subscriber drains its queue this often: latency bound, no thread per client
+BEARER = HTTPBearer(auto_error=False)
+
+
+class RunRequest(BaseModel):
+    wheel: str = Field(description="dual-steel, dual-aluminium, single-steel, single-aluminium, dual-cfrp, single-cfrp")
+    braking_power_w: float = Field(description="braking power (W), 0 < P ≤ the config's maximum (4000 W)")
+    free_roll_h: float | None = Field(None, description="free-roll time (h), default 4")
+    braking_h: float | None = Field(None, description="braking time (h), default 4")
+    operator: str = ""
+    notes: str = ""
+    brake_limit_c: float | None = Field(None, description="lowered brake limit (°C)")
+    tyre_limit_c: float | None = Field(None, description="lowered tyre limit (°C)")
+    limit_override: str | None = Field(None, description="reason, required to raise a limit")
+
+
+class Created(BaseModel):
+    id: str
+    url: str
+
+
+def _clean(value: Any) -> Any:
+    """JSON has no NaN: readings that are NaN (an open thermocouple) go out as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    return value
+
+
+def create_app(manager: RunManager, token: str) -> FastAPI:
+    app = FastAPI(title="rig-daq", version=__version__,
+                  description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
+                              "/health needs `Authorization: Bearer <token>`.")
+    def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
+        if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
+                                headers={"WWW-Authenticate": "Bearer"})
+
+    auth = [Depends(authorised)]
+
+    @app.get("/health")
+    def health() -> dict[str, Any]:
+        return {"status": "ok", "version": __version__}
+
+    @app.get("/rig", dependencies=auth)
+    def rig() -> dict[str, Any]:
+        return _clean(manager.rig_state())
+
+    @app.post("/runs", status_code=201, response_model=Created, dependencies=auth,
+              responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
+    def start(body: RunRequest, request: Request) -> Created:
+        try:
+            meta = manager.start(TestRequest(**body.model_dump()))
+        except RequestError as exc:
+            raise HTTPException(422, str(exc)) from None
+        except Busy as exc:
+            raise HTTPException(409, str(exc)) from None
+        except OSError as exc:
+            raise HTTPException(503, f"the rig cannot be reached: {exc}") from None
+        return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])))
+
+    @app.get("/runs", dependencies=auth)
+    def runs() -> list[dict[str, Any]]:
+        return _clean(manager.runs())
+
+    @app.get("/runs/{run_id}", dependencies=auth, responses={404: {"description": "no such run"}})
+    def get_run(run_id: str) -> dict[str, Any]:
+        meta = manager.run(run_id)
+        if meta is None:
+            raise HTTPException(404, f"no run {run_id!r}")
+        return _clean(meta)
+
+    @app.post("/runs/{run_id}/abort", dependencies=auth, responses={404: {"description": "no such run"}})
+    def abort(run_id: str) -> dict[str, Any]:
+        meta = manager.abort(run_id)
+        if meta is None:
+            raise HTTPException(404, f"no run {run_id!r}")
+        return _clean(meta)
+
+    @app.get("/runs/{run_id}/files/{name:path}", dependencies=auth, responses={404: {"description": "no such file"}})
+    def download(run_id: str, name: str) -> FileResponse:
+        path = manager.file(run_id, name)
+        if path is None:
+            raise HTTPException(404, f"no file {name!r} in run {run_id!r}")
+        return FileResponse(path, filename=path.name)
+
+    @app.get("/runs/{run_id}/stream", dependencies=auth, responses={404: {"description": "no such run"}})
+    async def stream(run_id: str, request: Request) -> StreamingResponse:
+        meta = manager.run(run_id)
+        if meta is None:
+            raise HTTPException(404, f"no run {run_id!r}")
+        finished = meta.get("outcome") != "running"
+        sub = None if finished else manager.broadcaster.subscribe()
+
+        async def events():
+            try:
+                yield f"event: run\ndata: {json.dumps(_clean(meta))}\n\n"
+                if sub is None:
+                    yield f"event: end\ndata: {json.dumps(_clean(meta))}\n\n"
+                    return
+                while not await request.is_disconnected():
+                    batch = []
+                    while (item := sub.get(timeout=0)) is not None:
+                        batch.append(item)
+                    for kind, data in batch:
+                        yield f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
+                        if kind == "end":
+                            return
+                    if not batch:
+                        await asyncio.sleep(STREAM_POLL_S)
+            finally:
+                if sub is not None:
+                    manager.broadcaster.unsubscribe(sub)
+
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    return app

@@ -1,0 +1,146 @@
+"""One test at a time, on a background thread: start, watch, abort, and the runs on disk."""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from contextlib import AbstractContextManager, closing
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from drivers.config import RigConfig
+from rig_daq.acquisition import RigIO, SimSettings, connect_rig, simulated_rig
+from rig_daq.live import Broadcaster
+from rig_daq.protocol import AlpineTest, TestRequest, validate
+from rig_daq.runfolder import list_runs, read_run, recover_interrupted
+
+UNITS = {"speed_kmh": "km/h", "axle_force_n": "N", "driving_power_w": "W", "braking_power_w": "W",
+         "shoe_c": "°C", "beam_c": "°C", "tyre_avg_c": "°C", "tyre_max_c": "°C", "rim_c": "°C"}
+
+
+class Busy(RuntimeError):
+    """A test is already running."""
+
+
+class RunManager:
+    def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None) -> None:
+        self.config = config
+        self.data_dir = Path(data_dir)
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.sim = sim
+        self.speed = speed
+        self.broadcaster = Broadcaster()
+        self.interrupted = recover_interrupted(self.data_dir)
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self.test: AlpineTest | None = None
+        self.error: str | None = None
+        self._latest: dict[str, tuple[float, float]] = {}   # reading: (value, wall time)
+
+    # -- runs ---------------------------------------------------------------------------------
+    def start(self, request: TestRequest) -> dict[str, Any]:
+        """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise."""
+        validate(request, self.config.protocol)
+        with self._lock:
+            if self.active:
+                raise Busy(f"run {self.test.folder.meta['id']} is in progress; one test at a time")
+            ready = threading.Event()
+            box: dict[str, Any] = {}
+            self._thread = threading.Thread(target=self._run, args=(request, ready, box), name="alpine-test",
+                                            daemon=True)
+            self._thread.start()
+            ready.wait(timeout=60)
+        if "error" in box:
+            raise box["error"]
+        return box["meta"]
+
+    def _rig(self, request: TestRequest) -> AbstractContextManager[RigIO]:
+        if self.sim:
+            return simulated_rig(self.config, SimSettings(wheel=request.wheel, speed=self.speed))
+        return closing(connect_rig(self.config))
+
+    def _run(self, request: TestRequest, ready: threading.Event, box: dict[str, Any]) -> None:
+        try:
+            with self._rig(request) as io:
+                meta = {"clock": "simulated" if self.sim else "real"}
+                if self.sim:
+                    meta["simulator"] = {"wheel": request.wheel, "speed": self.speed}
+                test = AlpineTest(io, request, self.data_dir, broadcaster=self.broadcaster,
+                                  progress=self._remember, meta=meta)
+                self.test = test
+                box["meta"] = dict(test.folder.meta)
+                ready.set()
+                test.run()
+        except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
+            self.error = f"{type(exc).__name__}: {exc}"
+            if not ready.is_set():
+                box["error"] = exc
+                ready.set()
+            else:
+                traceback.print_exc()
+
+    def _remember(self, status: dict[str, Any]) -> None:
+        now = time.monotonic()
+        for key in UNITS:
+            if status.get(key) is not None:
+                self._latest[key] = (status[key], now)
+
+    @property
+    def active(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def abort(self, run_id: str) -> dict[str, Any] | None:
+        """Safe stop now (reason "operator"); idempotent. None when there is no such run."""
+        test = self.test
+        if test is not None and test.folder.meta["id"] == run_id and self.active:
+            test.abort("operator")
+            return {**dict(test.folder.meta), "abort_requested": True}
+        return read_run(self.data_dir / run_id) if run_id and (self.data_dir / run_id).is_dir() else None
+
+    def run(self, run_id: str) -> dict[str, Any] | None:
+        folder = self.data_dir / run_id
+        if not run_id or "/" in run_id or run_id.startswith(".") or not folder.is_dir():
+            return None
+        meta = read_run(folder)
+        if meta is None:
+            return None
+        test = self.test
+        if test is not None and test.folder.meta["id"] == run_id and self.active:
+            meta["progress"] = test.status()
+        return meta
+
+    def runs(self) -> list[dict[str, Any]]:
+        return [self.run(r["id"]) or r for r in list_runs(self.data_dir) if "id" in r]
+
+    def file(self, run_id: str, name: str) -> Path | None:
+        """A file inside the run folder, never outside it."""
+        if self.run(run_id) is None:
+            return None
+        folder = (self.data_dir / run_id).resolve()
+        path = (folder / name).resolve()
+        if folder not in path.parents or not path.is_file():
+            return None
+        return path
+
+    def rig_state(self) -> dict[str, Any]:
+        test = self.test
+        now = time.monotonic()
+        readings = {k: {"value": v, "unit": UNITS[k], "age_s": round(now - at, 3)}
+                    for k, (v, at) in self._latest.items()}
+        return {
+            "state": "running" if self.active else "idle",
+            "phase": test.phase.value if test is not None else "idle",
+            "run_id": test.folder.meta["id"] if test is not None else None,
+            "simulated": self.sim, "readings": readings, "last_error": self.error,
+        }
+
+    def wait(self, timeout: float | None = None) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+
+def request_from(body: dict[str, Any]) -> TestRequest:
+    fields = {k: body.get(k) for k in TestRequest.__dataclass_fields__ if body.get(k) is not None}
+    return replace(TestRequest(body["wheel"], body["braking_power_w"]), **fields)

@@ -1,0 +1,59 @@
+"""A real uvicorn server on 127.0.0.1 serving the simulator."""
+
+import threading
+import time
+
+import httpx
+import pytest
+import uvicorn
+
+from drivers.config import RigConfig
+from rig_daq.service.app import create_app
+from rig_daq.service.manager import RunManager
+from tests.conftest import free_port
+
+TOKEN = "test-token-0123456789"
+
+
+class LiveServer:
+    def __init__(self, data_dir, speed):
+        self.manager = RunManager(RigConfig(), data_dir, sim=True, speed=speed)
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        config = uvicorn.Config(create_app(self.manager, TOKEN), host="127.0.0.1", port=self.port,
+                                log_level="warning", lifespan="off")
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    def __enter__(self):
+        self.thread.start()
+        end = time.monotonic() + 20
+        while not self.server.started:
+            if time.monotonic() > end:
+                raise RuntimeError("uvicorn did not start")
+            time.sleep(0.05)
+        return self
+
+    def __exit__(self, *exc):
+        test = self.manager.test
+        if test is not None and self.manager.active:
+            test.abort("test teardown")
+            self.manager.wait(120)
+        self.server.should_exit = True
+        self.thread.join(timeout=20)
+
+    def client(self, token=TOKEN):
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=30.0)
+
+
+@pytest.fixture
+def live(tmp_path):
+    with LiveServer(tmp_path / "runs", speed=2000.0) as server:
+        yield server
+
+
+@pytest.fixture
+def api(live):
+    with live.client() as client:
+        yield client

@@ -1,0 +1,124 @@
+"""The REST service against a real uvicorn server: a whole simulated test over HTTP."""
+
+import csv
+import io
+import json
+
+import pytest
+
+from .conftest import TOKEN
+
+SHORT = {"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.1, "braking_h": 0.1, "operator": "api"}
+
+
+def read_stream(api, run_id, until="end", limit=100000):
+    events = []
+    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
+        assert response.status_code == 200
+        assert response.headers["content-type"].startswith("text/event-stream")
+        kind = None
+        for line in response.iter_lines():
+            if line.startswith("event: "):
+                kind = line[7:]
+            elif line.startswith("data: "):
+                events.append((kind, json.loads(line[6:])))
+                if kind == until or len(events) >= limit:
+                    break
+    return events
+
+
+def test_health_needs_no_token_everything_else_does(live):
+    with live.client(token=None) as anonymous:
+        assert anonymous.get("/health").json()["status"] == "ok"
+        for method, path in (("GET", "/rig"), ("GET", "/runs"), ("POST", "/runs"), ("GET", "/runs/x"),
+                             ("POST", "/runs/x/abort"), ("GET", "/runs/x/files/run.json"), ("GET", "/runs/x/stream")):
+            response = anonymous.request(method, path)
+            assert response.status_code == 401, path
+            assert response.headers["www-authenticate"] == "Bearer"
+    with live.client(token="wrong") as intruder:
+        assert intruder.get("/rig").status_code == 401
+
+
+def test_a_whole_simulated_test_over_rest(api, live):
+    response = api.post("/runs", json=SHORT)
+    assert response.status_code == 201, response.text
+    created = response.json()
+    run_id = created["id"]
+    assert created["url"].endswith(f"/runs/{run_id}")
+    assert api.post("/runs", json=SHORT).status_code == 409
+    events = read_stream(api, run_id)
+    kinds = {k for k, _ in events}
+    assert {"run", "phase", "plc", "thermocouples", "thermal", "end"} <= kinds
+    phases = [d["phase"] for k, d in events if k == "phase"]
+    assert phases[-1] == "done" and "braking" in phases
+    assert events[-1][1]["outcome"] == "completed"
+    live.manager.wait(30)
+    meta = api.get(f"/runs/{run_id}").json()
+    assert meta["outcome"] == "completed" and meta["operator"] == "api" and "progress" not in meta
+    assert run_id in [r["id"] for r in api.get("/runs").json()]
+    plc = api.get(f"/runs/{run_id}/files/plc.csv")
+    assert plc.status_code == 200
+    rows = list(csv.DictReader(io.StringIO(plc.text)))
+    assert rows[0].keys() >= {"t_s", "utc", "phase", "braking_power_w"} and len(rows) > 700
+    image = next(r for r in csv.DictReader(io.StringIO(api.get(f"/runs/{run_id}/files/thermal.csv").text)))
+    assert api.get(f"/runs/{run_id}/files/{image['file']}").content[:2] == b"\xff\xd8"
+    rig = api.get("/rig").json()
+    assert rig["state"] == "idle" and rig["readings"]["shoe_c"]["unit"] == "°C"
+
+
+def test_abort_is_a_safe_stop_and_idempotent(api, live):
+    run_id = api.post("/runs", json={**SHORT, "free_roll_h": 2.0, "braking_h": 2.0}).json()["id"]
+    progress = api.get(f"/runs/{run_id}").json()
+    assert progress["outcome"] == "running" and "progress" in progress
+    assert api.get("/rig").json()["state"] == "running"
+    first = api.post(f"/runs/{run_id}/abort")
+    assert first.status_code == 200 and first.json()["abort_requested"]
+    live.manager.wait(60)
+    meta = api.get(f"/runs/{run_id}").json()
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == "operator"
+    again = api.post(f"/runs/{run_id}/abort")
+    assert again.status_code == 200 and again.json()["outcome"] == "aborted"
+
+
+@pytest.mark.parametrize("body, fragment", [
+    ({**SHORT, "braking_power_w": 4500}, "<= 4000 W"),
+    ({**SHORT, "braking_power_w": 0}, "braking power must be > 0"),
+    ({**SHORT, "free_roll_h": -1}, "free-roll time must be > 0"),
+    ({**SHORT, "wheel": "dual-wood"}, "unknown wheel"),
+    ({**SHORT, "brake_limit_c": 400}, "needs an explicit override"),
+])
+def test_bad_requests_are_422_with_the_reason(api, body, fragment):
+    response = api.post("/runs", json=body)
+    assert response.status_code == 422 and fragment in response.json()["detail"]
+    assert api.get("/rig").json()["state"] == "idle"
+
+
+def test_unknown_runs_and_files_are_404_and_nothing_escapes_the_folder(api, live):
+    assert api.get("/runs/nope").status_code == 404
+    assert api.post("/runs/nope/abort").status_code == 404
+    assert api.get("/runs/nope/stream").status_code == 404
+    run_id = api.post("/runs", json=SHORT).json()["id"]
+    live.manager.wait(120)
+    assert api.get(f"/runs/{run_id}/files/run.json").json()["id"] == run_id
+    for name in ("../run.json", "..%2F..%2Fetc%2Fpasswd", "/etc/passwd", "camera/../../x", "missing.csv"):
+        assert api.get(f"/runs/{run_id}/files/{name}").status_code == 404, name
+
+
+def test_stream_of_a_finished_run_ends_at_once(api, live):
+    run_id = api.post("/runs", json=SHORT).json()["id"]
+    live.manager.wait(120)
+    events = read_stream(api, run_id)
+    assert [k for k, _ in events] == ["run", "end"]
+
+
+def test_serve_refuses_to_start_without_a_token(tmp_path):
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}
+    config = tmp_path / "rig.toml"
+    config.write_text("[plc]\nhost = '127.0.0.1'\n")
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "serve", "--config", str(config)], capture_output=True,
+                         text=True, timeout=60, env=env)
+    assert out.returncode == 2 and "no token" in out.stderr
+    assert TOKEN  # the fixture's token is not this server's
