@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,7 +14,7 @@ class Subscription:
     queue: queue.Queue = field(default_factory=lambda: queue.Queue(maxsize=2000))
     dropped: int = 0
 
-    def get(self, timeout: float | None = None) -> tuple[str, dict[str, Any]] | None:
+    def get(self, timeout: float | None = None) -> tuple[str, dict[str, Any], str | None] | None:
         """The next item; None if nothing came within ``timeout`` (0: do not wait)."""
         try:
             return self.queue.get_nowait() if timeout == 0 else self.queue.get(timeout=timeout)
@@ -22,7 +23,11 @@ class Subscription:
 
 
 class Broadcaster:
-    def __init__(self) -> None:
+    """Items are (kind, data, text): ``text`` is ``encode(kind, data)``, computed once per item
+    however many subscribers there are (the stream would otherwise serialise it once for each)."""
+
+    def __init__(self, encode: Callable[[str, dict[str, Any]], str] | None = None) -> None:
+        self.encode = encode
         self._subscribers: list[Subscription] = []
         self._lock = threading.Lock()
         self.published = 0
@@ -48,9 +53,10 @@ class Broadcaster:
             return
         with self._lock:
             subscribers = list(self._subscribers)
+        item = (kind, data, self.encode(kind, data) if self.encode is not None else None)
         for sub in subscribers:
             try:
-                sub.queue.put_nowait((kind, data))
+                sub.queue.put_nowait(item)
             except queue.Full:
                 try:
                     sub.queue.get_nowait()
@@ -58,6 +64,6 @@ class Broadcaster:
                     pass
                 sub.dropped += 1
                 try:
-                    sub.queue.put_nowait((kind, data))
+                    sub.queue.put_nowait(item)
                 except queue.Full:
                     pass

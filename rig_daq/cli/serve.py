@@ -73,6 +73,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
     rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
     print(f"rig-daq serve: http://{host}:{port} ({rig}), runs in {data_dir}", flush=True)
+    # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
+    sys.setswitchinterval(0.001)
     uvicorn.run(create_app(manager, token), host=host, port=port, log_level="warning")
     return 0
 

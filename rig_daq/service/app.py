@@ -51,23 +51,29 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def sse(kind: str, data: dict[str, Any]) -> str:
+    return f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
+
+
 def create_app(manager: RunManager, token: str) -> FastAPI:
+    manager.broadcaster.encode = sse
     app = FastAPI(title="rig-daq", version=__version__,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health needs `Authorization: Bearer <token>`.")
-    def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
+    async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
         if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
             raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
                                 headers={"WWW-Authenticate": "Bearer"})
 
     auth = [Depends(authorised)]
 
+    # Cheap reads are async: answered on the event loop, without a hop through the thread pool.
     @app.get("/health")
-    def health() -> dict[str, Any]:
+    async def health() -> dict[str, Any]:
         return {"status": "ok", "version": __version__}
 
     @app.get("/rig", dependencies=auth)
-    def rig() -> dict[str, Any]:
+    async def rig() -> dict[str, Any]:
         return _clean(manager.rig_state())
 
     @app.post("/runs", status_code=201, response_model=Created, dependencies=auth,
@@ -118,20 +124,23 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
 
         async def events():
             try:
-                yield f"event: run\ndata: {json.dumps(_clean(meta))}\n\n"
+                yield sse("run", meta)
                 if sub is None:
-                    yield f"event: end\ndata: {json.dumps(_clean(meta))}\n\n"
+                    yield sse("end", meta)
                     return
                 while not await request.is_disconnected():
-                    batch = []
+                    chunk, ended = [], False
                     while (item := sub.get(timeout=0)) is not None:
-                        batch.append(item)
-                    for kind, data in batch:
-                        yield f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
+                        kind, data, text = item
+                        chunk.append(text or sse(kind, data))
                         if kind == "end":
-                            return
-                    if not batch:
-                        await asyncio.sleep(STREAM_POLL_S)
+                            ended = True
+                            break
+                    if chunk:
+                        yield "".join(chunk)   # one write per batch, not per event
+                    if ended:
+                        return
+                    await asyncio.sleep(STREAM_POLL_S)
             finally:
                 if sub is not None:
                     manager.broadcaster.unsubscribe(sub)

@@ -1,0 +1,35 @@
+"""Schemathesis fuzzes every operation of the OpenAPI schema of a live server: no 5xx.
+
+Cases come from schemathesis' Hypothesis strategies, driven here with @given: its pytest
+plugin does not load under pytest 9 ('Function' object has no attribute '_nodeid').
+"""
+
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+
+from .conftest import TOKEN, LiveServer
+
+
+def test_no_server_errors_on_any_operation(tmp_path):
+    # real time: a run the fuzzer starts mostly sleeps instead of competing for the CPU
+    with LiveServer(tmp_path / "runs", speed=1.0) as server:
+        schema = schemathesis.openapi.from_url(f"{server.url}/openapi.json")
+        operations = [result.ok() for result in schema.get_all_operations()]
+        assert len(operations) >= 7
+        seen = set()
+        for operation in operations:
+            @given(case=operation.as_strategy())
+            @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+            def fuzz(case):
+                for token in (TOKEN, "not-the-token"):
+                    response = case.call(base_url=server.url, headers={"Authorization": f"Bearer {token}"},
+                                         timeout=10)
+                    assert response.status_code < 500, \
+                        f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
+                    if token != TOKEN and operation.path != "/health":
+                        assert response.status_code == 401
+                    seen.add((operation.method.upper(), operation.path, response.status_code))
+
+            fuzz()
+        statuses = {status for _, _, status in seen}
+        assert {200, 401, 404, 422} <= statuses
