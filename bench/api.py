@@ -98,7 +98,7 @@ def main() -> None:
         server.terminate()
         server.wait(timeout=30)
     times = [float(r["t_s"]) for r in rows]
-    gaps = max(b - a for a, b in zip(times, times[1:]))
+    gaps = max(b - a for a, b in zip(times, times[1:], strict=False))
     expected = round((times[-1] - times[0]) / 0.1) + 1
     delivered = [c.get("thermocouples", 0) for c in counts]
     latencies.sort()

@@ -18,18 +18,21 @@ def test_no_server_errors_on_any_operation(tmp_path):
         assert len(operations) >= 7
         seen = set()
         for operation in operations:
-            @given(case=operation.as_strategy())
-            @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
-            def fuzz(case):
-                for token in (TOKEN, "not-the-token"):
-                    response = case.call(base_url=server.url, headers={"Authorization": f"Bearer {token}"},
-                                         timeout=10)
-                    assert response.status_code < 500, \
-                        f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
-                    if token != TOKEN and operation.path != "/health":
-                        assert response.status_code == 401
-                    seen.add((operation.method.upper(), operation.path, response.status_code))
-
-            fuzz()
+            fuzz_operation(server, operation, seen)
         statuses = {status for _, _, status in seen}
         assert {200, 401, 404, 422} <= statuses
+
+
+def fuzz_operation(server, operation, seen):
+    @given(case=operation.as_strategy())
+    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    def fuzz(case):
+        for token in (TOKEN, "not-the-token"):
+            response = case.call(base_url=server.url, headers={"Authorization": f"Bearer {token}"}, timeout=10)
+            assert response.status_code < 500, \
+                f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
+            if token != TOKEN and operation.path != "/health":
+                assert response.status_code == 401
+            seen.add((operation.method.upper(), operation.path, response.status_code))
+
+    fuzz()
