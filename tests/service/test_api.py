@@ -122,3 +122,32 @@ def test_serve_refuses_to_start_without_a_token(tmp_path):
                          text=True, timeout=60, env=env)
     assert out.returncode == 2 and "no token" in out.stderr
     assert TOKEN  # the fixture's token is not this server's
+
+
+def test_cli_client_start_status_watch_abort(live):
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "RIG_DAQ_TOKEN": TOKEN, "RIG_DAQ_URL": live.url}
+
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, env=env,
+                              timeout=120)
+
+    out = cli("start", "--wheel", "dual-steel", "--power", "2500", "--free-roll-h", "2", "--braking-h", "2", "--json")
+    assert out.returncode == 0, out.stderr
+    run_id = json.loads(out.stdout)["id"]
+    status = json.loads(cli("status", "--json").stdout)
+    assert status["rig"]["run_id"] == run_id and status["rig"]["state"] == "running"
+    busy = cli("start", "--wheel", "dual-steel", "--power", "2500")
+    assert busy.returncode == 2 and "409" in busy.stderr
+    assert "safe stop requested" in cli("abort").stdout
+    watched = cli("watch", run_id)
+    assert watched.returncode in (0, 3) and run_id in watched.stdout
+    live.manager.wait(60)
+    assert "aborted" in cli("abort", run_id).stdout
+    assert "no test is running" in cli("abort").stderr
+    assert cli("start", "--wheel", "dual-steel", "--power", "9000").returncode == 2
+    no_token = subprocess.run([sys.executable, "-m", "rig_daq", "status"], capture_output=True, text=True,
+                              env={k: v for k, v in env.items() if k != "RIG_DAQ_TOKEN"}, timeout=60)
+    assert no_token.returncode == 2 and "RIG_DAQ_TOKEN" in no_token.stderr
