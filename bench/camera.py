@@ -11,27 +11,16 @@ an 8 h test (one every 30 s).
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import median_time
 
 from drivers.camera import read_flir_jpeg, read_flir_jpeg_flyr
 from plc_sim.flir_export import write_flir_jpeg
 
 IMAGES_IN_8H = 8 * 3600 // 30
-
-
-def median_s(repeats: int, fn, *args, **kwargs) -> tuple[float, object]:
-    fn(*args, **kwargs)
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn(*args, **kwargs)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
 
 
 def main() -> None:
@@ -49,9 +38,9 @@ def main() -> None:
             truth += rng.normal(0, 0.05, truth.shape)
             for raw_format in ("png", "raw"):
                 path = Path(tmp) / f"IR_{width}_{raw_format}.jpg"
-                write_s, _ = median_s(args.repeats, write_flir_jpeg, path, truth, raw_format=raw_format)
-                ours_s, ours = median_s(args.repeats, read_flir_jpeg, path)
-                flyr_s, ref = median_s(args.repeats, read_flir_jpeg_flyr, path)
+                write_s, _ = median_time(args.repeats, write_flir_jpeg, path, truth, raw_format=raw_format)
+                ours_s, ours = median_time(args.repeats, read_flir_jpeg, path)
+                flyr_s, ref = median_time(args.repeats, read_flir_jpeg_flyr, path)
                 diff = float(np.abs(ours.celsius - ref.celsius).max())
                 if width == 640:
                     t640[raw_format] = (ours_s, flyr_s)

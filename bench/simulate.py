@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 import warnings
 
 import control
 import numpy as np
+from _timing import median_time
 from scipy import signal
 
 from rig_daq.thermal import all_wheels, profiles, wheel_model
@@ -25,16 +25,6 @@ from rig_daq.thermal import all_wheels, profiles, wheel_model
 POWER_W = 2500.0
 AMBIENT_C = 25.0
 DURATION_S = 4 * 3600.0
-
-
-def median_time(repeats: int, fn, *args, **kwargs) -> tuple[float, object]:
-    fn(*args, **kwargs)  # warm-up: caches and first-call costs are not the figure
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn(*args, **kwargs)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
 
 
 def state_space(m):

@@ -14,3 +14,16 @@ def free_port() -> int:
 @pytest.fixture
 def port() -> int:
     return free_port()
+
+
+class StepClock:
+    """Our Clock protocol (drivers.clock), advanced by hand."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, dt_s: float) -> None:
+        self.t += dt_s

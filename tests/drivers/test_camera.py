@@ -11,17 +11,7 @@ from drivers.camera.regions import TyreGeometry, annotate, tyre_statistics
 from drivers.camera.watcher import ExportWatcher
 from drivers.config import CameraConfig
 from plc_sim.flir_export import encode_flir_jpeg, write_flir_jpeg
-
-
-class StepClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, dt_s: float) -> None:
-        self.t += dt_s
+from tests.conftest import StepClock
 
 
 def scene(width=160, height=120, hot=80.0):

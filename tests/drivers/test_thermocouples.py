@@ -10,24 +10,12 @@ from drivers.config import CanThermocoupleConfig
 from drivers.thermocouples import CanThermocouples, ChannelHealth, HealthLimits, TcSample, TcStatus
 from drivers.thermocouples.typej import RangeError, emf_mv, temperature_c
 from plc_sim.can_module import CanModuleSender
+from tests.conftest import StepClock
 
 # NIST ITS-90 Type J reference table (mV, reference junction at 0 °C), across the whole range.
 NIST_J = [(-210, -8.095), (-200, -7.890), (-100, -4.633), (0, 0.000), (100, 5.269), (200, 10.779),
           (300, 16.327), (400, 21.848), (500, 27.393), (600, 33.102), (700, 39.132), (760, 42.919),
           (800, 45.494), (900, 51.877), (1000, 57.953), (1100, 63.792), (1200, 69.553)]
-
-
-class StepClock:
-    """Our Clock protocol, advanced by hand."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, dt_s: float) -> None:
-        self.t += dt_s
 
 
 @pytest.mark.parametrize("t_c, mv", NIST_J)
