@@ -108,6 +108,7 @@ class AlpineTest:
         self._load_off_since: float | None = None
         self._saturated_since: float | None = None
         self.plc_measurement: dict[str, Any] | None = None
+        self._requested_abort: str | None = None
 
     # -- the sequence -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -127,10 +128,8 @@ class AlpineTest:
         return meta
 
     def abort(self, reason: str = "operator") -> None:
-        """Ask a running test to stop safely (from another thread)."""
+        """Ask a running test to stop safely (from another thread); acted on within a second."""
         self._requested_abort = reason
-
-    _requested_abort: str | None = None
 
     def _sequence(self) -> None:
         p, plc = self.protocol, self.io.plc
