@@ -20,7 +20,7 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "plc_sim", "--wheel", "single-steel", "--s7-port", str(s7_port),
          "--modbus-port", str(modbus_port), "--export-dir", str(tmp_path), "--camera-size", "160x120",
-         "--speed", "10", "--status-every", "0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         "--speed", "4", "--status-every", "0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
         while True:
@@ -37,7 +37,7 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
             end = time.monotonic() + 30
             m = plc.read_measurements()
             while time.monotonic() < end and not (m["drive_running"] and m["axle_force_n"] > 19000):
-                plc.beat()               # every 0.1 s real = 1 s simulated, inside the 2 s watchdog
+                plc.beat()               # every 0.1 s real = 0.4 s simulated: well inside the 2 s watchdog
                 time.sleep(0.1)
                 m = plc.read_measurements()
             assert m["drive_running"] and m["speed_kmh"] == pytest.approx(20.0, abs=0.3)
@@ -49,7 +49,7 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
         proc.terminate()
         out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
-    assert "single-steel rig at 10× real time" in out and "t=" in out
+    assert "single-steel rig at 4× real time" in out and "t=" in out
 
 
 def test_lockstep_clock_advances_exactly(sim_config):
