@@ -30,7 +30,7 @@ def constants() -> dict[str, Any]:
     return tomllib.loads(resources.files("plc_sim").joinpath("data/plant.toml").read_text())
 
 
-def _references(wheel: str) -> list[str]:
+def reference_wheels(wheel: str) -> list[str]:
     return [wheel] if wheel in tested_wheels() else list(derivation(wheel)["references"])
 
 
@@ -44,7 +44,7 @@ def tyre_radius_m(tyre_size: str) -> float:
 
 
 def wheel_radius_m(wheel: str) -> float:
-    return fmean(tyre_radius_m(wheel_spec(w).tyre_size) for w in _references(wheel))
+    return fmean(tyre_radius_m(wheel_spec(w).tyre_size) for w in reference_wheels(wheel))
 
 
 def driveline_slope_w_per_c(wheel: str) -> float:
@@ -55,7 +55,7 @@ def driveline_slope_w_per_c(wheel: str) -> float:
     slope. Derived wheels take the mean of their references.
     """
     slopes = []
-    for name in _references(wheel):
+    for name in reference_wheels(wheel):
         drift = wheel_spec(name).braking_power_w
         m = wheel_model(name)
         t = np.arange(0.0, 4 * HOUR + 1, 30.0)
@@ -68,7 +68,7 @@ def max_tyre_for(wheel: str) -> MaxTyreModel:
     """SPEC 5 fit; derived wheels have none, so they use their references' mean (a stand-in)."""
     if wheel in tested_wheels():
         return max_tyre_model(wheel)
-    fits = [max_tyre_model(w) for w in _references(wheel)]
+    fits = [max_tyre_model(w) for w in reference_wheels(wheel)]
     return MaxTyreModel(fmean(f.tau1_s for f in fits), fmean(f.tau2_s for f in fits), fmean(f.K_w_per_c for f in fits))
 
 

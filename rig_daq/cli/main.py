@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import camera, model, run, serve
+from . import analyze, camera, model, run, serve
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -32,6 +32,7 @@ def build_parser() -> Parser:
     camera.register(commands)
     run.register(commands)
     serve.register(commands)
+    analyze.register(commands)
     return parser
 
 

@@ -26,19 +26,20 @@ def shape_factors(wheel: WheelSpec) -> dict[str, float]:
     }
 
 
-def rim_variant(references: Sequence[WheelSpec], rim: Material) -> ThermalParameters:
+def rim_variant(references: Sequence[WheelSpec], rim: Material,
+                shared: dict[str, float] | None = None) -> ThermalParameters:
     """Parameters of a wheel like ``references`` (averaged) but with rims of ``rim``.
 
     Rim volume and conduction shape factors are averaged over the references; the rim mass is
     ρ·V̄, its capacity m·Cp; U_ra, U_ta and the tyre capacity are reference averages; axle and
-    brake parameters are the shared ones.
+    brake parameters are the shared ones (the published fit's, or ``shared``).
     """
     if not references:
         raise ValueError("a rim variant needs at least one reference wheel")
     volume_m3 = fmean(w.rim_volume_m3 for w in references)
     factors = [shape_factors(w) for w in references]
     return ThermalParameters(
-        **shared_parameters(),
+        **(shared if shared is not None else shared_parameters()),
         U_sr=fmean(f["sr"] for f in factors) * contact_conductivity(material(BRAKE_MATERIAL), rim),
         U_rt=fmean(f["rt"] for f in factors) * contact_conductivity(rim, material(TYRE_MATERIAL)),
         U_ra=fmean(w.fitted["U_ra"] for w in references),

@@ -165,6 +165,14 @@ def max_tyre_validated_up_to_c() -> float:
     return float(_data()["max_tyre"]["validated_up_to_c"])
 
 
+def fit_bounds() -> dict[str, tuple[float, float]]:
+    return {k: (float(v[0]), float(v[1])) for k, v in _data()["fit_bounds"].items()}
+
+
+def spec_weights() -> dict[str, float]:
+    return dict(_data()["weights"])
+
+
 def tested_wheels() -> tuple[str, ...]:
     return tuple(_data()["wheels"])
 

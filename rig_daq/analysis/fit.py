@@ -1,0 +1,187 @@
+"""The joint fit of SPEC 4.2: shared axle and brake parameters, per-wheel rim and tyre paths.
+
+Minimises the overall percentage RMSE, e = 100·(T_exp − T_mod)/T_exp over every component of
+every wheel on the 30 s grid, within the published bounds. Parameters are searched in [0, 1]
+(scaled to their bounds). `lsq` is scipy's bounded least squares; `anneal` is the dissertation's
+simulated annealing, seeded.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from rig_daq.thermal import ThermalParameters, WheelModel, wheel_parameters
+from rig_daq.thermal.parameters import fit_bounds, spec_weights
+
+from .runs import COMPONENTS, BrakingRun, WheelData
+
+SHARED_4 = ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis")
+PER_WHEEL_4 = ("U_sr", "U_rt", "U_ra", "U_ta")
+SHARED_5 = ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis", "U_vs", "C_v")
+PER_WHEEL_5 = ("U_vr", "U_rt", "U_ra", "U_ta")
+
+
+@dataclass(frozen=True)
+class Weights:
+    W_b: float
+    W_r: float
+    reference_c: float = 25.0
+
+    def averages(self, measured: dict[str, np.ndarray]) -> np.ndarray:
+        """(4, n) body averages from the measured values: beam and rim corrected (SPEC 4)."""
+        ref = self.reference_c
+        return np.vstack([self.W_b * measured["beam"] + (1 - self.W_b) * ref, measured["shoe"],
+                          self.W_r * measured["rim"] + (1 - self.W_r) * ref, measured["tyre"]])
+
+
+def default_weights() -> Weights:
+    w = spec_weights()
+    return Weights(w["W_b"], w["W_r"], w["reference_c"])
+
+
+class Problem:
+    """The fit's unknowns and its residuals for a set of power-averaged wheels."""
+
+    def __init__(self, wheels: dict[str, WheelData], dof: int = 4, weights: Weights | None = None) -> None:
+        if len(wheels) < 2:
+            raise ValueError(f"a joint fit needs at least two wheels, got {', '.join(wheels) or 'none'}")
+        self.wheels, self.dof = wheels, dof
+        self.weights = weights or default_weights()
+        self.shared, self.per_wheel = (SHARED_4, PER_WHEEL_4) if dof == 4 else (SHARED_5, PER_WHEEL_5)
+        bounds = fit_bounds()
+        if dof == 5:
+            bounds["C_s"] = bounds["C_s_five_dof"]
+        self.names = [*self.shared, *(f"{w}:{k}" for w in wheels for k in self.per_wheel)]
+        self.low = np.array([bounds[n.split(":")[-1]][0] for n in self.names])
+        self.high = np.array([bounds[n.split(":")[-1]][1] for n in self.names])
+        self.base = {w: wheel_parameters(w, dof=dof) for w in wheels}      # C_b, C_r, C_t stay as derived
+        self.targets = {w: self.weights.averages(d.measured) for w, d in wheels.items()}
+
+    def unscale(self, u: np.ndarray) -> np.ndarray:
+        return self.low + np.clip(u, 0.0, 1.0) * (self.high - self.low)
+
+    def scale(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.low) / (self.high - self.low)
+
+    def parameters(self, u: np.ndarray) -> dict[str, ThermalParameters]:
+        x = dict(zip(self.names, self.unscale(u), strict=True))
+        shared = {k: x[k] for k in self.shared}
+        out = {}
+        for w in self.wheels:
+            own = {k: x[f"{w}:{k}"] for k in self.per_wheel}
+            if self.dof == 5:
+                own["U_va"] = 0.0
+            out[w] = replace(self.base[w], **shared, **own)
+        return out
+
+    def simulate(self, params: ThermalParameters, t: np.ndarray, power: np.ndarray, initial: np.ndarray,
+                 ambient: float) -> np.ndarray:
+        """(4, n) model temperatures beam, shoe, rim, tyre (the virtual node left out)."""
+        model = WheelModel(params)
+        if self.dof == 5:
+            initial = np.insert(initial, 2, initial[1])   # friction surface starts at the shoe's
+        T = model.simulate_array(t, power, initial_c=initial, ambient_c=ambient)
+        return T[:, [model.states.index(c) for c in COMPONENTS]].T
+
+    def residuals(self, u: np.ndarray) -> np.ndarray:
+        out = []
+        for w, params in self.parameters(u).items():
+            data, target = self.wheels[w], self.targets[w]
+            model = self.simulate(params, data.t_s, data.power_w, target[:, 0], data.ambient_c)
+            out.append((100.0 * (target[:, 1:] - model[:, 1:]) / target[:, 1:]).ravel())
+        return np.concatenate(out)
+
+    def rmse(self, u: np.ndarray) -> float:
+        r = self.residuals(u)
+        return float(math.sqrt(np.mean(r * r)))
+
+
+@dataclass
+class FitResult:
+    method: str
+    parameters: dict[str, ThermalParameters]
+    rmse_pct: float
+    fit_s: float
+    evaluations: int
+    u: np.ndarray
+
+
+def fit_lsq(problem: Problem, start: np.ndarray | None = None) -> FitResult:
+    t0 = time.perf_counter()
+    u0 = np.full(len(problem.names), 0.5) if start is None else start
+    result = least_squares(problem.residuals, u0, bounds=(0.0, 1.0), x_scale="jac", method="trf",
+                           xtol=1e-10, ftol=1e-10, max_nfev=200 * len(u0))
+    return FitResult("lsq", problem.parameters(result.x), problem.rmse(result.x), time.perf_counter() - t0,
+                     int(result.nfev), result.x)
+
+
+def fit_anneal(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: float = 1e-9,
+               decay: float = 5e-4, step: float = 0.1) -> FitResult:
+    """SPEC 4.2: random start; perturb one parameter; accept worse with exp(−ΔRMSE/T) ≥ R;
+    T = T0·exp(−d·i) until T ≤ Tmin (≈ 55,000 iterations with the published T0, Tmin, d).
+
+    The perturbation is a normal step in the parameter's [0, 1] range whose width shrinks from
+    ``step`` to step/100 as T falls (SPEC 4.2 does not give the perturbation's size).
+    """
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(0.0, 1.0, len(problem.names))
+    cost = problem.rmse(u)
+    best_u, best = u.copy(), cost
+    iterations = int(math.ceil(math.log(t0_sim / t_min) / decay))
+    for i in range(iterations):
+        temperature = t0_sim * math.exp(-decay * i)
+        k = rng.integers(len(u))
+        trial = u.copy()
+        width = step * (temperature / t0_sim) ** (1.0 / 6.0)
+        trial[k] = min(1.0, max(0.0, trial[k] + rng.normal(0.0, width)))
+        trial_cost = problem.rmse(trial)
+        if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= rng.random():
+            u, cost = trial, trial_cost
+            if cost < best:
+                best_u, best = u.copy(), cost
+    return FitResult("anneal", problem.parameters(best_u), best, time.perf_counter() - start, iterations + 1, best_u)
+
+
+def search_weights(wheels: dict[str, WheelData], dof: int = 4, grid: tuple[float, ...] | None = None,
+                   progress=None) -> tuple[Weights, FitResult]:
+    """The grid search of SPEC 4 over (W_b, W_r) ∈ {0, 0.1, …, 1}², one lsq fit per pair."""
+    grid = tuple(round(0.1 * k, 1) for k in range(11)) if grid is None else grid
+    best: tuple[Weights, FitResult] | None = None
+    start = None
+    for wb in grid:
+        for wr in grid:
+            if wb == 0 or wr == 0:
+                continue  # a zero weight erases the measurement it corrects
+            problem = Problem(wheels, dof, Weights(wb, wr))
+            result = fit_lsq(problem, start)
+            start = result.u
+            if progress is not None:
+                progress(wb, wr, result.rmse_pct)
+            if best is None or result.rmse_pct < best[1].rmse_pct:
+                best = (problem.weights, result)
+    assert best is not None
+    return best
+
+
+def run_errors(problem: Problem, params: dict[str, ThermalParameters], run: BrakingRun) -> dict[str, float]:
+    """Percentage RMSE per component of one run, simulated with its own power and start."""
+    target = problem.weights.averages(run.measured)
+    model = problem.simulate(params[run.wheel], run.t_s, run.power_w, target[:, 0], run.ambient_c)
+    e = 100.0 * (target[:, 1:] - model[:, 1:]) / target[:, 1:]
+    return {c: float(np.sqrt(np.mean(e[i] ** 2))) for i, c in enumerate(COMPONENTS)}
+
+
+def wheel_errors(problem: Problem, params: dict[str, ThermalParameters]) -> dict[str, dict[str, float]]:
+    out = {}
+    for w, data in problem.wheels.items():
+        target = problem.targets[w]
+        model = problem.simulate(params[w], data.t_s, data.power_w, target[:, 0], data.ambient_c)
+        e = 100.0 * (target[:, 1:] - model[:, 1:]) / target[:, 1:]
+        out[w] = {c: float(np.sqrt(np.mean(e[i] ** 2))) for i, c in enumerate(COMPONENTS)}
+    return out

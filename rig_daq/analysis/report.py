@@ -1,0 +1,181 @@
+"""The analysis report: summary (JSON), plots (PNG) and report.md from a fitted Problem."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from rig_daq.thermal import WheelModel, material, wheel_spec
+from rig_daq.thermal.cfrp import rim_variant
+from rig_daq.thermal.max_tyre import MaxTyreModel
+from rig_daq.thermal.parameters import derivation, derived_wheels
+
+from .fit import FitResult, Problem, run_errors, wheel_errors
+from .runs import COMPONENTS
+
+STEADY_POWER_W = 2500.0
+
+
+def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> dict[str, float]:
+    """τ1, τ2, K of SPEC 5 from the A1 rise after brake-on (least squares on log-parameters)."""
+    mean_power = float(np.mean(power_w))
+    k0 = max(mean_power / max(float(rise_c[-1]), 0.1), 1.0)
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        tau1, tau2, k = np.exp(z)
+        return MaxTyreModel(tau1, tau2, k).rise_c(t_s, power_w) - rise_c
+
+    bounds = (np.log([10.0, 10.0, 1.0]), np.log([50000.0, 50000.0, 1000.0]))
+    best = None
+    for tau2 in (100.0, 1000.0, 3000.0):   # a few starts: τ1 = τ2 and τ1 ≫ τ2 both occur (SPEC 5)
+        z0 = np.log([3000.0, tau2, k0])
+        result = least_squares(residual, np.clip(z0, bounds[0] + 1e-9, bounds[1] - 1e-9), bounds=bounds)
+        if best is None or result.cost < best.cost:
+            best = result
+    tau1, tau2, k = sorted(np.exp(best.x[:2]), reverse=True) + [float(np.exp(best.x[2]))]
+    return {"tau1_s": float(tau1), "tau2_s": float(tau2), "K_w_per_c": float(k),
+            "rmse_c": float(np.sqrt(np.mean(best.fun ** 2)))}
+
+
+def cfrp_what_if(problem: Problem, result: FitResult) -> dict[str, Any]:
+    """SPEC 4.3 on the fitted wheels: CFRP variants whose references were all fitted (4-DoF)."""
+    if problem.dof != 4:
+        return {"note": "the CFRP what-if is built from the four-DoF fit only"}
+    out = {}
+    any_params = next(iter(result.parameters.values()))
+    shared = {k: getattr(any_params, k) for k in ("U_ba", "U_sb", "U_sa", "C_b", "C_s", "Q_friction",
+                                                   "Q_hysteresis")}
+    for name in derived_wheels():
+        how = derivation(name)
+        if not all(w in result.parameters for w in how["references"]):
+            continue
+        refs = [dataclasses.replace(wheel_spec(w), fitted={k: getattr(result.parameters[w], k)
+                                                           for k in ("U_sr", "U_rt", "U_ra", "U_ta")})
+                for w in how["references"]]
+        params = rim_variant(refs, material(how["rim_material"]), shared)
+        steady = WheelModel(params, name).steady_state(STEADY_POWER_W)
+        out[name] = {"parameters": params.as_dict(), "steady_state_2500w": steady["temperature_c"]}
+    return out
+
+
+def summarise(problem: Problem, result: FitResult, weights_searched: bool) -> dict[str, Any]:
+    per_wheel = wheel_errors(problem, result.parameters)
+    by_power: dict[str, dict[str, dict[str, float]]] = {}
+    for w, data in problem.wheels.items():
+        for run in data.runs:
+            by_power.setdefault(w, {})[f"{run.requested_w:g}W"] = run_errors(problem, result.parameters, run)
+    steady, flows, max_tyre = {}, {}, {}
+    for w, params in result.parameters.items():
+        s = WheelModel(params, w).steady_state(STEADY_POWER_W)
+        steady[w] = {c: s["temperature_c"][c] for c in COMPONENTS}
+        flows[w] = s["heat_flow_w"]
+        data = problem.wheels[w]
+        max_tyre[w] = fit_max_tyre(data.t_s, data.measured["tyre_max"] - data.measured["tyre_max"][0], data.power_w)
+    return {
+        "method": result.method, "dof": problem.dof,
+        "rmse_pct": {"overall": result.rmse_pct, **per_wheel},
+        "rmse_pct_by_power": by_power,
+        "parameters": {w: p.as_dict() for w, p in result.parameters.items()},
+        "steady_state_2500w": steady, "heat_flow_2500w": flows,
+        "weights": {"W_b": problem.weights.W_b, "W_r": problem.weights.W_r, "searched": weights_searched},
+        "fit_s": result.fit_s, "evaluations": result.evaluations,
+        "cfrp": cfrp_what_if(problem, result), "max_tyre": max_tyre,
+        "runs": {w: [r.run_id for r in d.runs] for w, d in problem.wheels.items()},
+    }
+
+
+def plots(problem: Problem, result: FitResult, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"beam": "tab:blue", "shoe": "tab:red", "rim": "tab:green", "tyre": "tab:orange"}
+    written = []
+    for w, params in result.parameters.items():
+        data, target = problem.wheels[w], problem.targets[w]
+        model = problem.simulate(params, data.t_s, data.power_w, target[:, 0], data.ambient_c)
+        hours = data.t_s / 3600
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), dpi=100, sharex=True,
+                                          gridspec_kw={"height_ratios": [3, 1.3]})
+        for i, c in enumerate(COMPONENTS):
+            top.plot(hours, target[i], ".", ms=3, color=colours[c], alpha=0.5, label=f"{c} measured")
+            top.plot(hours, model[i], "-", lw=2, color=colours[c], label=f"{c} model")
+            err = 100 * (target[i] - model[i]) / target[i]
+            bottom.plot(hours, err, color=colours[c], lw=1.2)
+        top.set_ylabel("temperature (°C)")
+        top.set_title(f"{w}: power-averaged braking ({np.mean(data.power_w):.0f} W mean), {result.method} fit")
+        top.legend(ncol=4, fontsize=8, loc="upper left")
+        top.grid(alpha=0.3)
+        bottom.axhline(0, color="k", lw=0.8)
+        bottom.set_ylabel("error (%)")
+        bottom.set_xlabel("time after brake-on (h)")
+        bottom.grid(alpha=0.3)
+        fig.tight_layout()
+        path = out / f"fit_{w}.png"
+        fig.savefig(path)
+        plt.close(fig)
+        written.append(path)
+    fig, ax = plt.subplots(figsize=(10, 5), dpi=100)
+    wheels = list(result.parameters)
+    paths = list(WheelModel(result.parameters[wheels[0]]).steady_state(STEADY_POWER_W)["heat_flow_w"])
+    width = 0.8 / len(wheels)
+    for k, w in enumerate(wheels):
+        flows = WheelModel(result.parameters[w]).steady_state(STEADY_POWER_W)["heat_flow_w"]
+        ax.bar(np.arange(len(paths)) + k * width, [flows.get(p, 0.0) for p in paths], width, label=w)
+    ax.set_xticks(np.arange(len(paths)) + width * (len(wheels) - 1) / 2, [p.replace("_", "→") for p in paths])
+    ax.set_ylabel("heat flow at steady state, 2.5 kW (W)")
+    ax.set_title("heat paths of the fitted models")
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    path = out / "heat_flows.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return [*written, path]
+
+
+def report_md(summary: dict[str, Any], images: list[Path]) -> str:
+    lines = [f"# Thermal model fit ({summary['method']}, {summary['dof']}-DoF)", "",
+             f"Overall RMSE **{summary['rmse_pct']['overall']:.3f} %**, fit in {summary['fit_s']:.2f} s; "
+             f"weights W_b = {summary['weights']['W_b']:g}, W_r = {summary['weights']['W_r']:g}"
+             f"{' (grid search)' if summary['weights']['searched'] else ' (given)'}.", "",
+             "## RMSE per wheel and component (%)", "", "| wheel | " + " | ".join(COMPONENTS) + " |",
+             "|---" * (len(COMPONENTS) + 1) + "|"]
+    for w, errors in summary["rmse_pct"].items():
+        if w != "overall":
+            lines.append(f"| {w} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
+    lines += ["", "## Fitted parameters", ""]
+    keys = list(next(iter(summary["parameters"].values())))
+    lines += ["| parameter | " + " | ".join(summary["parameters"]) + " |", "|---" * (len(summary["parameters"]) + 1)
+              + "|"]
+    for k in keys:
+        lines.append(f"| {k} | " + " | ".join(f"{p[k]:.5g}" for p in summary["parameters"].values()) + " |")
+    lines += ["", "## Steady state at 2.5 kW (°C)", "", "| wheel | " + " | ".join(COMPONENTS) + " |",
+              "|---" * (len(COMPONENTS) + 1) + "|"]
+    for w, s in summary["steady_state_2500w"].items():
+        lines.append(f"| {w} | " + " | ".join(f"{s[c]:.1f}" for c in COMPONENTS) + " |")
+    if any(k != "note" for k in summary["cfrp"]):
+        lines += ["", "## CFRP what-if (SPEC 4.3, from this fit), steady state at 2.5 kW (°C)", ""]
+        for name, data in summary["cfrp"].items():
+            if name != "note":
+                s = data["steady_state_2500w"]
+                lines.append(f"- {name}: " + ", ".join(f"{c} {s[c]:.1f}" for c in COMPONENTS))
+    lines += ["", "## Maximum tyre temperature (A1), second-order fit", "",
+              "| wheel | τ1 (s) | τ2 (s) | K (W/°C) | RMSE (°C) |", "|---|---|---|---|---|"]
+    for w, m in summary["max_tyre"].items():
+        lines.append(f"| {w} | {m['tau1_s']:.0f} | {m['tau2_s']:.0f} | {m['K_w_per_c']:.2f} | {m['rmse_c']:.3f} |")
+    lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in images]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(out: Path, summary: dict[str, Any], problem: Problem, result: FitResult) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    images = plots(problem, result, out)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "report.md").write_text(report_md(summary, images))

@@ -1,0 +1,108 @@
+"""Read run folders: the braking phase, aligned to brake-on, on the 30 s grid of SPEC 4."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rig_daq.runfolder import read_run
+
+GRID_S = 30.0
+COMPONENTS = ("beam", "shoe", "rim", "tyre")
+
+
+class AnalysisError(ValueError):
+    """Input the analysis cannot use; nothing was written."""
+
+
+@dataclass(frozen=True)
+class BrakingRun:
+    """One run's braking phase from brake-on: measured values as logged (beam at the hot end)."""
+
+    run_id: str
+    wheel: str
+    requested_w: float
+    t_s: np.ndarray            # 0, 30, 60, … s after brake-on
+    measured: dict[str, np.ndarray]   # beam, shoe (thermocouples), rim (A2), tyre (L1), tyre_max (A1)
+    power_w: np.ndarray        # braking power held over each interval
+    ambient_c: float
+
+
+def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.ndarray:
+    data = frame[["t_s", column]].dropna()
+    if len(data) < 2:
+        raise AnalysisError(f"{what}: no {column} values in the braking phase")
+    return np.interp(t, data["t_s"].to_numpy(), data[column].to_numpy())
+
+
+def load_run(folder: str | Path) -> BrakingRun:
+    folder = Path(folder)
+    meta = read_run(folder)
+    if meta is None or "wheel" not in meta:
+        raise AnalysisError(f"{folder} is not a run folder (no readable run.json)")
+    try:
+        plc = pd.read_csv(folder / "plc.csv")
+        tcs = pd.read_csv(folder / "thermocouples.csv")
+        thermal = pd.read_csv(folder / "thermal.csv")
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise AnalysisError(f"{folder}: unreadable data file ({exc})") from None
+    braking = plc[plc["phase"] == "braking"]
+    if braking.empty:
+        raise AnalysisError(f"{folder}: the run has no braking phase")
+    start, end = float(braking["t_s"].iloc[0]), float(braking["t_s"].iloc[-1])
+    if end - start < 10 * GRID_S:
+        raise AnalysisError(f"{folder}: the braking phase lasts only {end - start:.0f} s")
+    grid = np.arange(0.0, end - start + 1e-9, GRID_S)
+    absolute = grid + start
+    window = lambda frame: frame[(frame["t_s"] >= start - GRID_S) & (frame["t_s"] <= end + GRID_S)]  # noqa: E731
+    tcs, thermal = window(tcs), window(thermal)
+    measured = {
+        "beam": _interp(tcs, "beam_c", absolute, str(folder)),
+        "shoe": _interp(tcs, "shoe_c", absolute, str(folder)),
+        "rim": _interp(thermal, "rim_c", absolute, str(folder)),
+        "tyre": _interp(thermal, "tyre_avg_c", absolute, str(folder)),
+        "tyre_max": _interp(thermal, "tyre_max_c", absolute, str(folder)),
+    }
+    power = braking[["t_s", "braking_power_w"]].dropna()
+    requested = float(meta.get("setpoints", {}).get("braking_power_w") or 0.0)
+    if len(power) >= 2:
+        # mean over each 30 s interval of what was logged (held over the interval, as the model takes it)
+        edges = np.append(absolute, absolute[-1] + GRID_S)
+        sums = np.histogram(power["t_s"], bins=edges, weights=power["braking_power_w"])[0]
+        counts = np.histogram(power["t_s"], bins=edges)[0]
+        power_w = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+        power_w = pd.Series(power_w).ffill().bfill().to_numpy()
+    else:
+        power_w = np.full(grid.size, requested)
+    ambient = meta.get("ambient_c")
+    return BrakingRun(meta["id"], meta["wheel"], requested, grid, measured, power_w,
+                      float(ambient) if ambient is not None else 25.0)
+
+
+@dataclass(frozen=True)
+class WheelData:
+    """Power-averaged curves of one wheel (SPEC 4.2), and the runs behind them."""
+
+    wheel: str
+    t_s: np.ndarray
+    measured: dict[str, np.ndarray]
+    power_w: np.ndarray
+    ambient_c: float
+    runs: tuple[BrakingRun, ...]
+
+
+def power_average(runs: list[BrakingRun]) -> dict[str, WheelData]:
+    """Group by wheel; average each component and the power over the runs (linear premise)."""
+    by_wheel: dict[str, list[BrakingRun]] = {}
+    for run in runs:
+        by_wheel.setdefault(run.wheel, []).append(run)
+    out = {}
+    for wheel, group in sorted(by_wheel.items()):
+        n = min(r.t_s.size for r in group)
+        measured = {k: np.mean([r.measured[k][:n] for r in group], axis=0) for k in group[0].measured}
+        out[wheel] = WheelData(wheel, group[0].t_s[:n], measured, np.mean([r.power_w[:n] for r in group], axis=0),
+                               float(np.mean([r.ambient_c for r in group])), tuple(group))
+    return out

@@ -1,0 +1,120 @@
+"""Analysis: run folders → power-averaged curves → joint fit → report (SPEC 4.2)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from plc_sim.synth import synthesize_run
+from rig_daq.analysis.fit import Problem, Weights, fit_anneal, fit_lsq, search_weights
+from rig_daq.analysis.report import fit_max_tyre
+from rig_daq.analysis.runs import AnalysisError, load_run, power_average
+from rig_daq.thermal import WheelModel, max_tyre_model, wheel_parameters
+
+WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
+POWERS = (1000, 2000, 3000, 4000)
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    data = tmp_path_factory.mktemp("runs")
+    return [synthesize_run(data, w, p, seed=i) for i, (w, p) in enumerate((w, p) for w in WHEELS for p in POWERS)]
+
+
+@pytest.fixture(scope="module")
+def problem(folders):
+    return Problem(power_average([load_run(f) for f in folders]))
+
+
+def truth(problem):
+    """The plant's own parameters in the fit's coordinates: the noise floor."""
+    params = {w: wheel_parameters(w) for w in problem.wheels}
+    first = params[WHEELS[0]]
+    x = [getattr(params[n.split(":")[0]], n.split(":")[1]) if ":" in n else getattr(first, n) for n in problem.names]
+    return problem.scale(np.array(x))
+
+
+def test_runs_are_aligned_to_brake_on_on_a_30s_grid(folders):
+    run = load_run(folders[0])
+    assert run.t_s[0] == 0 and np.all(np.diff(run.t_s) == 30.0) and run.t_s[-1] == pytest.approx(4 * 3600)
+    assert run.power_w[0] == pytest.approx(1000.0, rel=0.01) and run.power_w[-1] > run.power_w[0]  # SPEC 2 drift
+    assert run.measured["shoe"][0] < 40 < run.measured["shoe"][-1]
+
+
+def test_lsq_reaches_the_noise_floor_and_the_plant_steady_state(problem):
+    floor = problem.rmse(truth(problem))
+    result = fit_lsq(problem)
+    assert abs(result.rmse_pct - floor) < 0.5
+    for w, params in result.parameters.items():
+        fitted = WheelModel(params).steady_state(2500.0)["temperature_c"]
+        plant = WheelModel(wheel_parameters(w)).steady_state(2500.0)["temperature_c"]
+        for body in fitted:
+            assert fitted[body] == pytest.approx(plant[body], abs=2.0), (w, body)
+
+
+def test_anneal_is_reproducible_for_a_seed(problem):
+    short = dict(t0_sim=1.0, decay=1e-2)      # the SPEC schedule (T0 1000, d 5e-4) runs in bench/fit.py
+    a, b = fit_anneal(problem, seed=7, **short), fit_anneal(problem, seed=7, **short)
+    c = fit_anneal(problem, seed=8, **short)
+    assert a.rmse_pct == b.rmse_pct and np.array_equal(a.u, b.u)
+    assert c.rmse_pct != a.rmse_pct
+    start = problem.rmse(np.random.default_rng(7).uniform(0, 1, len(problem.names)))
+    assert a.rmse_pct < start / 3
+
+
+def test_weight_search_finds_the_plants_weighting(folders):
+    wheels = power_average([load_run(f) for f in folders])
+    weights, result = search_weights(wheels, grid=(0.1, 0.2, 0.3, 1.0))
+    assert (weights.W_b, weights.W_r) == (0.2, 1.0)
+    assert result.rmse_pct < fit_lsq(Problem(wheels, weights=Weights(0.1, 1.0))).rmse_pct
+
+
+def test_max_tyre_second_order_fit_recovers_spec5(problem):
+    for w, data in problem.wheels.items():
+        got = fit_max_tyre(data.t_s, data.measured["tyre_max"] - data.measured["tyre_max"][0], data.power_w)
+        want = max_tyre_model(w)
+        assert got["K_w_per_c"] == pytest.approx(want.K_w_per_c, rel=0.05), w
+        assert got["tau1_s"] == pytest.approx(want.tau1_s, rel=0.1), w
+
+
+def test_five_dof_fit_runs(problem):
+    five = Problem(problem.wheels, dof=5)
+    result = fit_lsq(five)
+    assert result.rmse_pct < 1.0 and set(result.parameters["dual-steel"].as_dict()) >= {"U_vs", "C_v"}
+
+
+def test_analyze_cli_writes_report_and_json(folders, tmp_path):
+    out = tmp_path / "report"
+    done = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(out),
+                           "--json"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert {"method", "rmse_pct", "parameters", "steady_state_2500w", "weights", "fit_s"} <= set(summary)
+    assert summary["method"] == "lsq" and set(summary["rmse_pct"]) == {"overall", *WHEELS}
+    assert set(summary["parameters"]["dual-steel"]) >= {"U_ba", "U_sr", "C_t", "Q_hysteresis"}
+    assert set(summary["cfrp"]) == {"dual-cfrp", "single-cfrp"}
+    assert set(summary["rmse_pct_by_power"]["single-steel"]) == {"1000W", "2000W", "3000W", "4000W"}
+    for name in ("report.md", "summary.json", "heat_flows.png", "fit_dual-steel.png"):
+        assert (out / name).stat().st_size > 0
+    assert "![fit_dual-steel](fit_dual-steel.png)" in (out / "report.md").read_text()
+
+
+def test_bad_input_is_refused_and_nothing_written(folders, tmp_path):
+    def analyze(*args):
+        return subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, args), "--out",
+                               str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    not_a_run = tmp_path / "photos"
+    not_a_run.mkdir()
+    r = analyze(not_a_run, *folders)
+    assert r.returncode == 2 and "not a run folder" in r.stderr
+    r = analyze(folders[0].parent)
+    assert r.returncode == 2 and "run folders: pass them" in r.stderr
+    one_wheel = [f for f in folders if "dual-steel" in f.name]
+    r = analyze(*one_wheel)
+    assert r.returncode == 2 and "at least two wheels" in r.stderr
+    assert not (tmp_path / "out").exists()
+    free_roll_only = synthesize_run(tmp_path / "short", "dual-steel", 1000, free_roll_h=0.5, braking_h=0.001)
+    with pytest.raises(AnalysisError, match="braking phase"):
+        load_run(free_roll_only)
