@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -109,6 +109,7 @@ class FitResult:
     fit_s: float
     evaluations: int
     u: np.ndarray
+    solutions: list[float] = field(default_factory=list)   # every annealing solution's RMSE
 
 
 def fit_lsq(problem: Problem, start: np.ndarray | None = None) -> FitResult:
@@ -121,30 +122,51 @@ def fit_lsq(problem: Problem, start: np.ndarray | None = None) -> FitResult:
 
 
 def fit_anneal(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: float = 1e-9,
-               decay: float = 5e-4, step: float = 0.1) -> FitResult:
-    """SPEC 4.2: random start; perturb one parameter; accept worse with exp(−ΔRMSE/T) ≥ R;
-    T = T0·exp(−d·i) until T ≤ Tmin (≈ 55,000 iterations with the published T0, Tmin, d).
+               decay: float = 5e-4, step: float = 0.1, restarts: int = 1) -> FitResult:
+    """The best of ``restarts`` independent annealing solutions, seeds seed, seed+1, … (the
+    dissertation ran 100 and averaged them); each is `anneal_once`."""
+    results = [anneal_once(problem, seed + k, t0_sim, t_min, decay, step) for k in range(restarts)]
+    best = min(results, key=lambda r: r.rmse_pct)
+    best.fit_s = sum(r.fit_s for r in results)
+    best.evaluations = sum(r.evaluations for r in results)
+    best.solutions = [r.rmse_pct for r in results]
+    return best
 
-    The perturbation is a normal step in the parameter's [0, 1] range whose width shrinks from
-    ``step`` to step/100 as T falls (SPEC 4.2 does not give the perturbation's size).
+
+def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: float = 1e-9,
+                decay: float = 5e-4, step: float = 0.1) -> FitResult:
+    """SPEC 4.2: random start; perturb one randomly chosen parameter; accept a worse cost when
+    exp(−ΔRMSE/T) ≥ R, R uniform in [0, 1); T = T0·exp(−d·i) until T ≤ Tmin (≈ 55,000 iterations
+    with the published T0, Tmin and d).
+
+    SPEC 4.2 does not give the perturbation's size: here a normal step in the parameter's [0, 1]
+    range, each parameter's own width adapted from its own acceptance rate (Corana et al., 1987),
+    so that sensitive parameters take small steps and insensitive ones large steps.
     """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.0, 1.0, len(problem.names))
     cost = problem.rmse(u)
     best_u, best = u.copy(), cost
+    n = len(u)
+    width, tried, accepted = np.full(n, step), np.zeros(n), np.zeros(n)
     iterations = int(math.ceil(math.log(t0_sim / t_min) / decay))
     for i in range(iterations):
         temperature = t0_sim * math.exp(-decay * i)
-        k = rng.integers(len(u))
+        k = int(rng.integers(n))
         trial = u.copy()
-        width = step * (temperature / t0_sim) ** (1.0 / 6.0)
-        trial[k] = min(1.0, max(0.0, trial[k] + rng.normal(0.0, width)))
+        trial[k] = min(1.0, max(0.0, trial[k] + rng.normal(0.0, width[k])))
         trial_cost = problem.rmse(trial)
+        tried[k] += 1
         if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= rng.random():
             u, cost = trial, trial_cost
+            accepted[k] += 1
             if cost < best:
                 best_u, best = u.copy(), cost
+        if i % (20 * n) == 20 * n - 1:
+            rate = accepted / np.maximum(tried, 1)
+            width = np.clip(width * np.where(rate > 0.4, 1.25, np.where(rate < 0.2, 0.8, 1.0)), 1e-5, 0.5)
+            tried[:], accepted[:] = 0, 0
     return FitResult("anneal", problem.parameters(best_u), best, time.perf_counter() - start, iterations + 1, best_u)
 
 

@@ -25,6 +25,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                    help="measured-to-average weightings: 'given' (SPEC 4: 0.2, 1.0), 'search' (grid "
                         "{0.1…1}², one fit each) or two numbers")
     p.add_argument("--seed", type=int, default=0, help="annealing seed")
+    p.add_argument("--restarts", type=int, default=1, help="annealing: best of this many seeded solutions")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_analyze, prog=p.prog)
 
@@ -62,7 +63,8 @@ def _analyze(args: argparse.Namespace) -> int:
     else:
         searched = False
     problem = Problem(wheels, args.dof, weights)     # ValueError for one wheel only: nothing written
-    result = fit_lsq(problem) if args.method == "lsq" else fit_anneal(problem, seed=args.seed)
+    result = fit_lsq(problem) if args.method == "lsq" else fit_anneal(problem, seed=args.seed,
+                                                                              restarts=max(1, args.restarts))
     summary = summarise(problem, result, searched)
     write_report(args.out, summary, problem, result)
     if args.json:

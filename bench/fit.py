@@ -1,0 +1,61 @@
+"""Wall time of one joint four-wheel fit by each method, on simulated run folders of the four
+tested wheels at 1, 2, 3 and 4 kW (plant on the published parameters, sensor noise on).
+
+Prints each method's wall time and overall RMSE, the noise floor (the plant's own parameters),
+anneal/lsq RMSE ratio (target ≤ 1.5), and both against the dissertation's figure of about one
+minute per annealing solution in MATLAB (target: lsq under 2 s).
+
+    python bench/fit.py [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import numpy as np
+
+from plc_sim.synth import synthesize_run
+from rig_daq.analysis.fit import Problem, fit_anneal, fit_lsq
+from rig_daq.analysis.runs import load_run, power_average
+from rig_daq.thermal import WheelModel, wheel_parameters
+
+MATLAB_ANNEAL_S = 60.0
+WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--restarts", type=int, default=3, help="annealing solutions (best kept)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as data:
+        start = time.perf_counter()
+        folders = [synthesize_run(data, w, p, seed=i)
+                   for i, (w, p) in enumerate((w, p) for w in WHEELS for p in (1000, 2000, 3000, 4000))]
+        made = time.perf_counter() - start
+        problem = Problem(power_average([load_run(f) for f in folders]))
+    truth = {w: wheel_parameters(w) for w in WHEELS}
+    x = [getattr(truth[n.split(":")[0]], n.split(":")[1]) if ":" in n else getattr(truth[WHEELS[0]], n)
+         for n in problem.names]
+    floor = problem.rmse(problem.scale(np.array(x)))
+    lsq = fit_lsq(problem)
+    anneal = fit_anneal(problem, seed=args.seed, restarts=args.restarts)
+    print(f"data: 16 simulated runs (4 wheels × 1–4 kW, 4 h braking) made in {made:.1f} s; noise floor "
+          f"{floor:.3f} % RMSE")
+    for r in (lsq, anneal):
+        worst = max(abs(WheelModel(p).steady_state(2500.0)["temperature_c"][b] -
+                        WheelModel(truth[w]).steady_state(2500.0)["temperature_c"][b])
+                    for w, p in r.parameters.items() for b in ("beam", "shoe", "rim", "tyre"))
+        print(f"{r.method:6s}: {r.fit_s:6.2f} s, {r.evaluations:6d} model evaluations, RMSE {r.rmse_pct:.3f} %, "
+              f"worst 2.5 kW steady-state error {worst:.2f} °C; {MATLAB_ANNEAL_S / r.fit_s:.0f}× faster than "
+              f"one MATLAB annealing solution (~{MATLAB_ANNEAL_S:.0f} s)")
+    print("annealing solutions (seeds " + ", ".join(str(args.seed + k) for k in range(args.restarts)) + "): RMSE "
+          + ", ".join(f"{e:.3f} % (×{e / lsq.rmse_pct:.2f})" for e in anneal.solutions))
+    print(f"lsq under 2 s: {'yes' if lsq.fit_s < 2 else 'NO'}; best anneal/lsq RMSE ratio "
+          f"{anneal.rmse_pct / lsq.rmse_pct:.2f} (target ≤ 1.5)")
+
+
+if __name__ == "__main__":
+    main()
