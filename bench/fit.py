@@ -48,9 +48,11 @@ def main() -> None:
         worst = max(abs(WheelModel(p).steady_state(2500.0)["temperature_c"][b] -
                         WheelModel(truth[w]).steady_state(2500.0)["temperature_c"][b])
                     for w, p in r.parameters.items() for b in ("beam", "shoe", "rim", "tyre"))
-        print(f"{r.method:6s}: {r.fit_s:6.2f} s, {r.evaluations:6d} model evaluations, RMSE {r.rmse_pct:.3f} %, "
-              f"worst 2.5 kW steady-state error {worst:.2f} °C; {MATLAB_ANNEAL_S / r.fit_s:.0f}× faster than "
-              f"one MATLAB annealing solution (~{MATLAB_ANNEAL_S:.0f} s)")
+        solutions = max(len(r.solutions), 1)
+        per_solution = r.fit_s / solutions
+        print(f"{r.method:6s}: {r.fit_s:6.2f} s ({solutions} solution{'s' if solutions > 1 else ''}, "
+              f"{per_solution:.2f} s each), RMSE {r.rmse_pct:.3f} %, worst 2.5 kW steady-state error {worst:.2f} °C; "
+              f"{MATLAB_ANNEAL_S / per_solution:.1f}× faster per solution than MATLAB's ~{MATLAB_ANNEAL_S:.0f} s")
     print("annealing solutions (seeds " + ", ".join(str(args.seed + k) for k in range(args.restarts)) + "): RMSE "
           + ", ".join(f"{e:.3f} % (×{e / lsq.rmse_pct:.2f})" for e in anneal.solutions))
     print(f"lsq under 2 s: {'yes' if lsq.fit_s < 2 else 'NO'}; best anneal/lsq RMSE ratio "
