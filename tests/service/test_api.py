@@ -121,7 +121,6 @@ def test_serve_refuses_to_start_without_a_token(tmp_path):
     out = subprocess.run([sys.executable, "-m", "rig_daq", "serve", "--config", str(config)], capture_output=True,
                          text=True, timeout=60, env=env)
     assert out.returncode == 2 and "no token" in out.stderr
-    assert TOKEN  # the fixture's token is not this server's
 
 
 def test_cli_client_start_status_watch_abort(live):
