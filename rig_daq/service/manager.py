@@ -6,7 +6,6 @@ import threading
 import time
 import traceback
 from contextlib import AbstractContextManager, closing
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -140,7 +139,3 @@ class RunManager:
         if self._thread is not None:
             self._thread.join(timeout)
 
-
-def request_from(body: dict[str, Any]) -> TestRequest:
-    fields = {k: body.get(k) for k in TestRequest.__dataclass_fields__ if body.get(k) is not None}
-    return replace(TestRequest(body["wheel"], body["braking_power_w"]), **fields)
