@@ -102,6 +102,7 @@ def inject_at(braking_s, fault):
     (lambda sim: sim.drop_s7(), "PLC unreachable"),
     (lambda sim: sim.open_thermocouple("shoe"), "thermocouple shoe: open circuit"),
     (lambda sim: sim.stop_camera(), "camera silent"),
+    (lambda sim: sim.freeze_thermocouple("beam"), "thermocouple beam: frozen"),
 ])
 def test_faults_mid_braking_end_in_the_safe_state(tmp_path, fault, reason):
     meta, folder, plc, plant = run_test(tmp_path, "dual-steel", 2500, 0.2, 0.5, inject=inject_at(120, fault))
