@@ -25,14 +25,18 @@ def test_no_server_errors_on_any_operation(tmp_path):
 
 def fuzz_operation(server, operation, seen):
     @given(case=operation.as_strategy())
-    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), database=None,
+              derandomize=True)
     def fuzz(case):
         for token in (TOKEN, "not-the-token"):
             response = case.call(base_url=server.url, headers={"Authorization": f"Bearer {token}"}, timeout=10)
             assert response.status_code < 500, \
                 f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
             if token != TOKEN and operation.path != "/health":
-                assert response.status_code == 401
+                # refused before anything is looked up; or, for a path that no route matches once
+                # normalised (a generated file name with "/../" in it), the router's bare 404
+                assert response.status_code == 401 or (response.status_code == 404 and
+                                                        response.json() == {"detail": "Not Found"}), response.text
             seen.add((operation.method.upper(), operation.path, response.status_code))
 
     fuzz()
