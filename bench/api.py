@@ -23,14 +23,9 @@ import time
 
 import httpx
 
+from rig_daq.acquisition import free_port
+
 TOKEN = "bench-token"
-
-
-def free_port() -> int:
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def subscriber(url: str, run_id: str, counts: dict, done: threading.Event) -> None:

@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rig_daq.acquisition import SimSettings, simulated_rig
+from rig_daq.acquisition import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
 
 
@@ -37,7 +37,7 @@ def main() -> None:
         if not memory or status["t_s"] - memory[-1][0] >= 3600:
             memory.append((status["t_s"], rss_mb()))
 
-    with tempfile.TemporaryDirectory() as data, simulated_rig(settings=SimSettings(wheel=args.wheel)) as io:
+    with tempfile.TemporaryDirectory() as data, simulated_rig(wheel=args.wheel) as io:
         test = AlpineTest(io, TestRequest(args.wheel, args.power, args.hours_each, args.hours_each), data,
                           progress=progress)
         start = time.perf_counter()

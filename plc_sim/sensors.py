@@ -7,6 +7,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from drivers.camera.regions import TyreGeometry
+from rig_daq.thermal.parameters import spec_weights
 
 from .plant import Plant, constants
 
@@ -22,8 +23,9 @@ class Thermocouples:
         self.rng = rng
         self.noise_c = s["thermocouple_noise_c"]
         self.offset_c = dict(zip(THERMOCOUPLES, rng.uniform(-1, 1, 3) * s["thermocouple_accuracy_c"], strict=True))
-        self.beam_weight = s["beam_weight"]
-        self.beam_reference_c = s["beam_reference_c"]
+        weights = spec_weights()   # SPEC 4: beam average = W_b·measured + (1 − W_b)·T_ref
+        self.beam_weight = weights["W_b"]
+        self.beam_reference_c = weights["reference_c"]
         self.bolt_fraction = s["bolt_fraction"]
 
     def true_c(self, plant: Plant) -> dict[str, float]:

@@ -63,49 +63,46 @@ def connect_rig(config: RigConfig, clock: Clock = REAL_CLOCK) -> RigIO:
     return RigIO(clock, plc, tcs, LoadCell(config.loadcell, clock), ExportWatcher(config.camera, clock), config)
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1 (for the simulator's servers)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-@dataclass(frozen=True)
-class SimSettings:
-    wheel: str = "dual-steel"
-    dof: int = 4
-    ambient_c: float = 25.0
-    seed: int = 0
-    camera_size: tuple[int, int] = (160, 120)   # smaller than a T640 frame: 960 images in seconds
-    camera_raw_format: str = "raw"
-    speed: float | None = None                  # None: lockstep, flat out; else at most × real time
+# What the service simulates unless told otherwise: a 160×120 camera stored raw, so that the 960
+# images of an 8 h test take seconds (plc_sim's own default is the T640's 640×480 PNG).
+SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
 
 
 @contextmanager
-def simulated_rig(base: RigConfig | None = None, settings: SimSettings | None = None) -> Iterator[RigIO]:
-    """The in-process simulator and the drivers connected to it."""
+def simulated_rig(base: RigConfig | None = None, speed: float | None = None, **options: Any) -> Iterator[RigIO]:
+    """The in-process simulator and the drivers connected to it.
+
+    ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
+    runs lockstep flat out, otherwise at most ×speed real time.
+    """
     from plc_sim.clock import PacedSimClock, SimClock
     from plc_sim.rig import SimOptions, SimulatedRig, scaled_camera
 
     base = base or RigConfig()
-    settings = settings or SimSettings()
+    options = {**SERVICE_SIM_DEFAULTS, **options}
     with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
-        width, height = settings.camera_size
+        width, height = options["camera_size"]
         camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
         channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
         config = dataclasses.replace(
             base,
-            plc=dataclasses.replace(base.plc, host="127.0.0.1", port=_free_port(), read_timeout_s=0.5,
+            plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
                                     reconnect_attempts=2, reconnect_delay_s=0.1),
-            loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=_free_port(), timeout_s=0.5),
+            loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
             can_thermocouples=dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel,
                                                   options={}),
             camera=camera,
             protocol=dataclasses.replace(base.protocol, thermocouple_source="can"),
         )
-        rig = SimulatedRig(config, SimOptions(
-            wheel=settings.wheel, dof=settings.dof, ambient_c=settings.ambient_c, seed=settings.seed,
-            camera_size=settings.camera_size, camera_raw_format=settings.camera_raw_format, can_channel=channel))
-        clock = PacedSimClock(rig, settings.speed) if settings.speed else SimClock(rig)
+        rig = SimulatedRig(config, SimOptions(**options, can_channel=channel))
+        clock = PacedSimClock(rig, speed) if speed else SimClock(rig)
         try:
             io = connect_rig(config, clock)
             io.simulator = rig

@@ -8,14 +8,14 @@ import pandas as pd
 import pytest
 
 from drivers.config import ProtocolConfig
-from rig_daq.acquisition import SimSettings, simulated_rig
+from rig_daq.acquisition import simulated_rig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 
 
 def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **request):
     """Run a test on the lockstep simulator; ``inject(test, sim)`` is called every simulated second."""
-    with simulated_rig(settings=SimSettings(wheel=wheel)) as io:
+    with simulated_rig(wheel=wheel) as io:
         test = AlpineTest(io, TestRequest(wheel, power, free_roll_h, braking_h, **request), tmp_path)
         if inject is not None:
             test.progress = lambda status: inject(test, io.simulator)

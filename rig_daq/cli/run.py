@@ -11,7 +11,7 @@ import pandas as pd
 
 from drivers.config import RigConfig, load_config
 from drivers.s7 import PlcError
-from rig_daq.acquisition import SimSettings, connect_rig, simulated_rig
+from rig_daq.acquisition import connect_rig, simulated_rig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 from rig_daq.thermal import all_wheels
@@ -122,11 +122,10 @@ def _run(args: argparse.Namespace) -> int:
     progress = Progress(args.quiet)
     try:
         if args.sim:
-            settings = SimSettings(wheel=args.wheel, dof=args.dof, ambient_c=25.0 if args.ambient is None
-                                   else args.ambient, seed=args.seed)
-            with simulated_rig(config, settings) as io:
-                meta = {"clock": "simulated", "simulator": {"wheel": args.wheel, "dof": args.dof,
-                                                            "ambient_c": settings.ambient_c, "seed": args.seed}}
+            simulator = {"wheel": args.wheel, "dof": args.dof, "seed": args.seed,
+                         "ambient_c": 25.0 if args.ambient is None else args.ambient}
+            with simulated_rig(config, **simulator) as io:
+                meta = {"clock": "simulated", "simulator": simulator}
                 result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
         else:
             io = connect_rig(config)
