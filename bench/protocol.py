@@ -30,6 +30,8 @@ def main() -> None:
     parser.add_argument("--wheel", default="dual-steel")
     parser.add_argument("--power", type=float, default=2500.0)
     parser.add_argument("--hours-each", type=float, default=4.0)
+    parser.add_argument("--in-process", action="store_true",
+                        help="the simulator on the service's own thread (default: its own process)")
     args = parser.parse_args()
     memory: list[tuple[float, float]] = []
 
@@ -37,7 +39,7 @@ def main() -> None:
         if not memory or status["t_s"] - memory[-1][0] >= 3600:
             memory.append((status["t_s"], rss_mb()))
 
-    with tempfile.TemporaryDirectory() as data, simulated_rig(wheel=args.wheel) as io:
+    with tempfile.TemporaryDirectory() as data, simulated_rig(wheel=args.wheel, process=not args.in_process) as io:
         test = AlpineTest(io, TestRequest(args.wheel, args.power, args.hours_each, args.hours_each), data,
                           progress=progress)
         start = time.perf_counter()

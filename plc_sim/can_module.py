@@ -32,7 +32,8 @@ class CanModuleSender:
         # the signal names of each channel, built once (this runs 10 times a simulated second)
         self._names = {ch: (f"Ch{ch}Status", f"Ch{ch}Temp") for ch in CHANNELS}
 
-    def frames(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> list[can.Message]:
+    def frames(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float,
+               timestamp: float = 0.0) -> list[can.Message]:
         cj = _clip(cold_junction_c, *self._cj_range)
         out = []
         for frame, channels in self._groups:
@@ -42,9 +43,10 @@ class CanModuleSender:
                 status_name, temp_name = self._names[ch]
                 values[status_name] = STATUS_CODE[status]
                 values[temp_name] = _clip(temp, -2048, 2047) if status == "ok" else 0.0
-            out.append(can.Message(arbitration_id=frame.frame_id, data=frame.encode(values), is_extended_id=False))
+            out.append(can.Message(arbitration_id=frame.frame_id, data=frame.encode(values), is_extended_id=False,
+                                   timestamp=timestamp))
         return out
 
-    def send(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float) -> None:
-        for msg in self.frames(readings, cold_junction_c):
+    def send(self, readings: Mapping[int, tuple[float, str]], cold_junction_c: float, timestamp: float = 0.0) -> None:
+        for msg in self.frames(readings, cold_junction_c, timestamp):
             self.bus.send(msg)

@@ -3,6 +3,7 @@ heartbeat watchdog, steps the plant and writes DB12 — the same map the real S7
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,7 @@ from drivers.s7.dbmap import COMMANDS, MEASUREMENTS, PARAMETERS
 from .pid import Pid
 from .plant import Plant, PlantInputs, constants
 from .s7_server import S7Server
+from .shared import SharedMemory
 
 
 @dataclass
@@ -24,7 +26,7 @@ class PlcFaults:
 
 
 class SoftPlc:
-    def __init__(self, server: S7Server, plant: Plant, rng: np.random.Generator,
+    def __init__(self, server: S7Server | SharedMemory, plant: Plant, rng: np.random.Generator,
                  limits: RigLimits | None = None) -> None:
         self.server = server
         self.plant = plant
@@ -50,12 +52,20 @@ class SoftPlc:
         self.alarm_overload = False
         self._brake_enabled = False
         self.inputs = PlantInputs()
+        self._image = bytearray(MEASUREMENTS.size)
+        # DB12 images of scans after this time are held back, the latest one published once allowed
+        # (the simulator in its own process runs a little ahead, yet a read at the service's whole
+        # seconds sees exactly that second's measurements)
+        self.publish_until_s = math.inf
+        self._held = False
 
     def _read_blocks(self) -> None:
-        raw = bytes(self.server.areas[COMMANDS.number])
+        areas = self.server.areas
+        with self.server.lock.held():   # a client's write may be under way (from another process, too)
+            raw, raw_parameters = bytes(areas[COMMANDS.number]), bytes(areas[PARAMETERS.number])
         if raw != self._commands_raw:
             self._commands_raw, self.commands = raw, COMMANDS.decode(raw)
-        raw = bytes(self.server.areas[PARAMETERS.number])
+        raw = raw_parameters
         if raw != self._parameters_raw:
             self._parameters_raw, p = raw, PARAMETERS.decode(raw)
             self.parameters = p
@@ -139,5 +149,14 @@ class SoftPlc:
             "heartbeat_echo": self._last_heartbeat or 0,
             "scan_count": self.scan_count % 2**32,
         }
-        with self.server.locked(MEASUREMENTS) as area:
-            MEASUREMENTS.encode(values, area)
+        MEASUREMENTS.encode(values, self._image)
+        self._held = True
+        self.publish(self.publish_until_s)
+
+    def publish(self, until_s: float) -> None:
+        """Let DB12 show scans up to ``until_s``; publishes the held image if its scan is due."""
+        self.publish_until_s = until_s
+        if self._held and self.t_s <= until_s + 1e-9:
+            with self.server.locked(MEASUREMENTS) as area:
+                area[:] = self._image
+            self._held = False

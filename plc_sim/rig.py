@@ -20,6 +20,7 @@ from .plant import Plant, constants
 from .plc import SoftPlc
 from .s7_server import S7Server
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
+from .shared import SharedMemory
 from .socketcand import SocketcandServer
 
 
@@ -35,6 +36,7 @@ class SimOptions:
     can_interface: str = "virtual"            # or "socketcand": serve CAN on TCP port can_channel
     can_channel: str = "rig"
     can_high_resolution: bool = True
+    can_sim_timestamps: bool = False          # stamp frames with simulated time (a reader on the sim's clock)
 
 
 def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -62,16 +64,21 @@ class RigFaults:
 class SimulatedRig:
     """Servers answer on ``config``'s ports and folders; the service connects as to the real rig."""
 
-    def __init__(self, config: RigConfig, options: SimOptions | None = None) -> None:
+    def __init__(self, config: RigConfig, options: SimOptions | None = None,
+                 memory: SharedMemory | None = None) -> None:
+        """``memory``: the PLC's DBs and the load cell's force live there, served by plc_sim.servers
+        in another process, instead of by servers started here."""
         self.options = options or SimOptions()
         self.config = config
         opts = self.options
         self.scan_s = opts.scan_s or constants()["scan"]["period_s"]
         self.rng = np.random.default_rng(opts.seed)
         self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
-        self.s7 = S7Server(config.plc.port).start()
+        self.memory = memory
+        self.s7: S7Server | SharedMemory = memory if memory is not None else S7Server(config.plc.port).start()
         self.plc = SoftPlc(self.s7, self.plant, self.rng, config.limits)
-        self.loadcell = LoadCellServer(config.loadcell).start()
+        self.loadcell: LoadCellServer | SharedMemory = memory if memory is not None else \
+            LoadCellServer(config.loadcell).start()
         if opts.can_interface == "socketcand":   # serve CAN over loopback TCP to other processes
             self.can_bus = SocketcandServer(int(opts.can_channel))
         else:
@@ -127,7 +134,8 @@ class SimulatedRig:
                 frames[channel] = (0.0, "open_circuit")
             else:
                 frames[channel] = (frozen.get(name, readings[name]), "ok")
-        self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c)
+        self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
+                             timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
 
     def camera_targets(self) -> dict[str, float]:
         return {"tyre_avg_c": self.plant.temperature("tyre"), "tyre_max_c": self.plant.max_tyre_c,
@@ -145,20 +153,35 @@ class SimulatedRig:
                                raw_format=self.options.camera_raw_format)
         self.last_export = (path, self.t_s, targets)
 
+    def snapshot(self) -> dict[str, float | bool]:
+        """The plant's and PLC's state now, as plain values (for another process)."""
+        p = self.plant
+        return {"t_s": self.t_s, "speed_kmh": p.speed_kmh, "axle_force_n": p.axle_force_n,
+                "braking_power_w": p.braking_power_w, "driving_power_w": p.driving_power_w,
+                "pressure_bar": p.pressure_bar, "shoe_c": p.temperature("shoe"), "tyre_c": p.temperature("tyre"),
+                "rim_c": p.temperature("rim"), "safe_state": self.plc.safe_state,
+                "alarm_watchdog": self.plc.alarm_watchdog, "images": self._image_number}
+
     # -- faults -----------------------------------------------------------------------------
+    def _servers(self) -> tuple[S7Server, LoadCellServer]:
+        if isinstance(self.s7, SharedMemory) or isinstance(self.loadcell, SharedMemory):
+            raise RuntimeError("the S7 and Modbus servers run in the servers' process: fault them there")
+        return self.s7, self.loadcell
+
     def drop_s7(self) -> None:
         """The PLC's Ethernet link goes down (the server stops answering connections)."""
-        self.s7.stop()
+        self._servers()[0].stop()
 
     def restore_s7(self) -> None:
-        if not self.s7.running:
-            self.s7.start()
+        s7 = self._servers()[0]
+        if not s7.running:
+            s7.start()
 
     def freeze_s7(self) -> None:
-        self.s7.freeze()
+        self._servers()[0].freeze()
 
     def thaw_s7(self) -> None:
-        self.s7.thaw()
+        self._servers()[0].thaw()
 
     def open_thermocouple(self, name: str) -> None:
         self.faults.thermocouple_open = self.faults.thermocouple_open | {name}
@@ -172,11 +195,12 @@ class SimulatedRig:
         self.faults.camera_stopped = True
 
     def loadcell_offline(self) -> None:
-        self.loadcell.stop()
+        self._servers()[1].stop()
 
     def loadcell_online(self) -> None:
-        if not self.loadcell.running:
-            self.loadcell.start()
+        loadcell = self._servers()[1]
+        if not loadcell.running:
+            loadcell.start()
 
     def saturate_ppr(self, limit_bar: float = 0.5) -> None:
         self.plc.faults.ppr_limit_bar = limit_bar
@@ -186,8 +210,9 @@ class SimulatedRig:
         self.plc.faults.heartbeat_lost = True
 
     def close(self) -> None:
-        self.s7.stop()
-        self.loadcell.close()
+        if self.memory is None:
+            self.s7.stop()
+            self.loadcell.close()
         self.can_bus.shutdown()
 
     def __enter__(self) -> SimulatedRig:

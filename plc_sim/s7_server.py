@@ -9,34 +9,50 @@ from typing import Any
 
 import snap7
 from snap7 import SrvArea
+from snap7.datatypes import S7Area
 
 from drivers.s7.dbmap import BLOCKS, DataBlock
+
+from .shared import AreaLock, SharedMemory
 
 logging.getLogger("snap7.server").setLevel(logging.ERROR)  # it logs every unknown-area request
 
 
 class S7Server:
-    """snap7 server whose DB bytearrays are shared with the simulated PLC (no copies)."""
+    """snap7 server whose DBs are the simulated PLC's own memory (no copies).
 
-    def __init__(self, port: int, blocks: tuple[DataBlock, ...] = BLOCKS) -> None:
+    The DBs are our bytearrays, or views of a SharedMemory when the scan loop runs in another
+    process. snap7's server takes ``area_locks[key]`` around every access; we put our AreaLock
+    there (one for all DBs), which also excludes the other process and gates requests while
+    frozen. Those two dicts are internals of python-snap7's pure-Python server (3.x):
+    tests/plc_sim/test_shared_memory.py fails first if they change.
+    """
+
+    def __init__(self, port: int, blocks: tuple[DataBlock, ...] = BLOCKS, memory: SharedMemory | None = None) -> None:
         self.port = port
         self.blocks = {b.number: b for b in blocks}
-        self.areas = {b.number: bytearray(b.size) for b in blocks}
+        if memory is not None:
+            self.areas: dict[int, bytearray | memoryview] = {n: memory.areas[n] for n in self.blocks}
+            self.lock = memory.lock
+        else:
+            self.areas = {b.number: bytearray(b.size) for b in blocks}
+            self.lock = AreaLock()
         self._server: snap7.Server | None = None
         self.frozen = False
 
     def start(self) -> S7Server:
         server = snap7.Server(log=False)
         for number, area in self.areas.items():
-            server.register_area(SrvArea.DB, number, area)
+            server.register_area(SrvArea.DB, number, bytearray(len(area)))
+            server.memory_areas[(S7Area.DB, number)] = area
+            server.area_locks[(S7Area.DB, number)] = self.lock
         server.start(tcp_port=self.port)
         self._server = server
         return self
 
     def stop(self) -> None:
         if self._server is not None:
-            if self.frozen:
-                self.thaw()
+            self.thaw()
             self._server.stop()
             self._server.destroy()
             self._server = None
@@ -46,35 +62,27 @@ class S7Server:
         return self._server is not None
 
     def read(self, block: DataBlock) -> dict[str, Any]:
-        return block.decode(self.areas[block.number])
+        with self.lock.held():
+            return block.decode(bytes(self.areas[block.number]))
 
     def write(self, block: DataBlock, values: Mapping[str, Any]) -> None:
-        block.encode(values, self.areas[block.number])
+        with self.lock.held():
+            block.encode(values, self.areas[block.number])
 
     @contextmanager
-    def locked(self, block: DataBlock) -> Iterator[bytearray]:
-        """Hold the area while a scan cycle updates it, so a client never reads half a cycle."""
-        if self._server is None or self.frozen:
+    def locked(self, block: DataBlock) -> Iterator[bytearray | memoryview]:
+        """Hold the DBs while a scan cycle updates one, so a client never reads half a cycle."""
+        with self.lock.held():
             yield self.areas[block.number]
-            return
-        self._server.lock_area(SrvArea.DB, block.number)
-        try:
-            yield self.areas[block.number]
-        finally:
-            self._server.unlock_area(SrvArea.DB, block.number)
 
     def freeze(self) -> None:
         """Fault: the PLC stops answering (clients time out) while the TCP link stays up."""
-        if self._server is not None and not self.frozen:
-            for number in self.areas:
-                self._server.lock_area(SrvArea.DB, number)
-            self.frozen = True
+        self.lock.freeze()
+        self.frozen = True
 
     def thaw(self) -> None:
-        if self._server is not None and self.frozen:
-            for number in self.areas:
-                self._server.unlock_area(SrvArea.DB, number)
-            self.frozen = False
+        self.lock.thaw()
+        self.frozen = False
 
     def __enter__(self) -> S7Server:
         return self.start()

@@ -24,6 +24,7 @@ class SocketcandServer:
         self.port = self._listener.getsockname()[1]
         self._clients: list[socket.socket] = []
         self._lock = threading.Lock()
+        self._joined = threading.Condition(self._lock)
         self._closed = threading.Event()
         threading.Thread(target=self._accept, name="socketcand", daemon=True).start()
 
@@ -50,10 +51,17 @@ class SocketcandServer:
             return
         with self._lock:
             self._clients.append(conn)
+            self._joined.notify_all()
+
+    def wait_for_clients(self, count: int = 1, timeout_s: float = 5.0) -> bool:
+        """True once ``count`` clients are in raw mode (frames sent before that reach nobody)."""
+        with self._joined:
+            return self._joined.wait_for(lambda: len(self._clients) >= count, timeout_s)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-        line = f"< frame {ident} {time.time():.6f} {bytes(msg.data).hex().upper()} >".encode()
+        stamp = msg.timestamp or time.time()   # the sender's stamp if it set one (a simulated clock's)
+        line = f"< frame {ident} {stamp:.6f} {bytes(msg.data).hex().upper()} >".encode()
         with self._lock:
             for conn in list(self._clients):
                 try:

@@ -76,39 +76,61 @@ SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
 
 
 @contextmanager
-def simulated_rig(base: RigConfig | None = None, speed: float | None = None, **options: Any) -> Iterator[RigIO]:
-    """The in-process simulator and the drivers connected to it.
+def simulated_rig(base: RigConfig | None = None, speed: float | None = None, process: bool = False,
+                  **options: Any) -> Iterator[RigIO]:
+    """The simulator and the drivers connected to it.
 
     ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
-    runs lockstep flat out, otherwise at most ×speed real time.
+    runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in a
+    child process on the other core (CAN then over loopback socketcand); ``io.simulator`` is then a
+    plc_sim.process.RemoteRig (faults and snapshot()), else the SimulatedRig itself.
     """
-    from plc_sim.clock import PacedSimClock, SimClock
-    from plc_sim.rig import SimOptions, SimulatedRig, scaled_camera
+    from plc_sim.rig import SimOptions, scaled_camera
 
     base = base or RigConfig()
     options = {**SERVICE_SIM_DEFAULTS, **options}
     with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
         width, height = options["camera_size"]
         camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
-        channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
+        if process:
+            can_port = free_port()
+            can = dataclasses.replace(base.can_thermocouples, interface="socketcand", channel="can0",
+                                      options={"host": "127.0.0.1", "port": can_port})
+            options.update(can_interface="socketcand", can_channel=str(can_port))
+        else:
+            channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
+            can = dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel, options={})
+            options.update(can_channel=channel)
         config = dataclasses.replace(
             base,
             plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
                                     reconnect_attempts=2, reconnect_delay_s=0.1),
             loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
-            can_thermocouples=dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel,
-                                                  options={}),
+            can_thermocouples=can,
             camera=camera,
             protocol=dataclasses.replace(base.protocol, thermocouple_source="can"),
         )
-        rig = SimulatedRig(config, SimOptions(**options, can_channel=channel))
-        clock = PacedSimClock(rig, speed) if speed else SimClock(rig)
-        try:
+        with _simulator(config, SimOptions(**options), speed, process) as (rig, clock):
             io = connect_rig(config, clock)
             io.simulator = rig
             try:
+                if process:
+                    rig.run()
                 yield io
             finally:
                 io.close()
-        finally:
-            rig.close()
+
+
+@contextmanager
+def _simulator(config: RigConfig, options: Any, speed: float | None, process: bool) -> Iterator[tuple[Any, Clock]]:
+    if process:
+        from plc_sim.process import ProcessSimClock, RemoteRig
+
+        with RemoteRig(config, options) as remote:
+            yield remote, ProcessSimClock(remote, speed)
+        return
+    from plc_sim.clock import PacedSimClock, SimClock
+    from plc_sim.rig import SimulatedRig
+
+    with SimulatedRig(config, options) as rig:
+        yield rig, PacedSimClock(rig, speed) if speed else SimClock(rig)

@@ -4,6 +4,8 @@ The shipped DBC (canmod_temp.dbc) is the one definition of the frames, for this 
 simulator's sender. Frames are drained from the bus on each read() instead of by a Notifier
 thread: a read then sees exactly what was sent before it, which keeps the simulated clock's
 lockstep deterministic, and a real bus buffers far more than the 10 Hz frames between reads.
+On a clock that stamps frames (the simulator in its own process) a read takes the frames
+stamped up to now.
 """
 
 from __future__ import annotations
@@ -112,12 +114,22 @@ class CanThermocouples:
         self._latest: dict[int, tuple[float, float, int, float, bool]] = {}
         self.bad_frames = 0
         self.last_error = ""
+        # a simulated clock whose frames carry its own time: read each frame at its stamp, and
+        # hold back one from the simulator's future (it runs a little ahead in its own process)
+        self._stamped = bool(getattr(clock, "stamps_frames", False))
+        self._held: can.Message | None = None
 
     def _drain(self) -> None:
-        while (msg := self._bus.recv(timeout=0)) is not None:
+        now = self.clock.now()
+        stamped = self._stamped
+        while (msg := self._held or self._bus.recv(timeout=0)) is not None:
+            if stamped and msg.timestamp > now + 1e-6:
+                self._held = msg   # sent at a later simulated time: it belongs to a later read
+                return
+            self._held = None
             if msg.arbitration_id not in self._ids or msg.is_error_frame:
                 continue
-            now = self.clock.now()
+            t = msg.timestamp if stamped else now
             try:
                 readings = decode(msg.arbitration_id, msg.data)
             except ValueError as exc:
@@ -127,10 +139,10 @@ class CanThermocouples:
             high_res = msg.arbitration_id in self._high_res_ids
             for ch, temp, status, cj in readings:
                 previous = self._latest.get(ch)
-                if not high_res and previous is not None and previous[4] and now - previous[0] < \
+                if not high_res and previous is not None and previous[4] and t - previous[0] < \
                         self.config.frame_timeout_s:
                     continue  # keep the finer reading while it is fresh
-                self._latest[ch] = (now, temp, status, cj, high_res)
+                self._latest[ch] = (t, temp, status, cj, high_res)
 
     def read(self) -> dict[str, TcSample]:
         self._drain()

@@ -27,7 +27,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "braking at constant driving power, safe stop. Exit 0 completed, 3 aborted "
                                         "by a limit or fault, 1 error, 2 bad usage.")
     where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--sim", action="store_true", help="against the in-process simulator, on simulated time")
+    where.add_argument("--sim", action="store_true", help="against the built-in simulator, on simulated time")
     where.add_argument("--config", type=Path, metavar="rig.toml", help="the lab rig described in this file")
     p.add_argument("--wheel", required=True, choices=all_wheels(), metavar="WHEEL", help=", ".join(all_wheels()))
     p.add_argument("--power", required=True, type=float, metavar="WATTS", help="braking power (W)")
@@ -124,8 +124,9 @@ def _run(args: argparse.Namespace) -> int:
         if args.sim:
             simulator = {"wheel": args.wheel, "dof": args.dof, "seed": args.seed,
                          "ambient_c": 25.0 if args.ambient is None else args.ambient}
-            with simulated_rig(config, **simulator) as io:
-                meta = {"clock": "simulated", "simulator": simulator}
+            # the simulator in processes of its own: the test uses both cores (plc_sim.process)
+            with simulated_rig(config, process=True, **simulator) as io:
+                meta = {"clock": "simulated", "simulator": {**simulator, "processes": True}}
                 result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
         else:
             io = connect_rig(config)

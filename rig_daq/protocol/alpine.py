@@ -121,7 +121,14 @@ class AlpineTest:
         except KeyboardInterrupt:
             outcome, reason, at = "aborted", "operator interrupt", self.t
             self.folder.event(self.t, "operator", "abort: operator interrupt")
-        self._safe_stop()
+        except Exception as exc:   # a software fault (the simulator gone, a bug): still stop and close the files
+            outcome, reason, at = "aborted", f"software error: {type(exc).__name__}: {exc}", self.t
+            self.folder.event(self.t, "fault", f"abort: {reason}")
+        try:
+            self._safe_stop()
+        except Exception as exc:
+            self.folder.event(self.t, "fault", f"safe stop interrupted ({type(exc).__name__}: {exc}); the PLC's "
+                                               "heartbeat watchdog releases the brake and drops the load")
         self._enter(Phase.DONE if outcome == "completed" else Phase.ABORTED)
         meta = self.folder.finish(outcome, reason, at)
         self.broadcaster.publish("end", meta)

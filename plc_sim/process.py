@@ -1,0 +1,244 @@
+"""The simulated rig in processes of its own, kept in step with the service's clock.
+
+Three processes share the two cores: the service; the scan loop (PLC scans, plant, CAN frames
+over socketcand, camera exports: this module's child); and the S7 and Modbus servers
+(plc_sim.servers) on the PLC memory the two children share (plc_sim.shared). In one process a
+busy scan loop keeps the servers' threads off the GIL: each request then waits ~0.5 ms.
+
+Two times in shared memory keep them in step: the service's clock, which the scan loop may run
+at most `lead_s` ahead of, and the scan loop's own, which the service's `sleep` waits for. So
+both cores work at once, and the simulation never outruns the service by more than the lead.
+What the service sees stays exact where it matters: CAN frames carry their simulated time and
+the reader takes only those up to its now; DB12 shows no scan after the next whole `sync_s`
+of the service's clock, so the 1 Hz reads at whole seconds see that second's measurements.
+The service's writes reach the PLC up to the lead late, as over a real network and scan cycle.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import mmap
+import os
+import tempfile
+import time
+from dataclasses import replace
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from drivers.config import RigConfig
+
+from . import servers
+from .child import Child, SimulatorGone, answer, connection_from_argv
+from .plant import constants
+from .rig import SimOptions, SimulatedRig
+from .shared import SharedMemory
+
+SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "stop_camera", "saturate_ppr",
+                       "stop_heartbeat"})
+PR_SET_TIMERSLACK = 29
+__all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
+
+
+def _shared_times(path: Path) -> tuple[mmap.mmap, memoryview]:
+    with path.open("r+b") as handle:
+        region = mmap.mmap(handle.fileno(), 16)
+    return region, memoryview(region).cast("d")
+
+
+def _sync_point(service_t: float, sync_s: float) -> float:
+    """The first whole sync period at or after the service's clock: DB12 shows no later scan."""
+    return math.ceil(service_t / sync_s - 1e-9) * sync_s
+
+
+def _precise_waits() -> None:
+    """Linux: 1 µs timer slack, so the scan loop's short waits for the service are short."""
+    try:
+        ctypes.CDLL(None).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _pin(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it
+
+
+def _cpus(pin: bool) -> tuple[int | None, int | None]:
+    """(the service's and the servers' CPU, the scan loop's CPU), or Nones when not pinning.
+
+    On two cores, the servers only run while the service waits for their answer, so they share
+    its core, and the scan loop has the other to itself: that keeps every wake-up on a free core.
+    """
+    if not pin or not hasattr(os, "sched_setaffinity"):
+        return None, None
+    cpus = sorted(os.sched_getaffinity(0))
+    return (cpus[0], cpus[-1]) if len(cpus) >= 2 else (None, None)
+
+
+def _scan_loop(conn: Connection, times_path: Path) -> None:
+    config, options, lead_s, sync_s, memory_path, cpu = conn.recv()
+    _pin(cpu)
+    _precise_waits()
+    memory = SharedMemory(memory_path)
+    region, times = _shared_times(times_path)
+    try:
+        rig = SimulatedRig(config, options, memory=memory)
+    except Exception as exc:  # reported to the parent, which raises it there
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ok", rig.scan_s))
+    running = False
+    try:
+        while True:
+            if conn.poll():
+                request, args = conn.recv()
+                if request == "close":
+                    break
+                if request == "run":
+                    running = rig.can_bus.wait_for_clients(1, timeout_s=args[0])
+                    conn.send(("ok", running) if running else ("error", "no CAN client connected to the simulator"))
+                else:
+                    answer(conn, rig, SIM_CALLS, request, args)
+                continue
+            service_t = times[0]
+            rig.plc.publish(_sync_point(service_t, sync_s))
+            if running and rig.t_s < service_t + lead_s - 1e-9:
+                rig.advance(rig.scan_s)
+                times[1] = rig.t_s
+            else:
+                time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
+    finally:
+        rig.close()
+        times.release()
+        region.close()
+        memory.close()
+        conn.close()
+
+
+def _temp_file(prefix: str, size: int) -> Path:
+    handle, name = tempfile.mkstemp(prefix=prefix, dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+    os.write(handle, bytes(size))
+    os.close(handle)
+    return Path(name)
+
+
+class RemoteRig:
+    """The parent's handle on the simulator processes: start, fault injection, state, stop."""
+
+    def __init__(self, config: RigConfig, options: SimOptions, lead_s: float = 0.8, sync_s: float = 1.0,
+                 pin_cpus: bool = True) -> None:
+        """``pin_cpus``: put the calling thread (the one that runs the test) and the servers on
+        one CPU and the scan loop on another (Linux, two CPUs or more); undone by close()."""
+        if options.can_interface != "socketcand":
+            raise ValueError("the simulator processes serve CAN over socketcand (can_interface='socketcand')")
+        watchdog_s = constants()["plc_defaults"]["watchdog_timeout_s"]
+        if not 0 < lead_s <= sync_s or lead_s + sync_s >= watchdog_s:
+            # heartbeats reach the scan loop up to a lead late: two of them can land sync + lead apart
+            raise ValueError(f"need 0 < lead_s <= sync_s and lead_s + sync_s < the PLC watchdog's {watchdog_s:g} s, "
+                             f"got lead_s={lead_s}, sync_s={sync_s}")
+        self.options = replace(options, can_sim_timestamps=True)
+        self.lead_s, self.sync_s = lead_s, sync_s
+        self._times_path = _temp_file("plc-sim-clock-", 16)   # [service clock, scan loop clock]
+        self._region, self.times = _shared_times(self._times_path)
+        self._memory_path = _temp_file("plc-sim-memory-", 0)
+        SharedMemory.create(self._memory_path).close()
+        self._servers: Child | None = None
+        self._sim: Child | None = None
+        service_cpu, scan_cpu = _cpus(pin_cpus)
+        self._affinity = os.sched_getaffinity(0) if service_cpu is not None else None
+        try:
+            self._servers = Child("plc_sim.servers", self._memory_path, (config, service_cpu),
+                                  "simulator's S7/Modbus servers")
+            self._sim = Child("plc_sim.process", self._times_path,
+                              (config, self.options, lead_s, sync_s, self._memory_path, scan_cpu),
+                              "simulator's scan loop")
+            _pin(service_cpu)
+        except BaseException:
+            self.close()
+            raise
+        self.scan_s = self._sim.started
+
+    def call(self, name: str, *args: Any, timeout_s: float = 10.0) -> Any:
+        if name in servers.CALLS and self._servers is not None:
+            return self._servers.call(name, *args, timeout_s=timeout_s)
+        if name in SIM_CALLS and self._sim is not None:
+            return self._sim.call(name, *args, timeout_s=timeout_s)
+        raise AttributeError(f"the simulator processes offer no {name!r}")
+
+    def __getattr__(self, name: str) -> Any:
+        if name in SIM_CALLS or name in servers.CALLS:
+            return lambda *args: self.call(name, *args)
+        raise AttributeError(name)
+
+    def run(self, client_timeout_s: float = 5.0) -> None:
+        """Let simulated time pass once the service's CAN reader is connected."""
+        assert self._sim is not None
+        self._sim.conn.send(("run", (client_timeout_s,)))
+        self._sim.reply("waiting for the CAN client", client_timeout_s + 5.0)
+
+    @property
+    def t_s(self) -> float:
+        return self.times[1]
+
+    def alive(self) -> bool:
+        return all(c is not None and c.alive() for c in (self._sim, self._servers))
+
+    def close(self) -> None:
+        for child in (self._sim, self._servers):
+            if child is not None:
+                child.close()
+        if self._affinity is not None:
+            os.sched_setaffinity(0, self._affinity)
+            self._affinity = None
+        self.times.release()
+        self._region.close()
+        self._times_path.unlink(missing_ok=True)
+        self._memory_path.unlink(missing_ok=True)
+
+    def __enter__(self) -> RemoteRig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ProcessSimClock:
+    """The service's clock on a RemoteRig: sleep(dt) moves it on and waits until the scan loop
+    has reached it (normally it is there already: it runs up to the lead ahead). ``speed`` caps
+    the pace at that many times real time, as PacedSimClock does in-process."""
+
+    stamps_frames = True   # CAN frames carry this clock's time (the simulator's)
+
+    def __init__(self, rig: RemoteRig, speed: float | None = None) -> None:
+        if speed is not None and speed <= 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
+        self.rig = rig
+        self.speed = speed
+        self._t = 0.0
+        self._real0 = time.monotonic()
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep(self, dt_s: float) -> None:
+        if dt_s <= 0:
+            return
+        self._t += dt_s
+        times, target = self.rig.times, self._t - 1e-9
+        times[0] = self._t
+        spins = 0
+        while times[1] < target:
+            spins += 1
+            if spins % 2048 == 0 and not self.rig.alive():
+                raise SimulatorGone(f"the simulator stopped at t={times[1]:.1f} s")
+            os.sched_yield()
+        if self.speed is not None:
+            ahead = self._t / self.speed - (time.monotonic() - self._real0)
+            if ahead > 0:
+                time.sleep(ahead)
+
+
+if __name__ == "__main__":
+    _scan_loop(*connection_from_argv())

@@ -1,0 +1,85 @@
+"""The simulated PLC's S7 server and the load cell's Modbus server in a process of their own.
+
+They serve the DBs and the force of a SharedMemory that the scan loop (plc_sim.process) fills
+from another process, so requests are answered at once however busy the scan loop is.
+"""
+
+from __future__ import annotations
+
+import os
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+from drivers.config import RigConfig
+
+from .child import answer, connection_from_argv
+from .modbus_server import LoadCellServer
+from .s7_server import S7Server
+from .shared import SharedMemory
+
+CALLS = frozenset({"drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_offline", "loadcell_online"})
+
+
+class Servers:
+    def __init__(self, config: RigConfig, memory: SharedMemory) -> None:
+        self.s7 = S7Server(config.plc.port, memory=memory).start()
+        try:
+            self.loadcell = LoadCellServer(config.loadcell, force_source=lambda: memory.force_n).start()
+        except Exception:
+            self.s7.stop()
+            raise
+
+    def drop_s7(self) -> None:
+        self.s7.stop()
+
+    def restore_s7(self) -> None:
+        if not self.s7.running:
+            self.s7.start()
+
+    def freeze_s7(self) -> None:
+        self.s7.freeze()
+
+    def thaw_s7(self) -> None:
+        self.s7.thaw()
+
+    def loadcell_offline(self) -> None:
+        self.loadcell.stop()
+
+    def loadcell_online(self) -> None:
+        if not self.loadcell.running:
+            self.loadcell.start()
+
+    def close(self) -> None:
+        self.s7.stop()
+        self.loadcell.close()
+
+
+def serve(conn: Connection, memory_path: Path) -> None:
+    config, cpu = conn.recv()
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})   # the service's CPU: these run while it waits for them
+    memory = SharedMemory(memory_path)
+    try:
+        servers = Servers(config, memory)
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        memory.close()
+        return
+    conn.send(("ok", None))
+    try:
+        while True:
+            try:
+                request, args = conn.recv()
+            except EOFError:
+                break
+            if request == "close":
+                break
+            answer(conn, servers, CALLS, request, args)
+    finally:
+        servers.close()
+        memory.close()
+        conn.close()
+
+
+if __name__ == "__main__":
+    serve(*connection_from_argv())

@@ -1,0 +1,158 @@
+"""The simulator in processes of its own: shared PLC memory, the clock that keeps the service and
+the scan loop in step, exact reads at whole seconds, faults across the process boundary."""
+
+import json
+import threading
+import time
+
+import pandas as pd
+import pytest
+import snap7
+
+from drivers.config import LoadCellConfig
+from drivers.loadcell import LoadCell
+from drivers.s7.dbmap import COMMANDS, MEASUREMENTS
+from plc_sim.child import SimulatorGone
+from plc_sim.modbus_server import LoadCellServer
+from plc_sim.s7_server import S7Server
+from plc_sim.shared import SharedMemory
+from rig_daq.acquisition import simulated_rig
+from rig_daq.protocol import AlpineTest, TestRequest
+from tests.conftest import free_port
+
+
+def test_s7_server_serves_shared_memory_written_elsewhere(tmp_path):
+    path = tmp_path / "memory"
+    served, scan_side = SharedMemory.create(path), SharedMemory(path)
+    port = free_port()
+    try:
+        with S7Server(port, memory=served):
+            scan_side.write(MEASUREMENTS, {"driving_power_w": 2512.5, "safe_state": True})
+            client = snap7.Client()
+            client.connect("127.0.0.1", 0, 1, port)
+            try:
+                got = MEASUREMENTS.decode(client.db_read(MEASUREMENTS.number, 0, MEASUREMENTS.size))
+                assert got["driving_power_w"] == 2512.5 and got["safe_state"] is True
+                heartbeat = COMMANDS.field("heartbeat")
+                client.db_write(COMMANDS.number, heartbeat.offset, heartbeat.pack(7))
+                assert scan_side.read(COMMANDS)["heartbeat"] == 7        # the write landed in the shared file
+            finally:
+                client.disconnect()
+    finally:
+        scan_side.close()
+        served.close()
+
+
+def test_area_lock_excludes_the_other_mapping(tmp_path):
+    path = tmp_path / "memory"
+    one, other = SharedMemory.create(path), SharedMemory(path)
+    entered = threading.Event()
+    try:
+        with one.lock.held():
+            thread = threading.Thread(target=lambda: (other.lock.acquire(), entered.set(), other.lock.release()))
+            thread.start()
+            time.sleep(0.2)
+            assert not entered.is_set()                                 # held by the other open file
+        thread.join(timeout=2)
+        assert entered.is_set()
+    finally:
+        one.close()
+        other.close()
+
+
+def test_loadcell_server_reads_its_force_from_a_source(tmp_path):
+    memory = SharedMemory.create(tmp_path / "memory")
+    config = LoadCellConfig(port=free_port(), timeout_s=0.5)
+    try:
+        with LoadCellServer(config, force_source=lambda: memory.force_n), LoadCell(config) as cell:
+            memory.set_force_n(19876.5)
+            assert cell.read().force_n == pytest.approx(19876.5, abs=0.01)
+            memory.set_force_n(20100.0)
+            assert cell.read().force_n == pytest.approx(20100.0, abs=0.01)
+    finally:
+        memory.close()
+
+
+def test_reads_at_whole_seconds_see_that_second_although_the_scan_loop_runs_ahead():
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        clock, plc = io.clock, io.plc
+        plc.write_setpoints(axle_force_n=20000.0)
+        plc.write_commands(load_on=True)
+        ahead = []
+        for second in range(1, 31):
+            for _ in range(10):
+                clock.sleep(0.1)
+            m = plc.read_measurements()
+            assert m["scan_count"] == 10 * second                      # DB12 of exactly this second
+            ahead.append(io.simulator.t_s - clock.now())
+            plc.beat()
+        assert max(ahead) > 0.15                                       # it did run ahead meanwhile
+        assert io.simulator.snapshot()["axle_force_n"] > 5000          # and the writes reached it
+
+
+def run_remote(tmp_path, inject=None, free_roll_h=0.05, braking_h=0.1):
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        test = AlpineTest(io, TestRequest("dual-steel", 2500, free_roll_h, braking_h), tmp_path)
+        if inject is not None:
+            test.progress = lambda status: inject(test, io.simulator)
+        meta = test.run()
+        return meta, tmp_path / meta["id"], io.simulator.snapshot()
+
+
+def test_short_test_completes_with_complete_files(tmp_path):
+    meta, folder, state = run_remote(tmp_path)
+    assert meta["outcome"] == "completed", meta["abort_reason"]
+    tcs, plc = pd.read_csv(folder / "thermocouples.csv"), pd.read_csv(folder / "plc.csv")
+    duration = tcs["t_s"].iloc[-1]
+    assert len(tcs) == pytest.approx(duration * 10, abs=5) and tcs["t_s"].diff().max() < 0.11
+    assert (tcs[["beam_status", "shoe_status", "bolt_status"]] == "ok").all().all()
+    braking = plc.loc[plc["phase"] == "braking", "braking_power_w"]
+    assert braking.iloc[60:].mean() == pytest.approx(2500, abs=60)
+    assert state["speed_kmh"] < 0.5 and state["axle_force_n"] < 500 and state["pressure_bar"] < 0.1
+
+
+def once_braking_for(seconds, fault):
+    done = []
+
+    def inject(test, sim):
+        if test.phase.value == "braking" and test.t - test.phase_started >= seconds and not done:
+            done.append(True)
+            fault(sim)
+    return inject
+
+
+@pytest.mark.parametrize("fault, reason", [
+    (lambda sim: sim.drop_s7(), "PLC unreachable"),                      # in the servers' process
+    (lambda sim: sim.open_thermocouple("shoe"), "thermocouple shoe: open circuit"),   # in the scan loop's
+])
+def test_faults_across_the_process_boundary_end_in_the_safe_state(tmp_path, fault, reason):
+    meta, folder, state = run_remote(tmp_path, once_braking_for(60, fault), braking_h=0.2)
+    assert meta["outcome"] == "aborted" and reason in meta["abort_reason"], meta["abort_reason"]
+    assert json.loads((folder / "run.json").read_text())["abort_reason"] == meta["abort_reason"]
+    assert pd.read_csv(folder / "plc.csv")["t_s"].iloc[-1] >= 0.05 * 3600 + 55
+    if reason == "PLC unreachable":
+        assert state["safe_state"] and state["alarm_watchdog"]          # the PLC let go on its watchdog
+    assert state["braking_power_w"] == 0.0
+
+
+def test_a_dead_scan_loop_is_an_error_not_a_hang(tmp_path):
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        io.simulator._sim.process.kill()
+        with pytest.raises(SimulatorGone, match="simulator"):
+            for _ in range(100):
+                io.clock.sleep(1.0)
+
+
+def test_the_simulator_dying_mid_test_aborts_the_run_and_closes_its_files(tmp_path):
+    def kill(test, sim):
+        if test.phase.value == "free-roll" and test.t - test.phase_started >= 30:
+            sim._sim.process.kill()
+
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        test = AlpineTest(io, TestRequest("dual-steel", 2500, 0.05, 0.05), tmp_path)
+        test.progress = lambda status: kill(test, io.simulator)
+        meta = test.run()
+    assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("software error: SimulatorGone")
+    run = json.loads((tmp_path / meta["id"] / "run.json").read_text())
+    assert run["outcome"] == "aborted" and not (tmp_path / meta["id"] / "run.lock").exists()
+    assert len(pd.read_csv(tmp_path / meta["id"] / "thermocouples.csv")) > 100
