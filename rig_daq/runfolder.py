@@ -33,6 +33,8 @@ RUN_JSON, LOCK = "run.json", "run.lock"
 
 
 def _cell(value: Any) -> str:
+    if type(value) is float:   # the common case first: this runs ~3 million times in an 8 h test
+        return "" if value != value else f"{value:.4f}"
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -55,7 +57,12 @@ class CsvLog:
         self.rows = 0
 
     def write(self, values: list[Any]) -> None:
-        self._file.write(",".join(_cell(v) for v in values) + "\n")
+        self._file.write(",".join(map(_cell, values)) + "\n")
+        self.rows += 1
+
+    def write_row(self, t_s: float, utc: str, values: list[Any]) -> None:
+        """A row of ``t_s`` (ms resolution), the UTC time, then ``values``."""
+        self._file.write(f"{t_s:.3f},{utc},{','.join(map(_cell, values))}\n")
         self.rows += 1
 
     def flush(self, sync: bool) -> None:
@@ -113,7 +120,7 @@ class RunFolder:
         return f"{self._utc_prefix}{millis:03d}Z"
 
     def row(self, name: str, t_s: float, values: list[Any]) -> None:
-        self.logs[name].write([round(t_s, 3), self.utc(t_s), *values])
+        self.logs[name].write_row(t_s, self.utc(t_s), values)
 
     def event(self, t_s: float, kind: str, message: str) -> None:
         self.row("events.csv", t_s, [kind, message])

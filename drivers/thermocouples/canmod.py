@@ -79,13 +79,19 @@ def codec(frame_id: int) -> FrameCodec:
     return FrameCodec(database().get_message_by_frame_id(frame_id))
 
 
+@cache
+def _layout(frame_id: int) -> tuple[FrameCodec, tuple[tuple[int, str, str], ...]]:
+    frame = codec(frame_id)
+    channels = HIGH_RES.get(frame.message.name, CHANNELS)
+    return frame, tuple((ch, f"Ch{ch}Temp", f"Ch{ch}Status") for ch in channels)
+
+
 def decode(frame_id: int, data: bytes) -> list[tuple[int, float, int, float]]:
     """(module channel, °C, module status, cold junction °C) for each channel a frame carries."""
-    frame = codec(frame_id)
+    frame, channels = _layout(frame_id)
     values = frame.decode(bytes(data))
-    channels = HIGH_RES.get(frame.message.name, CHANNELS)
-    return [(ch, float(values[f"Ch{ch}Temp"]), int(values[f"Ch{ch}Status"]), float(values["CJTemp"]))
-            for ch in channels]
+    cj = float(values["CJTemp"])
+    return [(ch, float(values[temp]), int(values[status]), cj) for ch, temp, status in channels]
 
 
 class CanThermocouples:

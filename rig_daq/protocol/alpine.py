@@ -262,13 +262,14 @@ class AlpineTest:
 
     # -- samplers and checks ------------------------------------------------------------------
     def _sample_thermocouples(self) -> None:
-        t = self.t
-        readings = {n: self._health[n].check(s) for n, s in self.io.thermocouples.read().items() if n in self._health}
+        t, health = self.t, self._health
+        readings = {n: health[n].check(s) for n, s in self.io.thermocouples.read().items() if n in health}
         self.latest["thermocouples"] = readings
-        cj = next((s.cold_junction_c for s in readings.values()), math.nan)
-        self.folder.row("thermocouples.csv", t, [
-            *(readings[n].temperature_c if n in readings else None for n in THERMOCOUPLES),
-            *(readings[n].status.value if n in readings else "missing" for n in THERMOCOUPLES), cj])
+        samples = [readings.get(n) for n in THERMOCOUPLES]
+        row: list[Any] = [None if s is None else s.temperature_c for s in samples]
+        row += ["missing" if s is None else s.status.value for s in samples]
+        row.append(next((s.cold_junction_c for s in readings.values()), math.nan))
+        self.folder.row("thermocouples.csv", t, row)
         if self.broadcaster.listening:
             self.broadcaster.publish("thermocouples",
                                      {"t_s": t, **{f"{n}_c": s.temperature_c for n, s in readings.items()}})
@@ -278,8 +279,11 @@ class AlpineTest:
         if shoe is not None and shoe.ok and shoe.temperature_c > self.limits.brake_c:
             raise Abort(f"brake temperature {shoe.temperature_c:.1f} °C above the {self.limits.brake_c:g} °C limit",
                         "limit")
-        for name in THERMOCOUPLES:
-            s = readings.get(name)
+        if all(s is not None and s.ok for s in samples):
+            if self._bad_since:
+                self._bad_since.clear()
+            return
+        for name, s in zip(THERMOCOUPLES, samples, strict=True):
             if s is not None and s.ok:
                 self._bad_since.pop(name, None)
                 continue
