@@ -1,11 +1,12 @@
 """Wall time and memory of the full alpine-braking test (4 h free roll + 4 h braking) on the
-lockstep simulator at full sample rates (thermocouples 10 Hz, PLC and load cell 1 Hz, camera 30 s),
-every value over the real sockets and bus.
+simulated clock at full sample rates (thermocouples 10 Hz, PLC and load cell 1 Hz, camera 30 s),
+every value over the real sockets and bus — as `rig-daq run --sim` runs it: the simulator in
+processes of its own (scan loop; S7 and Modbus servers), `--in-process` for the single-thread one.
 
 Prints the wall time, the speed against real time (target ≥ 960×, i.e. ≤ 30 s), and the resident
-memory each simulated hour (target: flat).
+memory of each process every simulated hour (target: flat).
 
-    python bench/protocol.py [--wheel dual-steel] [--power 2500] [--hours-each 4]
+    python bench/protocol.py [--wheel dual-steel] [--power 2500] [--hours-each 4] [--in-process]
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from rig_daq.acquisition import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
 
 
-def rss_mb() -> float:
-    with open("/proc/self/statm") as handle:
+def rss_mb(pid: int | str = "self") -> float:
+    with open(f"/proc/{pid}/statm") as handle:
         return int(handle.read().split()[1]) * resource.getpagesize() / 2**20
 
 
@@ -31,20 +32,23 @@ def main() -> None:
     parser.add_argument("--power", type=float, default=2500.0)
     parser.add_argument("--hours-each", type=float, default=4.0)
     parser.add_argument("--in-process", action="store_true",
-                        help="the simulator on the service's own thread (default: its own process)")
+                        help="the simulator on the service's own thread (default: processes of its own)")
     args = parser.parse_args()
-    memory: list[tuple[float, float]] = []
-
-    def progress(status: dict) -> None:
-        if not memory or status["t_s"] - memory[-1][0] >= 3600:
-            memory.append((status["t_s"], rss_mb()))
+    memory: list[tuple[float, dict[str, float]]] = []
 
     with tempfile.TemporaryDirectory() as data, simulated_rig(wheel=args.wheel, process=not args.in_process) as io:
+        pids = {"service": "self", **(io.simulator.pids() if hasattr(io.simulator, "pids") else {})}
+
+        def progress(status: dict) -> None:
+            if not memory or status["t_s"] - memory[-1][0] >= 3600:
+                memory.append((status["t_s"], {name: rss_mb(pid) for name, pid in pids.items()}))
+
         test = AlpineTest(io, TestRequest(args.wheel, args.power, args.hours_each, args.hours_each), data,
                           progress=progress)
         start = time.perf_counter()
         meta = test.run()
         wall = time.perf_counter() - start
+        memory.append((test.t, {name: rss_mb(pid) for name, pid in pids.items()}))
         simulated = test.t
         folder = Path(data) / meta["id"]
         sizes = {p.name: p.stat().st_size for p in folder.glob("*.csv")}
@@ -52,9 +56,11 @@ def main() -> None:
     print(f"outcome {meta['outcome']}  simulated {simulated / 3600:.2f} h  wall {wall:.1f} s  "
           f"→ {simulated / wall:.0f}× real time (target ≥ 960×, wall ≤ 30 s)")
     print(f"per 0.1 s tick: {wall / test._tick_count * 1e6:.0f} µs over {test._tick_count} ticks")
-    print("resident memory by simulated hour: " + ", ".join(f"{t / 3600:.0f} h {mb:.0f} MB" for t, mb in memory))
-    growth = memory[-1][1] - memory[1][1] if len(memory) > 2 else 0.0
-    print(f"growth after the first hour: {growth:+.1f} MB; peak RSS "
+    for name in pids:
+        series = [mb[name] for _, mb in memory]
+        print(f"resident memory of the {name} by simulated hour (MB): " + " ".join(f"{v:.0f}" for v in series)
+              + f"; growth after the first hour {series[-1] - series[min(1, len(series) - 1)]:+.1f} MB")
+    print(f"total resident at the end: {sum(memory[-1][1].values()):.0f} MB; peak RSS of the service "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     print("files: " + ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in sorted(sizes.items())) + f", {images} images")
 

@@ -93,7 +93,10 @@ def _scan_loop(conn: Connection, times_path: Path) -> None:
     try:
         while True:
             if conn.poll():
-                request, args = conn.recv()
+                try:
+                    request, args = conn.recv()
+                except EOFError:   # the service is gone: stop (its PLC connection went with it)
+                    break
                 if request == "close":
                     break
                 if request == "run":
@@ -158,6 +161,9 @@ class RemoteRig:
         except BaseException:
             self.close()
             raise
+        finally:   # every process has the files mapped now: nothing is left behind, even after a kill
+            self._times_path.unlink(missing_ok=True)
+            self._memory_path.unlink(missing_ok=True)
         self.scan_s = self._sim.started
 
     def call(self, name: str, *args: Any, timeout_s: float = 10.0) -> Any:
@@ -182,6 +188,11 @@ class RemoteRig:
     def t_s(self) -> float:
         return self.times[1]
 
+    def pids(self) -> dict[str, int]:
+        """The processes' ids: "scan loop" and "servers"."""
+        return {name: child.process.pid for name, child in (("scan loop", self._sim), ("servers", self._servers))
+                if child is not None}
+
     def alive(self) -> bool:
         return all(c is not None and c.alive() for c in (self._sim, self._servers))
 
@@ -194,8 +205,6 @@ class RemoteRig:
             self._affinity = None
         self.times.release()
         self._region.close()
-        self._times_path.unlink(missing_ok=True)
-        self._memory_path.unlink(missing_ok=True)
 
     def __enter__(self) -> RemoteRig:
         return self
