@@ -20,7 +20,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("serve", help="serve tests over HTTP (REST API, OpenAPI at /docs)",
                             description="Serve the rig over HTTP. Needs a token (RIG_DAQ_TOKEN or [service] token) "
                                         "unless --sim, which makes one and prints it.")
-    p.add_argument("--sim", action="store_true", help="the rig is the in-process simulator")
+    p.add_argument("--sim", action="store_true", help="the rig is the built-in simulator (in processes of its own)")
     p.add_argument("--config", type=Path, metavar="rig.toml")
     p.add_argument("--data-dir", type=Path, metavar="DIR", help="where run folders go (default: the config's)")
     p.add_argument("--host", help="bind address (default 127.0.0.1)")

@@ -57,7 +57,7 @@ class RunManager:
 
     def _rig(self, request: TestRequest) -> AbstractContextManager[RigIO]:
         if self.sim:
-            return simulated_rig(self.config, speed=self.speed, wheel=request.wheel)
+            return simulated_rig(self.config, speed=self.speed, process=True, wheel=request.wheel)
         return closing(connect_rig(self.config))
 
     def _run(self, request: TestRequest, ready: threading.Event, box: dict[str, Any]) -> None:
