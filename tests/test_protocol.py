@@ -24,6 +24,14 @@ def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **requ
         return meta, tmp_path / meta["id"], sim.plc, sim.plant
 
 
+def run_long(tmp_path, wheel, power):
+    """The full 4 h + 4 h test as `rig-daq run --sim` runs it (simulator in its own processes);
+    returns the plant's and PLC's state at the end with it."""
+    with simulated_rig(wheel=wheel, process=True) as io:
+        meta = AlpineTest(io, TestRequest(wheel, power, 4.0, 4.0), tmp_path).run()
+        return meta, tmp_path / meta["id"], io.simulator.snapshot()
+
+
 def read(folder, name):
     return pd.read_csv(folder / name)
 
@@ -64,30 +72,31 @@ def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_pa
 
 
 def test_dual_steel_at_4kw_completes_under_the_brake_limit(tmp_path):
-    meta, folder, plc, plant = run_test(tmp_path, "dual-steel", 4000, 4.0, 4.0)
+    meta, folder, _ = run_long(tmp_path, "dual-steel", 4000)
     assert meta["outcome"] == "completed", meta["abort_reason"]
     shoe = read(folder, "thermocouples.csv")["shoe_c"]
     assert 200 < shoe.max() < 300
 
 
 def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
-    meta, folder, plc, plant = run_test(tmp_path, "single-aluminium", 4000, 4.0, 4.0)
+    meta, folder, end = run_long(tmp_path, "single-aluminium", 4000)
     assert meta["outcome"] == "aborted" and "average tyre temperature" in meta["abort_reason"]
     thermal = read(folder, "thermal.csv")
     assert thermal["tyre_avg_c"].iloc[-1] > 80 or thermal["tyre_avg_c"].max() > 80
     assert 4 * 3600 < meta["abort_t_s"] < 8 * 3600                  # during braking
-    assert not plc.safe_state and plant.braking_power_w == 0 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500
+    assert not end["safe_state"] and end["braking_power_w"] == 0
+    assert end["speed_kmh"] < 0.5 and end["axle_force_n"] < 500
 
 
 def test_dual_cfrp_at_4kw_is_stopped_by_the_brake_limit(tmp_path):
-    meta, folder, plc, plant = run_test(tmp_path, "dual-cfrp", 4000, 4.0, 4.0)
+    meta, folder, end = run_long(tmp_path, "dual-cfrp", 4000)
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("brake temperature")
     tcs = read(folder, "thermocouples.csv")
     at = tcs[tcs["t_s"] <= meta["abort_t_s"] + 1e-6]
     assert at["shoe_c"].iloc[-1] > 300 and at["shoe_c"].iloc[:-1].max() <= 300
     events = read(folder, "events.csv")
     assert events["kind"].eq("limit").any()
-    assert plant.braking_power_w == 0
+    assert end["braking_power_w"] == 0 and end["pressure_bar"] < 0.1
 
 
 def inject_at(braking_s, fault):
