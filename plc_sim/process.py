@@ -1,17 +1,12 @@
 """The simulated rig in processes of its own, kept in step with the service's clock.
 
-Three processes share the two cores: the service; the scan loop (PLC scans, plant, CAN frames
-over socketcand, camera exports: this module's child); and the S7 and Modbus servers
-(plc_sim.servers) on the PLC memory the two children share (plc_sim.shared). In one process a
-busy scan loop keeps the servers' threads off the GIL: each request then waits ~0.5 ms.
-
-Two times in shared memory keep them in step: the service's clock, which the scan loop may run
-at most `lead_s` ahead of, and the scan loop's own, which the service's `sleep` waits for. So
-both cores work at once, and the simulation never outruns the service by more than the lead.
-What the service sees stays exact where it matters: CAN frames carry their simulated time and
-the reader takes only those up to its now; DB12 shows no scan after the next whole `sync_s`
-of the service's clock, so the 1 Hz reads at whole seconds see that second's measurements.
-The service's writes reach the PLC up to the lead late, as over a real network and scan cycle.
+Three processes share the cores: the service; the scan loop (PLC scans, plant, CAN frames over
+socketcand, camera exports: this module's child); the S7 and Modbus servers (plc_sim.servers) on
+the PLC memory both children map (plc_sim.shared) — next to a busy scan loop, server threads
+wait ~0.5 ms per request for the GIL. Two times in shared memory keep them in step: the scan
+loop runs at most `lead_s` ahead of the service's clock, whose `sleep` waits for the scan loop.
+Reads stay exact: CAN frames carry simulated time, and DB12 shows no scan past the next whole
+`sync_s` of the service's clock. Writes reach the PLC up to the lead late, as over a network.
 """
 
 from __future__ import annotations
