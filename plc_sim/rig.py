@@ -20,6 +20,7 @@ from .plant import Plant, constants
 from .plc import SoftPlc
 from .s7_server import S7Server
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
+from .servers import Servers
 from .shared import SharedMemory
 from .socketcand import SocketcandServer
 
@@ -74,11 +75,10 @@ class SimulatedRig:
         self.scan_s = opts.scan_s or constants()["scan"]["period_s"]
         self.rng = np.random.default_rng(opts.seed)
         self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
-        self.memory = memory
-        self.s7: S7Server | SharedMemory = memory if memory is not None else S7Server(config.plc.port).start()
+        self.servers = Servers(config) if memory is None else None
+        self.s7: S7Server | SharedMemory = memory if self.servers is None else self.servers.s7
         self.plc = SoftPlc(self.s7, self.plant, self.rng, config.limits)
-        self.loadcell: LoadCellServer | SharedMemory = memory if memory is not None else \
-            LoadCellServer(config.loadcell).start()
+        self.loadcell: LoadCellServer | SharedMemory = memory if self.servers is None else self.servers.loadcell
         if opts.can_interface == "socketcand":   # serve CAN over loopback TCP to other processes
             self.can_bus = SocketcandServer(int(opts.can_channel))
         else:
@@ -163,25 +163,22 @@ class SimulatedRig:
                 "alarm_watchdog": self.plc.alarm_watchdog, "images": self._image_number}
 
     # -- faults -----------------------------------------------------------------------------
-    def _servers(self) -> tuple[S7Server, LoadCellServer]:
-        if isinstance(self.s7, SharedMemory) or isinstance(self.loadcell, SharedMemory):
+    def _servers(self) -> Servers:
+        if self.servers is None:
             raise RuntimeError("the S7 and Modbus servers run in the servers' process: fault them there")
-        return self.s7, self.loadcell
+        return self.servers
 
     def drop_s7(self) -> None:
-        """The PLC's Ethernet link goes down (the server stops answering connections)."""
-        self._servers()[0].stop()
+        self._servers().drop_s7()
 
     def restore_s7(self) -> None:
-        s7 = self._servers()[0]
-        if not s7.running:
-            s7.start()
+        self._servers().restore_s7()
 
     def freeze_s7(self) -> None:
-        self._servers()[0].freeze()
+        self._servers().freeze_s7()
 
     def thaw_s7(self) -> None:
-        self._servers()[0].thaw()
+        self._servers().thaw_s7()
 
     def open_thermocouple(self, name: str) -> None:
         self.faults.thermocouple_open = self.faults.thermocouple_open | {name}
@@ -195,12 +192,10 @@ class SimulatedRig:
         self.faults.camera_stopped = True
 
     def loadcell_offline(self) -> None:
-        self._servers()[1].stop()
+        self._servers().loadcell_offline()
 
     def loadcell_online(self) -> None:
-        loadcell = self._servers()[1]
-        if not loadcell.running:
-            loadcell.start()
+        self._servers().loadcell_online()
 
     def saturate_ppr(self, limit_bar: float = 0.5) -> None:
         self.plc.faults.ppr_limit_bar = limit_bar
@@ -210,9 +205,8 @@ class SimulatedRig:
         self.plc.faults.heartbeat_lost = True
 
     def close(self) -> None:
-        if self.memory is None:
-            self.s7.stop()
-            self.loadcell.close()
+        if self.servers is not None:
+            self.servers.close()
         self.can_bus.shutdown()
 
     def __enter__(self) -> SimulatedRig:

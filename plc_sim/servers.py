@@ -21,15 +21,20 @@ CALLS = frozenset({"drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_of
 
 
 class Servers:
-    def __init__(self, config: RigConfig, memory: SharedMemory) -> None:
+    """The PLC's S7 server and the load cell's Modbus server, and their faults; on ``memory`` when
+    the scan loop is another process, else on memory of their own (the in-process SimulatedRig)."""
+
+    def __init__(self, config: RigConfig, memory: SharedMemory | None = None) -> None:
         self.s7 = S7Server(config.plc.port, memory=memory).start()
+        force = None if memory is None else (lambda: memory.force_n)
         try:
-            self.loadcell = LoadCellServer(config.loadcell, force_source=lambda: memory.force_n).start()
+            self.loadcell = LoadCellServer(config.loadcell, force_source=force).start()
         except Exception:
             self.s7.stop()
             raise
 
     def drop_s7(self) -> None:
+        """The PLC's Ethernet link goes down (the server stops answering connections)."""
         self.s7.stop()
 
     def restore_s7(self) -> None:
