@@ -8,7 +8,6 @@ process, and a gate the servers' requests wait at while the PLC is "frozen".
 
 from __future__ import annotations
 
-import fcntl
 import mmap
 import os
 import struct
@@ -19,6 +18,11 @@ from pathlib import Path
 from typing import Any
 
 from drivers.s7.dbmap import BLOCKS, DataBlock
+
+try:
+    import fcntl  # POSIX: the simulator's processes exist there only (plc_sim.process)
+except ImportError:   # Windows: the in-process simulator needs no file lock
+    fcntl = None
 
 _FORCE = struct.Struct("d")
 
@@ -84,6 +88,8 @@ class SharedMemory:
     """The DBs and the force in a file mapped by both processes (create it once, open it twice)."""
 
     def __init__(self, path: str | Path, blocks: tuple[DataBlock, ...] = BLOCKS) -> None:
+        if fcntl is None:
+            raise OSError("shared PLC memory needs POSIX file locks (Linux or macOS)")
         self.path = Path(path)
         self.blocks = {b.number: b for b in blocks}
         offsets, self._force_at, size = _layout(blocks)

@@ -8,6 +8,7 @@ drivers at it, so every value still crosses a real socket or bus.
 from __future__ import annotations
 
 import dataclasses
+import os
 import socket
 import tempfile
 import uuid
@@ -81,14 +82,16 @@ def simulated_rig(base: RigConfig | None = None, speed: float | None = None, pro
     """The simulator and the drivers connected to it.
 
     ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
-    runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in a
-    child process on the other core (CAN then over loopback socketcand); ``io.simulator`` is then a
-    plc_sim.process.RemoteRig (faults and snapshot()), else the SimulatedRig itself.
+    runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in
+    processes of its own (plc_sim.process; POSIX only, elsewhere it stays in-process), CAN then
+    over loopback socketcand; ``io.simulator`` is then a plc_sim.process.RemoteRig (faults and
+    snapshot()), else the SimulatedRig itself.
     """
     from plc_sim.rig import SimOptions, scaled_camera
 
     base = base or RigConfig()
     options = {**SERVICE_SIM_DEFAULTS, **options}
+    process = process and os.name == "posix"
     with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
         width, height = options["camera_size"]
         camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
