@@ -55,6 +55,7 @@ class CsvLog:
         if self._file.tell() == 0:
             self._file.write(",".join(columns) + "\n")
         self.rows = 0
+        self._flushed = self._synced = -1   # the header goes out with the first flush
 
     def write(self, values: list[Any]) -> None:
         self._file.write(",".join(map(_cell, values)) + "\n")
@@ -66,9 +67,13 @@ class CsvLog:
         self.rows += 1
 
     def flush(self, sync: bool) -> None:
-        self._file.flush()
-        if sync:
+        """To the OS (and to disk if ``sync``) what was written since the last flush or sync."""
+        if self.rows != self._flushed:
+            self._file.flush()
+            self._flushed = self.rows
+        if sync and self.rows != self._synced:
             os.fsync(self._file.fileno())
+            self._synced = self.rows
 
     def close(self) -> None:
         if not self._file.closed:

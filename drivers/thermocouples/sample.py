@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, replace
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 
 class TcStatus(enum.Enum):
@@ -18,8 +17,10 @@ class TcStatus(enum.Enum):
     IMPLAUSIBLE = "implausible"  # a jump or a value the rig cannot produce
 
 
-@dataclass(frozen=True)
-class TcSample:
+class TcSample(NamedTuple):
+    """Immutable; a NamedTuple rather than a frozen dataclass, which takes 2–3 times as long to
+    build (three of these every 0.1 s of a test)."""
+
     t_s: float
     channel: str
     temperature_c: float
@@ -32,7 +33,7 @@ class TcSample:
         return self.status is TcStatus.OK
 
     def flagged(self, status: TcStatus, detail: str) -> TcSample:
-        return replace(self, status=status, detail=detail)
+        return self._replace(status=status, detail=detail)
 
 
 class ThermocoupleSource(Protocol):
