@@ -25,8 +25,9 @@ class Child:
     def __init__(self, module: str, path: str | Path, greeting: Any, what: str, timeout_s: float = 60.0) -> None:
         self.what = what
         parent, child = socket.socketpair()
+        # a session of its own: Ctrl-C stops the test, and the test then stops the simulated rig
         self.process = subprocess.Popen([sys.executable, "-m", module, str(child.fileno()), str(path)],
-                                        pass_fds=[child.fileno()])
+                                        pass_fds=[child.fileno()], start_new_session=True)
         child.close()
         self.conn = Connection(parent.detach())
         self.conn.send(greeting)
