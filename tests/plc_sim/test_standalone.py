@@ -36,7 +36,9 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
             plc.write_commands(drive_on=True, load_on=True)
             end = time.monotonic() + 30
             m = plc.read_measurements()
-            while time.monotonic() < end and not (m["drive_running"] and m["axle_force_n"] > 19000):
+            # "running" means within the drive's 0.5 km/h band: wait until the ramp has settled too
+            while time.monotonic() < end and not (m["drive_running"] and m["axle_force_n"] > 19000
+                                                  and abs(m["speed_kmh"] - 20.0) < 0.3):
                 plc.beat()               # every 0.1 s real = 0.4 s simulated: well inside the 2 s watchdog
                 time.sleep(0.1)
                 m = plc.read_measurements()
