@@ -13,8 +13,7 @@ from drivers.s7.dbmap import COMMANDS, MEASUREMENTS, PARAMETERS
 
 from .pid import Pid
 from .plant import Plant, PlantInputs, constants
-from .s7_server import S7Server
-from .shared import SharedMemory
+from .shared import PlcMemory
 
 
 @dataclass
@@ -26,16 +25,16 @@ class PlcFaults:
 
 
 class SoftPlc:
-    def __init__(self, server: S7Server | SharedMemory, plant: Plant, rng: np.random.Generator,
+    def __init__(self, memory: PlcMemory, plant: Plant, rng: np.random.Generator,
                  limits: RigLimits | None = None) -> None:
-        self.server = server
+        self.memory = memory
         self.plant = plant
         self.rng = rng
         self.limits = limits or RigLimits()
         self.faults = PlcFaults()
         c = constants()
         self.noise = c["sensors"]
-        server.write(PARAMETERS, c["plc_defaults"])
+        memory.write(PARAMETERS, c["plc_defaults"])
         self.t_s = 0.0
         self.scan_count = 0
         self.brake_pid = Pid(0.0, 0.0)
@@ -60,8 +59,8 @@ class SoftPlc:
         self._held = False
 
     def _read_blocks(self) -> None:
-        areas = self.server.areas
-        with self.server.lock.held():   # a client's write may be under way (from another process, too)
+        areas = self.memory.areas
+        with self.memory.lock.held():   # a client's write may be under way (from another process, too)
             raw, raw_parameters = bytes(areas[COMMANDS.number]), bytes(areas[PARAMETERS.number])
         if raw != self._commands_raw:
             self._commands_raw, self.commands = raw, COMMANDS.decode(raw)
@@ -157,6 +156,6 @@ class SoftPlc:
         """Let DB12 show scans up to ``until_s``; publishes the held image if its scan is due."""
         self.publish_until_s = until_s
         if self._held and self.t_s <= until_s + 1e-9:
-            with self.server.locked(MEASUREMENTS) as area:
+            with self.memory.locked(MEASUREMENTS) as area:
                 area[:] = self._image
             self._held = False

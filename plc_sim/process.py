@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import mmap
 import os
 import tempfile
 import time
@@ -34,12 +33,6 @@ SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "
                        "stop_heartbeat"})
 PR_SET_TIMERSLACK = 29
 __all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
-
-
-def _shared_times(path: Path) -> tuple[mmap.mmap, memoryview]:
-    with path.open("r+b") as handle:
-        region = mmap.mmap(handle.fileno(), 16)
-    return region, memoryview(region).cast("d")
 
 
 def _sync_point(service_t: float, sync_s: float) -> float:
@@ -72,12 +65,12 @@ def _cpus(pin: bool) -> tuple[int | None, int | None]:
     return (cpus[0], cpus[-1]) if len(cpus) >= 2 else (None, None)
 
 
-def _scan_loop(conn: Connection, times_path: Path) -> None:
-    config, options, lead_s, sync_s, memory_path, cpu = conn.recv()
+def _scan_loop(conn: Connection, memory_path: Path) -> None:
+    config, options, lead_s, sync_s, cpu = conn.recv()
     _pin(cpu)
     _precise_waits()
     memory = SharedMemory(memory_path)
-    region, times = _shared_times(times_path)
+    times = memory.clocks   # [service clock, scan loop clock]
     try:
         rig = SimulatedRig(config, options, memory=memory)
     except Exception as exc:  # reported to the parent, which raises it there
@@ -109,17 +102,8 @@ def _scan_loop(conn: Connection, times_path: Path) -> None:
                 time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
     finally:
         rig.close()
-        times.release()
-        region.close()
         memory.close()
         conn.close()
-
-
-def _temp_file(prefix: str, size: int) -> Path:
-    handle, name = tempfile.mkstemp(prefix=prefix, dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
-    os.write(handle, bytes(size))
-    os.close(handle)
-    return Path(name)
 
 
 class RemoteRig:
@@ -138,10 +122,11 @@ class RemoteRig:
                              f"got lead_s={lead_s}, sync_s={sync_s}")
         self.options = replace(options, can_sim_timestamps=True)
         self.lead_s, self.sync_s = lead_s, sync_s
-        self._times_path = _temp_file("plc-sim-clock-", 16)   # [service clock, scan loop clock]
-        self._region, self.times = _shared_times(self._times_path)
-        self._memory_path = _temp_file("plc-sim-memory-", 0)
-        SharedMemory.create(self._memory_path).close()
+        handle, name = tempfile.mkstemp(prefix="plc-sim-", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+        os.close(handle)
+        self._memory_path = Path(name)
+        self._memory = SharedMemory.create(self._memory_path)
+        self.times = self._memory.clocks   # [service clock, scan loop clock]
         self._servers: Child | None = None
         self._sim: Child | None = None
         service_cpu, scan_cpu = _cpus(pin_cpus)
@@ -149,15 +134,13 @@ class RemoteRig:
         try:
             self._servers = Child("plc_sim.servers", self._memory_path, (config, service_cpu),
                                   "simulator's S7/Modbus servers")
-            self._sim = Child("plc_sim.process", self._times_path,
-                              (config, self.options, lead_s, sync_s, self._memory_path, scan_cpu),
+            self._sim = Child("plc_sim.process", self._memory_path, (config, self.options, lead_s, sync_s, scan_cpu),
                               "simulator's scan loop")
             _pin(service_cpu)
         except BaseException:
             self.close()
             raise
-        finally:   # every process has the files mapped now: nothing is left behind, even after a kill
-            self._times_path.unlink(missing_ok=True)
+        finally:   # every process has the file mapped now: nothing is left behind, even after a kill
             self._memory_path.unlink(missing_ok=True)
         self.scan_s = self._sim.started
 
@@ -198,8 +181,7 @@ class RemoteRig:
         if self._affinity is not None:
             os.sched_setaffinity(0, self._affinity)
             self._affinity = None
-        self.times.release()
-        self._region.close()
+        self._memory.close()
 
     def __enter__(self) -> RemoteRig:
         return self

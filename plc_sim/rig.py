@@ -18,7 +18,6 @@ from .flir_export import write_flir_jpeg
 from .modbus_server import LoadCellServer
 from .plant import Plant, constants
 from .plc import SoftPlc
-from .s7_server import S7Server
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
 from .servers import Servers
 from .shared import SharedMemory
@@ -76,8 +75,8 @@ class SimulatedRig:
         self.rng = np.random.default_rng(opts.seed)
         self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
         self.servers = Servers(config) if memory is None else None
-        self.s7: S7Server | SharedMemory = memory if self.servers is None else self.servers.s7
-        self.plc = SoftPlc(self.s7, self.plant, self.rng, config.limits)
+        self.plc = SoftPlc(memory if self.servers is None else self.servers.s7.memory, self.plant, self.rng,
+                           config.limits)
         self.loadcell: LoadCellServer | SharedMemory = memory if self.servers is None else self.servers.loadcell
         if opts.can_interface == "socketcand":   # serve CAN over loopback TCP to other processes
             self.can_bus = SocketcandServer(int(opts.can_channel))

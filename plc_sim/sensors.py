@@ -7,11 +7,10 @@ from collections.abc import Mapping
 import numpy as np
 
 from drivers.camera.regions import TyreGeometry
+from drivers.thermocouples import THERMOCOUPLES
 from rig_daq.thermal.parameters import spec_weights
 
 from .plant import Plant, constants
-
-THERMOCOUPLES = ("beam", "shoe", "bolt")
 
 
 class Thermocouples:

@@ -1,9 +1,10 @@
-"""The PLC's memory shared between two processes: the scan loop in one, the S7 and Modbus
-servers in the other (so that a busy scan loop never holds the servers' GIL).
+"""The soft PLC's memory: its DBs and the lock every access takes.
 
-One small file, mapped by both: DB10, DB11, DB12 back to back, then the load cell's force.
-`AreaLock` guards it: a thread lock for the threads of one process, an flock for the other
-process, and a gate the servers' requests wait at while the PLC is "frozen".
+`PlcMemory` is that memory in one process. `SharedMemory` puts it in a small file that the
+simulator's processes all map (plc_sim.process): DB10, DB11, DB12 back to back, the load cell's
+force, and the two clocks that keep the scan loop in step with the service. `AreaLock` guards
+the DBs: a thread lock for one process's threads, an flock for the other process, and a gate
+the servers' requests wait at while the PLC is "frozen".
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ try:
 except ImportError:   # Windows: the in-process simulator needs no file lock
     fcntl = None
 
-_FORCE = struct.Struct("d")
+_DOUBLE = struct.Struct("d")
 
 
 class AreaLock:
@@ -76,30 +77,55 @@ class AreaLock:
 
 
 def _layout(blocks: tuple[DataBlock, ...]) -> tuple[dict[int, tuple[int, int]], int, int]:
+    """DB offsets and sizes, then the offset of three doubles (force, service clock, scan clock), total."""
     offsets, at = {}, 0
     for block in blocks:
         offsets[block.number] = (at, block.size)
         at += block.size
-    force_at = (at + 7) // 8 * 8
-    return offsets, force_at, force_at + _FORCE.size
+    doubles_at = (at + 7) // 8 * 8
+    return offsets, doubles_at, doubles_at + 3 * _DOUBLE.size
 
 
-class SharedMemory:
-    """The DBs and the force in a file mapped by both processes (create it once, open it twice)."""
+class PlcMemory:
+    """The DBs as bytearrays of this process (the in-process simulator)."""
+
+    def __init__(self, blocks: tuple[DataBlock, ...] = BLOCKS) -> None:
+        self.areas: dict[int, bytearray | memoryview] = {b.number: bytearray(b.size) for b in blocks}
+        self.lock = AreaLock()
+
+    def read(self, block: DataBlock) -> dict[str, Any]:
+        with self.lock.held():
+            return block.decode(bytes(self.areas[block.number]))
+
+    def write(self, block: DataBlock, values: Mapping[str, Any]) -> None:
+        with self.lock.held():
+            block.encode(values, self.areas[block.number])
+
+    @contextmanager
+    def locked(self, block: DataBlock) -> Iterator[bytearray | memoryview]:
+        """Hold the DBs while a scan cycle updates one, so a client never reads half a cycle."""
+        with self.lock.held():
+            yield self.areas[block.number]
+
+
+class SharedMemory(PlcMemory):
+    """The DBs, the force and the clocks in a file every simulator process maps (create it once,
+    then open it in each process)."""
 
     def __init__(self, path: str | Path, blocks: tuple[DataBlock, ...] = BLOCKS) -> None:
         if fcntl is None:
             raise OSError("shared PLC memory needs POSIX file locks (Linux or macOS)")
         self.path = Path(path)
-        self.blocks = {b.number: b for b in blocks}
-        offsets, self._force_at, size = _layout(blocks)
+        offsets, doubles_at, size = _layout(blocks)
         self._fd = os.open(self.path, os.O_RDWR)   # this process's own open file: its own flock
         if os.fstat(self._fd).st_size < size:
             os.ftruncate(self._fd, size)
         self._map = mmap.mmap(self._fd, size)
         self._view = view = memoryview(self._map)
-        self.areas: dict[int, memoryview] = {n: view[at:at + length] for n, (at, length) in offsets.items()}
-        self._force = view[self._force_at:self._force_at + _FORCE.size]
+        self.areas = {n: view[at:at + length] for n, (at, length) in offsets.items()}
+        self._force = view[doubles_at:doubles_at + _DOUBLE.size]
+        # [service clock, scan loop clock], s: 8 aligned bytes each, so a store is never torn
+        self.clocks = view[doubles_at + _DOUBLE.size:size].cast("d")
         self.lock = AreaLock(self._fd)
 
     @classmethod
@@ -107,31 +133,17 @@ class SharedMemory:
         Path(path).write_bytes(bytes(_layout(blocks)[2]))
         return cls(path, blocks)
 
-    # the part of S7Server's interface the soft PLC uses
-    def read(self, block: DataBlock) -> dict[str, Any]:
-        with self.lock.held():
-            return block.decode(bytes(self.areas[block.number]))
-
-    def write(self, block: DataBlock, values: Mapping[str, Any]) -> None:
-        with self.lock.held():
-            image = bytearray(self.areas[block.number])
-            block.encode(values, image)
-            self.areas[block.number][:] = image
-
-    @contextmanager
-    def locked(self, block: DataBlock) -> Iterator[memoryview]:
-        with self.lock.held():
-            yield self.areas[block.number]
-
     @property
     def force_n(self) -> float:
-        return _FORCE.unpack(self._force)[0]   # 8 aligned bytes: one store, never torn
+        return _DOUBLE.unpack(self._force)[0]
 
     def set_force_n(self, force_n: float) -> None:
-        _FORCE.pack_into(self._force, 0, force_n)
+        _DOUBLE.pack_into(self._force, 0, force_n)
 
     def close(self) -> None:
-        for view in (self._force, *self.areas.values(), self._view):
+        if self._map.closed:
+            return
+        for view in (self._force, self.clocks, *self.areas.values(), self._view):
             view.release()
         self._map.close()
         os.close(self._fd)

@@ -17,13 +17,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from drivers.thermocouples import THERMOCOUPLES
+
 COLUMNS = {
     "plc.csv": ("t_s", "utc", "phase", "speed_kmh", "driving_power_w", "braking_power_w", "free_roll_power_w",
                 "motor_torque_nm",
                 "braking_pressure_bar", "axle_force_n", "ppr_command_bar", "pcv_command_pct", "dcv_state",
                 "drive_running", "load_active", "brake_loop_active", "safe_state", "alarm_watchdog",
                 "alarm_ppr_saturated", "alarm_overload", "alarm_drive_fault"),
-    "thermocouples.csv": ("t_s", "utc", "beam_c", "shoe_c", "bolt_c", "beam_status", "shoe_status", "bolt_status",
+    "thermocouples.csv": ("t_s", "utc", *(f"{n}_c" for n in THERMOCOUPLES), *(f"{n}_status" for n in THERMOCOUPLES),
                           "cold_junction_c"),
     "thermal.csv": ("t_s", "utc", "file", "tyre_avg_c", "tyre_max_c", "rim_c"),
     "loadcell.csv": ("t_s", "utc", "axle_force_n", "ok"),

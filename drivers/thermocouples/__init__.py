@@ -2,6 +2,7 @@
 
 from .canmod import CanThermocouples
 from .health import ChannelHealth, HealthLimits
-from .sample import TcSample, TcStatus, ThermocoupleSource
+from .sample import THERMOCOUPLES, TcSample, TcStatus, ThermocoupleSource
 
-__all__ = ["CanThermocouples", "ChannelHealth", "HealthLimits", "TcSample", "TcStatus", "ThermocoupleSource"]
+__all__ = ["THERMOCOUPLES", "CanThermocouples", "ChannelHealth", "HealthLimits", "TcSample", "TcStatus",
+           "ThermocoupleSource"]

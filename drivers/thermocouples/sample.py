@@ -6,6 +6,8 @@ import enum
 import math
 from typing import NamedTuple, Protocol
 
+THERMOCOUPLES = ("beam", "shoe", "bolt")   # the rig's junctions, in the order they are logged
+
 
 class TcStatus(enum.Enum):
     OK = "ok"

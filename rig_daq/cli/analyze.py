@@ -8,7 +8,7 @@ from pathlib import Path
 
 from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq, search_weights
 from rig_daq.analysis.report import summarise, write_report
-from rig_daq.analysis.runs import AnalysisError, load_run, power_average
+from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_run, power_average
 
 from .output import emit_json, table
 
@@ -72,9 +72,9 @@ def _analyze(args: argparse.Namespace) -> int:
         return 0
     print(f"{result.method} fit of {len(runs)} runs, {len(wheels)} wheels: overall RMSE "
           f"{result.rmse_pct:.3f} % in {result.fit_s:.2f} s")
-    print(table([(w, *(e[c] for c in ("beam", "shoe", "rim", "tyre"))) for w, e in summary["rmse_pct"].items()
-                 if w != "overall"], header=("RMSE %", "beam", "shoe", "rim", "tyre")))
-    print(table([(w, *s.values()) for w, s in summary["steady_state_2500w"].items()],
-                header=("2.5 kW steady °C", "beam", "shoe", "rim", "tyre")))
+    print(table([(w, *(e[c] for c in COMPONENTS)) for w, e in summary["rmse_pct"].items() if w != "overall"],
+                header=("RMSE %", *COMPONENTS)))
+    print(table([(w, *(s[c] for c in COMPONENTS)) for w, s in summary["steady_state_2500w"].items()],
+                header=("2.5 kW steady °C", *COMPONENTS)))
     print(f"wrote {args.out / 'report.md'}, summary.json and plots")
     return 0

@@ -18,7 +18,7 @@ from typing import Any
 
 from drivers.camera.regions import TyreGeometry, tyre_statistics
 from drivers.s7 import PlcError, PlcUnavailable
-from drivers.thermocouples import ChannelHealth
+from drivers.thermocouples import THERMOCOUPLES, ChannelHealth
 from rig_daq import __version__
 from rig_daq.acquisition import RigIO
 from rig_daq.live import Broadcaster
@@ -29,7 +29,6 @@ from .request import TestRequest, validate
 
 TICK_S = 0.1
 TICKS_PER_SECOND = 10
-THERMOCOUPLES = ("beam", "shoe", "bolt")
 THERMOCOUPLE_FAULT_S = 1.0   # a channel must be bad this long to stop the test (not one glitch)
 LOSS_FIT_SKIP_S = 300.0      # spin-up transients out of the free-roll loss fit
 LOSS_FIT_MIN_SPAN_C = 2.0    # below this tyre-temperature spread the losses are taken as constant

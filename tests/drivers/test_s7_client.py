@@ -44,18 +44,18 @@ def test_setpoints_and_commands_land_in_the_plc_db(server, plc):
     plc.write_setpoints(speed_kmh=20.0, driving_power_w=3500.0, axle_force_n=20000.0)
     plc.write_commands(drive_on=True, load_on=True)
     plc.write_commands(brake_loop_on=True)
-    seen = server.read(COMMANDS)
+    seen = server.memory.read(COMMANDS)
     assert seen["speed_setpoint_kmh"] == pytest.approx(20.0)
     assert seen["power_setpoint_w"] == pytest.approx(3500.0)
     assert seen["force_setpoint_n"] == pytest.approx(20000.0)
     assert seen["drive_on"] and seen["load_on"] and seen["brake_loop_on"] and not seen["reset"]
     plc.write_commands(load_on=False)
-    seen = server.read(COMMANDS)
+    seen = server.memory.read(COMMANDS)
     assert seen["drive_on"] and not seen["load_on"] and seen["brake_loop_on"]
 
 
 def test_measurements_in_one_read(server, plc):
-    server.write(MEASUREMENTS, {"speed_kmh": 19.97, "driving_power_w": 5012.5, "axle_force_n": 19880.0,
+    server.memory.write(MEASUREMENTS, {"speed_kmh": 19.97, "driving_power_w": 5012.5, "axle_force_n": 19880.0,
                                 "braking_pressure_bar": 1.25, "dcv_state": -1, "alarm_watchdog": True,
                                 "scan_count": 123456})
     m = plc.read_measurements()
@@ -68,11 +68,11 @@ def test_measurements_in_one_read(server, plc):
 
 def test_parameters_and_heartbeat(server, plc):
     plc.write_parameters(brake_kp=0.0005, ppr_max_bar=3.5, watchdog_timeout_s=2.0)
-    seen = server.read(PARAMETERS)
+    seen = server.memory.read(PARAMETERS)
     assert seen["ppr_max_bar"] == pytest.approx(3.5) and seen["watchdog_timeout_s"] == pytest.approx(2.0)
     first = plc.beat()
     second = plc.beat()
-    assert second == first + 1 == server.read(COMMANDS)["heartbeat"]
+    assert second == first + 1 == server.memory.read(COMMANDS)["heartbeat"]
     with pytest.raises(KeyError, match="no field"):
         plc.write_parameters(brake_gain=1.0)
 
@@ -84,10 +84,10 @@ def test_parameters_and_heartbeat(server, plc):
     ({"speed_kmh": 20.0, "axle_force_n": 90000.0}, "axle_force_n"),
 ])
 def test_out_of_range_setpoint_writes_nothing(server, plc, kwargs, fragment):
-    before = bytes(server.areas[COMMANDS.number])
+    before = bytes(server.memory.areas[COMMANDS.number])
     with pytest.raises(SetpointOutOfRange, match=fragment.replace("[", r"\[")):
         plc.write_setpoints(**kwargs)
-    assert bytes(server.areas[COMMANDS.number]) == before
+    assert bytes(server.memory.areas[COMMANDS.number]) == before
 
 
 def test_configured_limits_apply(server):
@@ -128,7 +128,7 @@ def test_reconnects_after_server_restart_and_records_the_gap(server, plc):
     with pytest.raises(PlcUnavailable, match="down"):
         plc.read_measurements()
     server.start()
-    server.write(MEASUREMENTS, {"speed_kmh": 12.0})
+    server.memory.write(MEASUREMENTS, {"speed_kmh": 12.0})
     assert plc.read_measurements()["speed_kmh"] == pytest.approx(12.0)
     outage = plc.link.outages[-1]
     assert outage.lost_at == lost and outage.regained_at > lost and plc.link.connected

@@ -9,8 +9,8 @@ from drivers.s7.dbmap import COMMANDS, MEASUREMENTS
 from plc_sim.pid import Pid
 from plc_sim.plant import Plant, PlantInputs, constants, driveline_slope_w_per_c, tyre_radius_m
 from plc_sim.plc import SoftPlc
-from plc_sim.s7_server import S7Server
 from plc_sim.sensors import Thermocouples, tyre_image
+from plc_sim.shared import PlcMemory
 from rig_daq.thermal import wheel_model, wheel_spec
 
 HOUR = 3600.0
@@ -68,10 +68,10 @@ def test_friction_fades_above_120c():
 
 def test_braking_power_drifts_up_under_constant_driving_power_as_in_spec2():
     """The protocol on the soft PLC (no sockets): 4 h free roll, then 4 h at free-roll + 2.5 kW."""
-    server = S7Server(port=0)  # areas only, not started
+    memory = PlcMemory()   # the DBs alone: no server
     plant = Plant("dual-steel")
-    plc = SoftPlc(server, plant, np.random.default_rng(1))
-    server.write(COMMANDS, {"speed_setpoint_kmh": 20.0, "force_setpoint_n": 20000.0, "drive_on": True,
+    plc = SoftPlc(memory, plant, np.random.default_rng(1))
+    memory.write(COMMANDS, {"speed_setpoint_kmh": 20.0, "force_setpoint_n": 20000.0, "drive_on": True,
                             "load_on": True})
     dt, beat = 0.2, 0
 
@@ -81,7 +81,7 @@ def test_braking_power_drifts_up_under_constant_driving_power_as_in_spec2():
         for k in range(int(round(seconds / dt))):
             if k % 5 == 0:
                 beat += 1
-                server.write(COMMANDS, {"heartbeat": beat})
+                memory.write(COMMANDS, {"heartbeat": beat})
             plc.scan(dt)
             powers.append(plant.braking_power_w)
         return np.array(powers)
@@ -90,8 +90,8 @@ def test_braking_power_drifts_up_under_constant_driving_power_as_in_spec2():
     free = []
     for _ in range(60):
         run(6.0)
-        free.append(server.read(MEASUREMENTS)["driving_power_w"])
-    server.write(COMMANDS, {"power_setpoint_w": float(np.mean(free)) + 2500.0, "brake_loop_on": True})
+        free.append(memory.read(MEASUREMENTS)["driving_power_w"])
+    memory.write(COMMANDS, {"power_setpoint_w": float(np.mean(free)) + 2500.0, "brake_loop_on": True})
     braking = run(4 * HOUR)
     per_minute = braking[: len(braking) // 300 * 300].reshape(-1, 300).mean(axis=1)
     start, end = per_minute[1:6].mean(), per_minute[-5:].mean()
