@@ -23,7 +23,7 @@ import time
 
 import httpx
 
-from rig_daq.acquisition import free_port
+from plc_sim.harness import free_port
 
 TOKEN = "bench-token"
 

@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rig_daq.acquisition import simulated_rig
+from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
 
 

@@ -112,8 +112,10 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class ProtocolConfig:
-    """The alpine-braking protocol (SPEC 2) and its tolerances; limits default to SPEC 2's."""
+    """The alpine-braking protocol (SPEC 2), its abort limits and tolerances (the safety table's)."""
 
+    brake_limit_c: float = 300.0             # SPEC 2: stop above this brake (shoe) temperature
+    tyre_limit_c: float = 80.0               # SPEC 2: stop above this average tyre temperature
     speed_kmh: float = 20.0
     axle_force_n: float = 20000.0
     free_roll_h: float = 4.0
@@ -127,6 +129,8 @@ class ProtocolConfig:
     reach_timeout_s: float = 180.0
     free_roll_average_min: float = 10.0      # free-roll power = mean of this last stretch
     plc_lost_abort_s: float = 5.0
+    plc_frozen_s: float = 3.0                # DB12's scan counter unchanged this long: the PLC is not running
+    loadcell_silent_s: float = 10.0
     camera_silent_intervals: float = 2.0
     ppr_saturated_abort_s: float = 30.0
     thermocouple_source: str = "can"         # can | ni

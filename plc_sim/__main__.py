@@ -26,6 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wheel", choices=all_wheels(), default="dual-steel")
     parser.add_argument("--dof", type=int, choices=(4, 5), default=4)
     parser.add_argument("--ambient", type=float, default=25.0, metavar="C")
+    parser.add_argument("--bind", default="127.0.0.1", metavar="ADDRESS",
+                        help="address the S7 and Modbus servers listen on (default loopback only)")
     parser.add_argument("--s7-port", type=int, default=10102)
     parser.add_argument("--modbus-port", type=int, default=15020)
     parser.add_argument("--export-dir", default="camera", metavar="DIR")
@@ -44,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.speed <= 0:
         parser.error("--speed must be > 0")
     camera = scaled_camera(CameraConfig(export_dir=args.export_dir), width, height)
-    config = RigConfig(plc=PlcConfig(port=args.s7_port), loadcell=LoadCellConfig(port=args.modbus_port),
+    config = RigConfig(plc=PlcConfig(host=args.bind, port=args.s7_port),
+                       loadcell=LoadCellConfig(host=args.bind, port=args.modbus_port),
                        camera=camera)
     options = SimOptions(wheel=args.wheel, dof=args.dof, ambient_c=args.ambient, seed=args.seed,
                          camera_size=(width, height), can_interface=args.can_interface, can_channel=args.can_channel)

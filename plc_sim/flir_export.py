@@ -92,10 +92,12 @@ def encode_flir_jpeg(celsius: np.ndarray, radiometry: Radiometry = T640, raw_for
 
 
 def write_flir_jpeg(path: str | Path, celsius: np.ndarray, radiometry: Radiometry = T640,
-                    raw_format: str = "png") -> Path:
-    """Write atomically (temporary file, then rename) so a folder watcher sees whole files only."""
+                    raw_format: str = "png", keep_fraction: float = 1.0) -> Path:
+    """Write atomically (temporary file, then rename) so a folder watcher sees whole files only.
+    ``keep_fraction`` < 1 writes only the start of the file: a half-written export (fault)."""
     path = Path(path)
     data = encode_flir_jpeg(celsius, radiometry, raw_format)
+    data = data[:int(len(data) * keep_fraction)]
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".part-", suffix=path.suffix, dir=path.parent)
     with os.fdopen(fd, "wb") as handle:

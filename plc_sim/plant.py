@@ -118,6 +118,7 @@ class Plant:
         self.driving_power_w = 0.0
         self.motor_torque_nm = 0.0
         self.brake_override_w: float | None = None
+        self.leak_m_per_s = 0.0           # fault: the cylinder loses this much travel a second
 
     # -- derived quantities ---------------------------------------------------------------
     @property
@@ -160,7 +161,7 @@ class Plant:
         self.speed_kmh += max(-change, min(change, target - self.speed_kmh))
         # hydraulics: DCV direction, PCV rate
         rate = inputs.dcv_state * max(0.0, min(inputs.pcv_pct, 100.0)) / 100.0 * self.hydraulics["max_rate_m_per_s"]
-        self.cylinder_m = max(0.0, self.cylinder_m + rate * dt_s)
+        self.cylinder_m = max(0.0, self.cylinder_m + (rate - self.leak_m_per_s) * dt_s)
         # brake booster: first-order lag to the regulator command
         alpha = 1.0 - math.exp(-dt_s / b["pressure_time_constant_s"])
         self.pressure_bar += (max(inputs.ppr_command_bar, 0.0) - self.pressure_bar) * alpha

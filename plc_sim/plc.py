@@ -22,6 +22,8 @@ class PlcFaults:
 
     ppr_limit_bar: float | None = None     # regulator cannot exceed this (supply lost): saturates
     heartbeat_lost: bool = False           # heartbeat writes no longer reach the PLC
+    drive_fault: bool = False              # the drive has tripped: it coasts down, alarm bit set
+    cpu_stopped: bool = False              # CPU in STOP: outputs at substitute values, no DB12 updates
 
 
 class SoftPlc:
@@ -83,7 +85,18 @@ class SoftPlc:
             self.safe_state = self.alarm_watchdog = self.alarm_overload = False  # acknowledged, heartbeat alive
         self._reset_was = cmd["reset"]
 
+    def _stopped_scan(self, dt_s: float) -> None:
+        """CPU in STOP: the program does not run; outputs go to their substitute values (0: regulator
+        vented, valves closed) and the drive, without its PROFINET controller, coasts down."""
+        inputs = self.inputs
+        inputs.drive_on, inputs.ppr_command_bar, inputs.dcv_state, inputs.pcv_pct = False, 0.0, 0, 0.0
+        self.plant.step(dt_s, inputs)
+        self.t_s += dt_s
+
     def scan(self, dt_s: float) -> None:
+        if self.faults.cpu_stopped:
+            self._stopped_scan(dt_s)
+            return
         self._read_blocks()
         self._watchdog()
         cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5)
@@ -92,7 +105,7 @@ class SoftPlc:
         if measured_force > self.limits.axle_force_n.high * 1.1:
             self.alarm_overload = self.safe_state = True
         inputs = self.inputs
-        inputs.drive_on = bool(cmd["drive_on"])
+        inputs.drive_on = bool(cmd["drive_on"]) and not self.faults.drive_fault
         inputs.speed_setpoint_kmh = max(0.0, min(cmd["speed_setpoint_kmh"], self.limits.speed_kmh.high))
         inputs.ramp_kmh_per_s = par["speed_ramp_kmh_per_s"] if par["speed_ramp_kmh_per_s"] > 0 else 1.0
         # axle load: DCV direction and PCV rate from the force PID; unload in the safe state
@@ -144,7 +157,7 @@ class SoftPlc:
             "alarm_watchdog": self.alarm_watchdog,
             "alarm_ppr_saturated": self.brake_pid.saturated,
             "alarm_overload": self.alarm_overload,
-            "alarm_drive_fault": False,
+            "alarm_drive_fault": self.faults.drive_fault,
             "heartbeat_echo": self._last_heartbeat or 0,
             "scan_count": self.scan_count % 2**32,
         }

@@ -29,8 +29,9 @@ from .plant import constants
 from .rig import SimOptions, SimulatedRig
 from .shared import SharedMemory
 
-SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "stop_camera", "saturate_ppr",
-                       "stop_heartbeat"})
+SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "jump_thermocouple", "stop_camera",
+                       "corrupt_camera", "saturate_ppr", "stop_heartbeat", "leak_hydraulics", "drive_fault",
+                       "stop_plc"})
 PR_SET_TIMERSLACK = 29
 __all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
 

@@ -58,7 +58,9 @@ def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig
 class RigFaults:
     thermocouple_open: frozenset[str] = frozenset()
     thermocouple_frozen: dict[str, float] | None = None
+    thermocouple_offset_c: dict[str, float] | None = None
     camera_stopped: bool = False
+    camera_corrupt: bool = False
 
 
 class SimulatedRig:
@@ -125,6 +127,7 @@ class SimulatedRig:
     def _send_thermocouples(self) -> None:
         readings = self.thermocouples.read_c(self.plant)
         frozen = self.faults.thermocouple_frozen or {}
+        offset = self.faults.thermocouple_offset_c or {}
         frames = {}
         for name, channel in self.channels.items():
             if name not in THERMOCOUPLES:
@@ -132,7 +135,7 @@ class SimulatedRig:
             if name in self.faults.thermocouple_open:
                 frames[channel] = (0.0, "open_circuit")
             else:
-                frames[channel] = (frozen.get(name, readings[name]), "ok")
+                frames[channel] = (frozen.get(name, readings[name]) + offset.get(name, 0.0), "ok")
         self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
                              timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
 
@@ -149,7 +152,8 @@ class SimulatedRig:
         self._image_number += 1
         targets = self.camera_targets()
         path = write_flir_jpeg(self.export_dir / f"IR_{self._image_number:05d}.jpg", img,
-                               raw_format=self.options.camera_raw_format)
+                               raw_format=self.options.camera_raw_format,
+                               keep_fraction=0.5 if self.faults.camera_corrupt else 1.0)
         self.last_export = (path, self.t_s, targets)
 
     def snapshot(self) -> dict[str, float | bool]:
@@ -187,8 +191,30 @@ class SimulatedRig:
         frozen[name] = self.thermocouples.read_c(self.plant)[name]
         self.faults.thermocouple_frozen = frozen
 
+    def jump_thermocouple(self, name: str, by_c: float = 40.0) -> None:
+        """A loose junction: the reading steps by ``by_c`` and stays there."""
+        offset = dict(self.faults.thermocouple_offset_c or {})
+        offset[name] = offset.get(name, 0.0) + by_c
+        self.faults.thermocouple_offset_c = offset
+
     def stop_camera(self) -> None:
         self.faults.camera_stopped = True
+
+    def corrupt_camera(self) -> None:
+        """Every export from now on is cut off half-way (a camera or network share failing)."""
+        self.faults.camera_corrupt = True
+
+    def leak_hydraulics(self, fraction_of_pump: float = 1.05) -> None:
+        """The cylinder leaks faster than the pump can make up: the axle load drifts off."""
+        self.plant.leak_m_per_s = fraction_of_pump * self.plant.hydraulics["max_rate_m_per_s"]
+
+    def drive_fault(self) -> None:
+        """The drive trips: it coasts to a stop and sets its alarm bit until the cause is cleared."""
+        self.plc.faults.drive_fault = True
+
+    def stop_plc(self) -> None:
+        """The PLC CPU goes to STOP: outputs to their substitute values, DB12 no longer updated."""
+        self.plc.faults.cpu_stopped = True
 
     def loadcell_offline(self) -> None:
         self._servers().loadcell_offline()

@@ -25,9 +25,11 @@ class S7Server:
     tests/plc_sim/test_process.py fails first if they change.
     """
 
-    def __init__(self, port: int, blocks: tuple[DataBlock, ...] = BLOCKS, memory: PlcMemory | None = None) -> None:
-        """``blocks`` make a memory of this process when no ``memory`` is given."""
-        self.port = port
+    def __init__(self, port: int, blocks: tuple[DataBlock, ...] = BLOCKS, memory: PlcMemory | None = None,
+                 host: str = "127.0.0.1") -> None:
+        """``blocks`` make a memory of this process when no ``memory`` is given; ``host`` is the
+        address to listen on (loopback unless told otherwise: python-snap7 binds 0.0.0.0 itself)."""
+        self.port, self.host = port, host
         self.memory = memory if memory is not None else PlcMemory(blocks)
         self._server: snap7.Server | None = None
         self.frozen = False
@@ -38,7 +40,7 @@ class S7Server:
             server.register_area(SrvArea.DB, number, bytearray(len(area)))
             server.memory_areas[(S7Area.DB, number)] = area
             server.area_locks[(S7Area.DB, number)] = self.memory.lock
-        server.start(tcp_port=self.port)
+        server.start_to(self.host, self.port)
         self._server = server
         return self
 

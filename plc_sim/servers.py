@@ -22,10 +22,11 @@ CALLS = frozenset({"drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_of
 
 class Servers:
     """The PLC's S7 server and the load cell's Modbus server, and their faults; on ``memory`` when
-    the scan loop is another process, else on memory of their own (the in-process SimulatedRig)."""
+    the scan loop is another process, else on memory of their own (the in-process SimulatedRig).
+    They listen on the config's addresses (127.0.0.1 by default)."""
 
     def __init__(self, config: RigConfig, memory: SharedMemory | None = None) -> None:
-        self.s7 = S7Server(config.plc.port, memory=memory).start()
+        self.s7 = S7Server(config.plc.port, memory=memory, host=config.plc.host).start()
         force = None if memory is None else (lambda: memory.force_n)
         try:
             self.loadcell = LoadCellServer(config.loadcell, force_source=force).start()

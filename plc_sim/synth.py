@@ -16,7 +16,7 @@ from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.thermal import wheel_spec
 
 from .plant import Plant, PlantInputs, constants, reference_wheels
-from .sensors import Thermocouples
+from .sensors import THERMOCOUPLES, Thermocouples
 
 PLC_COLUMNS = COLUMNS["plc.csv"][2:]
 
@@ -53,16 +53,18 @@ def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, 
         power = braking_power_w * (1 + (ratio - 1) * into / (4 * 3600)) if braking else 0.0
         phase = "braking" if braking else "free-roll"
         reading = sensors.read_c(plant)
-        folder.row("thermocouples.csv", t, [reading["beam"], reading["shoe"], reading["bolt"], "ok", "ok", "ok",
-                                            ambient_c])
+        folder.row("thermocouples.csv", t, {**{f"{n}_c": reading[n] for n in THERMOCOUPLES},
+                                            **{f"{n}_status": "ok" for n in THERMOCOUPLES},
+                                            "cold_junction_c": ambient_c})
         values = {"phase": phase, "speed_kmh": plant.speed_kmh, "driving_power_w": plant.free_roll_power_w() + power,
                   "braking_power_w": power if braking else None, "axle_force_n": plant.axle_force_n,
                   "drive_running": True, "load_active": True, "brake_loop_active": braking}
-        folder.row("plc.csv", t, [values.get(name, 0) for name in PLC_COLUMNS])
+        folder.row("plc.csv", t, {name: values.get(name, 0) for name in PLC_COLUMNS})
         if t >= next_image - 1e-9:
             noise = rng.standard_normal(3) * camera_noise_c
-            folder.row("thermal.csv", t, ["", plant.temperature("tyre") + noise[0], plant.max_tyre_c + noise[1],
-                                          plant.temperature("rim") + noise[2]])
+            folder.row("thermal.csv", t, {"file": "", "tyre_avg_c": plant.temperature("tyre") + noise[0],
+                                          "tyre_max_c": plant.max_tyre_c + noise[1],
+                                          "rim_c": plant.temperature("rim") + noise[2]})
             next_image += 30.0
         plant.brake_override_w = power
         plant.step(step_s, inputs)

@@ -1,7 +1,8 @@
 """The run folder: run.json, one CSV per source, events, and the camera images ingested.
 
-Rows are flushed to the OS every second of the run and fsync'd at most once a second of wall
-time, so a crash loses at most about the last second and every file stays readable by pandas.
+Rows are written by column name, go to the OS every second of the run and are fsync'd at most
+once a second of wall time, so a crash loses at most about the last second and every file stays
+readable by pandas. `run.reserve` holds disk space back for the final records of a safe stop.
 A lock file holds the service's pid while a run is live: a folder whose run.json still says
 "running" but whose lock is stale is an interrupted run, and is marked so on the next start.
 """
@@ -10,9 +11,11 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 import os
 import shutil
 import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -31,7 +34,7 @@ COLUMNS = {
     "loadcell.csv": ("t_s", "utc", "axle_force_n", "ok"),
     "events.csv": ("t_s", "utc", "kind", "message"),
 }
-RUN_JSON, LOCK = "run.json", "run.lock"
+RUN_JSON, LOCK, RESERVE = "run.json", "run.lock", "run.reserve"
 
 
 def _cell(value: Any) -> str:
@@ -47,47 +50,76 @@ def _cell(value: Any) -> str:
     return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
 
 
+class DiskError(OSError):
+    """A run-folder file could not be written (disk full or unwritable)."""
+
+
 class CsvLog:
-    """One CSV file, t_s first; rows are whole lines."""
+    """One CSV file, t_s first. Rows are given by column name and kept until `flush` writes them
+    with one os.write; a failed write is cut back to the last whole row, so the file stays readable."""
 
     def __init__(self, path: Path, columns: tuple[str, ...]) -> None:
         self.path = path
         self.columns = columns
-        self._file = path.open("a", encoding="utf-8", newline="")
-        if self._file.tell() == 0:
-            self._file.write(",".join(columns) + "\n")
+        getter = operator.itemgetter(*columns[2:])
+        self._values = getter if len(columns) > 3 else (lambda row: (getter(row),))
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        self._size = os.fstat(self._fd).st_size   # bytes of whole rows on disk
+        self._pending: list[str] = [] if self._size else [",".join(columns) + "\n"]
         self.rows = 0
-        self._flushed = self._synced = -1   # the header goes out with the first flush
+        self._unsynced = False
 
-    def write(self, values: list[Any]) -> None:
-        self._file.write(",".join(map(_cell, values)) + "\n")
+    def write_row(self, t_s: float, utc: str, row: dict[str, Any]) -> None:
+        """A row of ``t_s`` (ms resolution), the UTC time, then ``row``'s values by column name
+        (KeyError names a missing one; keys that are not columns are left out)."""
+        values = self._values(row)
+        self._pending.append(f"{t_s:.3f},{utc},{','.join(map(_cell, values))}\n")
         self.rows += 1
 
-    def write_row(self, t_s: float, utc: str, values: list[Any]) -> None:
-        """A row of ``t_s`` (ms resolution), the UTC time, then ``values``."""
-        self._file.write(f"{t_s:.3f},{utc},{','.join(map(_cell, values))}\n")
-        self.rows += 1
+    def bytes_per_row(self) -> float:
+        """Mean size of a row so far (the header not counted)."""
+        header = len(",".join(self.columns)) + 1
+        pending = sum(map(len, self._pending))
+        return max(self._size + pending - header, 0) / self.rows if self.rows else 0.0
 
     def flush(self, sync: bool) -> None:
-        """To the OS (and to disk if ``sync``) what was written since the last flush or sync."""
-        if self.rows != self._flushed:
-            self._file.flush()
-            self._flushed = self.rows
-        if sync and self.rows != self._synced:
-            os.fsync(self._file.fileno())
-            self._synced = self.rows
+        """To the OS (and to disk if ``sync``) the rows written since the last flush; DiskError keeps them."""
+        if self._pending:
+            data = "".join(self._pending).encode()
+            try:
+                written = 0
+                while written < len(data):
+                    written += os.write(self._fd, data[written:])
+            except OSError as exc:
+                try:
+                    os.ftruncate(self._fd, self._size)   # no half row is left behind
+                except OSError:
+                    pass
+                raise DiskError(exc.errno, f"cannot write {self.path.name}: {exc.strerror}") from exc
+            self._size += len(data)
+            self._pending.clear()
+            self._unsynced = True
+        if sync and self._unsynced:
+            os.fsync(self._fd)
+            self._unsynced = False
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+        if self._fd >= 0:
+            try:
+                self.flush(sync=True)
+            finally:
+                os.close(self._fd)
+                self._fd = -1
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def utc_iso(moment: datetime) -> str:
@@ -95,7 +127,11 @@ def utc_iso(moment: datetime) -> str:
 
 
 class RunFolder:
-    """Files of one run; `t_s` is seconds since the start on the run's clock."""
+    """Files of one run; `t_s` is seconds since the start on the run's clock.
+
+    A write that fails (disk full) is recorded in `write_error`, the space held back in
+    `run.reserve` is given up so the final records fit, and the write is tried again once.
+    """
 
     def __init__(self, path: Path, meta: dict[str, Any]) -> None:
         self.path = path
@@ -103,6 +139,7 @@ class RunFolder:
         self.started = datetime.now(UTC)
         self._epoch = self.started.timestamp()
         self._utc_second, self._utc_prefix = None, ""
+        self.write_error: str | None = None
         path.mkdir(parents=True, exist_ok=False)
         (path / "camera").mkdir()
         (path / LOCK).write_text(str(os.getpid()))
@@ -126,36 +163,83 @@ class RunFolder:
             self._utc_prefix = time.strftime("%Y-%m-%dT%H:%M:%S.", time.gmtime(whole))
         return f"{self._utc_prefix}{millis:03d}Z"
 
-    def row(self, name: str, t_s: float, values: list[Any]) -> None:
+    def row(self, name: str, t_s: float, values: dict[str, Any]) -> None:
         self.logs[name].write_row(t_s, self.utc(t_s), values)
 
     def event(self, t_s: float, kind: str, message: str) -> None:
-        self.row("events.csv", t_s, [kind, message])
+        self.row("events.csv", t_s, {"kind": kind, "message": message})
+
+    # -- the disk ---------------------------------------------------------------------------
+    def reserve(self, size_bytes: int) -> None:
+        """Hold ``size_bytes`` of the disk for the final records (released when the disk fills)."""
+        path = self.path / RESERVE
+        with path.open("wb") as handle:
+            try:
+                os.posix_fallocate(handle.fileno(), 0, max(size_bytes, 1))
+            except (AttributeError, OSError):   # no fallocate (Windows, some file systems): write it out
+                handle.truncate(0)
+                handle.write(bytes(max(size_bytes, 1)))
+
+    def release_reserve(self) -> bool:
+        try:
+            (self.path / RESERVE).unlink()
+            return True
+        except FileNotFoundError:
+            return False
+
+    def _guarded(self, what: Callable[[], None]) -> None:
+        try:
+            what()
+        except OSError as exc:
+            if self.write_error is None:
+                self.write_error = f"cannot write to {self.path}: {exc.strerror or exc}"
+            if not self.release_reserve():
+                raise
+            what()   # the reserve made room for it
 
     def ingest_image(self, source: Path) -> str:
         """Keep a copy of a camera export in the run folder (hard link when the disk allows)."""
         target = self.path / "camera" / source.name
+
+        def keep() -> None:
+            try:
+                os.link(source, target)
+            except FileExistsError:
+                pass
+            except OSError:
+                shutil.copy2(source, target)
+
         try:
-            os.link(source, target)
+            self._guarded(keep)
         except OSError:
-            shutil.copy2(source, target)
+            target.unlink(missing_ok=True)
         return f"camera/{source.name}"
 
     def flush(self) -> None:
         now = time.monotonic()
         sync = now - self._synced_at >= 1.0
         for log in self.logs.values():
-            log.flush(sync)
+            try:
+                self._guarded(lambda log=log: log.flush(sync))
+            except OSError:
+                pass   # write_error says so; the rows stay pending and are tried again next second
         if sync:
             self._synced_at = now
 
     def save(self, **changes: Any) -> None:
         self.meta.update(changes)
-        _write_json(self.path / RUN_JSON, self.meta)
+        try:
+            self._guarded(lambda: _write_json(self.path / RUN_JSON, self.meta))
+        except OSError:
+            pass
 
     def finish(self, outcome: str, reason: str | None = None, t_s: float | None = None) -> dict[str, Any]:
         for log in self.logs.values():
-            log.close()
+            try:
+                self._guarded(log.close)
+            except OSError:
+                pass
+        self.release_reserve()
         self.save(outcome=outcome, abort_reason=reason, abort_t_s=None if t_s is None else round(t_s, 3),
                   ended_utc=utc_iso(datetime.now(UTC)))
         (self.path / LOCK).unlink(missing_ok=True)

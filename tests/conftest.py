@@ -2,7 +2,7 @@
 
 import pytest
 
-from rig_daq.acquisition import free_port
+from plc_sim.harness import free_port
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from drivers.config import ProtocolConfig
-from rig_daq.acquisition import simulated_rig
+from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 
@@ -136,7 +136,7 @@ def test_request_checks_and_limits():
         validate(TestRequest("dual-steel", 4500), config)
     with pytest.raises(RequestError, match="unknown wheel"):
         validate(TestRequest("dual-wood", 1000), config)
-    with pytest.raises(RequestError, match="free-roll time must be > 0"):
+    with pytest.raises(RequestError, match="free-roll time must be at least 10 s"):
         validate(TestRequest("dual-steel", 1000, free_roll_h=0), config)
     with pytest.raises(RequestError, match="needs an explicit override"):
         validate(TestRequest("dual-steel", 1000, brake_limit_c=350), config)

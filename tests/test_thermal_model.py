@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from rig_daq.thermal import all_wheels, limits_c, profiles, wheel_model
+from rig_daq.cli.model import limits_c
+from rig_daq.thermal import all_wheels, profiles, wheel_model
 
 HOUR = 3600.0
 

@@ -45,16 +45,18 @@ class ExportWatcher:
         self._done: set[str] = set()
         self._pending: dict[str, tuple[int, int]] = {}
         self.started_at = clock.now()
-        self.last_export_at: float | None = None
+        self.last_export_at: float | None = None     # the last export that arrived, readable or not
+        self.last_readable_at: float | None = None   # the last one that could be read
         self.errors = 0
         self._listed_mtime_ns: int | None = None
 
     def silent_for_s(self) -> float:
-        """Seconds since the last export arrived (since the watcher started, before the first)."""
-        return self.clock.now() - (self.last_export_at if self.last_export_at is not None else self.started_at)
+        """Seconds since the last readable export (since the watcher started, before the first):
+        a camera that only sends corrupt files is as silent as one that sends nothing."""
+        return self.clock.now() - (self.last_readable_at if self.last_readable_at is not None else self.started_at)
 
     def stalled(self, intervals: float = 2.0) -> bool:
-        """True when nothing arrived for more than ``intervals`` export intervals."""
+        """True when nothing readable arrived for more than ``intervals`` export intervals."""
         return self.silent_for_s() > intervals * self.config.interval_s
 
     def _ready(self, path: Path) -> bool:
@@ -95,5 +97,6 @@ class ExportWatcher:
                 self.errors += 1
                 out.append(Export(path, now, None, str(exc)))
                 continue
+            self.last_readable_at = now
             out.append(Export(path, now, thermogram))
         return out

@@ -16,6 +16,7 @@ from pymodbus.exceptions import ModbusException
 
 from drivers.clock import REAL_CLOCK, Clock
 from drivers.config import LoadCellConfig
+from drivers.link import Link
 
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)  # it logs each refused connect as an error
 
@@ -56,7 +57,7 @@ class LoadCellSample:
 
 
 class LoadCell:
-    """Reads the axle force; `online` and `lost_at` say whether and since when it is silent."""
+    """Reads the axle force; `link` (drivers.link) says whether, and since when, it is silent."""
 
     def __init__(self, config: LoadCellConfig | None = None, clock: Clock = REAL_CLOCK) -> None:
         self.config = config or LoadCellConfig()
@@ -64,8 +65,7 @@ class LoadCell:
         if self.config.register_type not in ("holding", "input"):
             raise ValueError(f"loadcell.register_type must be holding or input, got {self.config.register_type!r}")
         self.clock = clock
-        self.online = False
-        self.lost_at: float | None = None
+        self.link = Link()
         self._client = ModbusTcpClient(self.config.host, port=self.config.port, timeout=self.config.timeout_s,
                                        retries=0, reconnect_delay=0)
 
@@ -73,9 +73,17 @@ class LoadCell:
     def address(self) -> str:
         return f"{self.config.host}:{self.config.port} device {self.config.device_id}"
 
+    @property
+    def online(self) -> bool:
+        return self.link.connected
+
+    @property
+    def lost_at(self) -> float | None:
+        return self.link.lost_at
+
     def close(self) -> None:
         self._client.close()
-        self.online = False
+        self.link.connected = False
 
     def __enter__(self) -> LoadCell:
         return self
@@ -85,9 +93,7 @@ class LoadCell:
 
     def _offline(self, reason: str) -> LoadCellSample:
         now = self.clock.now()
-        if self.online or self.lost_at is None:
-            self.lost_at = now
-        self.online = False
+        self.link.mark_lost(now)
         self._client.close()
         return LoadCellSample(now, math.nan, False, f"load cell at {self.address}: {reason}")
 
@@ -105,5 +111,6 @@ class LoadCell:
             return self._offline(f"refused the read of {cfg.register_type} register {cfg.register} "
                                  f"({response}); check the register map in the rig config")
         force = decode_force_n(cfg, response.registers)
-        self.online, self.lost_at = True, None
-        return LoadCellSample(self.clock.now(), force, True)
+        now = self.clock.now()
+        self.link.answered(now)
+        return LoadCellSample(now, force, True)

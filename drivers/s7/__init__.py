@@ -1,6 +1,8 @@
 """S7-1200 PLC over python-snap7: the data-block map and a typed client."""
 
-from .client import Outage, PlcClient, PlcError, PlcLink, PlcMapError, PlcUnavailable, SetpointOutOfRange
+from drivers.link import Outage
+
+from .client import PlcClient, PlcError, PlcLink, PlcMapError, PlcUnavailable, SetpointOutOfRange
 from .dbmap import BLOCKS, COMMANDS, MEASUREMENTS, PARAMETERS, DataBlock, Field
 
 __all__ = [

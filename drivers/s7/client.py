@@ -3,7 +3,8 @@
 Connection handling: a connect timeout (a TCP probe first, since snap7's connect has none of
 its own), a receive timeout set on the socket (snap7 3.x ignores its RecvTimeout parameter),
 reconnect with backoff through snap7's own auto_reconnect, and PlcUnavailable when that fails.
-`link` records when the link was lost and regained, for gap markers in the data.
+`link` (drivers.link) records when the link was lost and regained and when the PLC last
+answered, for gap markers in the data and the protocol's monitors.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import socket
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import snap7
@@ -19,6 +19,7 @@ from snap7.error import S7ConnectionError, S7Error, S7ProtocolError, S7TimeoutEr
 
 from drivers.clock import REAL_CLOCK, Clock
 from drivers.config import PlcConfig, RigLimits
+from drivers.link import Link
 
 from .dbmap import COMMAND_FIELDS, COMMANDS, MEASUREMENTS, PARAMETERS, SETPOINT_FIELDS, DataBlock
 
@@ -41,40 +42,7 @@ class SetpointOutOfRange(ValueError):
     """A setpoint outside the configured rig limits; nothing was written."""
 
 
-@dataclass
-class Outage:
-    lost_at: float
-    regained_at: float | None = None
-
-
-@dataclass
-class PlcLink:
-    """State of the link on the clock's time scale: connected, and every outage so far."""
-
-    connected: bool = False
-    outages: list[Outage] = field(default_factory=list)
-
-    @property
-    def lost_at(self) -> float | None:
-        return self.outages[-1].lost_at if self.outages and self.outages[-1].regained_at is None else None
-
-    @property
-    def regained_at(self) -> float | None:
-        return self.outages[-1].regained_at if self.outages else None
-
-    def mark_lost(self, t: float) -> None:
-        if self.connected or not self.outages or self.outages[-1].regained_at is not None:
-            self.outages.append(Outage(t))
-        self.connected = False
-
-    def mark_regained(self, t: float) -> None:
-        if self.outages and self.outages[-1].regained_at is None:
-            self.outages[-1].regained_at = t
-        self.connected = True
-
-    def down_for_s(self, now: float) -> float:
-        lost = self.lost_at
-        return 0.0 if lost is None else now - lost
+PlcLink = Link   # the PLC's S7 link (drivers.link)
 
 
 class PlcClient:
@@ -132,8 +100,7 @@ class PlcClient:
             conn.socket.settimeout(self.config.read_timeout_s)
 
     def _on_reconnect(self) -> None:
-        self._apply_timeout()  # a new socket carries snap7's 5 s default again
-        self.link.mark_regained(self.clock.now())
+        self._apply_timeout()  # a new socket carries snap7's 5 s default again; the link is back at the next answer
 
     def close(self) -> None:
         with self._lock:
@@ -156,7 +123,9 @@ class PlcClient:
             if self._client is None:
                 raise PlcUnavailable(f"not connected to the PLC at {self.address}")
             try:
-                return op(self._client)
+                result = op(self._client)
+                self.link.answered(self.clock.now())
+                return result
             except S7TimeoutError as exc:
                 self.link.mark_lost(self.clock.now())
                 raise PlcUnavailable(f"PLC at {self.address} did not answer within "

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rig_daq.thermal import all_wheels, limits_c, max_tyre_model, wheel_model
+from drivers.config import ProtocolConfig
+from rig_daq.thermal import all_wheels, max_tyre_model, wheel_model
 from rig_daq.thermal.model import WheelModel
 from rig_daq.thermal.parameters import rim_material
 from rig_daq.thermal.plot import plot_temperatures
@@ -136,6 +137,12 @@ def _steady(args: argparse.Namespace) -> int:
         print(table(result["heat_flow_w"].items(), header=("heat path", "W")))
     _warn_limits(m, result["temperature_c"])
     return 0
+
+
+def limits_c() -> dict[str, float]:
+    """The protocol's abort limits (rig.toml [protocol], SPEC 2 by default) by model state."""
+    p = ProtocolConfig()
+    return {"shoe": p.brake_limit_c, "tyre": p.tyre_limit_c}
 
 
 def _warn_limits(m: WheelModel, temperature_c: dict[str, float]) -> None:

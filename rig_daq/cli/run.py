@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from drivers.config import RigConfig, load_config
+from drivers.config import ProtocolConfig, RigConfig, load_config
 from drivers.s7 import PlcError
-from rig_daq.acquisition import connect_rig, simulated_rig
+from rig_daq.acquisition import connect_rig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 from rig_daq.thermal import all_wheels
@@ -22,10 +22,16 @@ EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
 
 
 def register(commands: argparse._SubParsersAction) -> None:
+    from plc_sim.drills import drill_help  # names and words only: the simulator starts with --sim
+
+    protocol = ProtocolConfig()
     p = commands.add_parser("run", help="run the alpine-braking test and write a run folder",
+                            formatter_class=argparse.RawDescriptionHelpFormatter,
                             description="Run the alpine-braking test (SPEC 2): checks, 20 kN, 20 km/h, free roll, "
                                         "braking at constant driving power, safe stop. Exit 0 completed, 3 aborted "
-                                        "by a limit or fault, 1 error, 2 bad usage.")
+                                        "by a limit or fault, 1 error, 2 bad usage.",
+                            epilog="fault drills (--sim --fault KIND@WHEN; WHEN: 5h, 90m, 30s, braking+5m, …):\n"
+                                   + drill_help())
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", action="store_true", help="against the built-in simulator, on simulated time")
     where.add_argument("--config", type=Path, metavar="rig.toml", help="the lab rig described in this file")
@@ -39,8 +45,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="simulator noise seed (--sim only)")
     p.add_argument("--operator", default="", help="who runs the test")
     p.add_argument("--notes", default="", help="free text kept in run.json")
-    p.add_argument("--brake-limit", type=float, metavar="C", help="lower the 300 °C brake limit")
-    p.add_argument("--tyre-limit", type=float, metavar="C", help="lower the 80 °C tyre limit")
+    p.add_argument("--brake-limit", type=float, metavar="C",
+                   help=f"lower the brake limit (the protocol's {protocol.brake_limit_c:g} °C)")
+    p.add_argument("--tyre-limit", type=float, metavar="C",
+                   help=f"lower the average tyre limit (the protocol's {protocol.tyre_limit_c:g} °C)")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND@WHEN",
+                   help="with --sim: inject this fault at that time (repeatable; the list is below)")
     p.add_argument("--override-limits", metavar="REASON", help="allow raising a limit; the reason is logged")
     p.add_argument("--json", action="store_true", help="print run.json at the end (progress goes to stderr)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -108,9 +118,14 @@ def _run(args: argparse.Namespace) -> int:
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
                           args.brake_limit, args.tyre_limit, args.override_limits)
     try:
-        validate(request, config.protocol)
+        filled, _ = validate(request, config.protocol)
     except RequestError as exc:
         raise ValueError(str(exc)) from None
+    if args.fault and not args.sim:
+        raise ValueError("--fault drills the simulator: use it with --sim")
+    from plc_sim.drills import DrillSchedule, parse_drills
+
+    drills = parse_drills(args.fault, filled.free_roll_h, filled.braking_h)   # DrillError: a ValueError
     args.out.mkdir(parents=True, exist_ok=True)
     for run in recover_interrupted(args.out):
         print(f"note: run {run['id']} was interrupted; marked so in its run.json", file=sys.stderr)
@@ -125,9 +140,13 @@ def _run(args: argparse.Namespace) -> int:
             simulator = {"wheel": args.wheel, "dof": args.dof, "seed": args.seed,
                          "ambient_c": 25.0 if args.ambient is None else args.ambient}
             # the simulator in processes of its own: the test uses both cores (plc_sim.process)
+            from plc_sim.harness import simulated_rig  # the simulator only when asked for
+
             with simulated_rig(config, process=True, **simulator) as io:
-                meta = {"clock": "simulated", "simulator": {**simulator, "processes": True}}
-                result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
+                meta = {"clock": "simulated", "simulator": {**simulator, "processes": True},
+                        "drills": [d.spec for d in drills]}
+                result = AlpineTest(io, request, args.out, progress=progress, meta=meta,
+                                    hooks=[DrillSchedule(drills, io.simulator)] if drills else []).run()
         else:
             io = connect_rig(config)
             try:

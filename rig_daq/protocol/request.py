@@ -6,7 +6,10 @@ import math
 from dataclasses import asdict, dataclass
 
 from drivers.config import ProtocolConfig
-from rig_daq.thermal import all_wheels, limits_c
+from rig_daq.thermal import all_wheels
+
+OPERATOR_MAX_CHARS, NOTES_MAX_CHARS = 200, 4000
+MIN_PHASE_S = 10.0   # longer than the PLC monitor's 5 s: a free roll always has driving-power samples
 
 
 class RequestError(ValueError):
@@ -21,8 +24,8 @@ class TestRequest:
     braking_h: float | None = None
     operator: str = ""
     notes: str = ""
-    brake_limit_c: float | None = None        # None: SPEC 2's 300 °C; lower is always allowed
-    tyre_limit_c: float | None = None         # None: SPEC 2's 80 °C
+    brake_limit_c: float | None = None        # None: the protocol's (rig.toml [protocol]); lower is allowed
+    tyre_limit_c: float | None = None
     limit_override: str | None = None         # reason, required to raise a limit (logged)
 
     __test__ = False  # not a pytest test class
@@ -54,13 +57,18 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
     free_roll = protocol.free_roll_h if request.free_roll_h is None else request.free_roll_h
     braking = protocol.braking_h if request.braking_h is None else request.braking_h
     for name, value in (("free-roll time", free_roll), ("braking time", braking)):
-        if not _finite(value) or not 0 < value <= 48:
-            problems.append(f"{name} must be > 0 and <= 48 h, got {value!r}")
-    spec = limits_c()
-    brake = spec["shoe"] if request.brake_limit_c is None else request.brake_limit_c
-    tyre = spec["tyre"] if request.tyre_limit_c is None else request.tyre_limit_c
+        if not _finite(value) or value is None or not MIN_PHASE_S / 3600 <= value <= 48:
+            problems.append(f"{name} must be at least {MIN_PHASE_S:g} s ({MIN_PHASE_S / 3600:.4f} h) and at most "
+                            f"48 h, got {value!r}")
+    for name, text, most in (("operator", request.operator, OPERATOR_MAX_CHARS), ("notes", request.notes,
+                                                                                NOTES_MAX_CHARS)):
+        if not isinstance(text, str) or len(text) > most:
+            problems.append(f"{name} must be text of at most {most} characters, got {len(str(text))}")
+    brake = protocol.brake_limit_c if request.brake_limit_c is None else request.brake_limit_c
+    tyre = protocol.tyre_limit_c if request.tyre_limit_c is None else request.tyre_limit_c
     raised = False
-    for name, value, default in (("brake limit", brake, spec["shoe"]), ("tyre limit", tyre, spec["tyre"])):
+    for name, value, default in (("brake limit", brake, protocol.brake_limit_c),
+                                 ("tyre limit", tyre, protocol.tyre_limit_c)):
         if not _finite(value) or value <= 0:
             problems.append(f"{name} must be a positive temperature in °C, got {value!r}")
         elif value > default:

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.config import RigConfig
-from rig_daq.acquisition import RigIO, connect_rig, simulated_rig
+from rig_daq.acquisition import RigIO, connect_rig
 from rig_daq.live import Broadcaster
 from rig_daq.protocol import AlpineTest, TestRequest, validate
 from rig_daq.runfolder import list_runs, read_run, recover_interrupted
@@ -57,6 +57,8 @@ class RunManager:
 
     def _rig(self, request: TestRequest) -> AbstractContextManager[RigIO]:
         if self.sim:
+            from plc_sim.harness import simulated_rig  # the simulator only when asked for
+
             return simulated_rig(self.config, speed=self.speed, process=True, wheel=request.wheel)
         return closing(connect_rig(self.config))
 

@@ -9,7 +9,6 @@ from .parameters import (
     UnknownWheel,
     all_wheels,
     derived_wheels,
-    limits_c,
     material,
     tested_wheels,
     wheel_spec,
@@ -17,6 +16,6 @@ from .parameters import (
 
 __all__ = [
     "Link", "MaxTyreModel", "ThermalNetwork", "ThermalParameters", "UnknownWheel", "WheelModel",
-    "all_wheels", "derived_wheels", "limits_c", "material", "max_tyre_model", "profiles",
+    "all_wheels", "derived_wheels", "material", "max_tyre_model", "profiles",
     "tested_wheels", "wheel_model", "wheel_parameters", "wheel_spec",
 ]

@@ -155,11 +155,6 @@ def five_dof_defaults() -> dict[str, float]:
     return dict(_data()["five_dof"])
 
 
-def limits_c() -> dict[str, float]:
-    """Protocol abort limits (SPEC 2) keyed by model state."""
-    return dict(_data()["limits_c"])
-
-
 def max_tyre_validated_up_to_c() -> float:
     """Upper end of the temperatures the maximum-tyre model was validated on (SPEC 5)."""
     return float(_data()["max_tyre"]["validated_up_to_c"])

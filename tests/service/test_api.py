@@ -83,7 +83,7 @@ def test_abort_is_a_safe_stop_and_idempotent(api, live):
 @pytest.mark.parametrize("body, fragment", [
     ({**SHORT, "braking_power_w": 4500}, "<= 4000 W"),
     ({**SHORT, "braking_power_w": 0}, "braking power must be > 0"),
-    ({**SHORT, "free_roll_h": -1}, "free-roll time must be > 0"),
+    ({**SHORT, "free_roll_h": -1}, "free-roll time must be at least 10 s"),
     ({**SHORT, "wheel": "dual-wood"}, "unknown wheel"),
     ({**SHORT, "brake_limit_c": 400}, "needs an explicit override"),
 ])

@@ -1,0 +1,107 @@
+"""Fault drills: a named simulator fault at a test time, `KIND@WHEN`, for `rig-daq run --sim --fault`
+and `POST /runs` with `faults` on a service that runs the simulator.
+
+WHEN is test time (`5h`, `90m`, `30s`) or relative to the start of a phase (`braking+5m`,
+`free-roll`). A drill fires once, when its time comes, and is written to events.csv.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+# kind: (what happens at the rig, how the simulator makes it happen)
+DRILLS: dict[str, tuple[str, Callable[[Any], None]]] = {
+    "plc-drop": ("the PLC's Ethernet link goes down", lambda sim: sim.drop_s7()),
+    "plc-freeze": ("the PLC stops answering; its TCP connection stays open", lambda sim: sim.freeze_s7()),
+    "plc-stop": ("the PLC CPU goes to STOP: outputs off, DB12 no longer updated", lambda sim: sim.stop_plc()),
+    "heartbeat-stop": ("the service's heartbeat no longer reaches the PLC", lambda sim: sim.stop_heartbeat()),
+    "shoe-open": ("the shoe thermocouple's wire breaks (open circuit)", lambda sim: sim.open_thermocouple("shoe")),
+    "beam-freeze": ("the beam thermocouple's reading stops changing", lambda sim: sim.freeze_thermocouple("beam")),
+    "thermocouple-jump": ("the shoe reading steps by 40 °C (loose junction)",
+                          lambda sim: sim.jump_thermocouple("shoe", 40.0)),
+    "load-leak": ("the hydraulic cylinder leaks faster than the pump makes up: the axle load drifts off",
+                  lambda sim: sim.leak_hydraulics(1.05)),
+    "loadcell-offline": ("the WP231 load cell stops answering on Modbus", lambda sim: sim.loadcell_offline()),
+    "ppr-saturate": ("the air supply drops: the pressure regulator cannot pass 0.5 bar",
+                     lambda sim: sim.saturate_ppr(0.5)),
+    "drive-fault": ("the drive trips: alarm bit set, it coasts to a stop", lambda sim: sim.drive_fault()),
+    "camera-stop": ("the camera stops exporting", lambda sim: sim.stop_camera()),
+    "camera-corrupt": ("every camera export arrives half-written", lambda sim: sim.corrupt_camera()),
+}
+PHASES = ("checks", "loading", "spin-up", "free-roll", "braking")
+_UNIT_S = {"h": 3600.0, "m": 60.0, "min": 60.0, "s": 1.0}
+_WHEN = re.compile(r"^(?:(?P<phase>[a-z-]+?)(?:\+(?P<after>[\d.]+)(?P<after_unit>h|min|m|s))?"
+                   r"|(?P<at>[\d.]+)(?P<at_unit>h|min|m|s))$")
+
+
+class DrillError(ValueError):
+    """A drill that cannot be understood; the message lists what can."""
+
+
+def drill_help() -> str:
+    return "\n".join(f"  {kind:<18} {what}" for kind, (what, _) in DRILLS.items())
+
+
+@dataclass(frozen=True)
+class Drill:
+    kind: str
+    phase: str | None       # None: `offset_s` is test time
+    offset_s: float
+    spec: str
+
+    @property
+    def what(self) -> str:
+        return DRILLS[self.kind][0]
+
+    def due(self, phase: str, phase_started_s: float, t_s: float) -> bool:
+        if self.phase is None:
+            return t_s >= self.offset_s - 1e-9
+        return phase == self.phase and t_s - phase_started_s >= self.offset_s - 1e-9
+
+
+def parse_drill(spec: str) -> Drill:
+    """``KIND@WHEN`` → Drill; DrillError naming the kinds or the time forms otherwise."""
+    kind, at, when = spec.strip().partition("@")
+    if kind not in DRILLS:
+        raise DrillError(f"unknown fault {kind!r} in {spec!r}; the faults are:\n{drill_help()}")
+    match = _WHEN.match(when.strip()) if at else None
+    if match is None or (match["phase"] and match["phase"] not in PHASES):
+        raise DrillError(f"bad time in {spec!r}: give KIND@WHEN with WHEN a test time (5h, 90m, 30s) or a "
+                         f"phase, optionally + a time ({', '.join(PHASES)}; e.g. braking+5m)")
+    if match["phase"]:
+        offset = float(match["after"]) * _UNIT_S[match["after_unit"]] if match["after"] else 0.0
+        return Drill(kind, match["phase"], offset, spec.strip())
+    return Drill(kind, None, float(match["at"]) * _UNIT_S[match["at_unit"]], spec.strip())
+
+
+def parse_drills(specs: Iterable[str], free_roll_h: float | None = None, braking_h: float | None = None) -> list[Drill]:
+    """Every spec parsed; a drill timed after the end of its phase (when the durations are given) is refused."""
+    drills = [parse_drill(s) for s in specs]
+    lengths = {"free-roll": free_roll_h, "braking": braking_h}
+    for d in drills:
+        length = lengths.get(d.phase or "")
+        if length is not None and d.offset_s >= length * 3600:
+            raise DrillError(f"fault {d.spec!r} comes after the end of {d.phase} ({length:g} h): it would never fire")
+    return drills
+
+
+class DrillSchedule:
+    """A hook for AlpineTest: fires each drill on the simulator when it is due."""
+
+    def __init__(self, drills: Iterable[Drill], simulator: Any) -> None:
+        self.pending = list(drills)
+        self.simulator = simulator
+        self.fired: list[dict[str, Any]] = []
+
+    def __call__(self, test: Any) -> None:
+        if not self.pending or test.stopping:
+            return
+        for drill in [d for d in self.pending if d.due(test.phase.value, test.phase_started, test.t)]:
+            self.pending.remove(drill)
+            test.folder.event(test.t, "drill", f"fault drill {drill.spec}: {drill.what}")
+            DRILLS[drill.kind][1](self.simulator)
+            self.fired.append({"fault": drill.spec, "t_s": round(test.t, 1)})
+            test.folder.save(drills_fired=list(self.fired))

@@ -1,0 +1,94 @@
+"""The simulated rig and the drivers connected to it: what `--sim` runs (the CLI, the service, the
+tests, the benches). The simulator starts on free loopback ports and the drivers are pointed at
+it, so every value still crosses a real socket or bus.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import socket
+import tempfile
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from drivers.clock import Clock
+from drivers.config import CameraConfig, RigConfig
+from rig_daq.acquisition import RigIO, connect_rig
+
+from .rig import SimOptions, scaled_camera
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1 (for the simulator's servers)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# What the service simulates unless told otherwise: a 160×120 camera stored raw, so that the 960
+# images of an 8 h test take seconds (plc_sim's own default is the T640's 640×480 PNG).
+SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
+
+
+@contextmanager
+def simulated_rig(base: RigConfig | None = None, speed: float | None = None, process: bool = False,
+                  **options: Any) -> Iterator[RigIO]:
+    """The simulator and the drivers connected to it.
+
+    ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
+    runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in
+    processes of its own (plc_sim.process; POSIX only, elsewhere it stays in-process), CAN then
+    over loopback socketcand; ``io.simulator`` is then a plc_sim.process.RemoteRig (faults and
+    snapshot()), else the SimulatedRig itself.
+    """
+    base = base or RigConfig()
+    options = {**SERVICE_SIM_DEFAULTS, **options}
+    process = process and os.name == "posix"
+    with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
+        width, height = options["camera_size"]
+        camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
+        if process:
+            can_port = free_port()
+            can = dataclasses.replace(base.can_thermocouples, interface="socketcand", channel="can0",
+                                      options={"host": "127.0.0.1", "port": can_port})
+            options.update(can_interface="socketcand", can_channel=str(can_port))
+        else:
+            channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
+            can = dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel, options={})
+            options.update(can_channel=channel)
+        config = dataclasses.replace(
+            base,
+            plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
+                                    reconnect_attempts=2, reconnect_delay_s=0.1),
+            loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
+            can_thermocouples=can,
+            camera=camera,
+            protocol=dataclasses.replace(base.protocol, thermocouple_source="can"),
+        )
+        with _simulator(config, SimOptions(**options), speed, process) as (rig, clock):
+            io = connect_rig(config, clock)
+            io.simulator = rig
+            try:
+                if process:
+                    rig.run()
+                yield io
+            finally:
+                io.close()
+
+
+@contextmanager
+def _simulator(config: RigConfig, options: Any, speed: float | None, process: bool) -> Iterator[tuple[Any, Clock]]:
+    if process:
+        from .process import ProcessSimClock, RemoteRig
+
+        with RemoteRig(config, options) as remote:
+            yield remote, ProcessSimClock(remote, speed)
+        return
+    from .clock import PacedSimClock, SimClock
+    from .rig import SimulatedRig
+
+    with SimulatedRig(config, options) as rig:
+        yield rig, PacedSimClock(rig, speed) if speed else SimClock(rig)

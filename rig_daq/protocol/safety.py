@@ -1,0 +1,120 @@
+"""The safety table: every monitor that can stop a test, what it reads, and the phases it is armed in.
+
+The protocol feeds each group's readings as they arrive (`Safety.check(group, t, readings)`);
+the first monitor that trips raises `Abort` with its reason. Nothing is armed while stopping.
+The start-up checks and the sequence's own time-outs (load or speed not reached) are in
+`checks.py` and `alpine.py`; README's safety section lists all of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.config import ProtocolConfig
+from drivers.thermocouples import THERMOCOUPLES
+
+from .monitors import Above, Alarm, Condition, Deviation, Frozen, Monitor, Silent
+from .phases import Phase
+from .request import Limits
+
+C, L, S, F, B = Phase.CHECKS, Phase.LOADING, Phase.SPIN_UP, Phase.FREE_ROLL, Phase.BRAKING
+ALWAYS = frozenset({C, L, S, F, B})
+MOVING = frozenset({L, S, F, B})          # from loading on: the checks phase has checks of its own
+THERMOCOUPLE_FAULT_S = 1.0                # a channel must be bad this long (not one glitch)
+
+
+class Abort(Exception):
+    def __init__(self, reason: str, kind: str = "fault") -> None:
+        super().__init__(reason)
+        self.reason, self.kind = reason, kind
+
+
+@dataclass(frozen=True)
+class Armed:
+    group: str            # which samples feed it: thermocouples, plc, camera, loadcell, disk
+    reading: str          # the key of the reading in that group's samples
+    monitor: Monitor
+    phases: frozenset[Phase]
+
+
+def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
+                 disk_reserve_mb: float = 0.0) -> tuple[Armed, ...]:
+    """The one table (README: "Safety"). Order matters only when two trip on the same sample."""
+    return (
+        # group          reading              monitor                                                   armed in
+        Armed("thermocouples", "shoe_c", Above("brake temperature", limits.brake_c, "°C"), ALWAYS),
+        *(Armed("thermocouples", name, Condition(f"thermocouple {name}", THERMOCOUPLE_FAULT_S), MOVING)
+          for name in THERMOCOUPLES),
+        Armed("camera", "tyre_avg_c", Above("average tyre temperature", limits.tyre_c, "°C"), ALWAYS),
+        Armed("camera", "readable_t", Silent("camera", p.camera_silent_intervals * camera_interval_s,
+                                             f"no readable export, more than {p.camera_silent_intervals:g} "
+                                             f"intervals of {camera_interval_s:g} s, while braking"), frozenset({B})),
+        Armed("plc", "answered_t", Silent("PLC", p.plc_lost_abort_s, "no answer over S7; its heartbeat watchdog "
+                                                                      "releases the brake and drops the load"), ALWAYS),
+        Armed("plc", "scan_count", Frozen("PLC scan counter", p.plc_frozen_s,
+                                          meaning="the PLC program is not running (CPU in STOP?)"), ALWAYS),
+        Armed("plc", "alarm_watchdog", Alarm("PLC heartbeat watchdog", "the PLC lost the service's heartbeat and "
+                                                                         "went to its safe state"), MOVING),
+        Armed("plc", "alarm_overload", Alarm("axle overload", "the PLC measured an axle force beyond the rig limit "
+                                                              "and went to its safe state"), MOVING),
+        Armed("plc", "safe_state", Alarm("PLC safe state", "the PLC released the brake and dropped the load on its "
+                                                           "own"), MOVING),
+        Armed("plc", "alarm_drive_fault", Alarm("drive fault", "the drive reports a fault (SINAMICS alarm bit) and "
+                                                               "coasts to a stop"), MOVING),
+        Armed("plc", "axle_force_n", Deviation("axle load", p.axle_force_n, p.load_fault_pct / 100 * p.axle_force_n,
+                                               "N", p.load_fault_s), frozenset({F, B})),
+        Armed("plc", "alarm_ppr_saturated", Alarm("braking pressure", "the pressure regulator is at its limit: the "
+                                                                      "braking power cannot be held",
+                                                  p.ppr_saturated_abort_s), frozenset({B})),
+        Armed("loadcell", "answered_t", Silent("load cell", p.loadcell_silent_s, "no answer from the WP231 over "
+                                                                                  "Modbus"), MOVING),
+        Armed("disk", "free_mb", Above("data disk free space", disk_reserve_mb, "MB", kind="fault", below=True,
+                                       what="the final records need"), ALWAYS),
+        Armed("disk", "write_error", Condition("data disk"), ALWAYS),
+    )
+
+
+class Safety:
+    """Arms the table's monitors by phase and checks the samples fed to it."""
+
+    def __init__(self, table: Iterable[Armed]) -> None:
+        self.table = tuple(table)
+        self._armed: dict[str, list[tuple[str, Monitor]]] = {}
+        self.phase: Phase | None = None
+
+    def enter(self, phase: Phase) -> None:
+        """Arm what the table arms in ``phase``; a monitor armed anew starts from rest."""
+        armed: dict[str, list[tuple[str, Monitor]]] = {}
+        for row in self.table:
+            if phase in row.phases:
+                if self.phase not in row.phases:
+                    row.monitor.reset()
+                armed.setdefault(row.group, []).append((row.reading, row.monitor))
+        self._armed, self.phase = armed, phase
+
+    def check(self, group: str, t: float, readings: Mapping[str, Any]) -> None:
+        """Feed one sample of ``group``; raises Abort with the reason of the first monitor that trips."""
+        for reading, monitor in self._armed.get(group, ()):
+            if reading in readings:
+                trip = monitor.update(t, readings[reading])
+                if trip is not None:
+                    raise Abort(trip.reason, trip.kind)
+
+    def monitor(self, name: str) -> Monitor:
+        return next(row.monitor for row in self.table if row.monitor.name == name)
+
+    def armed(self) -> list[str]:
+        return [m.describe() for rows in self._armed.values() for _, m in rows]
+
+
+def table_markdown(table: Iterable[Armed]) -> str:
+    """The table as README shows it: a row per monitor, a column per phase."""
+    phases = (C, L, S, F, B)
+    lines = ["| monitor | trips when | fed by | " + " | ".join(p.value for p in phases) + " |",
+             "|---|---|---|" + "---|" * len(phases)]
+    for row in table:
+        marks = " | ".join("●" if p in row.phases else "" for p in phases)
+        lines.append(f"| {row.monitor.name} | {row.monitor.describe()} | {row.group}.{row.reading} | {marks} |")
+    return "\n".join(lines)
