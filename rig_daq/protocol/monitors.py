@@ -159,17 +159,17 @@ class Condition(Monitor):
 class Silent(Monitor):
     """A source that has delivered nothing for more than ``hold_s``: ``value`` is the time it last did."""
 
-    def __init__(self, name: str, hold_s: float, what: str = "nothing received") -> None:
+    def __init__(self, name: str, hold_s: float, what: str = "nothing received", word: str = "silent") -> None:
         super().__init__(name, hold_s)
-        self.what = what
+        self.what, self.word = what, word
 
     def update(self, t: float, value: Any) -> Trip | None:
         if not _finite(value):
             return None
         silent = t - value
         if silent > self.hold_s + 1e-9:
-            return Trip(self.name, f"{self.name} silent for {seconds(silent)} ({self.what})", self.kind)
+            return Trip(self.name, f"{self.name} {self.word} for {seconds(silent)} ({self.what})", self.kind)
         return None
 
     def describe(self) -> str:
-        return f"{self.name} silent > {self.hold_s:g} s"
+        return f"{self.name} {self.word} > {self.hold_s:g} s"

@@ -52,7 +52,7 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
                                              f"no readable export, more than {p.camera_silent_intervals:g} "
                                              f"intervals of {camera_interval_s:g} s, while braking"), frozenset({B})),
         Armed("plc", "answered_t", Silent("PLC", p.plc_lost_abort_s, "no answer over S7; its heartbeat watchdog "
-                                                                      "releases the brake and drops the load"), ALWAYS),
+                                                                      "releases the brake and drops the load", "unreachable"), ALWAYS),
         Armed("plc", "scan_count", Frozen("PLC scan counter", p.plc_frozen_s,
                                           meaning="the PLC program is not running (CPU in STOP?)"), ALWAYS),
         Armed("plc", "alarm_watchdog", Alarm("PLC heartbeat watchdog", "the PLC lost the service's heartbeat and "
