@@ -17,6 +17,7 @@ DRILLS: dict[str, tuple[str, Callable[[Any], None]]] = {
     "plc-drop": ("the PLC's Ethernet link goes down", lambda sim: sim.drop_s7()),
     "plc-freeze": ("the PLC stops answering; its TCP connection stays open", lambda sim: sim.freeze_s7()),
     "plc-stop": ("the PLC CPU goes to STOP: outputs off, DB12 no longer updated", lambda sim: sim.stop_plc()),
+    "e-stop": ("someone presses the emergency stop: the PLC goes to its safe state", lambda sim: sim.press_estop()),
     "heartbeat-stop": ("the service's heartbeat no longer reaches the PLC", lambda sim: sim.stop_heartbeat()),
     "shoe-open": ("the shoe thermocouple's wire breaks (open circuit)", lambda sim: sim.open_thermocouple("shoe")),
     "beam-freeze": ("the beam thermocouple's reading stops changing", lambda sim: sim.freeze_thermocouple("beam")),

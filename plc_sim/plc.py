@@ -24,6 +24,7 @@ class PlcFaults:
     heartbeat_lost: bool = False           # heartbeat writes no longer reach the PLC
     drive_fault: bool = False              # the drive has tripped: it coasts down, alarm bit set
     cpu_stopped: bool = False              # CPU in STOP: outputs at substitute values, no DB12 updates
+    estop: bool = False                    # the emergency-stop circuit is open: safe state, no alarm word
 
 
 class SoftPlc:
@@ -99,6 +100,8 @@ class SoftPlc:
             return
         self._read_blocks()
         self._watchdog()
+        if self.faults.estop:
+            self.safe_state = True
         cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5)
         measured_force = plant.axle_force_n + noise[0] * self.noise["loadcell_noise_n"]
         measured_power = plant.driving_power_w + noise[1] * self.noise["power_noise_w"] if plant.drive_running else 0.0

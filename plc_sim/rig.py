@@ -212,6 +212,10 @@ class SimulatedRig:
         """The drive trips: it coasts to a stop and sets its alarm bit until the cause is cleared."""
         self.plc.faults.drive_fault = True
 
+    def press_estop(self) -> None:
+        """Someone presses the emergency stop: the PLC goes to its safe state (no alarm bit says why)."""
+        self.plc.faults.estop = True
+
     def stop_plc(self) -> None:
         """The PLC CPU goes to STOP: outputs to their substitute values, DB12 no longer updated."""
         self.plc.faults.cpu_stopped = True

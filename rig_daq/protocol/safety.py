@@ -60,7 +60,7 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
         Armed("plc", "alarm_overload", Alarm("axle overload", "the PLC measured an axle force beyond the rig limit "
                                                               "and went to its safe state"), MOVING),
         Armed("plc", "safe_state", Alarm("PLC safe state", "the PLC released the brake and dropped the load on its "
-                                                           "own"), MOVING),
+                                                           "own (emergency stop or an interlock)"), MOVING),
         Armed("plc", "alarm_drive_fault", Alarm("drive fault", "the drive reports a fault (SINAMICS alarm bit) and "
                                                                "coasts to a stop"), MOVING),
         Armed("plc", "axle_force_n", Deviation("axle load", p.axle_force_n, p.load_fault_pct / 100 * p.axle_force_n,
