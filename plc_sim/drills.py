@@ -25,6 +25,8 @@ DRILLS: dict[str, tuple[str, Callable[[Any], None]]] = {
                           lambda sim: sim.jump_thermocouple("shoe", 40.0)),
     "load-leak": ("the hydraulic cylinder leaks faster than the pump makes up: the axle load drifts off",
                   lambda sim: sim.leak_hydraulics(1.05)),
+    "load-spike": ("a hydraulic pressure spike: the axle force jumps by 8 kN, past the rig limit",
+                   lambda sim: sim.spike_load(8000.0)),
     "loadcell-offline": ("the WP231 load cell stops answering on Modbus", lambda sim: sim.loadcell_offline()),
     "ppr-saturate": ("the air supply drops: the pressure regulator cannot pass 0.5 bar",
                      lambda sim: sim.saturate_ppr(0.5)),

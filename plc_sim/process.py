@@ -31,7 +31,7 @@ from .shared import SharedMemory
 
 SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "jump_thermocouple", "stop_camera",
                        "corrupt_camera", "saturate_ppr", "stop_heartbeat", "leak_hydraulics", "drive_fault",
-                       "stop_plc", "press_estop"})
+                       "stop_plc", "press_estop", "spike_load"})
 PR_SET_TIMERSLACK = 29
 __all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
 

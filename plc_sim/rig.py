@@ -208,6 +208,10 @@ class SimulatedRig:
         """The cylinder leaks faster than the pump can make up: the axle load drifts off."""
         self.plant.leak_m_per_s = fraction_of_pump * self.plant.hydraulics["max_rate_m_per_s"]
 
+    def spike_load(self, by_n: float = 8000.0) -> None:
+        """A hydraulic pressure spike: the cylinder jumps out, the axle force rises by ``by_n`` at once."""
+        self.plant.cylinder_m += by_n / self.plant.hydraulics["stiffness_n_per_m"]
+
     def drive_fault(self) -> None:
         """The drive trips: it coasts to a stop and sets its alarm bit until the cause is cleared."""
         self.plc.faults.drive_fault = True

@@ -42,17 +42,21 @@ class Armed:
 def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
                  disk_reserve_mb: float = 0.0) -> tuple[Armed, ...]:
     """The one table (README: "Safety"). Order matters only when two trip on the same sample."""
+    camera_s = p.camera_silent_intervals * camera_interval_s
+    load_band_n = p.load_fault_pct / 100 * p.axle_force_n
+    watchdog = "its heartbeat watchdog releases the brake and drops the load"
+    tcs = tuple(Armed("thermocouples", n, Condition(f"thermocouple {n}", THERMOCOUPLE_FAULT_S), MOVING)
+                for n in THERMOCOUPLES)
     return (
-        # group          reading              monitor                                                   armed in
+        #     group           reading          monitor                                                 armed in
         Armed("thermocouples", "shoe_c", Above("brake temperature", limits.brake_c, "°C"), ALWAYS),
-        *(Armed("thermocouples", name, Condition(f"thermocouple {name}", THERMOCOUPLE_FAULT_S), MOVING)
-          for name in THERMOCOUPLES),
+        *tcs,
         Armed("camera", "tyre_avg_c", Above("average tyre temperature", limits.tyre_c, "°C"), ALWAYS),
-        Armed("camera", "readable_t", Silent("camera", p.camera_silent_intervals * camera_interval_s,
-                                             f"no readable export, more than {p.camera_silent_intervals:g} "
-                                             f"intervals of {camera_interval_s:g} s, while braking"), frozenset({B})),
-        Armed("plc", "answered_t", Silent("PLC", p.plc_lost_abort_s, "no answer over S7; its heartbeat watchdog "
-                                                                      "releases the brake and drops the load", "unreachable"), ALWAYS),
+        Armed("camera", "readable_t", Silent("camera", camera_s, f"no readable export, more than "
+                                             f"{p.camera_silent_intervals:g} intervals of {camera_interval_s:g} s, "
+                                             "while braking"), frozenset({B})),
+        Armed("plc", "answered_t", Silent("PLC", p.plc_lost_abort_s, f"no answer over S7; {watchdog}",
+                                          word="unreachable"), ALWAYS),
         Armed("plc", "scan_count", Frozen("PLC scan counter", p.plc_frozen_s,
                                           meaning="the PLC program is not running (CPU in STOP?)"), ALWAYS),
         Armed("plc", "alarm_watchdog", Alarm("PLC heartbeat watchdog", "the PLC lost the service's heartbeat and "
@@ -63,8 +67,8 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
                                                            "own (emergency stop or an interlock)"), MOVING),
         Armed("plc", "alarm_drive_fault", Alarm("drive fault", "the drive reports a fault (SINAMICS alarm bit) and "
                                                                "coasts to a stop"), MOVING),
-        Armed("plc", "axle_force_n", Deviation("axle load", p.axle_force_n, p.load_fault_pct / 100 * p.axle_force_n,
-                                               "N", p.load_fault_s), frozenset({F, B})),
+        Armed("plc", "axle_force_n", Deviation("axle load", p.axle_force_n, load_band_n, "N", p.load_fault_s),
+              frozenset({F, B})),
         Armed("plc", "alarm_ppr_saturated", Alarm("braking pressure", "the pressure regulator is at its limit: the "
                                                                       "braking power cannot be held",
                                                   p.ppr_saturated_abort_s), frozenset({B})),

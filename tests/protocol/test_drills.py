@@ -19,7 +19,8 @@ REASONS = {
     "plc-stop": "PLC scan counter unchanged", "e-stop": "PLC safe state",
     "heartbeat-stop": "PLC heartbeat watchdog", "shoe-open": "thermocouple shoe: open circuit",
     "beam-freeze": "thermocouple beam: frozen", "thermocouple-jump": "thermocouple shoe: implausible",
-    "load-leak": "below the 20000 N setpoint", "loadcell-offline": "load cell silent for",
+    "load-leak": "below the 20000 N setpoint", "load-spike": "axle overload",
+    "loadcell-offline": "load cell silent for",
     "ppr-saturate": "braking pressure: the pressure regulator is at its limit", "drive-fault": "drive fault",
     "camera-stop": "camera silent for", "camera-corrupt": "camera silent for",
 }

@@ -95,4 +95,5 @@ def test_the_table_arms_by_phase_and_disarms_while_stopping():
     assert safety.armed() == []
     safety.check("thermocouples", 0.0, {"shoe_c": 999.0})                # nothing armed while stopping
     markdown = table_markdown(safety.table)
-    assert markdown.count("\n") == len(safety.table) + 1 and "| brake temperature | brake temperature > 300 °C" in markdown
+    assert markdown.count("\n") == len(safety.table) + 1
+    assert "| brake temperature | brake temperature > 300 °C" in markdown

@@ -1,0 +1,65 @@
+"""The abort paths the drills do not reach, fired through the in-process simulator over the wires:
+the start-up checks, the sequence's time-outs, the tyre limit on a short run. Each ends with the
+rig in its safe state (brake released, wheel stopped, axle unloaded) and the reason on disk."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from plc_sim.harness import simulated_rig
+from rig_daq.protocol import AlpineTest, TestRequest
+
+
+def run(tmp_path, setup=None, free_roll_h=0.1, braking_h=0.1, **request):
+    """A short test on the lockstep simulator; ``setup(io, sim)`` runs before it starts."""
+    with simulated_rig(wheel="dual-steel") as io:
+        if setup is not None:
+            setup(io, io.simulator)
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, free_roll_h, braking_h, **request), tmp_path).run()
+        plant = io.simulator.plant
+        for _ in range(600):                       # the rig left alone for a minute: it stays safe
+            io.simulator.advance(0.1)
+        assert plant.pressure_bar < 0.1 and plant.braking_power_w == 0.0
+        assert plant.speed_kmh < 0.5 and plant.axle_force_n < 500.0
+    folder = tmp_path / meta["id"]
+    assert json.loads((folder / "run.json").read_text())["abort_reason"] == meta["abort_reason"]
+    return meta, folder
+
+
+def spinning(io, sim):
+    """Someone left the drive running at 20 km/h (watchdog off, as on a rig under maintenance)."""
+    io.plc.write_parameters(watchdog_timeout_s=0.0)
+    io.plc.write_setpoints(speed_kmh=20.0)
+    io.plc.write_commands(drive_on=True)
+    sim.advance(30.0)
+
+
+@pytest.mark.parametrize("setup, reason", [
+    (lambda io, sim: (sim.drive_fault(), sim.advance(1.0)),
+     "check failed: the PLC keeps alarm_drive_fault after a reset"),
+    (spinning, "check failed: the rig is already moving (drive on, speed 20.0 km/h"),
+    (lambda io, sim: sim.open_thermocouple("bolt"), "check failed: thermocouples not plausible (bolt open_circuit)"),
+    (lambda io, sim: sim.loadcell_offline(), "check failed: load cell at 127.0.0.1"),
+    (lambda io, sim: sim.stop_camera(), "check failed: no readable camera export within 65 s"),
+    (lambda io, sim: sim.leak_hydraulics(1.05), "axle load 20000 N ± 2 % not reached within 180 s"),
+    (lambda io, sim: io.plc.write_parameters(speed_ramp_kmh_per_s=0.05),
+     "wheel speed 20 km/h ± 0.5 not reached within 180 s"),
+])
+def test_start_up_and_sequence_aborts_end_safe(tmp_path, setup, reason):
+    meta, folder = run(tmp_path, setup)
+    assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith(reason), meta["abort_reason"]
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert f"abort: {meta['abort_reason']}" in events and events[-1] == "aborted"
+    assert "free-roll" not in events                                   # nothing went further
+
+
+def test_lowered_tyre_limit_stops_braking(tmp_path):
+    meta, folder = run(tmp_path, tyre_limit_c=26.0, braking_h=0.5)
+    assert meta["outcome"] == "aborted"
+    reason = meta["abort_reason"]
+    assert reason.startswith("average tyre temperature 26.") and reason.endswith("above the 26 °C limit")
+    thermal = pd.read_csv(folder / "thermal.csv")
+    assert thermal["tyre_avg_c"].iloc[-1] > 26.0 >= thermal["tyre_avg_c"].iloc[:-1].max()
+    events = pd.read_csv(folder / "events.csv")
+    assert events["kind"].eq("limit").any()
