@@ -181,24 +181,28 @@ class RunFolder:
                 handle.write(bytes(max(size_bytes, 1)))
 
     def release_reserve(self) -> bool:
+        """Give the space held back to the final records; False when there was none (or the disk is read-only)."""
         try:
             (self.path / RESERVE).unlink()
             return True
-        except FileNotFoundError:
+        except OSError:
             return False
 
-    def _guarded(self, what: Callable[[], None]) -> None:
+    def _guarded(self, what: Callable[[], None], essential: bool = True) -> None:
+        """Do a write; when it fails, record why, and for the records themselves (not images)
+        give up the reserve and try once more."""
         try:
             what()
         except OSError as exc:
             if self.write_error is None:
                 self.write_error = f"cannot write to {self.path}: {exc.strerror or exc}"
-            if not self.release_reserve():
+            if not essential or not self.release_reserve():
                 raise
             what()   # the reserve made room for it
 
     def ingest_image(self, source: Path) -> str:
-        """Keep a copy of a camera export in the run folder (hard link when the disk allows)."""
+        """Keep a copy of a camera export in the run folder (hard link when the disk allows); its
+        name in the folder, or "" when the disk had no room for it."""
         target = self.path / "camera" / source.name
 
         def keep() -> None:
@@ -210,9 +214,13 @@ class RunFolder:
                 shutil.copy2(source, target)
 
         try:
-            self._guarded(keep)
-        except OSError:
-            target.unlink(missing_ok=True)
+            self._guarded(keep, essential=False)
+        except OSError:   # the disk is full: the statistics are still logged, without the image
+            try:
+                target.unlink(missing_ok=True)
+            except OSError:
+                pass
+            return ""
         return f"camera/{source.name}"
 
     def flush(self) -> None:
@@ -242,7 +250,10 @@ class RunFolder:
         self.release_reserve()
         self.save(outcome=outcome, abort_reason=reason, abort_t_s=None if t_s is None else round(t_s, 3),
                   ended_utc=utc_iso(datetime.now(UTC)))
-        (self.path / LOCK).unlink(missing_ok=True)
+        try:
+            (self.path / LOCK).unlink(missing_ok=True)
+        except OSError:   # a read-only disk: the next start finds the run "running" and marks it interrupted
+            pass
         return dict(self.meta)
 
 

@@ -69,6 +69,6 @@ def _check_disk(test: AlpineTest) -> None:
                     f"writes about {needed / MB:.1f} MB ({rate / 1e3:.1f} kB/s for "
                     f"{r.free_roll_h + r.braking_h:g} h, and a reserve for the safe stop)")
     folder.reserve(reserve)
-    test.arm_disk(reserve / MB)
+    test.arm_disk(round(reserve / MB, 2))
     folder.event(test.t, "info", f"data disk: {free / MB:.1f} MB free, the test writes about {needed / MB:.1f} MB; "
                                  f"{reserve / MB:.2f} MB held back for the final records")

@@ -74,9 +74,9 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
                                                   p.ppr_saturated_abort_s), frozenset({B})),
         Armed("loadcell", "answered_t", Silent("load cell", p.loadcell_silent_s, "no answer from the WP231 over "
                                                                                   "Modbus"), MOVING),
+        Armed("disk", "write_error", Condition("data disk"), ALWAYS),
         Armed("disk", "free_mb", Above("data disk free space", disk_reserve_mb, "MB", kind="fault", below=True,
                                        what="the final records need"), ALWAYS),
-        Armed("disk", "write_error", Condition("data disk"), ALWAYS),
     )
 
 

@@ -1,0 +1,146 @@
+"""The data disk, for real: a small tmpfs (needs root, as CI has; skipped elsewhere). Too little
+room refuses the start; a disk that fills mid-run stops the test safely with that reason, the
+space held back takes the final records, and what was written stays readable."""
+
+import errno
+import json
+import os
+import re
+import subprocess
+import uuid
+
+import pandas as pd
+import pytest
+
+from plc_sim.harness import simulated_rig
+from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.runfolder import COLUMNS
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A tmpfs of a few MB mounted at a fresh folder; yields a function that mounts one of a size."""
+    mounted = []
+
+    def mount(size_mb: float, inodes: int | None = None):
+        if os.geteuid() != 0:
+            pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
+        path = tmp_path / f"disk-{uuid.uuid4().hex[:6]}"
+        path.mkdir()
+        options = f"size={int(size_mb * 1024)}k" + (f",nr_inodes={inodes}" if inodes else "")
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+        mounted.append(path)
+        return path
+
+    yield mount
+    for path in mounted:
+        subprocess.run(["umount", "-l", str(path)], check=False)
+
+
+def fill(folder, leave_bytes=0):
+    """Another writer fills the disk, leaving ``leave_bytes`` free (0: until it is full)."""
+    chunk = bytes(64 * 1024)
+    with open(folder / "ballast.bin", "wb", buffering=0) as handle:
+        while True:
+            stat = os.statvfs(folder)
+            room = stat.f_bavail * stat.f_frsize - leave_bytes
+            if leave_bytes and room <= 0:
+                return
+            try:
+                handle.write(chunk[:max(4096, min(len(chunk), room))] if leave_bytes else chunk)
+            except OSError as exc:
+                assert exc.errno == errno.ENOSPC
+                return
+
+
+def run_on(disk, free_roll_h=0.1, braking_h=0.2, at_braking_s=None, leave_bytes=0):
+    def hook(test):
+        if test.phase.value == "braking" and test.t - test.phase_started >= at_braking_s and not hook.done:
+            hook.done = True
+            fill(disk, leave_bytes)
+    hook.done = False
+    with simulated_rig(wheel="dual-steel") as io:
+        test = AlpineTest(io, TestRequest("dual-steel", 2500, free_roll_h, braking_h), disk,
+                          hooks=[hook] if at_braking_s is not None else [])
+        meta = test.run()
+        plant = io.simulator.plant
+        assert plant.pressure_bar < 0.1 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500
+    return meta, disk / meta["id"]
+
+
+def assert_readable(folder):
+    """Every CSV parses with whole rows only, and run.json says how the run ended."""
+    for name, columns in COLUMNS.items():
+        lines = (folder / name).read_text().splitlines()
+        assert lines[0] == ",".join(columns)
+        frame = pd.read_csv(folder / name)
+        assert list(frame.columns) == list(columns) and frame["t_s"].notna().all()
+        assert frame["t_s"].is_monotonic_increasing
+    meta = json.loads((folder / "run.json").read_text())
+    assert meta["outcome"] == "aborted" and meta["ended_utc"] is not None
+    assert not (folder / "run.reserve").exists() and not (folder / "run.lock").exists()
+    return meta
+
+
+def test_too_little_room_refuses_the_start(small_disk):
+    disk = small_disk(1.0)
+    meta, folder = run_on(disk)
+    assert meta["outcome"] == "aborted"
+    assert re.match(rf"check failed: the data disk at {disk} has [01]\.\d MB free; this test writes about \d\.\d MB",
+                    meta["abort_reason"]), meta["abort_reason"]
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert "loading" not in events
+
+
+def test_disk_filling_mid_run_stops_the_test_with_the_final_records_on_disk(small_disk):
+    disk = small_disk(8.0)
+    meta, folder = run_on(disk, at_braking_s=30, leave_bytes=100_000)
+    assert meta["abort_reason"].startswith("data disk free space 0.") and "the final records need" in \
+        meta["abort_reason"], meta["abort_reason"]
+    assert assert_readable(folder) == meta
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                           "aborted"]
+    tcs = pd.read_csv(folder / "thermocouples.csv")
+    assert tcs["t_s"].iloc[-1] >= meta["abort_t_s"] and tcs["t_s"].diff().max() < 0.11   # nothing lost
+
+
+def test_a_full_disk_stops_the_test_and_keeps_every_whole_row(small_disk):
+    disk = small_disk(8.0)
+    meta, folder = run_on(disk, at_braking_s=30, leave_bytes=0)
+    assert meta["abort_reason"].startswith("data disk free space 0.0 MB below"), meta["abort_reason"]
+    assert assert_readable(folder) == meta
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                           "aborted"]
+
+
+def test_a_write_that_fails_stops_the_test_and_the_reserve_takes_the_final_records(small_disk):
+    """Out of inodes: free bytes galore, so the free-space monitor stays quiet, but the next camera
+    image cannot be created; the write error itself stops the test."""
+    disk = small_disk(8.0, inodes=400)
+
+    def exhaust(test):
+        if test.phase.value == "braking" and test.t - test.phase_started >= 30 and not exhaust.at:
+            exhaust.at = test.t
+            for n in range(10_000):
+                try:
+                    (disk / f"empty-{n}").touch()
+                except OSError as exc:
+                    assert exc.errno == errno.ENOSPC
+                    return
+    exhaust.at = None
+    with simulated_rig(wheel="dual-steel") as io:
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.1, 0.2), disk, hooks=[exhaust]).run()
+        plant = io.simulator.plant
+        assert plant.pressure_bar < 0.1 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500
+    folder = disk / meta["id"]
+    assert meta["abort_reason"] == f"data disk: cannot write to {folder}: No space left on device", meta["abort_reason"]
+    assert 0 < meta["abort_t_s"] - exhaust.at <= 31                        # the next image could not be kept
+    assert assert_readable(folder) == meta
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                           "aborted"]
