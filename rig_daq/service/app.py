@@ -14,8 +14,11 @@ from fastapi.responses import FileResponse, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, Field
 
+from drivers.config import ProtocolConfig
 from rig_daq import __version__
 from rig_daq.protocol import RequestError, TestRequest
+from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
+from rig_daq.thermal import all_wheels
 
 from .manager import Busy, RunManager
 
@@ -23,16 +26,26 @@ STREAM_POLL_S = 0.02   # a subscriber drains its queue this often: latency bound
 BEARER = HTTPBearer(auto_error=False)
 
 
-class RunRequest(BaseModel):
-    wheel: str = Field(description="dual-steel, dual-aluminium, single-steel, single-aluminium, dual-cfrp, single-cfrp")
-    braking_power_w: float = Field(description="braking power (W), 0 < P ≤ the config's maximum (4000 W)")
-    free_roll_h: float | None = Field(None, description="free-roll time (h), default 4")
-    braking_h: float | None = Field(None, description="braking time (h), default 4")
-    operator: str = ""
-    notes: str = ""
-    brake_limit_c: float | None = Field(None, description="lowered brake limit (°C)")
-    tyre_limit_c: float | None = Field(None, description="lowered tyre limit (°C)")
-    limit_override: str | None = Field(None, description="reason, required to raise a limit")
+def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
+    """POST /runs' body, its field descriptions read from the rig's protocol configuration."""
+    p = protocol
+
+    class RunRequest(BaseModel):
+        wheel: str = Field(description=", ".join(all_wheels()))
+        braking_power_w: float = Field(description=f"braking power (W), 0 < P ≤ {p.max_braking_power_w:g} W")
+        free_roll_h: float | None = Field(None, description=f"free-roll time (h), default {p.free_roll_h:g}")
+        braking_h: float | None = Field(None, description=f"braking time (h), default {p.braking_h:g}")
+        operator: str = Field("", description=f"who runs the test (at most {OPERATOR_MAX_CHARS} characters)")
+        notes: str = Field("", description=f"free text kept in run.json (at most {NOTES_MAX_CHARS} characters)")
+        brake_limit_c: float | None = Field(None, description=f"lowered brake limit (°C; the protocol's is "
+                                                              f"{p.brake_limit_c:g})")
+        tyre_limit_c: float | None = Field(None, description=f"lowered average tyre limit (°C; the protocol's is "
+                                                             f"{p.tyre_limit_c:g})")
+        limit_override: str | None = Field(None, description="reason, required to raise a limit")
+        faults: list[str] = Field([], description="fault drills KIND@WHEN (e.g. plc-drop@braking+5m); only when "
+                                                  "the service runs the simulator (rig-daq serve --sim)")
+
+    return RunRequest
 
 
 class Created(BaseModel):
@@ -66,6 +79,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
                                 headers={"WWW-Authenticate": "Bearer"})
 
     auth = [Depends(authorised)]
+    RunRequest = run_request_model(manager.config.protocol)   # noqa: N806 (a model class, built per config)
 
     # Cheap reads are async: answered on the event loop, without a hop through the thread pool.
     @app.get("/health")
@@ -80,7 +94,8 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
     def start(body: RunRequest, request: Request) -> Created:
         try:
-            meta = manager.start(TestRequest(**body.model_dump()))
+            fields = body.model_dump()
+            meta = manager.start(TestRequest(**{k: v for k, v in fields.items() if k != "faults"}), fields["faults"])
         except RequestError as exc:
             raise HTTPException(422, str(exc)) from None
         except Busy as exc:

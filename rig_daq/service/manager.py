@@ -12,7 +12,7 @@ from typing import Any
 from drivers.config import RigConfig
 from rig_daq.acquisition import RigIO, connect_rig
 from rig_daq.live import Broadcaster
-from rig_daq.protocol import AlpineTest, TestRequest, validate
+from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import list_runs, read_run, recover_interrupted
 
 UNITS = {"speed_kmh": "km/h", "axle_force_n": "N", "driving_power_w": "W", "braking_power_w": "W",
@@ -39,16 +39,18 @@ class RunManager:
         self._latest: dict[str, tuple[float, float]] = {}   # reading: (value, wall time)
 
     # -- runs ---------------------------------------------------------------------------------
-    def start(self, request: TestRequest) -> dict[str, Any]:
-        """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise."""
-        validate(request, self.config.protocol)
+    def start(self, request: TestRequest, faults: list[str] | None = None) -> dict[str, Any]:
+        """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise.
+        ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
+        filled, _ = validate(request, self.config.protocol)
+        drills = self._drills(faults or [], filled)
         with self._lock:
             if self.active:
                 raise Busy(f"run {self.test.folder.meta['id']} is in progress; one test at a time")
             ready = threading.Event()
             box: dict[str, Any] = {}
-            self._thread = threading.Thread(target=self._run, args=(request, ready, box), name="alpine-test",
-                                            daemon=True)
+            self._thread = threading.Thread(target=self._run, args=(request, drills, ready, box),
+                                            name="alpine-test", daemon=True)
             self._thread.start()
             ready.wait(timeout=60)
         if "error" in box:
@@ -62,14 +64,31 @@ class RunManager:
             return simulated_rig(self.config, speed=self.speed, process=True, wheel=request.wheel)
         return closing(connect_rig(self.config))
 
-    def _run(self, request: TestRequest, ready: threading.Event, box: dict[str, Any]) -> None:
+    def _drills(self, faults: list[str], request: TestRequest) -> list[Any]:
+        if not faults:
+            return []
+        if not self.sim:
+            raise RequestError("fault drills need the simulator (rig-daq serve --sim); this service runs the rig")
+        from plc_sim.drills import DrillError, parse_drills
+
+        try:
+            return parse_drills(faults, request.free_roll_h, request.braking_h)
+        except DrillError as exc:
+            raise RequestError(str(exc)) from None
+
+    def _run(self, request: TestRequest, drills: list[Any], ready: threading.Event, box: dict[str, Any]) -> None:
         try:
             with self._rig(request) as io:
-                meta = {"clock": "simulated" if self.sim else "real"}
+                meta: dict[str, Any] = {"clock": "simulated" if self.sim else "real"}
+                hooks = []
                 if self.sim:
+                    from plc_sim.drills import DrillSchedule
+
                     meta["simulator"] = {"wheel": request.wheel, "speed": self.speed}
+                    meta["drills"] = [d.spec for d in drills]
+                    hooks = [DrillSchedule(drills, io.simulator)] if drills else []
                 test = AlpineTest(io, request, self.data_dir, broadcaster=self.broadcaster,
-                                  progress=self._remember, meta=meta)
+                                  progress=self._remember, meta=meta, hooks=hooks)
                 self.test = test
                 box["meta"] = dict(test.folder.meta)
                 ready.set()

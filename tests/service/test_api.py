@@ -150,3 +150,40 @@ def test_cli_client_start_status_watch_abort(live):
     no_token = subprocess.run([sys.executable, "-m", "rig_daq", "status"], capture_output=True, text=True,
                               env={k: v for k, v in env.items() if k != "RIG_DAQ_TOKEN"}, timeout=60)
     assert no_token.returncode == 2 and "RIG_DAQ_TOKEN" in no_token.stderr
+
+
+def test_a_fault_drill_over_rest_ends_aborted_with_its_reason(api, live):
+    response = api.post("/runs", json={**SHORT, "faults": ["drive-fault@braking+1m"]})
+    assert response.status_code == 201, response.text
+    run_id = response.json()["id"]
+    live.manager.wait(120)
+    meta = api.get(f"/runs/{run_id}").json()
+    assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("drive fault: ")
+    assert meta["drills"] == ["drive-fault@braking+1m"] and meta["drills_fired"][0]["fault"] == meta["drills"][0]
+    events = api.get(f"/runs/{run_id}/files/events.csv").text
+    assert "fault drill drive-fault@braking+1m" in events and "safe stop: axle unloaded" in events
+
+
+@pytest.mark.parametrize("faults, words", [
+    (["melt-down@5m"], "unknown fault 'melt-down'"),
+    (["plc-drop@later"], "bad time"),
+    (["plc-drop@braking+1h"], "after the end of braking"),
+])
+def test_bad_fault_drills_are_422_and_start_nothing(api, live, faults, words):
+    response = api.post("/runs", json={**SHORT, "faults": faults})
+    assert response.status_code == 422 and words in response.json()["detail"]
+    assert api.get("/runs").json() == []
+
+
+def test_drills_need_the_simulator_and_descriptions_read_the_protocol(tmp_path, api):
+    from drivers.config import RigConfig
+    from rig_daq.protocol import RequestError, TestRequest
+    from rig_daq.service.manager import RunManager
+
+    lab = RunManager(RigConfig(), tmp_path / "lab", sim=False)
+    with pytest.raises(RequestError, match="fault drills need the simulator"):
+        lab.start(TestRequest("dual-steel", 2500, 0.1, 0.1), ["plc-drop@braking+1m"])
+    schema = api.get("/openapi.json").json()["components"]["schemas"]["RunRequest"]["properties"]
+    assert "the protocol's is 300" in schema["brake_limit_c"]["description"]
+    assert "the protocol's is 80" in schema["tyre_limit_c"]["description"]
+    assert "≤ 4000 W" in schema["braking_power_w"]["description"]
