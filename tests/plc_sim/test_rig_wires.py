@@ -1,6 +1,7 @@
 """The simulated rig over its real wires: loops settle, the watchdog fires, every fault shows."""
 
 import math
+import os
 
 import pytest
 
@@ -141,3 +142,79 @@ def test_images_decode_with_flyr_to_what_the_plant_wrote(rig, plc, clock, sim_co
     for key, value in targets.items():
         assert stats[key] == pytest.approx(value, abs=0.1), key
     assert targets["tyre_max_c"] > rig.plant._max_tyre_base_c + 0.5   # A1 rises under braking (SPEC 5)
+
+
+def test_hydraulic_leak_drifts_the_load_off_and_a_spike_trips_the_overload(rig, plc, clock):
+    spin_up(clock, plc)
+    rig.leak_hydraulics(1.05)
+    run(clock, plc, 20)
+    assert plc.read_measurements()["axle_force_n"] < 20000 - 2000              # the pump cannot keep up
+    rig.plant.leak_m_per_s = 0.0
+    run(clock, plc, 60)
+    rig.spike_load(8000.0)
+    run(clock, plc, 2)
+    m = plc.read_measurements()
+    assert m["alarm_overload"] and m["safe_state"] and not m["alarm_watchdog"]
+    run(clock, plc, 30)
+    assert rig.plant.axle_force_n < 500                                          # the PLC unloaded on its own
+
+
+def test_drive_fault_sets_its_bit_and_the_drive_coasts_down(rig, plc, clock):
+    start_braking(clock, plc, seconds=30)
+    rig.drive_fault()
+    run(clock, plc, 1)
+    assert plc.read_measurements()["alarm_drive_fault"]
+    run(clock, plc, 30)
+    m = plc.read_measurements()
+    assert m["speed_kmh"] == 0.0 and rig.plant.braking_power_w == 0.0 and not m["drive_running"]
+
+
+def test_emergency_stop_and_plc_stop(rig, plc, clock):
+    spin_up(clock, plc)
+    rig.press_estop()
+    run(clock, plc, 1)
+    m = plc.read_measurements()
+    assert m["safe_state"] and not (m["alarm_watchdog"] or m["alarm_overload"] or m["alarm_drive_fault"])
+    rig.plc.faults.estop = False
+    plc.write_commands(reset=True)
+    run(clock, plc, 1)
+    plc.write_commands(reset=False)
+    start_braking(clock, plc, seconds=30)
+    rig.stop_plc()
+    frozen = plc.read_measurements()["scan_count"]
+    run(clock, plc, 20)
+    assert plc.read_measurements()["scan_count"] == frozen                      # DB12 no longer updated
+    assert rig.plant.pressure_bar < 0.1 and rig.plant.speed_kmh < 5.0           # outputs at their STOP values
+
+
+def test_thermocouple_jump_and_corrupt_exports(rig, plc, clock, thermocouples, sim_config):
+    run(clock, plc, 2)
+    before = thermocouples.read()["shoe"].temperature_c
+    rig.jump_thermocouple("shoe", 40.0)
+    run(clock, plc, 1)
+    assert thermocouples.read()["shoe"].temperature_c == pytest.approx(before + 40.0, abs=0.5)
+    watcher = ExportWatcher(sim_config.camera, clock=clock)
+    watcher.poll()
+    rig.corrupt_camera()
+    run(clock, plc, 61)
+    assert watcher.poll() == []                                                  # no end-of-image marker: wait
+    exports = watcher.poll()                                                     # size unchanged: read, and fail
+    assert exports and all(not e.ok and "IR_" in e.error for e in exports)       # skipped, with the file named
+    assert watcher.stalled()                                                     # corrupt exports count as silence
+
+
+def listening_addresses(port):
+    """IPv4 addresses listening on ``port``, from the kernel's own table (Linux)."""
+    found = set()
+    for line in open("/proc/net/tcp").read().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        address, hex_port = local.split(":")
+        if state == "0A" and int(hex_port, 16) == port:   # 0A: LISTEN
+            found.add(".".join(str(b) for b in reversed(bytes.fromhex(address))))
+    return found
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads Linux's /proc/net/tcp")
+def test_the_simulators_servers_listen_on_loopback_only(rig):
+    assert listening_addresses(rig.config.plc.port) == {"127.0.0.1"}            # S7 (snap7 alone binds 0.0.0.0)
+    assert listening_addresses(rig.config.loadcell.port) == {"127.0.0.1"}       # Modbus
