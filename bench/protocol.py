@@ -3,8 +3,11 @@ simulated clock at full sample rates (thermocouples 10 Hz, PLC and load cell 1 H
 every value over the real sockets and bus — as `rig-daq run --sim` runs it: the simulator in
 processes of its own (scan loop; S7 and Modbus servers), `--in-process` for the single-thread one.
 
-Prints the wall time, the speed against real time (target ≥ 960×, i.e. ≤ 30 s), and the resident
-memory of each process every simulated hour (target: flat).
+Prints the wall time, the speed against real time (target ≥ 960×, i.e. ≤ 30 s), the resident
+memory of each process every simulated hour (target: flat), and the bare-wire floor measured in
+the same run (bench/wire_floor.py: the test's count of S7 writes and reads, Modbus reads and CAN
+frames through the same libraries, nothing else) with the test's wall time as a ratio of it
+(goal ≤ 1.5×).
 
     python bench/protocol.py [--wheel dual-steel] [--power 2500] [--hours-each 4] [--in-process]
 """
@@ -16,6 +19,8 @@ import resource
 import tempfile
 import time
 from pathlib import Path
+
+from wire_floor import measure as wire_floor
 
 from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
@@ -53,6 +58,7 @@ def main() -> None:
         folder = Path(data) / meta["id"]
         sizes = {p.name: p.stat().st_size for p in folder.glob("*.csv")}
         images = len(list((folder / "camera").glob("*.jpg")))
+        counts = (io.plc.requests["write"], io.plc.requests["read"], io.loadcell.requests, io.thermocouples.frames)
     print(f"outcome {meta['outcome']}  simulated {simulated / 3600:.2f} h  wall {wall:.1f} s  "
           f"→ {simulated / wall:.0f}× real time (target ≥ 960×, wall ≤ 30 s)")
     print(f"per 0.1 s tick: {wall / test._tick_count * 1e6:.0f} µs over {test._tick_count} ticks")
@@ -63,6 +69,12 @@ def main() -> None:
     print(f"total resident at the end: {sum(memory[-1][1].values()):.0f} MB; peak RSS of the service "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     print("files: " + ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in sorted(sizes.items())) + f", {images} images")
+    if args.in_process:
+        return
+    floor = wire_floor(*counts)
+    print(f"bare-wire floor, same run: {counts[0]} S7 writes, {counts[1]} S7 reads, {counts[2]} Modbus reads, "
+          f"{counts[3]} CAN frames through the same libraries alone: {floor:.1f} s; the test took "
+          f"{wall / floor:.2f}× that (goal ≤ 1.5×)")
 
 
 if __name__ == "__main__":

@@ -37,9 +37,14 @@ COLUMNS = {
 RUN_JSON, LOCK, RESERVE = "run.json", "run.lock", "run.reserve"
 
 
+_TEXT_CELLS: dict[str, str] = {}   # short texts seen before ("ok", phase names): quoted once
+
+
 def _cell(value: Any) -> str:
     if type(value) is float:   # the common case first: this runs ~3 million times in an 8 h test
         return "" if value != value else f"{value:.4f}"
+    if type(value) is str and value in _TEXT_CELLS:
+        return _TEXT_CELLS[value]
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -47,7 +52,10 @@ def _cell(value: Any) -> str:
     if isinstance(value, float):
         return "" if math.isnan(value) else f"{value:.4f}"
     text = str(value)
-    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
+    cell = '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
+    if type(value) is str and len(text) <= 16 and len(_TEXT_CELLS) < 256:
+        _TEXT_CELLS[text] = cell
+    return cell
 
 
 class DiskError(OSError):

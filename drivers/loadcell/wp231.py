@@ -66,6 +66,7 @@ class LoadCell:
             raise ValueError(f"loadcell.register_type must be holding or input, got {self.config.register_type!r}")
         self.clock = clock
         self.link = Link()
+        self.requests = 0   # Modbus reads made
         self._client = ModbusTcpClient(self.config.host, port=self.config.port, timeout=self.config.timeout_s,
                                        retries=0, reconnect_delay=0)
 
@@ -103,6 +104,7 @@ class LoadCell:
             return self._offline("no connection")
         read = self._client.read_holding_registers if cfg.register_type == "holding" else \
             self._client.read_input_registers
+        self.requests += 1
         try:
             response = read(cfg.register, count=register_count(cfg), device_id=cfg.device_id)
         except ModbusException as exc:

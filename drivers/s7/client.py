@@ -58,6 +58,7 @@ class PlcClient:
         self._client: snap7.Client | None = None
         self._command_byte = bytearray(1)
         self._heartbeat = 0
+        self.requests = {"read": 0, "write": 0}   # S7 round trips made (bench/protocol.py's wire floor)
 
     @property
     def address(self) -> str:
@@ -143,6 +144,7 @@ class PlcClient:
     def _write_field(self, block: DataBlock, name: str, value: Any) -> None:
         f = block.field(name)
         buf = f.pack(value)
+        self.requests["write"] += 1
         self._call(lambda c: c.db_write(block.number, f.offset, buf), block)
 
     # -- writes -----------------------------------------------------------------------------
@@ -172,6 +174,7 @@ class PlcClient:
             COMMANDS.encode(flags, image)
             offset = COMMANDS.field("drive_on").offset
             byte = bytearray(image[offset:offset + 1])
+            self.requests["write"] += 1
             self._call(lambda c: c.db_write(COMMANDS.number, offset, byte), COMMANDS)
             self._command_byte[0] = byte[0]
 
@@ -193,6 +196,7 @@ class PlcClient:
 
     # -- reads ------------------------------------------------------------------------------
     def read_block(self, block: DataBlock) -> dict[str, Any]:
+        self.requests["read"] += 1
         raw = self._call(lambda c: c.db_read(block.number, 0, block.size), block)
         values = block.decode(raw)
         values["t_s"] = self.clock.now()

@@ -10,6 +10,7 @@ stamped up to now.
 
 from __future__ import annotations
 
+import logging
 import math
 from functools import cache
 from importlib import resources
@@ -21,6 +22,10 @@ from drivers.clock import REAL_CLOCK, Clock
 from drivers.config import CanThermocoupleConfig
 
 from .sample import TcSample, TcStatus
+
+# python-can's socketcand client warns at every frame split across two TCP reads, which is normal
+# on a busy gateway and which it handles itself
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 MODULE_STATUS = {0: TcStatus.OK, 1: TcStatus.COLD_JUNCTION_ERROR, 2: TcStatus.OPEN_CIRCUIT, 3: TcStatus.OUT_OF_RANGE}
 CHANNELS = (1, 2, 3, 4)
@@ -119,6 +124,7 @@ class CanThermocouples:
         self._ids = {standard_message().frame_id} | self._high_res_ids
         self._latest: dict[int, tuple[float, float, int, float, bool]] = {}
         self.bad_frames = 0
+        self.frames = 0   # frames received
         self.last_error = ""
         # a simulated clock whose frames carry its own time: read each frame at its stamp, and
         # hold back one from the simulator's future (it runs a little ahead in its own process)
@@ -133,6 +139,7 @@ class CanThermocouples:
                 self._held = msg   # sent at a later simulated time: it belongs to a later read
                 return
             self._held = None
+            self.frames += 1
             if msg.arbitration_id not in self._ids or msg.is_error_frame:
                 continue
             t = msg.timestamp if stamped else now

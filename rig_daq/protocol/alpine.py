@@ -18,7 +18,7 @@ from typing import Any
 from drivers.camera.regions import TyreGeometry, tyre_statistics
 from drivers.link import Link
 from drivers.s7 import PlcError, PlcUnavailable
-from drivers.thermocouples import THERMOCOUPLES, ChannelHealth
+from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcStatus
 from rig_daq import __version__
 from rig_daq.acquisition import RigIO
 from rig_daq.live import Broadcaster
@@ -39,6 +39,7 @@ SAFE_STOP = (("brake released", lambda m: m["braking_pressure_bar"] < 0.1, 15.0)
              ("axle unloaded", lambda m: m["axle_force_n"] < 500.0, 120.0))
 PLC_STOPPED_S = 3   # DB12's scan counter unchanged this many seconds during the safe stop: the PLC is not running
 Hook = Callable[["AlpineTest"], None]
+_TC_KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)   # thermocouples.csv columns
 
 
 class AlpineTest:
@@ -83,6 +84,8 @@ class AlpineTest:
         self._loss_slope_w_per_c = 0.0
         self._loss_reference_c: float | None = None
         self._health = {name: ChannelHealth() for name in THERMOCOUPLES}
+        self._tc_row: dict[str, Any] = {}
+        self._tc_checked: dict[str, Any] = {}
         self._gaps_logged = {"PLC link": (0, 0), "load cell": (0, 0)}   # outages, regains already in events.csv
         self.plc_measurement: dict[str, Any] | None = None
         self._requested_abort: str | None = None
@@ -220,16 +223,23 @@ class AlpineTest:
         t, health = self.t, self._health
         readings = {n: health[n].check(s) for n, s in self.io.thermocouples.read().items() if n in health}
         self.latest["thermocouples"] = readings
-        row: dict[str, Any] = {"cold_junction_c": next((s.cold_junction_c for s in readings.values()), None)}
-        checked: dict[str, Any] = {}
-        for name in THERMOCOUPLES:
+        row, checked = self._tc_row, self._tc_checked   # the same keys every tick: reused (10 Hz path)
+        cold_junction = None
+        for name, temperature, status in _TC_KEYS:
             s = readings.get(name)
-            row[f"{name}_c"] = None if s is None else s.temperature_c
-            row[f"{name}_status"] = "missing" if s is None else s.status.value
-            checked[name] = None if s is not None and s.ok else (
-                "missing" if s is None else s.status.value.replace("_", " ") + (f" ({s.detail})" if s.detail else ""))
+            if s is None:
+                row[temperature], row[status], checked[name] = None, "missing", "missing"
+                continue
+            cold_junction = s.cold_junction_c
+            row[temperature] = s.temperature_c
+            if s.status is TcStatus.OK:
+                row[status], checked[name] = "ok", None
+            else:
+                row[status] = s.status.value
+                checked[name] = s.status.value.replace("_", " ") + (f" ({s.detail})" if s.detail else "")
+        row["cold_junction_c"] = cold_junction
         shoe = readings.get("shoe")
-        checked["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.ok else None
+        checked["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.status is TcStatus.OK else None
         self.folder.row("thermocouples.csv", t, row)
         if self.broadcaster.listening:
             self.broadcaster.publish("thermocouples",
