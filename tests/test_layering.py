@@ -28,3 +28,16 @@ def test_the_product_loads_without_the_simulator():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_readme_shows_the_safety_table_and_every_drill():
+    from drivers.config import ProtocolConfig
+    from plc_sim.drills import DRILLS
+    from rig_daq.protocol.request import Limits
+    from rig_daq.protocol.safety import safety_table, table_markdown
+
+    readme = (ROOT / "README.md").read_text()
+    p = ProtocolConfig()
+    assert table_markdown(safety_table(p, Limits(p.brake_limit_c, p.tyre_limit_c, False, None), 30.0)) in readme
+    for kind, (what, _) in DRILLS.items():
+        assert f"| `{kind}` | {what} |" in readme

@@ -73,9 +73,9 @@ class Above(Monitor):
     """A value above a limit (``below=True``: under a floor). None or NaN is no reading, not a trip."""
 
     def __init__(self, name: str, limit: float, unit: str, hold_s: float = 0.0, kind: str = "limit",
-                 below: bool = False, what: str = "limit") -> None:
+                 below: bool = False, what: str = "limit", rule: str | None = None) -> None:
         super().__init__(name, hold_s, kind)
-        self.limit, self.unit, self.below, self.what = limit, unit, below, what
+        self.limit, self.unit, self.below, self.what, self.rule = limit, unit, below, what, rule
 
     def problem(self, t: float, value: Any) -> str | None:
         if not _finite(value) or (value >= self.limit if self.below else value <= self.limit):
@@ -84,7 +84,7 @@ class Above(Monitor):
         return f"{self.name} {beyond(value, self.limit)} {self.unit} {side} the {self.limit:g} {self.unit} {self.what}"
 
     def describe(self) -> str:
-        return f"{self.name} {'<' if self.below else '>'} {self.limit:g} {self.unit}"
+        return self.rule or f"{self.name} {'<' if self.below else '>'} {self.limit:g} {self.unit}"
 
 
 class Deviation(Monitor):
@@ -149,11 +149,15 @@ class Alarm(Monitor):
 class Condition(Monitor):
     """A source's own verdict: ``value`` is None when fine, else the words of what is wrong."""
 
+    def __init__(self, name: str, hold_s: float = 0.0, rule: str | None = None) -> None:
+        super().__init__(name, hold_s)
+        self.rule = rule
+
     def problem(self, t: float, value: Any) -> str | None:
         return None if value is None else f"{self.name}: {value}"
 
     def describe(self) -> str:
-        return f"{self.name} faulty" + (f" for {self.hold_s:g} s" if self.hold_s else "")
+        return (self.rule or f"{self.name} faulty") + (f" for {self.hold_s:g} s" if self.hold_s else "")
 
 
 class Silent(Monitor):

@@ -45,7 +45,8 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
     camera_s = p.camera_silent_intervals * camera_interval_s
     load_band_n = p.load_fault_pct / 100 * p.axle_force_n
     watchdog = "its heartbeat watchdog releases the brake and drops the load"
-    tcs = tuple(Armed("thermocouples", n, Condition(f"thermocouple {n}", THERMOCOUPLE_FAULT_S), MOVING)
+    tcs = tuple(Armed("thermocouples", n, Condition(f"thermocouple {n}", THERMOCOUPLE_FAULT_S,
+                                                    f"{n}: open, out of range, stale, frozen or a jump"), MOVING)
                 for n in THERMOCOUPLES)
     return (
         #     group           reading          monitor                                                 armed in
@@ -74,9 +75,11 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
                                                   p.ppr_saturated_abort_s), frozenset({B})),
         Armed("loadcell", "answered_t", Silent("load cell", p.loadcell_silent_s, "no answer from the WP231 over "
                                                                                   "Modbus"), MOVING),
-        Armed("disk", "write_error", Condition("data disk"), ALWAYS),
+        Armed("disk", "write_error", Condition("data disk", rule="a write to the run folder fails"), ALWAYS),
         Armed("disk", "free_mb", Above("data disk free space", disk_reserve_mb, "MB", kind="fault", below=True,
-                                       what="the final records need"), ALWAYS),
+                                       what="the final records need",
+                                       rule="free space < a safe stop's records (measured at the checks)"),
+              ALWAYS),
     )
 
 
