@@ -63,3 +63,20 @@ def test_lowered_tyre_limit_stops_braking(tmp_path):
     assert thermal["tyre_avg_c"].iloc[-1] > 26.0 >= thermal["tyre_avg_c"].iloc[:-1].max()
     events = pd.read_csv(folder / "events.csv")
     assert events["kind"].eq("limit").any()
+
+
+def test_a_safe_stop_step_that_cannot_be_confirmed_is_said_so(tmp_path):
+    """The proportional valve sticks open mid-braking: the load overshoots, the test stops, and the
+    axle cannot be unloaded; events.csv says which step was not confirmed, and the rest go on."""
+    def stuck_valve(test):
+        if test.phase.value == "braking" and not stuck_valve.done:
+            stuck_valve.done = True
+            test.io.simulator.leak_hydraulics(-1.2)          # oil in faster than the valve can let it out
+    stuck_valve.done = False
+    with simulated_rig(wheel="dual-steel") as io:
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.1, 0.1), tmp_path, hooks=[stuck_valve]).run()
+        assert io.simulator.plant.pressure_bar < 0.1 and io.simulator.plant.speed_kmh < 0.5
+    assert meta["abort_reason"].startswith("axle overload"), meta["abort_reason"]
+    events = pd.read_csv(tmp_path / meta["id"] / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped",
+                           "safe stop: axle unloaded not confirmed within 120 s", "aborted"]
