@@ -142,6 +142,15 @@ def test_request_checks_and_limits():
         validate(TestRequest("dual-steel", 1000, brake_limit_c=350), config)
     request, limits = validate(TestRequest("dual-steel", 1000, brake_limit_c=250, tyre_limit_c=70), config)
     assert (limits.brake_c, limits.tyre_c, limits.raised) == (250, 70, False) and request.free_roll_h == 4.0
+    with pytest.raises(RequestError, match="operator must be text of at most 200 characters, got 2000000"):
+        validate(TestRequest("dual-steel", 1000, operator="x" * 2_000_000), config)
+    with pytest.raises(RequestError, match="free-roll time must be at least 10 s"):
+        validate(TestRequest("dual-steel", 1000, free_roll_h=0.002), config)
+    lab = ProtocolConfig(brake_limit_c=250.0, tyre_limit_c=70.0)        # the limits are the protocol's
+    _, site = validate(TestRequest("dual-steel", 1000), lab)
+    assert (site.brake_c, site.tyre_c) == (250.0, 70.0)
+    with pytest.raises(RequestError, match="brake limit 260 °C is above the 250 °C of the protocol"):
+        validate(TestRequest("dual-steel", 1000, brake_limit_c=260), lab)
     _, raised = validate(TestRequest("dual-steel", 1000, brake_limit_c=320, limit_override="drum replaced"), config)
     assert raised.raised and raised.override == "drum replaced"
 
