@@ -76,12 +76,15 @@ class LoadCellConfig:
 
 @dataclass(frozen=True)
 class CanThermocoupleConfig:
-    """CANmod.temp-style module on a CAN bus: which module channel is which thermocouple."""
+    """CSS Electronics CANmod.temp on a CAN bus: which connector (TL, TR, BL, BR) is which thermocouple,
+    the frame IDs set on the module (message name → ID; empty: the DBC's), and the DBC (None: shipped)."""
 
     interface: str = "socketcan"
     channel: str = "can0"
     bitrate: int = 500000
-    channels: dict[str, int] = field(default_factory=lambda: {"beam": 1, "shoe": 2, "bolt": 3})
+    channels: dict[str, str] = field(default_factory=lambda: {"beam": "TL", "shoe": "TR", "bolt": "BL"})
+    frame_ids: dict[str, int] = field(default_factory=dict)
+    dbc: str | None = None
     frame_timeout_s: float = 1.0
     options: dict[str, Any] = field(default_factory=dict)   # extra python-can Bus arguments (host, port…)
 

@@ -84,7 +84,8 @@ class SimulatedRig:
             self.can_bus = SocketcandServer(int(opts.can_channel))
         else:
             self.can_bus = can.Bus(interface=opts.can_interface, channel=opts.can_channel)
-        self.can_sender = CanModuleSender(self.can_bus, high_resolution=opts.can_high_resolution)
+        self.can_sender = CanModuleSender(self.can_bus, high_resolution=opts.can_high_resolution,
+                                          config=config.can_thermocouples)
         self.thermocouples = Thermocouples(self.rng)
         self.export_dir = Path(config.camera.export_dir)
         self.geometry = TyreGeometry.from_config(config.camera)

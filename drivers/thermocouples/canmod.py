@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import cache
 from importlib import resources
+from pathlib import Path
 
 import can
 import cantools
@@ -28,24 +31,28 @@ from .sample import TcSample, TcStatus
 logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 MODULE_STATUS = {0: TcStatus.OK, 1: TcStatus.COLD_JUNCTION_ERROR, 2: TcStatus.OPEN_CIRCUIT, 3: TcStatus.OUT_OF_RANGE}
-CHANNELS = (1, 2, 3, 4)
+CONNECTORS = ("TL", "TR", "BL", "BR")   # the module's connectors: top-left … bottom-right on its back
+# The vendor's message names, the connectors each carries and its cold-junction signal.
+STANDARD, HR_TOP, HR_BOTTOM = "Thermocouple", "ThermocoupleHrTop", "ThermocoupleHrBottom"
+FRAMES = {STANDARD: (CONNECTORS, "CJTemp", ""), HR_TOP: (("TL", "TR"), "CJTempHRTop", "HR"),
+          HR_BOTTOM: (("BL", "BR"), "CJTempHRBottom", "HR")}
+SHIPPED_DBC = "canmod_temp.dbc"
 
 
 @cache
-def database() -> cantools.database.can.Database:
-    path = resources.files("drivers.thermocouples").joinpath("canmod_temp.dbc")
-    return cantools.database.load_string(path.read_text(), database_format="dbc")
-
-
-def standard_message() -> cantools.database.can.Message:
-    return database().get_message_by_name("CANmodTemp_Standard")
-
-
-HIGH_RES = {"CANmodTemp_HighRes12": (1, 2), "CANmodTemp_HighRes34": (3, 4)}
-
-
-def high_res_messages() -> list[cantools.database.can.Message]:
-    return [database().get_message_by_name(name) for name in HIGH_RES]
+def database(path: str | None = None) -> cantools.database.can.Database:
+    """The module's DBC: the one shipped (the vendor's layout) or the lab's own file."""
+    if path is None:
+        text = resources.files("drivers.thermocouples").joinpath(SHIPPED_DBC).read_text()
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ValueError(f"can_thermocouples.dbc: cannot read {path}: {exc.strerror or exc}") from None
+    try:
+        return cantools.database.load_string(text, database_format="dbc")
+    except Exception as exc:   # cantools raises its parser's own errors
+        raise ValueError(f"can_thermocouples.dbc {path or SHIPPED_DBC} is not a DBC file: {exc}") from None
 
 
 class FrameCodec:
@@ -79,35 +86,85 @@ class FrameCodec:
         return raw.to_bytes(8, "little")
 
 
-@cache
-def codec(frame_id: int) -> FrameCodec:
-    return FrameCodec(database().get_message_by_frame_id(frame_id))
+@dataclass(frozen=True)
+class Frame:
+    """One of the module's frames at the ID configured on the module."""
+
+    name: str
+    frame_id: int
+    codec: FrameCodec
+    cold_junction: str
+    connectors: tuple[tuple[str, str, str], ...]   # (connector, temperature signal, status signal)
+
+    @property
+    def high_resolution(self) -> bool:
+        return self.name != STANDARD
+
+    def decode(self, data: bytes) -> list[tuple[str, float, int, float]]:
+        """(connector, °C, module status, cold junction °C) for each connector the frame carries."""
+        values = self.codec.decode(bytes(data))
+        cj = float(values[self.cold_junction])
+        return [(c, float(values[temp]), int(values[status]), cj) for c, temp, status in self.connectors]
+
+    def encode(self, readings: Mapping[str, tuple[float, int]], cold_junction_c: float) -> bytes:
+        """The payload for ``readings`` ({connector: (°C, module status)}), clipped to the signals' ranges."""
+        values = {self.cold_junction: cold_junction_c}
+        for connector, temp, status in self.connectors:
+            values[temp], values[status] = readings.get(connector, (0.0, 2))
+        return self.codec.encode(values)
+
+
+class ModuleLayout:
+    """The module's frames as its DBC defines them, at the IDs set on the module (``frame_ids``:
+    message name → ID; the DBC's own IDs otherwise). The reader and the simulator's sender share it."""
+
+    def __init__(self, dbc: str | None = None, frame_ids: Mapping[str, int] | None = None) -> None:
+        db, ids = database(dbc), dict(frame_ids or {})
+        unknown = set(ids) - set(FRAMES)
+        if unknown:
+            raise ValueError(f"can_thermocouples.frame_ids: unknown message(s) {', '.join(sorted(unknown))}; "
+                             f"the CANmod.temp's are {', '.join(FRAMES)}")
+        self.frames: dict[str, Frame] = {}
+        for name, (connectors, cold_junction, suffix) in FRAMES.items():
+            try:
+                message = db.get_message_by_name(name)
+            except KeyError:
+                raise ValueError(f"DBC {dbc or SHIPPED_DBC} has no message {name!r}: not the CANmod.temp's "
+                                 f"layout (its messages: {', '.join(FRAMES)})") from None
+            signals = (cold_junction, *(f"{c}{kind}{suffix}" for c in connectors for kind in ("Temp", "Status")))
+            missing = [sig for sig in signals if sig not in {s.name for s in message.signals}]
+            if missing:
+                raise ValueError(f"DBC {dbc or SHIPPED_DBC}: message {name} lacks signal(s) {', '.join(missing)}")
+            self.frames[name] = Frame(name, int(ids.get(name, message.frame_id)), FrameCodec(message), cold_junction,
+                                      tuple((c, f"{c}Temp{suffix}", f"{c}Status{suffix}") for c in connectors))
+        by_id = {f.frame_id: f for f in self.frames.values()}
+        if len(by_id) != len(self.frames):
+            raise ValueError(f"can_thermocouples.frame_ids: two messages share an ID ({ids})")
+        self.by_id = by_id
 
 
 @cache
-def _layout(frame_id: int) -> tuple[FrameCodec, tuple[tuple[int, str, str], ...]]:
-    frame = codec(frame_id)
-    channels = HIGH_RES.get(frame.message.name, CHANNELS)
-    return frame, tuple((ch, f"Ch{ch}Temp", f"Ch{ch}Status") for ch in channels)
+def _layout(dbc: str | None, frame_ids: tuple[tuple[str, int], ...]) -> ModuleLayout:
+    return ModuleLayout(dbc, dict(frame_ids))
 
 
-def decode(frame_id: int, data: bytes) -> list[tuple[int, float, int, float]]:
-    """(module channel, °C, module status, cold junction °C) for each channel a frame carries."""
-    frame, channels = _layout(frame_id)
-    values = frame.decode(bytes(data))
-    cj = float(values["CJTemp"])
-    return [(ch, float(values[temp]), int(values[status]), cj) for ch, temp, status in channels]
+def module_layout(config: CanThermocoupleConfig) -> ModuleLayout:
+    """The layout of ``config``'s module (built once per DBC and IDs)."""
+    return _layout(config.dbc, tuple(sorted(config.frame_ids.items())))
 
 
 class CanThermocouples:
-    """Latest reading of each configured channel; high-resolution frames win over standard ones."""
+    """Latest reading of each thermocouple (config: name → module connector); high-resolution frames
+    win over standard ones while fresh. Frames of other IDs are counted in `foreign_frames`."""
 
     def __init__(self, config: CanThermocoupleConfig | None = None, bus: can.BusABC | None = None,
                  clock: Clock = REAL_CLOCK) -> None:
         self.config = config or CanThermocoupleConfig()
-        bad = {n: c for n, c in self.config.channels.items() if c not in CHANNELS}
+        bad = {n: c for n, c in self.config.channels.items() if c not in CONNECTORS}
         if bad:
-            raise ValueError(f"thermocouple channels {bad} are not module channels {CHANNELS}")
+            raise ValueError(f"can_thermocouples.channels {bad}: give each thermocouple a module connector, one of "
+                             f"{', '.join(CONNECTORS)} (as labelled on the CANmod.temp)")
+        self.layout = module_layout(self.config)
         self.channels = tuple(self.config.channels)
         self.clock = clock
         self._owns_bus = bus is None
@@ -120,10 +177,11 @@ class CanThermocouples:
             except (can.CanError, OSError, ValueError, ImportError) as exc:
                 raise OSError(f"cannot open CAN bus {self.config.interface}:{self.config.channel}: {exc}") from exc
         self._bus = bus
-        self._high_res_ids = {m.frame_id for m in high_res_messages()}
-        self._ids = {standard_message().frame_id} | self._high_res_ids
-        self._latest: dict[int, tuple[float, float, int, float, bool]] = {}
+        self._frames = self.layout.by_id
+        self._latest: dict[str, tuple[float, float, int, float, bool]] = {}
         self.bad_frames = 0
+        self.foreign_frames = 0   # frames whose ID is none of the module's (a wrong ID in rig.toml?)
+        self.foreign_ids: set[int] = set()
         self.frames = 0   # frames received
         self.last_error = ""
         # a simulated clock whose frames carry its own time: read each frame at its stamp, and
@@ -140,22 +198,26 @@ class CanThermocouples:
                 return
             self._held = None
             self.frames += 1
-            if msg.arbitration_id not in self._ids or msg.is_error_frame:
+            frame = self._frames.get(msg.arbitration_id)
+            if frame is None or msg.is_error_frame:
+                self.foreign_frames += 1
+                if len(self.foreign_ids) < 32:
+                    self.foreign_ids.add(msg.arbitration_id)
                 continue
             t = msg.timestamp if stamped else now
             try:
-                readings = decode(msg.arbitration_id, msg.data)
+                readings = frame.decode(msg.data)
             except ValueError as exc:
                 self.bad_frames += 1
                 self.last_error = f"undecodable frame 0x{msg.arbitration_id:X} {bytes(msg.data).hex()}: {exc}"
                 continue
-            high_res = msg.arbitration_id in self._high_res_ids
-            for ch, temp, status, cj in readings:
-                previous = self._latest.get(ch)
+            high_res = frame.high_resolution
+            for connector, temp, status, cj in readings:
+                previous = self._latest.get(connector)
                 if not high_res and previous is not None and previous[4] and t - previous[0] < \
                         self.config.frame_timeout_s:
                     continue  # keep the finer reading while it is fresh
-                self._latest[ch] = (t, temp, status, cj, high_res)
+                self._latest[connector] = (t, temp, status, cj, high_res)
 
     def read(self) -> dict[str, TcSample]:
         self._drain()

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import analyze, camera, model, run, serve
+from . import analyze, camera, model, plc, run, serve
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -33,6 +33,7 @@ def build_parser() -> Parser:
     run.register(commands)
     serve.register(commands)
     analyze.register(commands)
+    plc.register(commands)
     return parser
 
 

@@ -14,7 +14,9 @@ def test_example_config_loads_and_changes_what_it_says():
     assert cfg.plc.host == "192.168.0.10" and cfg.plc.slot == 1
     assert cfg.limits.speed_kmh.high == 25.0 and cfg.limits.speed_kmh.unit == "km/h"
     assert cfg.loadcell.register == 100 and cfg.loadcell.scale == pytest.approx(9.80665)
-    assert cfg.can_thermocouples.channels == {"beam": 1, "shoe": 2, "bolt": 3}
+    assert cfg.can_thermocouples.channels == {"beam": "TL", "shoe": "TR", "bolt": "BL"}
+    assert cfg.can_thermocouples.frame_ids == {"Thermocouple": 0x001, "ThermocoupleHrTop": 0x002,
+                                               "ThermocoupleHrBottom": 0x003}
     assert cfg.camera.line_l1 == ((320, 300), (320, 460)) and cfg.camera.emissivity is None
 
 

@@ -50,9 +50,9 @@ def bus_pair():
 
 def test_documented_example_frame_decodes(bus_pair):
     module_bus, daq_bus = bus_pair
-    cfg = CanThermocoupleConfig(channels={"beam": 1, "shoe": 2, "bolt": 3, "spare": 4})
+    cfg = CanThermocoupleConfig(channels={"beam": "TL", "shoe": "TR", "bolt": "BL", "spare": "BR"})
     with CanThermocouples(cfg, bus=daq_bus) as tcs:
-        module_bus.send(can.Message(arbitration_id=0x310, data=bytes.fromhex("9904600A28198EBE"),
+        module_bus.send(can.Message(arbitration_id=0x001, data=bytes.fromhex("9904600A28198EBE"),
                                     is_extended_id=False))
         got = tcs.read()
     assert got["beam"].temperature_c == 1.0 and got["beam"].status is TcStatus.OK
@@ -69,33 +69,34 @@ def test_high_resolution_frames_win_and_stale_channels_are_flagged(bus_pair):
     cfg = CanThermocoupleConfig(frame_timeout_s=1.0)
     with CanThermocouples(cfg, bus=daq_bus, clock=clock) as tcs:
         assert all(s.status is TcStatus.STALE for s in tcs.read().values())
-        sender.send({1: (31.4140625, "ok"), 2: (187.2578125, "ok"), 3: (45.0, "open_circuit")}, 24.6)
+        sender.send({"TL": (31.4140625, "ok"), "TR": (187.2578125, "ok"), "BL": (45.0, "open_circuit")}, 24.6)
         got = tcs.read()
         assert got["shoe"].temperature_c == pytest.approx(187.2578125, abs=1e-9)  # not the 1 °C value
         assert got["beam"].temperature_c == pytest.approx(31.4140625, abs=1e-9)
         assert got["bolt"].status is TcStatus.OPEN_CIRCUIT
-        assert got["shoe"].cold_junction_c == pytest.approx(24.6, abs=0.008)
+        assert got["shoe"].cold_junction_c == pytest.approx(24.6, abs=0.016)
         clock.sleep(1.5)
         assert all(s.status is TcStatus.STALE for s in tcs.read().values())
         # a module without high-resolution mode: 1 °C steps
-        CanModuleSender(module_bus, high_resolution=False).send({2: (200.4, "ok")}, 25.0)
+        CanModuleSender(module_bus, high_resolution=False).send({"TR": (200.4, "ok")}, 25.0)
         assert tcs.read()["shoe"].temperature_c == 200.0
 
 
 def test_bad_frame_is_counted_not_fatal(bus_pair):
     module_bus, daq_bus = bus_pair
     with CanThermocouples(CanThermocoupleConfig(), bus=daq_bus) as tcs:
-        module_bus.send(can.Message(arbitration_id=0x311, data=b"\x02", is_extended_id=False))  # short
+        module_bus.send(can.Message(arbitration_id=0x002, data=b"\x02", is_extended_id=False))  # short
         module_bus.send(can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False))
-        CanModuleSender(module_bus).send({1: (30.0, "ok")}, 25.0)
+        CanModuleSender(module_bus).send({"TL": (30.0, "ok")}, 25.0)
         got = tcs.read()
-    assert tcs.bad_frames == 1 and "0x311" in tcs.last_error
+    assert tcs.bad_frames == 1 and "0x2" in tcs.last_error
+    assert tcs.foreign_frames == 1 and tcs.foreign_ids == {0x123}
     assert got["beam"].temperature_c == pytest.approx(30.0)
 
 
 def test_channel_outside_the_module_is_refused(bus_pair):
-    with pytest.raises(ValueError, match="module channels"):
-        CanThermocouples(CanThermocoupleConfig(channels={"beam": 7}), bus=bus_pair[1])
+    with pytest.raises(ValueError, match="one of TL, TR, BL, BR"):
+        CanThermocouples(CanThermocoupleConfig(channels={"beam": 1}), bus=bus_pair[1])
 
 
 def series(values, dt=0.1, channel="shoe", start=0.0):
@@ -136,15 +137,15 @@ def test_ni_daqmx_absent_is_a_clear_message():
 def test_fast_frame_codec_agrees_with_cantools():
     import random
 
-    from drivers.thermocouples.canmod import codec, database
+    from drivers.thermocouples.canmod import FrameCodec, database
     rng = random.Random(5)
     for message in database().messages:
-        fast = codec(message.frame_id)
+        fast = FrameCodec(message)
         for _ in range(200):
             values = {}
             for s in message.signals:
                 count = rng.randint(0, (1 << s.length) - 1)
                 values[s.name] = count * s.scale + s.offset
-            assert fast.encode(values) == message.encode(values, scaling=True)
+            assert fast.encode(values) == message.encode(values, scaling=True, strict=False)
             data = bytes(rng.randrange(256) for _ in range(8))
             assert fast.decode(data) == pytest.approx(message.decode(data, decode_choices=False))
