@@ -82,6 +82,9 @@ def test_reads_at_whole_seconds_see_that_second_although_the_scan_loop_runs_ahea
         for second in range(1, 31):
             for _ in range(10):
                 clock.sleep(0.1)
+            deadline = time.monotonic() + 2.0            # give the scan loop the time to run ahead, even on
+            while io.simulator.t_s - clock.now() < 0.5 and time.monotonic() < deadline:   # a busy machine
+                time.sleep(0.001)
             m = plc.read_measurements()
             assert m["scan_count"] == 10 * second                      # DB12 of exactly this second
             ahead.append(io.simulator.t_s - clock.now())

@@ -13,7 +13,6 @@ import pytest
 from plc_sim.drills import DRILLS, DrillError, parse_drill, parse_drills
 
 SHORT = ["--free-roll-h", "0.1", "--braking-h", "0.3"]
-FREE_ROLL_S = 0.1 * 3600
 REASONS = {
     "plc-drop": "PLC unreachable for", "plc-freeze": "PLC unreachable for",
     "plc-stop": "PLC scan counter unchanged", "e-stop": "PLC safe state",
@@ -46,9 +45,10 @@ def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(tmp_path,
     folder = tmp_path / meta["id"]
     assert json.loads((folder / "run.json").read_text()) == meta
     [fired] = meta["drills_fired"]
-    assert fired["fault"] == f"{kind}@braking+1m" and fired["t_s"] == pytest.approx(FREE_ROLL_S + 60, abs=45)
-    assert fired["t_s"] < meta["abort_t_s"] < fired["t_s"] + 75
     events = pd.read_csv(folder / "events.csv")
+    braking_at = events.loc[events["message"] == "braking", "t_s"].iloc[0]
+    assert fired["fault"] == f"{kind}@braking+1m" and fired["t_s"] == pytest.approx(braking_at + 60, abs=1.5)
+    assert fired["t_s"] < meta["abort_t_s"] < fired["t_s"] + 75
     messages = events["message"].tolist()
     assert any(m.startswith(f"fault drill {kind}@braking+1m") for m in messages)
     assert f"abort: {meta['abort_reason']}" in messages
