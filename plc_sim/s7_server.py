@@ -15,6 +15,16 @@ from .shared import PlcMemory
 logging.getLogger("snap7.server").setLevel(logging.ERROR)  # it logs every unknown-area request
 
 
+class _PutGetOff(snap7.Server):
+    """A CPU whose "Permit access with PUT/GET" is off: it refuses every remote read and write with
+    0x8104 (what snap7 reports as "function not available"). Overrides python-snap7 server internals."""
+
+    def _handle_read_area(self, request, client_address):   # noqa: ANN001, ANN202 (snap7's signature)
+        return self._build_error_response(request, 0x8104)
+
+    _handle_write_area = _handle_read_area
+
+
 class S7Server:
     """snap7 server whose DBs are the simulated PLC's own memory (no copies).
 
@@ -26,16 +36,16 @@ class S7Server:
     """
 
     def __init__(self, port: int, blocks: tuple[DataBlock, ...] = BLOCKS, memory: PlcMemory | None = None,
-                 host: str = "127.0.0.1") -> None:
+                 host: str = "127.0.0.1", put_get: bool = True) -> None:
         """``blocks`` make a memory of this process when no ``memory`` is given; ``host`` is the
         address to listen on (loopback unless told otherwise: python-snap7 binds 0.0.0.0 itself)."""
-        self.port, self.host = port, host
+        self.port, self.host, self.put_get = port, host, put_get
         self.memory = memory if memory is not None else PlcMemory(blocks)
         self._server: snap7.Server | None = None
         self.frozen = False
 
     def start(self) -> S7Server:
-        server = snap7.Server(log=False)
+        server = (snap7.Server if self.put_get else _PutGetOff)(log=False)
         for number, area in self.memory.areas.items():
             server.register_area(SrvArea.DB, number, bytearray(len(area)))
             server.memory_areas[(S7Area.DB, number)] = area

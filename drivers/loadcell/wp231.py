@@ -98,6 +98,17 @@ class LoadCell:
         self._client.close()
         return LoadCellSample(now, math.nan, False, f"load cell at {self.address}: {reason}")
 
+    def read_registers(self) -> list[int] | None:
+        """The raw registers of the process value (None when they cannot be read): for commissioning."""
+        cfg = self.config
+        read = self._client.read_holding_registers if cfg.register_type == "holding" else \
+            self._client.read_input_registers
+        try:
+            response = read(cfg.register, count=register_count(cfg), device_id=cfg.device_id)
+        except ModbusException:
+            return None
+        return None if response.isError() else list(response.registers)
+
     def read(self) -> LoadCellSample:
         cfg = self.config
         if not self._client.connected and not self._client.connect():
