@@ -307,13 +307,25 @@ def check_camera(config: RigConfig, out: Path | None = None) -> Finding:
 
 
 # -- data folder -------------------------------------------------------------------------------
+_TYPICAL_CELL = {"t_s": 9, "utc": 24, "phase": 9, "file": 19, "dcv_state": 1}   # characters, as the run folder writes
+_FLAGS = ("drive_running", "load_active", "brake_loop_active", "safe_state", "ok")
+
+
+def _cell_chars(column: str) -> int:
+    if column in _TYPICAL_CELL:
+        return _TYPICAL_CELL[column]
+    if column.endswith("_status"):
+        return 2                                   # "ok"
+    if column in _FLAGS or column.startswith("alarm_"):
+        return 1                                   # 0 / 1
+    return 9                                       # a number with four decimals: 2512.3456
+
+
 def eight_hour_bytes(config: RigConfig, image_bytes: int) -> float:
-    """What an 8 h test writes: each CSV's rows at its rate × the size of a typical row, and the images."""
-    typical = {"t_s": "28800.000", "utc": "2026-01-01T00:00:00.000Z"}
+    """What an 8 h test writes: each CSV's rows at its rate × a typical row, and one image per interval."""
     rates = {"thermocouples.csv": 10.0, "plc.csv": 1.0, "loadcell.csv": 1.0,
              "thermal.csv": 1 / config.camera.interval_s}
-    per_second = sum(rate * (sum(len(typical.get(c, "12345.6789")) + 1 for c in COLUMNS[name]))
-                     for name, rate in rates.items())
+    per_second = sum(rate * sum(_cell_chars(c) + 1 for c in COLUMNS[name]) for name, rate in rates.items())
     return TEST_HOURS * 3600 * (per_second + image_bytes / config.camera.interval_s)
 
 

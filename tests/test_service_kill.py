@@ -104,3 +104,41 @@ def test_kill_mid_braking(tmp_path):
             sim.wait(timeout=20)
         except subprocess.TimeoutExpired:
             os.kill(sim.pid, signal.SIGKILL)
+
+
+def test_stopping_the_service_stops_the_test_safely(tmp_path):
+    """`systemctl stop` sends SIGTERM (the unit's KillSignal is SIGINT): either way the running
+    test is stopped safely and its run.json says why, before the process ends."""
+    import httpx
+
+    port = free_port()
+    env = {**os.environ, "RIG_DAQ_TOKEN": "stop-token"}
+    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
+                                str(port), "--data-dir", str(tmp_path / "runs")], env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": "Bearer stop-token"},
+                              timeout=30)
+        wait_for(lambda: _answers(client), 30, "the service")
+        run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
+                                            "braking_h": 4}).json()["id"]
+        wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+        service.send_signal(signal.SIGTERM)
+        out, err = service.communicate(timeout=120)
+    finally:
+        if service.poll() is None:
+            service.kill()
+    assert service.returncode in (0, -signal.SIGTERM), err[-2000:]   # uvicorn re-raises the signal it handled
+    meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == "the service was stopped (SIGTERM or Ctrl-C)"
+    events = pd.read_csv(tmp_path / "runs" / run_id / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                           "aborted"]
+    assert f"run {run_id} stopped safely: aborted" in out
+
+
+def _answers(client):
+    try:
+        return client.get("/health").status_code == 200
+    except Exception:
+        return False

@@ -75,7 +75,9 @@ def _serve(args: argparse.Namespace) -> int:
     print(f"rig-daq serve: http://{host}:{port} ({rig}), runs in {data_dir}", flush=True)
     # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
     sys.setswitchinterval(0.001)
-    uvicorn.run(create_app(manager, token), host=host, port=port, log_level="warning")
+    # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first
+    uvicorn.run(create_app(manager, token), host=host, port=port, log_level="warning",
+                timeout_graceful_shutdown=5)   # open streams must not hold the shutdown up
     return 0
 
 

@@ -7,6 +7,7 @@ import asyncio
 import json
 import math
 import secrets
+from contextlib import asynccontextmanager
 from typing import Annotated, Any
 
 from fastapi import Depends, FastAPI, HTTPException, Request, status
@@ -70,7 +71,16 @@ def sse(kind: str, data: dict[str, Any]) -> str:
 
 def create_app(manager: RunManager, token: str) -> FastAPI:
     manager.broadcaster.encode = sse
-    app = FastAPI(title="rig-daq", version=__version__,
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):  # noqa: ANN202
+        yield
+        # the server is going (SIGTERM, Ctrl-C): a running test stops the rig safely before it does
+        stopped = await asyncio.to_thread(manager.shutdown, "the service was stopped (SIGTERM or Ctrl-C)")
+        if stopped is not None:
+            print(f"rig-daq serve: run {stopped['id']} stopped safely: {stopped.get('outcome')}", flush=True)
+
+    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health needs `Authorization: Bearer <token>`.")
     async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:

@@ -156,6 +156,15 @@ class RunManager:
             "simulated": self.sim, "readings": readings, "last_error": self.error,
         }
 
+    def shutdown(self, reason: str, timeout_s: float = 300.0) -> dict[str, Any] | None:
+        """Stop a running test safely before the service goes; its final run.json, or None."""
+        test = self.test
+        if test is None or not self.active:
+            return None
+        test.abort(reason)
+        self.wait(timeout_s)
+        return read_run(test.folder.path)
+
     def wait(self, timeout: float | None = None) -> None:
         if self._thread is not None:
             self._thread.join(timeout)
