@@ -252,3 +252,31 @@ def test_data_folder_too_small(config, tmp_path):
     finally:
         subprocess.run(["umount", "-l", str(disk)])
     assert not finding.ok and "an 8 h test writes about" in finding.detail and "bigger disk" in finding.next_step
+
+
+def test_can_frames_of_another_layout_at_the_modules_ids(config):
+    """Something else sends at 0x002 (an old module, another DBC): the cold junction it decodes to
+    is impossible, and the check says the layout is not the CANmod.temp's."""
+    import threading
+
+    import can
+
+    from plc_sim.socketcand import SocketcandServer
+    port = free_port()
+    other = SocketcandServer(port)
+    stop = threading.Event()
+
+    def send():
+        while not stop.wait(0.05):
+            other.send(can.Message(arbitration_id=0x002, data=bytes.fromhex("FFFF00000000FFFF"),
+                                   is_extended_id=False))
+    thread = threading.Thread(target=send, daemon=True)
+    thread.start()
+    try:
+        cfg = config()
+        can_cfg = dataclasses.replace(cfg.can_thermocouples, options={"host": "127.0.0.1", "port": port})
+        finding = check_can(dataclasses.replace(cfg, can_thermocouples=can_cfg), seconds=1.0)
+    finally:
+        stop.set()
+        other.shutdown()
+    assert not finding.ok and "not the CANmod.temp's layout" in finding.detail and "dbc" in finding.next_step
