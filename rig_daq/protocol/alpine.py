@@ -254,7 +254,7 @@ class AlpineTest:
         except PlcUnavailable as exc:
             self._log_gaps("PLC link", plc.link, t, str(exc))
             self.plc_measurement = None
-            self.safety.check("plc", t, {"answered_t": plc.link.answered_at})
+            self.safety.check("plc", t, {"answered_t": self._test_time(plc.link.answered_at)})
             return
         self._log_gaps("PLC link", plc.link, t)
         self.plc_measurement = m
@@ -272,7 +272,7 @@ class AlpineTest:
             window.append((t, m["driving_power_w"]))
             while window and window[0][0] < t - p.free_roll_average_min * 60:
                 window.popleft()
-        m["answered_t"] = plc.link.answered_at
+        m["answered_t"] = self._test_time(plc.link.answered_at)
         self.safety.check("plc", t, m)
 
     def _sample_loadcell(self) -> None:
@@ -280,7 +280,11 @@ class AlpineTest:
         sample = cell.read()
         self.folder.row("loadcell.csv", self.t, {"axle_force_n": sample.force_n, "ok": sample.ok})
         self._log_gaps("load cell", cell.link, self.t, sample.error)
-        self.safety.check("loadcell", self.t, {"answered_t": cell.link.answered_at})
+        self.safety.check("loadcell", self.t, {"answered_t": self._test_time(cell.link.answered_at)})
+
+    def _test_time(self, clock_time: float | None) -> float | None:
+        """A time the drivers took from the clock, as test time (seconds since the start)."""
+        return None if clock_time is None else clock_time - self.t0
 
     def _log_gaps(self, what: str, link: Link, t: float, detail: str | None = None) -> None:
         """One events.csv line when ``link`` is lost and one when it is back (the driver keeps the record)."""

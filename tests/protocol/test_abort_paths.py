@@ -80,3 +80,21 @@ def test_a_safe_stop_step_that_cannot_be_confirmed_is_said_so(tmp_path):
     events = pd.read_csv(tmp_path / meta["id"] / "events.csv")["message"].tolist()
     assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped",
                            "safe stop: axle unloaded not confirmed within 120 s", "aborted"]
+
+
+@pytest.mark.parametrize("fault, reason", [(lambda sim: sim.drop_s7(), "PLC unreachable for"),
+                                           (lambda sim: sim.loadcell_offline(), "load cell silent for"),
+                                           (lambda sim: sim.stop_camera(), "camera silent for")])
+def test_silent_sources_trip_on_a_clock_that_did_not_start_at_zero(tmp_path, fault, reason):
+    """The drivers stamp with the clock; the monitors count in test time: a lab PC's clock is
+    never at zero when a test starts."""
+    def inject(test):
+        if test.phase.value == "braking" and not inject.done:
+            inject.done = True
+            fault(test.io.simulator)
+    inject.done = False
+    with simulated_rig(wheel="dual-steel") as io:
+        io.clock.sleep(5000.0)                              # the rig has been on for a while
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.05, 0.1), tmp_path, hooks=[inject]).run()
+    assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith(reason), meta["abort_reason"]
+    assert meta["abort_t_s"] < 0.05 * 3600 + 60 + 75
