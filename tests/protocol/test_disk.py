@@ -144,3 +144,25 @@ def test_a_write_that_fails_stops_the_test_and_the_reserve_takes_the_final_recor
     events = pd.read_csv(folder / "events.csv")["message"].tolist()
     assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
                            "aborted"]
+
+
+def test_a_row_log_on_a_full_disk_keeps_whole_rows_and_catches_up(small_disk):
+    from rig_daq.runfolder import CsvLog, DiskError
+
+    disk = small_disk(1.0)
+    log = CsvLog(disk / "thermocouples.csv", COLUMNS["thermocouples.csv"])
+    row = {c: 1.5 for c in COLUMNS["thermocouples.csv"][2:]}
+    for k in range(10):
+        log.write_row(k * 0.1, "2026-01-01T00:00:00.000Z", row)
+    log.flush(sync=True)
+    size = (disk / "thermocouples.csv").stat().st_size
+    fill(disk)                                                         # someone else fills the disk
+    for k in range(10, 3000):                                          # more than a page's worth of rows
+        log.write_row(k * 0.1, "2026-01-01T00:00:00.000Z", row)
+    with pytest.raises(DiskError, match="cannot write thermocouples.csv: No space left on device"):
+        log.flush(sync=False)
+    assert (disk / "thermocouples.csv").stat().st_size == size          # cut back to the whole rows
+    (disk / "ballast.bin").unlink()                                    # room again
+    log.close()
+    frame = pd.read_csv(disk / "thermocouples.csv")
+    assert len(frame) == 3000 and frame["t_s"].diff().round(3).eq(0.1).iloc[1:].all()   # nothing lost
