@@ -21,6 +21,7 @@ from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
 
+from .limits import BodyLimit
 from .manager import Busy, RunManager
 
 STREAM_POLL_S = 0.02   # a subscriber drains its queue this often: latency bound, no thread per client
@@ -83,6 +84,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
     app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health needs `Authorization: Bearer <token>`.")
+    app.add_middleware(BodyLimit)
     async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
         if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
             raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",

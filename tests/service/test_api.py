@@ -187,3 +187,21 @@ def test_drills_need_the_simulator_and_descriptions_read_the_protocol(tmp_path, 
     assert "the protocol's is 300" in schema["brake_limit_c"]["description"]
     assert "the protocol's is 80" in schema["tyre_limit_c"]["description"]
     assert "≤ 4000 W" in schema["braking_power_w"]["description"]
+
+
+def test_oversized_requests_are_refused_before_anything_starts(api):
+    huge = {**SHORT, "operator": "x" * 2_000_000}                     # 2 MB: refused at the door
+    response = api.post("/runs", json=huge)
+    assert response.status_code == 413 and "request body too large" in response.json()["detail"]
+
+    def chunks():                                                      # no Content-Length: counted as it comes
+        yield b'{"wheel": "dual-steel", "braking_power_w": 2500, "notes": "'
+        for _ in range(100):
+            yield b"y" * 1024
+        yield b'"}'
+    response = api.post("/runs", content=chunks(), headers={"content-type": "application/json"})
+    assert response.status_code == 413
+    long_name = {**SHORT, "operator": "x" * 500}                       # small body, too long a name: 422
+    response = api.post("/runs", json=long_name)
+    assert response.status_code == 422 and "operator must be text of at most 200 characters" in response.text
+    assert api.get("/runs").json() == []
