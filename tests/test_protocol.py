@@ -27,11 +27,15 @@ def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **requ
         return meta, tmp_path / meta["id"], sim.plc, sim.plant
 
 
-def run_long(tmp_path, wheel, power):
+def run_long(tmp_path, wheel, power, seen=None):
     """The full 4 h + 4 h test as `rig-daq run --sim` runs it (simulator in its own processes);
-    returns the plant's and PLC's state at the end with it."""
+    returns the plant's and PLC's state at the end with it. ``seen``: a list that gets the test's
+    status 30 min into braking."""
+    def progress(status):
+        if seen is not None and not seen and status["phase"] == "braking" and status["phase_t_s"] >= 1800:
+            seen.append(status)
     with simulated_rig(wheel=wheel, process=True) as io:
-        meta = AlpineTest(io, TestRequest(wheel, power, 4.0, 4.0), tmp_path).run()
+        meta = AlpineTest(io, TestRequest(wheel, power, 4.0, 4.0), tmp_path, progress=progress).run()
         return meta, tmp_path / meta["id"], io.simulator.snapshot()
 
 
@@ -69,6 +73,7 @@ def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_pa
     assert tcs["shoe_c"].max() < 300 and thermal["tyre_avg_c"].max() < 80
     phases = events.loc[events["kind"] == "phase", "message"].tolist()
     assert phases == ["checks", "loading", "spin-up", "free-roll", "braking", "stopping", "done"]
+    assert meta["prediction_at_brake_on"]["limit"] is None                  # the model expects no limit
     assert meta["setpoints"]["free_roll_power_w"] > 0 and meta["operator"] == "ci"
     last = plc.iloc[-1]
     assert last["speed_kmh"] < 0.5 and last["axle_force_n"] < 500 and last["braking_pressure_bar"] < 0.1
@@ -82,7 +87,16 @@ def test_dual_steel_at_4kw_completes_under_the_brake_limit(tmp_path):
 
 
 def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
-    meta, folder, end = run_long(tmp_path, "single-aluminium", 4000)
+    seen = []
+    meta, folder, end = run_long(tmp_path, "single-aluminium", 4000, seen)
+    # the model's estimate 30 min into braking, against when the limit actually tripped
+    prediction = seen[0]["prediction"]
+    assert prediction["limit"] == "tyre" and prediction["t_s"] >= 4 * 3600 + 1740
+    actual_in_s = meta["abort_t_s"] - prediction["t_s"]
+    print(f"tyre limit predicted 30 min into braking: in {prediction['limit_in_s']:.0f} s; "
+          f"tripped {actual_in_s:.0f} s later")
+    assert abs(prediction["limit_in_s"] - actual_in_s) <= 0.1 * actual_in_s, (prediction["limit_in_s"], actual_in_s)
+    assert meta["prediction_at_brake_on"]["limit"] == "tyre" and "curve" not in meta["prediction_at_brake_on"]
     assert meta["outcome"] == "aborted" and "average tyre temperature" in meta["abort_reason"]
     thermal = read(folder, "thermal.csv")
     assert thermal["tyre_avg_c"].iloc[-1] > 80 or thermal["tyre_avg_c"].max() > 80

@@ -12,6 +12,7 @@ import pandas as pd
 from drivers.config import ProtocolConfig, RigConfig, load_config
 from drivers.s7 import PlcError
 from rig_daq.acquisition import connect_rig
+from rig_daq.prediction import estimate_words
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 from rig_daq.thermal import all_wheels
@@ -72,7 +73,8 @@ class Progress:
             return
         line = (f"{s['phase']:>9s}  t={s['t_s'] / 3600:5.2f} h  shoe {_f(s['shoe_c'])} °C  "
                 f"tyre {_f(s['tyre_avg_c'])} °C  speed {_f(s['speed_kmh'])} km/h  load {_f(s['axle_force_n'], 0)} N  "
-                f"braking {_f(s['braking_power_w'], 0)} W")
+                f"braking {_f(s['braking_power_w'], 0)} W"
+                + (f"  model: {estimate_words(s['prediction'])}" if s.get("prediction") else ""))
         if self.tty:
             now = time.monotonic()
             if now - self._shown_at >= 0.2 or s["phase"] != self._phase:

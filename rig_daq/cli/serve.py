@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from drivers.config import RigConfig, load_config
+from rig_daq.prediction import estimate_words
 
 from .output import emit_json, table
 
@@ -110,7 +111,12 @@ def _start(args: argparse.Namespace) -> int:
     body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
             "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes}
     created = _call(args, "POST", "/runs", json=body)
-    emit_json(created) if args.json else print(f"started {created['id']}  {created['url']}")
+    if args.json:
+        emit_json(created)
+    else:
+        print(f"started {created['id']}  {created['url']}")
+        if created.get("expected"):
+            print(f"{created['expected']['words']} (a model estimate, not a safety function)")
     return 0
 
 
@@ -120,6 +126,8 @@ def _status(args: argparse.Namespace) -> int:
         emit_json({"rig": rig, "runs": runs})
         return 0
     print(f"rig {rig['state']}, phase {rig['phase']}, run {rig['run_id'] or '—'}")
+    if rig.get("prediction"):
+        print(f"model estimate: {estimate_words(rig['prediction'])} (not a safety function)")
     if rig["readings"]:
         print(table([(k, v["value"], v["unit"], v["age_s"]) for k, v in rig["readings"].items()],
                     header=("reading", "value", "unit", "age s")))
@@ -162,11 +170,15 @@ def _watch(args: argparse.Namespace) -> int:
                     if event == "end":
                         print(f"\n{run_id}: {data['outcome']} {data.get('abort_reason') or ''}".rstrip())
                         return 0 if data["outcome"] == "completed" else 3
+                    if event == "prediction":
+                        shown["estimate"] = estimate_words(data)
+                        continue
                     shown.update({k: v for k, v in data.items() if v is not None})
                     print(f"\r{shown.get('phase', ''):>9s} t={shown.get('t_s', 0) / 3600:5.2f} h  "
                           f"shoe {shown.get('shoe_c', float('nan')):6.1f} °C  "
                           f"tyre {shown.get('tyre_avg_c', float('nan')):5.1f} °C  "
-                          f"speed {shown.get('speed_kmh', float('nan')):5.1f} km/h", end="", flush=True)
+                          f"speed {shown.get('speed_kmh', float('nan')):5.1f} km/h"
+                          + (f"  model: {shown['estimate']}" if "estimate" in shown else ""), end="", flush=True)
     except httpx.HTTPError as exc:
         raise OSError(f"stream from {args.url} broke: {exc}") from None
     return 0

@@ -9,6 +9,7 @@ PLC, heartbeat, load cell, camera folder and data disk every tenth tick (1 Hz).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable, Iterable
 from datetime import UTC, datetime
@@ -22,6 +23,7 @@ from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcStatus
 from rig_daq import __version__
 from rig_daq.acquisition import RigIO
 from rig_daq.live import Broadcaster
+from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
 
 from .checks import run_checks
@@ -37,6 +39,7 @@ TICKS_PER_SECOND = 10
 SAFE_STOP = (("brake released", lambda m: m["braking_pressure_bar"] < 0.1, 15.0),
              ("wheel stopped", lambda m: m["speed_kmh"] < 0.5, 120.0),
              ("axle unloaded", lambda m: m["axle_force_n"] < 500.0, 120.0))
+PREDICT_EVERY_S = 60.0   # the model's estimate of the limits, recomputed this often while braking
 PLC_STOPPED_S = 3   # DB12's scan counter unchanged this many seconds during the safe stop: the PLC is not running
 Hook = Callable[["AlpineTest"], None]
 _TC_KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)   # thermocouples.csv columns
@@ -89,6 +92,10 @@ class AlpineTest:
         self._gaps_logged = {"PLC link": (0, 0), "load cell": (0, 0)}   # outages, regains already in events.csv
         self.plc_measurement: dict[str, Any] | None = None
         self._requested_abort: str | None = None
+        self.prediction: dict[str, Any] | None = None
+        self._predictor: Predictor | None = None
+        self._predicted_at = -math.inf
+        self._braking_powers: deque[float] = deque(maxlen=60)   # the last minute of braking power
 
     # -- the sequence -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -152,7 +159,32 @@ class AlpineTest:
         self._enter(Phase.BRAKING)
         plc.write_setpoints(driving_power_w=setpoint)
         plc.write_commands(brake_loop_on=True)
+        self._start_predictions()
         self._run_for(self.request.braking_h * 3600)
+
+    # -- the model's estimate (not a safety function: the monitors stop the test) --------------
+    def _start_predictions(self) -> None:
+        ambient = self.folder.meta.get("ambient_c")
+        self._predictor = Predictor(self.request.wheel, {"shoe": self.limits.brake_c, "tyre": self.limits.tyre_c},
+                                    25.0 if ambient is None else ambient)
+        self._predict(self.request.braking_power_w)
+        if self.prediction is not None:
+            self.folder.save(prediction_at_brake_on={k: v for k, v in self.prediction.items() if k != "curve"})
+
+    def _predict(self, braking_power_w: float | None = None) -> None:
+        tcs, thermal = self.latest.get("thermocouples", {}), self.latest.get("thermal", {})
+        beam, shoe = tcs.get("beam"), tcs.get("shoe")
+        if self._predictor is None or beam is None or shoe is None or not (beam.ok and shoe.ok) or not thermal:
+            return
+        if braking_power_w is None:
+            if not self._braking_powers:
+                return
+            braking_power_w = sum(self._braking_powers) / len(self._braking_powers)
+        state = self._predictor.state(beam.temperature_c, shoe.temperature_c, thermal["rim_c"], thermal["tyre_avg_c"])
+        remaining = self.phase_started + self.request.braking_h * 3600 - self.t
+        self.prediction = {"t_s": round(self.t, 1), **self._predictor.predict(state, braking_power_w, remaining)}
+        self._predicted_at = self.t
+        self.broadcaster.publish("prediction", self.prediction)
 
     def arm_disk(self, reserve_mb: float) -> None:
         """From the checks on: stop when less than the reserve is left beyond the space held back."""
@@ -264,6 +296,10 @@ class AlpineTest:
         m["phase"] = self.phase.value
         self.folder.row("plc.csv", t, m)
         self.broadcaster.publish("plc", {"t_s": t, **m})
+        if m["braking_power_w"] is not None:
+            self._braking_powers.append(m["braking_power_w"])
+            if t - self._predicted_at >= PREDICT_EVERY_S - 1e-9 and not self.stopping:
+                self._predict()
         if self.phase is Phase.FREE_ROLL:
             tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
             if tyre is not None and t - self.phase_started >= LOSS_FIT_SKIP_S:
@@ -385,4 +421,5 @@ class AlpineTest:
             "rim_c": thermal.get("rim_c"), "speed_kmh": m.get("speed_kmh"),
             "axle_force_n": m.get("axle_force_n"), "driving_power_w": m.get("driving_power_w"),
             "braking_power_w": m.get("braking_power_w"), "plc_link": self.io.plc.link.connected,
+            "prediction": self.prediction,
         }

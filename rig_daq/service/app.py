@@ -53,6 +53,8 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
 class Created(BaseModel):
     id: str
     url: str
+    expected: dict[str, Any] | None = Field(None, description="what the thermal model expects of this test "
+                                                              "(a model estimate, not a safety function)")
 
 
 def _clean(value: Any) -> Any:
@@ -107,14 +109,16 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
     def start(body: RunRequest, request: Request) -> Created:
         try:
             fields = body.model_dump()
-            meta = manager.start(TestRequest(**{k: v for k, v in fields.items() if k != "faults"}), fields["faults"])
+            test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
+            meta = manager.start(test_request, fields["faults"])
         except RequestError as exc:
             raise HTTPException(422, str(exc)) from None
         except Busy as exc:
             raise HTTPException(409, str(exc)) from None
         except OSError as exc:
             raise HTTPException(503, f"the rig cannot be reached: {exc}") from None
-        return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])))
+        return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])),
+                       expected=_clean(manager.expected(test_request)))
 
     @app.get("/runs", dependencies=auth)
     def runs() -> list[dict[str, Any]]:

@@ -12,6 +12,7 @@ from typing import Any
 from drivers.config import RigConfig
 from rig_daq.acquisition import RigIO, connect_rig
 from rig_daq.live import Broadcaster
+from rig_daq.prediction import expected
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import list_runs, read_run, recover_interrupted
 
@@ -154,7 +155,14 @@ class RunManager:
             "phase": test.phase.value if test is not None else "idle",
             "run_id": test.folder.meta["id"] if test is not None else None,
             "simulated": self.sim, "readings": readings, "last_error": self.error,
+            "prediction": test.prediction if test is not None and self.active else None,
         }
+
+    def expected(self, request: TestRequest) -> dict[str, Any]:
+        """What the thermal model expects of this test before it starts (not a safety function)."""
+        filled, limits = validate(request, self.config.protocol)
+        return expected(filled.wheel, filled.braking_power_w, filled.braking_h,
+                        {"shoe": limits.brake_c, "tyre": limits.tyre_c})
 
     def shutdown(self, reason: str, timeout_s: float = 300.0) -> dict[str, Any] | None:
         """Stop a running test safely before the service goes; its final run.json, or None."""

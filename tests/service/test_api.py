@@ -44,11 +44,14 @@ def test_a_whole_simulated_test_over_rest(api, live):
     assert response.status_code == 201, response.text
     created = response.json()
     run_id = created["id"]
+    assert created["expected"]["limit"] is None and "no limit" in created["expected"]["words"]
     assert created["url"].endswith(f"/runs/{run_id}")
     assert api.post("/runs", json=SHORT).status_code == 409
     events = read_stream(api, run_id)
     kinds = {k for k, _ in events}
-    assert {"run", "phase", "plc", "thermocouples", "thermal", "end"} <= kinds
+    assert {"run", "phase", "plc", "thermocouples", "thermal", "prediction", "end"} <= kinds
+    estimates = [d for k, d in events if k == "prediction"]
+    assert all(d["limit"] is None and "not a safety function" in d["note"] for d in estimates)
     phases = [d["phase"] for k, d in events if k == "phase"]
     assert phases[-1] == "done" and "braking" in phases
     assert events[-1][1]["outcome"] == "completed"

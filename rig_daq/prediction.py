@@ -1,0 +1,75 @@
+"""The thermal model's estimate of when a limit will be reached, from the temperatures measured now.
+
+A model estimate for the technician, not a safety function: the limits are the monitors' (the
+safety table), whatever this says. The wheel's lumped model (rig_daq.thermal) starts from the
+measured state — beam and shoe from the thermocouples, rim (A2) and tyre (L1) from the camera,
+the beam corrected to its body average as in SPEC 4 — and runs at the current braking power to
+the end of braking.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rig_daq.thermal import wheel_model
+from rig_daq.thermal.parameters import spec_weights
+
+LIMIT_NAMES = {"shoe": "brake", "tyre": "tyre"}
+CURVE_STEP_S = 60.0
+
+
+class Predictor:
+    """Predictions for one test: ``limits_c`` as the test has them ({"shoe": brake, "tyre": tyre})."""
+
+    def __init__(self, wheel: str, limits_c: dict[str, float], ambient_c: float = 25.0) -> None:
+        self.model = wheel_model(wheel)
+        self.limits_c, self.ambient_c = dict(limits_c), ambient_c
+        w = spec_weights()
+        self._w_b, self._w_r, self._ref = w["W_b"], w["W_r"], w["reference_c"]
+
+    def state(self, beam_c: float, shoe_c: float, rim_c: float, tyre_c: float) -> list[float]:
+        """Body averages from the measurements (SPEC 4: beam and rim weighted against the reference)."""
+        return [self._w_b * beam_c + (1 - self._w_b) * self._ref, shoe_c,
+                self._w_r * rim_c + (1 - self._w_r) * self._ref, tyre_c]
+
+    def predict(self, state_c: list[float] | None, braking_power_w: float, horizon_s: float) -> dict[str, Any]:
+        """The first limit reached within ``horizon_s`` at constant power, and the curve to the horizon.
+
+        ``state_c`` None: from the free-roll steady state (what the model expects before the start).
+        """
+        times = self.model.time_to_limit(braking_power_w, self.limits_c, initial_c=state_c, ambient_c=self.ambient_c)
+        reached = {s: t for s, t in times.items() if t is not None and t <= horizon_s}
+        first = min(reached, key=reached.get) if reached else None
+        t = np.arange(0.0, max(horizon_s, 0.0) + CURVE_STEP_S, CURVE_STEP_S)
+        curve = self.model.simulate(t, braking_power_w, initial_c=state_c, ambient_c=self.ambient_c)
+        return {
+            "limit": None if first is None else LIMIT_NAMES[first],
+            "limit_in_s": None if first is None else round(reached[first], 1),
+            "limit_c": None if first is None else self.limits_c[first],
+            "braking_power_w": round(float(braking_power_w), 1), "horizon_s": round(horizon_s, 1),
+            "curve": {"t_from_now_s": t.tolist(), **{f"{s}_c": np.round(curve[f"{s}_c"].to_numpy(), 2).tolist()
+                                                     for s in ("shoe", "tyre")}},
+            "note": "model estimate, not a safety function: the limits stop the test whatever this says",
+        }
+
+
+def expected(wheel: str, braking_power_w: float, braking_h: float, limits_c: dict[str, float],
+             ambient_c: float = 25.0) -> dict[str, Any]:
+    """What the model expects of a test before it starts, from the free-roll steady state."""
+    out = Predictor(wheel, limits_c, ambient_c).predict(None, braking_power_w, braking_h * 3600)
+    out.pop("curve")
+    if out["limit"] is None:
+        out["words"] = f"the model expects no limit within the {braking_h:g} h of braking"
+    else:
+        out["words"] = (f"the model expects the {out['limit']} limit ({out['limit_c']:g} °C) about "
+                        f"{out['limit_in_s'] / 3600:.1f} h into braking")
+    return out
+
+
+def estimate_words(prediction: dict[str, Any]) -> str:
+    """One line for a terminal: "tyre limit in 1.9 h" or "no limit before the end of braking"."""
+    if prediction.get("limit") is None:
+        return "no limit before the end of braking"
+    return f"{prediction['limit']} limit in {prediction['limit_in_s'] / 3600:.1f} h"
