@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -12,12 +11,12 @@ import pandas as pd
 from drivers.config import ProtocolConfig, RigConfig, load_config
 from drivers.s7 import PlcError
 from rig_daq.acquisition import connect_rig
-from rig_daq.prediction import estimate_words
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.runfolder import active_run, recover_interrupted
 from rig_daq.thermal import all_wheels
 
 from .output import emit_json, table
+from .progress import TestProgress
 
 EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
 
@@ -56,38 +55,6 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print run.json at the end (progress goes to stderr)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(handler=_run, prog=p.prog)
-
-
-class Progress:
-    """A live line on a terminal; otherwise a line per phase and every 15 minutes of test time."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.quiet = quiet
-        self.tty = sys.stderr.isatty()
-        self._shown_at = 0.0
-        self._phase = None
-        self._line_t = -1e9
-
-    def __call__(self, s: dict) -> None:
-        if self.quiet:
-            return
-        line = (f"{s['phase']:>9s}  t={s['t_s'] / 3600:5.2f} h  shoe {_f(s['shoe_c'])} °C  "
-                f"tyre {_f(s['tyre_avg_c'])} °C  speed {_f(s['speed_kmh'])} km/h  load {_f(s['axle_force_n'], 0)} N  "
-                f"braking {_f(s['braking_power_w'], 0)} W"
-                + (f"  model: {estimate_words(s['prediction'])}" if s.get("prediction") else ""))
-        if self.tty:
-            now = time.monotonic()
-            if now - self._shown_at >= 0.2 or s["phase"] != self._phase:
-                print("\r" + line, end="", file=sys.stderr, flush=True)
-                self._shown_at = now
-        elif s["phase"] != self._phase or s["t_s"] - self._line_t >= 900:
-            print(line, file=sys.stderr, flush=True)
-            self._line_t = s["t_s"]
-        self._phase = s["phase"]
-
-    def close(self) -> None:
-        if self.tty and not self.quiet:
-            print(file=sys.stderr)
 
 
 def _f(value: float | None, digits: int = 1) -> str:
@@ -136,7 +103,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{args.prog}: error: run {busy['id']} is in progress (pid {busy['pid']}); one test at a time",
               file=sys.stderr)
         return EXIT_ERROR
-    progress = Progress(args.quiet)
+    progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet)
     try:
         if args.sim:
             simulator = {"wheel": args.wheel, "dof": args.dof, "seed": args.seed,

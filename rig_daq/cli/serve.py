@@ -13,6 +13,7 @@ from drivers.config import RigConfig, load_config
 from rig_daq.prediction import estimate_words
 
 from .output import emit_json, table
+from .progress import TestProgress
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 
@@ -161,24 +162,30 @@ def _watch(args: argparse.Namespace) -> int:
             if response.status_code != 200:
                 print(f"{args.prog}: error: {response.status_code}", file=sys.stderr)
                 return 2
-            event, shown = None, {}
-            for line in response.iter_lines():
-                if line.startswith("event: "):
-                    event = line[7:]
-                elif line.startswith("data: ") and event:
-                    data = json.loads(line[6:])
-                    if event == "end":
-                        print(f"\n{run_id}: {data['outcome']} {data.get('abort_reason') or ''}".rstrip())
-                        return 0 if data["outcome"] == "completed" else 3
-                    if event == "prediction":
-                        shown["estimate"] = estimate_words(data)
-                        continue
-                    shown.update({k: v for k, v in data.items() if v is not None})
-                    print(f"\r{shown.get('phase', ''):>9s} t={shown.get('t_s', 0) / 3600:5.2f} h  "
-                          f"shoe {shown.get('shoe_c', float('nan')):6.1f} °C  "
-                          f"tyre {shown.get('tyre_avg_c', float('nan')):5.1f} °C  "
-                          f"speed {shown.get('speed_kmh', float('nan')):5.1f} km/h"
-                          + (f"  model: {shown['estimate']}" if "estimate" in shown else ""), end="", flush=True)
+            event, shown, progress = None, {}, None
+            try:
+                for line in response.iter_lines():
+                    if line.startswith("event: "):
+                        event = line[7:]
+                    elif line.startswith("data: ") and event:
+                        data = json.loads(line[6:])
+                        if event == "run":
+                            hours = data.get("durations_h") or {}
+                            progress = TestProgress(hours.get("free_roll") or 4.0, hours.get("braking") or 4.0)
+                        elif event == "end":
+                            if progress is not None:
+                                progress.close()
+                            print(f"{run_id}: {data['outcome']} {data.get('abort_reason') or ''}".rstrip())
+                            return 0 if data["outcome"] == "completed" else 3
+                        elif event == "prediction":
+                            shown["prediction"] = data
+                        else:
+                            shown.update({k: v for k, v in data.items() if v is not None and k != "prediction"})
+                            if event in ("plc", "phase") and progress is not None:
+                                progress(shown)
+            finally:
+                if progress is not None:
+                    progress.close()
     except httpx.HTTPError as exc:
         raise OSError(f"stream from {args.url} broke: {exc}") from None
     return 0
