@@ -14,37 +14,20 @@ from snap7 import SrvArea
 
 from drivers.config import CameraConfig, load_config
 from drivers.s7.dbmap import BLOCKS, COMMANDS, MEASUREMENTS
-from plc_sim.rig import scaled_camera
 from plc_sim.s7_server import S7Server
 from rig_daq.commissioning import check_camera, check_can, check_data_folder, check_loadcell, check_ni, check_plc
-from tests.conftest import free_port
+from tests.conftest import free_port, standalone_rig_toml
 
 
 def rig_toml(path, s7, modbus, can_port, camera_dir, can_extra=""):
-    cam = scaled_camera(CameraConfig(export_dir=str(camera_dir)), 160, 120)
-    path.write_text(f"""[plc]
-host = "127.0.0.1"
-port = {s7}
-read_timeout_s = 0.5
-connect_timeout_s = 0.5
-[loadcell]
-host = "127.0.0.1"
-port = {modbus}
-timeout_s = 0.5
-[can_thermocouples]
-interface = "socketcand"
-channel = "can0"
-options = {{ host = "127.0.0.1", port = {can_port} }}
-{can_extra}
-[camera]
-export_dir = "{camera_dir}"
-line_l1 = {[list(p) for p in cam.line_l1]}
-region_a1 = {list(cam.region_a1)}
-region_a2 = {list(cam.region_a2)}
-[service]
-data_dir = "{path.parent / 'runs'}"
-""")
-    return path
+    return standalone_rig_toml(path, s7, modbus, can_port, camera_dir, plc="connect_timeout_s = 0.5",
+                               can=can_extra, tail=f"[service]\ndata_dir = \"{path.parent / 'runs'}\"\n")
+
+
+def check_can_on(config, port):
+    """check_can with the CAN gateway at ``port`` on loopback."""
+    can_cfg = dataclasses.replace(config.can_thermocouples, options={"host": "127.0.0.1", "port": port})
+    return check_can(dataclasses.replace(config, can_thermocouples=can_cfg), seconds=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -199,9 +182,7 @@ def test_can_silent_bus(config):
     port = free_port()
     silent = SocketcandServer(port)                    # a gateway with no module behind it
     try:
-        cfg = config()
-        can_cfg = dataclasses.replace(cfg.can_thermocouples, options={"host": "127.0.0.1", "port": port})
-        finding = check_can(dataclasses.replace(cfg, can_thermocouples=can_cfg), seconds=1.0)
+        finding = check_can_on(config(), port)
     finally:
         silent.shutdown()
     assert not finding.ok and finding.detail == "no CAN frame in 1 s" and "120 Ω termination" in finding.next_step
@@ -273,9 +254,7 @@ def test_can_frames_of_another_layout_at_the_modules_ids(config):
     thread = threading.Thread(target=send, daemon=True)
     thread.start()
     try:
-        cfg = config()
-        can_cfg = dataclasses.replace(cfg.can_thermocouples, options={"host": "127.0.0.1", "port": port})
-        finding = check_can(dataclasses.replace(cfg, can_thermocouples=can_cfg), seconds=1.0)
+        finding = check_can_on(config(), port)
     finally:
         stop.set()
         other.shutdown()

@@ -10,11 +10,10 @@ import time
 
 import pandas as pd
 
-from drivers.config import CameraConfig, PlcConfig
+from drivers.config import PlcConfig
 from drivers.s7 import PlcClient, PlcUnavailable
-from plc_sim.rig import scaled_camera
 from rig_daq.runfolder import recover_interrupted
-from tests.conftest import free_port
+from tests.conftest import free_port, standalone_rig_toml
 
 
 def wait_for(predicate, timeout, what):
@@ -28,28 +27,8 @@ def wait_for(predicate, timeout, what):
 
 
 def rig_toml(path, s7, modbus, can_port, export_dir):
-    cam = scaled_camera(CameraConfig(export_dir=str(export_dir)), 160, 120)
-    path.write_text(f"""
-[plc]
-port = {s7}
-read_timeout_s = 0.5
-reconnect_attempts = 2
-reconnect_delay_s = 0.1
-[loadcell]
-port = {modbus}
-[can_thermocouples]
-interface = "socketcand"
-channel = "can0"
-options = {{ host = "127.0.0.1", port = {can_port} }}
-[camera]
-export_dir = "{export_dir}"
-line_l1 = {[list(p) for p in cam.line_l1]}
-region_a1 = {list(cam.region_a1)}
-region_a2 = {list(cam.region_a2)}
-[protocol]
-settle_s = 1.0
-free_roll_average_min = 0.1
-""")
+    standalone_rig_toml(path, s7, modbus, can_port, export_dir, plc="reconnect_attempts = 2\nreconnect_delay_s = 0.1",
+                        tail="[protocol]\nsettle_s = 1.0\nfree_roll_average_min = 0.1\n")
 
 
 def test_kill_mid_braking(tmp_path):
