@@ -3,7 +3,9 @@ tested wheels at 1, 2, 3 and 4 kW (plant on the published parameters, sensor noi
 
 Prints each method's wall time and overall RMSE, the noise floor (the plant's own parameters),
 anneal/lsq RMSE ratio (target ≤ 1.5), and both against the dissertation's figure of about one
-minute per annealing solution in MATLAB (target: lsq under 2 s).
+minute per annealing solution in MATLAB (target: lsq under 2 s); then one annealing solution with
+the plain cost (Problem.rmse, the code before fastcost.py) against the fast one, same seed, same
+run: their times, the ratio (target ≥ 10×), against MATLAB (target ≥ 20×), and whether they agree.
 
     python bench/fit.py [--seed 1]
 """
@@ -17,7 +19,8 @@ import time
 import numpy as np
 
 from plc_sim.synth import synthesize_run
-from rig_daq.analysis.fit import Problem, fit_anneal, fit_lsq
+from rig_daq.analysis.fastcost import FastCost
+from rig_daq.analysis.fit import Problem, anneal_once, fit_anneal, fit_lsq
 from rig_daq.analysis.runs import load_run, power_average
 from rig_daq.thermal import WheelModel, wheel_parameters
 
@@ -57,6 +60,17 @@ def main() -> None:
           + ", ".join(f"{e:.3f} % (×{e / lsq.rmse_pct:.2f})" for e in anneal.solutions))
     print(f"lsq under 2 s: {'yes' if lsq.fit_s < 2 else 'NO'}; best anneal/lsq RMSE ratio "
           f"{anneal.rmse_pct / lsq.rmse_pct:.2f} (target ≤ 1.5)")
+    start = time.perf_counter()
+    FastCost(problem).rmse(np.full(len(problem.names), 0.5))      # compiles, or loads the cached build
+    compiled = time.perf_counter() - start
+    fast = anneal_once(problem, seed=args.seed)
+    plain = anneal_once(problem, seed=args.seed, fast=False)
+    same = "the same answer" if np.array_equal(fast.u, plain.u) else \
+        f"different answers (RMSE {fast.rmse_pct:.4f} % against {plain.rmse_pct:.4f} %)"
+    print(f"one annealing solution, seed {args.seed}, {fast.evaluations} evaluations: plain cost {plain.fit_s:.1f} s, "
+          f"fast cost {fast.fit_s:.2f} s → {plain.fit_s / fast.fit_s:.1f}× (target ≥ 10×), "
+          f"{MATLAB_ANNEAL_S / fast.fit_s:.0f}× MATLAB's ~{MATLAB_ANNEAL_S:.0f} s (target ≥ 20×, ≤ 3 s); {same}; "
+          f"numba build or cache load {compiled:.1f} s once")
 
 
 if __name__ == "__main__":

@@ -118,3 +118,28 @@ def test_bad_input_is_refused_and_nothing_written(folders, tmp_path):
     free_roll_only = synthesize_run(tmp_path / "short", "dual-steel", 1000, free_roll_h=0.5, braking_h=0.001)
     with pytest.raises(AnalysisError, match="braking phase"):
         load_run(free_roll_only)
+
+
+def test_the_fast_cost_agrees_with_the_plain_one(problem, folders):
+    from rig_daq.analysis.fastcost import FastCost
+
+    rng = np.random.default_rng(11)
+    for dof, prob in ((4, problem), (5, Problem(power_average([load_run(f) for f in folders[:8]]), dof=5))):
+        fast = FastCost(prob)
+        for _ in range(5):
+            u = rng.uniform(0.0, 1.0, len(prob.names))
+            assert fast.rmse(u) == pytest.approx(prob.rmse(u), rel=1e-10), dof
+            for k in (0, len(prob.names) - 1):              # a shared and a per-wheel move
+                moved = u.copy()
+                moved[k] = rng.uniform()
+                cost, _ = fast.trial(moved, k)
+                assert cost == pytest.approx(prob.rmse(moved), rel=1e-10), (dof, k)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_fast_annealing_gives_the_reference_answer_for_a_seed(problem, seed):
+    from rig_daq.analysis.fit import anneal_once
+
+    short = dict(t0_sim=1.0, decay=2e-2)                    # ~1,000 moves: the reference takes seconds
+    fast, plain = anneal_once(problem, seed=seed, **short), anneal_once(problem, seed=seed, fast=False, **short)
+    assert np.array_equal(fast.u, plain.u) and fast.rmse_pct == pytest.approx(plain.rmse_pct, rel=1e-10)

@@ -18,6 +18,7 @@ from scipy.optimize import least_squares
 from rig_daq.thermal import ThermalParameters, WheelModel, wheel_parameters
 from rig_daq.thermal.parameters import fit_bounds, spec_weights
 
+from .fastcost import FastCost
 from .runs import COMPONENTS, BrakingRun, WheelData
 
 SHARED_4 = ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis")
@@ -134,7 +135,7 @@ def fit_anneal(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: f
 
 
 def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: float = 1e-9,
-                decay: float = 5e-4, step: float = 0.1) -> FitResult:
+                decay: float = 5e-4, step: float = 0.1, fast: bool = True) -> FitResult:
     """SPEC 4.2: random start; perturb one randomly chosen parameter; accept a worse cost when
     exp(−ΔRMSE/T) ≥ R, R uniform in [0, 1); T = T0·exp(−d·i) until T ≤ Tmin (≈ 55,000 iterations
     with the published T0, Tmin and d).
@@ -142,11 +143,15 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     SPEC 4.2 does not give the perturbation's size: here a normal step in the parameter's [0, 1]
     range, each parameter's own width adapted from its own acceptance rate (Corana et al., 1987),
     so that sensitive parameters take small steps and insensitive ones large steps.
+
+    ``fast``: the cost from fastcost.FastCost (compiled, one wheel re-evaluated per move); False
+    evaluates `Problem.rmse` whole every time (the reference the tests compare with).
     """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.0, 1.0, len(problem.names))
-    cost = problem.rmse(u)
+    evaluator = FastCost(problem) if fast else None
+    cost = evaluator.rmse(u) if evaluator is not None else problem.rmse(u)
     best_u, best = u.copy(), cost
     n = len(u)
     width, tried, accepted = np.full(n, step), np.zeros(n), np.zeros(n)
@@ -156,10 +161,15 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
         k = int(rng.integers(n))
         trial = u.copy()
         trial[k] = min(1.0, max(0.0, trial[k] + rng.normal(0.0, width[k])))
-        trial_cost = problem.rmse(trial)
+        if evaluator is not None:
+            trial_cost, trial_parts = evaluator.trial(trial, k)
+        else:
+            trial_cost = problem.rmse(trial)
         tried[k] += 1
         if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= rng.random():
             u, cost = trial, trial_cost
+            if evaluator is not None:
+                evaluator.sse = trial_parts
             accepted[k] += 1
             if cost < best:
                 best_u, best = u.copy(), cost

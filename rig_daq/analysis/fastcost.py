@@ -1,0 +1,152 @@
+"""The joint fit's cost, fast: what simulated annealing evaluates ~55,000 times a solution.
+
+`Problem.rmse` (fit.py) stays the plain statement of the cost and the tests' oracle. Here each
+wheel's model is built and run in one compiled function (numba): the 4×4 (5×5) network's
+symmetric eigendecomposition gives its exact one-step matrix for the 30 s grid, and the recursion
+over the run's points accumulates the squared percentage errors. Built with numpy objects, one
+wheel's evaluation costs ~0.2 ms of Python and object overhead; compiled it costs a few µs, so
+numba earns its keep here (a 10–20× faster solution), and only here. Annealing moves one
+parameter at a time, so only the wheel it belongs to (or all, for a shared one) is re-evaluated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .runs import COMPONENTS
+
+# Slots of the per-wheel parameter vector given to the compiled model, by degrees of freedom.
+SLOTS = {4: ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis", "U_sr", "U_rt", "U_ra", "U_ta",
+             "C_b", "C_r", "C_t"),
+         5: ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis", "U_vs", "C_v", "U_vr", "U_rt", "U_ra",
+             "U_ta", "C_b", "C_r", "C_t")}
+
+
+@numba.njit(cache=True)
+def _link(A: np.ndarray, i: int, j: int, u: float) -> None:
+    A[i, i] += u
+    A[j, j] += u
+    A[i, j] -= u
+    A[j, i] -= u
+
+
+@numba.njit(cache=True)
+def _network(pw: np.ndarray, dof: int) -> tuple:
+    """A (conductances), capacities, constant heat, air conductances, braking node, output rows."""
+    n = dof
+    A = np.zeros((n, n))
+    cap, heat, air = np.zeros(n), np.zeros(n), np.zeros(n)
+    if dof == 4:   # beam, shoe, rim, tyre
+        _link(A, 1, 0, pw[1])
+        _link(A, 1, 2, pw[6])
+        _link(A, 2, 3, pw[7])
+        air[0], air[1], air[2], air[3] = pw[0], pw[2], pw[8], pw[9]
+        cap[0], cap[1], cap[2], cap[3] = pw[10], pw[3], pw[11], pw[12]
+        heat[0], heat[3] = pw[4], pw[5]
+        brake, out = 1, np.array([0, 1, 2, 3])
+    else:          # beam, shoe, virtual, rim, tyre; U_va = 0
+        _link(A, 1, 0, pw[1])
+        _link(A, 2, 1, pw[6])
+        _link(A, 2, 3, pw[8])
+        _link(A, 3, 4, pw[9])
+        air[0], air[1], air[3], air[4] = pw[0], pw[2], pw[10], pw[11]
+        cap[0], cap[1], cap[2], cap[3], cap[4] = pw[12], pw[3], pw[7], pw[13], pw[14]
+        heat[0], heat[4] = pw[4], pw[5]
+        brake, out = 2, np.array([0, 1, 3, 4])
+    for i in range(n):
+        A[i, i] += air[i]
+    return A, cap, heat, air, brake, out
+
+
+@numba.njit(cache=True)
+def wheel_sse(pw: np.ndarray, dof: int, ambient_c: float, h_s: float, power_w: np.ndarray,
+              target: np.ndarray) -> float:
+    """Σ over the run's points after the first of (100·(measured − model)/measured)² for the four
+    components, the model started at the first measured point (the virtual node at the shoe's)."""
+    A, cap, heat, air, brake, out = _network(pw, dof)
+    n = dof
+    root = np.sqrt(cap)
+    M = A / np.outer(root, root)
+    lam, V = np.linalg.eigh(M)
+    P = V / root.reshape(n, 1)
+    Pinv = V.T * root.reshape(1, n)
+    G = V.T / root.reshape(1, n)
+    Ad = P @ np.diag(np.exp(-lam * h_s)) @ Pinv
+    s0 = P @ ((G @ (air * ambient_c + heat)) / lam)        # steady state without braking
+    s1 = P @ (G[:, brake] / lam)                            # its rise per watt of braking
+    step = np.eye(n) - Ad
+    c0, c1 = step @ s0, step @ s1
+    T = np.empty(n)
+    for i in range(4):
+        T[out[i]] = target[i, 0]
+    if dof == 5:
+        T[2] = target[1, 0]
+    sse = 0.0
+    nxt = np.empty(n)
+    for k in range(power_w.size - 1):
+        p = power_w[k]
+        for i in range(n):
+            acc = c0[i] + c1[i] * p
+            for j in range(n):
+                acc += Ad[i, j] * T[j]
+            nxt[i] = acc
+        T[:] = nxt
+        for i in range(4):
+            measured = target[i, k + 1]
+            e = 100.0 * (measured - T[out[i]]) / measured
+            sse += e * e
+    return sse
+
+
+class FastCost:
+    """`Problem.rmse`, evaluated per wheel and remembered, for moves of one parameter at a time."""
+
+    def __init__(self, problem) -> None:  # noqa: ANN001 (fit.Problem; imported there)
+        self.problem = problem
+        self.dof = problem.dof
+        slots = SLOTS[self.dof]
+        self.wheels = list(problem.wheels)
+        self._index, self._const, self._data = [], [], []
+        position = {name: k for k, name in enumerate(problem.names)}
+        for w in self.wheels:
+            base = problem.base[w]
+            index = np.array([position.get(s, position.get(f"{w}:{s}", -1)) for s in slots])
+            const = np.array([0.0 if i >= 0 else float(getattr(base, s)) for s, i in zip(slots, index, strict=True)])
+            data, target = problem.wheels[w], problem.targets[w]
+            h = np.diff(data.t_s)
+            if h.size == 0 or h.max() - h.min() > 1e-9 * h[0]:
+                raise ValueError(f"{w}: the fast cost needs a uniform time grid")
+            self._index.append(index)
+            self._const.append(const)
+            self._data.append((float(data.ambient_c), float(h[0]), np.ascontiguousarray(data.power_w, dtype=float),
+                               np.ascontiguousarray(target, dtype=float)))
+        self.count = sum(len(COMPONENTS) * (d[2].size - 1) for d in self._data)
+        shared, per = len(problem.shared), len(problem.per_wheel)
+        # which wheels a move of parameter k touches: all for a shared one, else its own
+        self.touches = [list(range(len(self.wheels))) if k < shared else [(k - shared) // per]
+                        for k in range(len(problem.names))]
+        self.sse = np.zeros(len(self.wheels))
+
+    def wheel_sse(self, x: np.ndarray, wheel: int) -> float:
+        index, const = self._index[wheel], self._const[wheel]
+        pw = np.where(index >= 0, x[np.maximum(index, 0)], const)
+        ambient, h, power, target = self._data[wheel]
+        return wheel_sse(pw, self.dof, ambient, h, power, target)
+
+    def rmse(self, u: np.ndarray) -> float:
+        """The cost of ``u`` from scratch; remembers each wheel's part."""
+        x = self.problem.unscale(u)
+        for w in range(len(self.wheels)):
+            self.sse[w] = self.wheel_sse(x, w)
+        return math.sqrt(self.sse.sum() / self.count)
+
+    def trial(self, u: np.ndarray, k: int) -> tuple[float, np.ndarray]:
+        """The cost of ``u`` (differing from the remembered one in parameter k) and its wheel parts."""
+        x = self.problem.unscale(u)
+        sse = self.sse.copy()
+        for w in self.touches[k]:
+            sse[w] = self.wheel_sse(x, w)
+        return math.sqrt(sse.sum() / self.count), sse
