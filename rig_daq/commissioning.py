@@ -9,15 +9,12 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import socket
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import can
-import snap7
-from snap7.error import S7Error, S7ProtocolError
+from snap7.error import S7Error
 
 from drivers.camera import read_export
 from drivers.camera.flir import CameraFileError
@@ -25,8 +22,9 @@ from drivers.camera.regions import TyreGeometry, annotate
 from drivers.config import RigConfig
 from drivers.loadcell import LoadCell
 from drivers.loadcell.wp231 import decode_force_n
-from drivers.s7.dbmap import BLOCKS, COMMANDS, MEASUREMENTS
-from drivers.thermocouples.canmod import MODULE_STATUS, module_layout
+from drivers.s7 import PlcClient, PlcMapError, PlcUnavailable
+from drivers.s7.dbmap import BLOCKS, COMMANDS
+from drivers.thermocouples.canmod import MODULE_STATUS, module_layout, open_bus
 from rig_daq.runfolder import COLUMNS
 
 PUT_GET = ('in TIA Portal: the CPU > Properties > Protection & Security > Connection mechanisms > tick "Permit '
@@ -53,40 +51,33 @@ def _fail(name: str, address: str, detail: str, next_step: str, **values: Any) -
 
 # -- PLC ---------------------------------------------------------------------------------------
 def check_plc(config: RigConfig, seconds: float = 3.0) -> Finding:
+    """Through the test's own driver: what it raises, and the library error under it, become the advice."""
     cfg = config.plc
     address = f"{cfg.host}:{cfg.port} rack {cfg.rack} slot {cfg.slot}"
+    plc = PlcClient(replace(cfg, reconnect_attempts=0), config.limits)
     try:
-        with socket.create_connection((cfg.host, cfg.port), timeout=cfg.connect_timeout_s):
-            pass
-    except OSError as exc:
-        return _fail("PLC", address, f"no answer at {cfg.host}:{cfg.port} ({exc.strerror or exc})",
-                     "check the Ethernet cable and switch, the PLC's IP address (TIA: PROFINET interface) and that "
-                     "this PC is on the same subnet")
-    client = snap7.Client()
+        plc.connect()
+    except PlcUnavailable as exc:
+        if isinstance(exc.__cause__, S7Error):
+            return _fail("PLC", address, str(exc), "a CPU 1212C takes rack 0, slot 1: set [plc] rack and slot")
+        return _fail("PLC", address, str(exc), "check the Ethernet cable and switch, the PLC's IP address (TIA: "
+                     "PROFINET interface) and that this PC is on the same subnet")
+    except PlcMapError as exc:           # connecting reads DB10 already
+        return _fail("PLC", address, str(exc), _s7_advice(exc.__cause__, COMMANDS))
     try:
-        try:
-            client.connect(cfg.host, cfg.rack, cfg.slot, cfg.port)
-        except S7Error as exc:
-            return _fail("PLC", address, f"the S7 connection was refused ({exc})",
-                         "a CPU 1212C takes rack 0, slot 1: set [plc] rack and slot")
-        if client.connection is not None and client.connection.socket is not None:
-            client.connection.socket.settimeout(cfg.read_timeout_s)
         sizes = {}
         for block in BLOCKS:
             try:
-                client.db_read(block.number, 0, block.size)
-            except S7ProtocolError as exc:
-                return _fail("PLC", address, f"DB{block.number} {block.name}: {exc}", _s7_advice(exc, block))
+                plc.read_block(block)
+            except PlcMapError as exc:
+                return _fail("PLC", address, str(exc), _s7_advice(exc.__cause__, block))
             sizes[f"DB{block.number}"] = block.size
-        return _heartbeat(client, address, sizes, seconds)
+        return _heartbeat(plc, address, sizes, seconds)
     finally:
-        try:
-            client.disconnect()
-        except S7Error:
-            pass
+        plc.close()
 
 
-def _s7_advice(exc: S7ProtocolError, block: Any) -> str:
+def _s7_advice(exc: BaseException | None, block: Any) -> str:
     text = str(exc)
     code = getattr(exc, "error_code", None)
     if code in (0x8104, 0x8500, 0x8703) or "function not available" in text.lower():
@@ -100,29 +91,24 @@ def _s7_advice(exc: S7ProtocolError, block: Any) -> str:
     return f"see the PLC's diagnostic buffer; the map needs DB{block.number} of {block.size} bytes, not optimised"
 
 
-def _heartbeat(client: snap7.Client, address: str, sizes: dict[str, int], seconds: float) -> Finding:
-    """Write two heartbeats and wait for DB12's echo to follow, and its scan counter to move."""
-    beat, echo, scans = COMMANDS.field("heartbeat"), MEASUREMENTS.field("heartbeat_echo"), MEASUREMENTS.field(
-        "scan_count")
-    start = MEASUREMENTS.decode(client.db_read(MEASUREMENTS.number, 0, MEASUREMENTS.size))
-    value = beat.get(client.db_read(COMMANDS.number, 0, COMMANDS.size))
+def _heartbeat(plc: PlcClient, address: str, sizes: dict[str, int], seconds: float) -> Finding:
+    """Beat the heartbeat until DB12's echo follows, and see its scan counter move."""
+    start = plc.read_measurements()
     end = time.monotonic() + seconds
-    followed = False
+    followed, value, now = False, None, start
     while time.monotonic() < end and not followed:
-        value = (value + 1) % 32768
-        client.db_write(COMMANDS.number, beat.offset, beat.pack(value))
+        value = plc.beat()
         time.sleep(0.2)
-        now = client.db_read(MEASUREMENTS.number, 0, MEASUREMENTS.size)
-        followed = echo.get(now) == value
-    scanning = scans.get(now) != start["scan_count"]
-    values = {"blocks": sizes, "heartbeat_echo": echo.get(now), "scan_count": scans.get(now)}
-    if not scanning:
+        now = plc.read_measurements()
+        followed = now["heartbeat_echo"] == value
+    values = {"blocks": sizes, "heartbeat_echo": now["heartbeat_echo"], "scan_count": now["scan_count"]}
+    if now["scan_count"] == start["scan_count"]:
         return _fail("PLC", address, "DB10–12 answer, but DB12's scan counter does not move",
                      "the PLC is in STOP or its program does not update DB12: switch it to RUN and check OB1",
                      **values)
     if not followed:
         return _fail("PLC", address, f"DB10–12 answer, but the heartbeat echo does not follow ({value} written, "
-                     f"{echo.get(now)} echoed within {seconds:g} s)",
+                     f"{now['heartbeat_echo']} echoed within {seconds:g} s)",
                      "the PLC program must copy DB10 heartbeat into DB12 heartbeat_echo every scan and run the "
                      "watchdog (the README of `rig-daq plc export`)", **values)
     blocks = ", ".join(f"{k} {v} B" for k, v in sizes.items())
@@ -156,7 +142,7 @@ def check_loadcell(config: RigConfig) -> Finding:
     hint = ""
     if raw is not None and cfg.data_type == "float32":
         other = "little" if cfg.word_order == "big" else "big"
-        swapped = decode_force_n(type(cfg)(**{**asdict(cfg), "word_order": other}), raw)
+        swapped = decode_force_n(replace(cfg, word_order=other), raw)
         if _plausible(swapped, cfg.scale, limit):
             hint = f"; with word_order = \"{other}\" it reads {swapped:.0f} N: set that in [loadcell]"
     return _fail("load cell", address, f"implausible axle force {sample.force_n:.4g} N (the rig takes up to "
@@ -165,14 +151,6 @@ def check_loadcell(config: RigConfig) -> Finding:
 
 
 # -- CAN thermocouple module ---------------------------------------------------------------------
-def _bus(config: RigConfig) -> can.BusABC:
-    cfg = config.can_thermocouples
-    options = {"bitrate": cfg.bitrate, **cfg.options}
-    if cfg.interface in ("virtual", "socketcand"):
-        options.pop("bitrate")
-    return can.Bus(interface=cfg.interface, channel=cfg.channel, **options)
-
-
 def check_can(config: RigConfig, seconds: float = 3.0) -> Finding:
     cfg = config.can_thermocouples
     address = f"{cfg.interface}:{cfg.channel}" + (f" {cfg.options}" if cfg.options else "")
@@ -181,9 +159,9 @@ def check_can(config: RigConfig, seconds: float = 3.0) -> Finding:
     except ValueError as exc:
         return _fail("CAN thermocouples", address, str(exc), "fix [can_thermocouples] dbc / frame_ids")
     try:
-        bus = _bus(config)
-    except (can.CanError, OSError, ValueError, ImportError) as exc:
-        return _fail("CAN thermocouples", address, f"cannot open the CAN interface: {exc}",
+        bus = open_bus(cfg)
+    except OSError as exc:
+        return _fail("CAN thermocouples", address, str(exc),
                      "check the interface and channel in [can_thermocouples] and that the adapter is plugged in")
     counts: dict[int, int] = {}
     latest: dict[str, tuple[float, int, float]] = {}

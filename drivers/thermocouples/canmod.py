@@ -153,6 +153,17 @@ def module_layout(config: CanThermocoupleConfig) -> ModuleLayout:
     return _layout(config.dbc, tuple(sorted(config.frame_ids.items())))
 
 
+def open_bus(config: CanThermocoupleConfig) -> can.BusABC:
+    """The python-can bus of ``config``; OSError naming it when it cannot be opened."""
+    options = {"bitrate": config.bitrate, **config.options}
+    if config.interface in ("virtual", "socketcand"):
+        options.pop("bitrate")
+    try:
+        return can.Bus(interface=config.interface, channel=config.channel, **options)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise OSError(f"cannot open CAN bus {config.interface}:{config.channel}: {exc}") from exc
+
+
 class CanThermocouples:
     """Latest reading of each thermocouple (config: name → module connector); high-resolution frames
     win over standard ones while fresh. Frames of other IDs are counted in `foreign_frames`."""
@@ -168,15 +179,7 @@ class CanThermocouples:
         self.channels = tuple(self.config.channels)
         self.clock = clock
         self._owns_bus = bus is None
-        if bus is None:
-            options = {"bitrate": self.config.bitrate, **self.config.options}
-            if self.config.interface in ("virtual", "socketcand"):
-                options.pop("bitrate")
-            try:
-                bus = can.Bus(interface=self.config.interface, channel=self.config.channel, **options)
-            except (can.CanError, OSError, ValueError, ImportError) as exc:
-                raise OSError(f"cannot open CAN bus {self.config.interface}:{self.config.channel}: {exc}") from exc
-        self._bus = bus
+        self._bus = open_bus(self.config) if bus is None else bus
         self._frames = self.layout.by_id
         self._latest: dict[str, tuple[float, float, int, float, bool]] = {}
         self.bad_frames = 0

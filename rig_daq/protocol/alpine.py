@@ -40,7 +40,6 @@ SAFE_STOP = (("brake released", lambda m: m["braking_pressure_bar"] < 0.1, 15.0)
              ("wheel stopped", lambda m: m["speed_kmh"] < 0.5, 120.0),
              ("axle unloaded", lambda m: m["axle_force_n"] < 500.0, 120.0))
 PREDICT_EVERY_S = 60.0   # the model's estimate of the limits, recomputed this often while braking
-PLC_STOPPED_S = 3   # DB12's scan counter unchanged this many seconds during the safe stop: the PLC is not running
 Hook = Callable[["AlpineTest"], None]
 _TC_KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)   # thermocouples.csv columns
 
@@ -111,8 +110,8 @@ class AlpineTest:
         except Exception as exc:   # a software fault (the simulator gone, a bug): still stop and close the files
             outcome, reason, at = "aborted", f"software error: {type(exc).__name__}: {exc}", self.t
             self.folder.event(self.t, "fault", f"abort: {reason}")
-        if self.folder.write_error is not None or (reason or "").startswith("data disk"):
-            self.folder.release_reserve()   # the final records go into the space held back for them
+        self.folder.release_reserve()   # the test is ending: the final records go into the space held back
+
         try:
             self._safe_stop()
         except Exception as exc:
@@ -374,7 +373,8 @@ class AlpineTest:
                 self.folder.event(self.t, "fault", f"safe stop could not reach the PLC ({exc}); its heartbeat "
                                                    "watchdog releases the brake and drops the load")
                 return
-            end, scans = self.t + timeout, deque(maxlen=PLC_STOPPED_S + 1)
+            # DB12's scan counter unchanged as long as the monitor allows: the PLC program is not running
+            end, scans = self.t + timeout, deque(maxlen=int(math.ceil(self.protocol.plc_frozen_s)) + 1)
             while self.t < end:
                 self.ticks(TICKS_PER_SECOND)
                 m = self.plc_measurement

@@ -3,7 +3,7 @@ back so that the records of a safe stop still fit when the disk fills."""
 
 from __future__ import annotations
 
-import os
+import shutil
 from pathlib import Path
 
 from rig_daq.runfolder import RUN_JSON, RunFolder
@@ -32,5 +32,4 @@ def reserve_bytes(folder: RunFolder, rate_bytes_per_s: float, safe_stop_s: float
 
 
 def free_bytes(path: Path) -> int:
-    stat = os.statvfs(path)
-    return stat.f_bavail * stat.f_frsize
+    return shutil.disk_usage(path).free
