@@ -1,69 +1,70 @@
-"""Live samples to any number of subscribers; a slow one loses its oldest items, never slows the rig."""
+"""Live samples to any number of subscribers, and the run so far to those who join late.
+
+The service keeps every item of the current run in one append-only log (``keep=True``); a
+subscriber is a cursor into it, so a slow one lags but loses nothing and never slows the rig, and
+one that joins late starts from the beginning. Each item is encoded once, however many read it.
+About 50 MB for an 8 h run at 10 Hz, given up when the next run starts. Without ``keep`` (the
+CLI's own test) nothing is kept and nothing is encoded.
+"""
 
 from __future__ import annotations
 
-import queue
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
+
+from rig_daq.live_history import History
+
+Item = tuple[str, str]   # (kind, encoded text)
 
 
 @dataclass
-class Subscription:
-    queue: queue.Queue = field(default_factory=lambda: queue.Queue(maxsize=2000))
-    dropped: int = 0
+class Cursor:
+    log: list[Item]
+    position: int = 0
 
-    def get(self, timeout: float | None = None) -> tuple[str, dict[str, Any], str | None] | None:
-        """The next item; None if nothing came within ``timeout`` (0: do not wait)."""
-        try:
-            return self.queue.get_nowait() if timeout == 0 else self.queue.get(timeout=timeout)
-        except queue.Empty:
-            return None
+    def take(self, most: int = 5000) -> list[Item]:
+        """The items published since the last call (at most ``most``); [] when there is none."""
+        items = self.log[self.position:self.position + most]
+        self.position += len(items)
+        return items
 
 
 class Broadcaster:
-    """Items are (kind, data, text): ``text`` is ``encode(kind, data)``, computed once per item
-    however many subscribers there are (the stream would otherwise serialise it once for each)."""
-
-    def __init__(self, encode: Callable[[str, dict[str, Any]], str] | None = None) -> None:
+    def __init__(self, encode: Callable[[str, dict[str, Any]], str] | None = None, keep: bool = False) -> None:
         self.encode = encode
-        self._subscribers: list[Subscription] = []
+        self.keep = keep
         self._lock = threading.Lock()
+        self._log: list[Item] = []
+        self.history = History()
         self.published = 0
 
-    def subscribe(self, maxsize: int = 2000) -> Subscription:
-        sub = Subscription(queue.Queue(maxsize=maxsize))
+    def reset(self) -> None:
+        """A new run: a fresh log (streams still reading the old one finish it)."""
         with self._lock:
-            self._subscribers.append(sub)
-        return sub
-
-    def unsubscribe(self, sub: Subscription) -> None:
-        with self._lock:
-            if sub in self._subscribers:
-                self._subscribers.remove(sub)
+            self._log, self.history = [], History()
 
     @property
     def listening(self) -> bool:
-        return bool(self._subscribers)
+        return self.keep
 
     def publish(self, kind: str, data: dict[str, Any]) -> None:
         self.published += 1
-        if not self._subscribers:
+        if not self.keep:
             return
+        text = self.encode(kind, data) if self.encode is not None else ""
+        with self._lock:   # the log and the history move together (see snapshot)
+            self._log.append((kind, text))
+            self.history.add(kind, data)
+
+    def subscribe(self, from_start: bool = True) -> Cursor:
+        """A cursor at the run's first item, or (``from_start`` False) at the next one."""
         with self._lock:
-            subscribers = list(self._subscribers)
-        item = (kind, data, self.encode(kind, data) if self.encode is not None else None)
-        for sub in subscribers:
-            try:
-                sub.queue.put_nowait(item)
-            except queue.Full:
-                try:
-                    sub.queue.get_nowait()
-                except queue.Empty:
-                    pass
-                sub.dropped += 1
-                try:
-                    sub.queue.put_nowait(item)
-                except queue.Full:
-                    pass
+            return Cursor(self._log, 0 if from_start else len(self._log))
+
+    def snapshot(self, points: int) -> tuple[Cursor, dict[str, Any]]:
+        """The run so far downsampled to at most ``points`` a series, and a cursor at the first item
+        it does not hold: history then live, nothing twice and nothing missed."""
+        with self._lock:
+            return Cursor(self._log, len(self._log)), self.history.view(points)

@@ -148,6 +148,7 @@ class RunFolder:
         self._epoch = self.started.timestamp()
         self._utc_second, self._utc_prefix = None, ""
         self.write_error: str | None = None
+        self.on_event: Callable[[float, str, str], None] | None = None   # events.csv lines, also told live
         path.mkdir(parents=True, exist_ok=False)
         (path / "camera").mkdir()
         (path / LOCK).write_text(str(os.getpid()))
@@ -176,6 +177,8 @@ class RunFolder:
 
     def event(self, t_s: float, kind: str, message: str) -> None:
         self.row("events.csv", t_s, {"kind": kind, "message": message})
+        if self.on_event is not None:
+            self.on_event(t_s, kind, message)
 
     # -- the disk ---------------------------------------------------------------------------
     def reserve(self, size_bytes: int) -> None:

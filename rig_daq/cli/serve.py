@@ -75,6 +75,10 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
     rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
     print(f"rig-daq serve: http://{host}:{port} ({rig}), runs in {data_dir}", flush=True)
+    if args.sim:   # the fragment stays in the browser: it never reaches the server or its logs
+        print(f"rig-daq serve: dashboard http://{host}:{port}/#token={token}", flush=True)
+    else:
+        print(f"rig-daq serve: dashboard http://{host}:{port}/ (log in with the service token)", flush=True)
     # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
     sys.setswitchinterval(0.001)
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first

@@ -71,6 +71,7 @@ class AlpineTest:
             "software_version": __version__, "phase": Phase.IDLE.value, "ambient_c": None,
             **(meta or {}),
         })
+        self.folder.on_event = self._tell_event
         self.safety = Safety(safety_table(self.protocol, self.limits, self.config.camera.interval_s))
         self.safe_stop_max_s = sum(timeout for _, _, timeout in SAFE_STOP)
         self.phase = Phase.IDLE
@@ -121,6 +122,10 @@ class AlpineTest:
         meta = self.folder.finish(outcome, reason, at)
         self.broadcaster.publish("end", meta)
         return meta
+
+    def _tell_event(self, t_s: float, kind: str, message: str) -> None:
+        if kind != "phase":   # phase changes have their own item
+            self.broadcaster.publish("event", {"t_s": round(t_s, 3), "kind": kind, "message": message})
 
     def abort(self, reason: str = "operator") -> None:
         """Ask a running test to stop safely (from another thread); acted on within a second."""

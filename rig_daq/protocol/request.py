@@ -13,7 +13,12 @@ MIN_PHASE_S = 10.0   # longer than the PLC monitor's 5 s: a free roll always has
 
 
 class RequestError(ValueError):
-    """A test request that cannot run; lists every problem, changes nothing."""
+    """A test request that cannot run; lists every problem, changes nothing. ``fields``: each
+    problem by the request field it is about (a form shows it next to that field)."""
+
+    def __init__(self, message: str, fields: dict[str, str] | None = None) -> None:
+        super().__init__(message)
+        self.fields = fields or {}
 
 
 @dataclass(frozen=True)
@@ -48,36 +53,37 @@ def _finite(value: float | None) -> bool:
 
 def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestRequest, Limits]:
     """The request with its defaults filled in, and its limits; RequestError lists what is wrong."""
-    problems = []
+    problems: list[tuple[str, str]] = []
     if request.wheel not in all_wheels():
-        problems.append(f"unknown wheel {request.wheel!r}; choose from {', '.join(all_wheels())}")
+        problems.append(("wheel", f"unknown wheel {request.wheel!r}; choose from {', '.join(all_wheels())}"))
     p = request.braking_power_w
     if not _finite(p) or p is None or not 0 < p <= protocol.max_braking_power_w:
-        problems.append(f"braking power must be > 0 and <= {protocol.max_braking_power_w:g} W, got {p!r}")
+        problems.append(("braking_power_w",
+                         f"braking power must be > 0 and <= {protocol.max_braking_power_w:g} W, got {p!r}"))
     free_roll = protocol.free_roll_h if request.free_roll_h is None else request.free_roll_h
     braking = protocol.braking_h if request.braking_h is None else request.braking_h
-    for name, value in (("free-roll time", free_roll), ("braking time", braking)):
+    for field, name, value in (("free_roll_h", "free-roll time", free_roll), ("braking_h", "braking time", braking)):
         if not _finite(value) or value is None or not MIN_PHASE_S / 3600 <= value <= 48:
-            problems.append(f"{name} must be at least {MIN_PHASE_S:g} s ({MIN_PHASE_S / 3600:.4f} h) and at most "
-                            f"48 h, got {value!r}")
+            problems.append((field, f"{name} must be at least {MIN_PHASE_S:g} s ({MIN_PHASE_S / 3600:.4f} h) and "
+                                    f"at most 48 h, got {value!r}"))
     for name, text, most in (("operator", request.operator, OPERATOR_MAX_CHARS), ("notes", request.notes,
                                                                                 NOTES_MAX_CHARS)):
         if not isinstance(text, str) or len(text) > most:
-            problems.append(f"{name} must be text of at most {most} characters, got {len(str(text))}")
+            problems.append((name, f"{name} must be text of at most {most} characters, got {len(str(text))}"))
     brake = protocol.brake_limit_c if request.brake_limit_c is None else request.brake_limit_c
     tyre = protocol.tyre_limit_c if request.tyre_limit_c is None else request.tyre_limit_c
     raised = False
-    for name, value, default in (("brake limit", brake, protocol.brake_limit_c),
-                                 ("tyre limit", tyre, protocol.tyre_limit_c)):
+    for field, name, value, default in (("brake_limit_c", "brake limit", brake, protocol.brake_limit_c),
+                                        ("tyre_limit_c", "tyre limit", tyre, protocol.tyre_limit_c)):
         if not _finite(value) or value <= 0:
-            problems.append(f"{name} must be a positive temperature in °C, got {value!r}")
+            problems.append((field, f"{name} must be a positive temperature in °C, got {value!r}"))
         elif value > default:
             raised = True
             if not (request.limit_override or "").strip():
-                problems.append(f"{name} {value:g} °C is above the {default:g} °C of the protocol: raising it "
-                                "needs an explicit override with a reason")
+                problems.append((field, f"{name} {value:g} °C is above the {default:g} °C of the protocol: raising "
+                                        "it needs an explicit override with a reason"))
     if problems:
-        raise RequestError("; ".join(problems))
+        raise RequestError("; ".join(m for _, m in problems), dict(problems))
     filled = TestRequest(request.wheel, float(p), float(free_roll), float(braking), request.operator, request.notes,
                          float(brake), float(tyre), request.limit_override)
     return filled, Limits(float(brake), float(tyre), raised, request.limit_override if raised else None)

@@ -8,11 +8,13 @@ import json
 import math
 import secrets
 from contextlib import asynccontextmanager
-from typing import Annotated, Any
+from pathlib import Path
+from typing import Annotated, Any, Literal
 
-from fastapi import Depends, FastAPI, HTTPException, Request, status
-from fastapi.responses import FileResponse, StreamingResponse
+from fastapi import Depends, FastAPI, HTTPException, Query, Request, status
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
 from drivers.config import ProtocolConfig
@@ -24,6 +26,8 @@ from rig_daq.thermal import all_wheels
 from .limits import BodyLimit
 from .manager import Busy, RunManager
 
+STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
+MAX_POINTS = 20000
 STREAM_POLL_S = 0.02   # a subscriber drains its queue this often: latency bound, no thread per client
 BEARER = HTTPBearer(auto_error=False)
 
@@ -85,7 +89,8 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
 
     app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
-                              "/health needs `Authorization: Bearer <token>`.")
+                              "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
+                              "<token>`.")
     app.add_middleware(BodyLimit)
     async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
         if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
@@ -106,13 +111,13 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
 
     @app.post("/runs", status_code=201, response_model=Created, dependencies=auth,
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
-    def start(body: RunRequest, request: Request) -> Created:
+    def start(body: RunRequest, request: Request) -> Created | JSONResponse:
         try:
             fields = body.model_dump()
             test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
             meta = manager.start(test_request, fields["faults"])
-        except RequestError as exc:
-            raise HTTPException(422, str(exc)) from None
+        except RequestError as exc:   # detail as ever, and each problem by its field for a form
+            return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
         except Busy as exc:
             raise HTTPException(409, str(exc)) from None
         except OSError as exc:
@@ -145,38 +150,76 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
             raise HTTPException(404, f"no file {name!r} in run {run_id!r}")
         return FileResponse(path, filename=path.name)
 
+    @app.get("/runs/{run_id}/files", dependencies=auth, responses={404: {"description": "no such run"}})
+    def files(run_id: str) -> list[dict[str, Any]]:
+        listing = manager.files(run_id)
+        if listing is None:
+            raise HTTPException(404, f"no run {run_id!r}")
+        return listing
+
+    @app.get("/runs/{run_id}/series", dependencies=auth, responses={404: {"description": "no such run"}})
+    def series(run_id: str, points: Annotated[int, Query(ge=2, le=MAX_POINTS)] = 3000) -> dict[str, Any]:
+        """The run's plot series from its files, one row a second thinned to at most ``points``."""
+        view = manager.series(run_id, points)
+        if view is None:
+            raise HTTPException(404, f"no run {run_id!r}")
+        return _clean(view)
+
     @app.get("/runs/{run_id}/stream", dependencies=auth, responses={404: {"description": "no such run"}})
-    async def stream(run_id: str, request: Request) -> StreamingResponse:
+    async def stream(run_id: str, request: Request,
+                     points: Annotated[int | None, Query(ge=2, le=MAX_POINTS, description=(
+                         "first a `history` event: the run so far, one row a second thinned to at most this "
+                         "many, then live"))] = None,
+                     since: Annotated[Literal["start", "now"], Query(description=(
+                         "without `points`: every item from the run's start (the default), or only new ones"))]
+                     = "start") -> StreamingResponse:
+        """Server-sent events: run, then the test's items (plc, thermocouples, thermal, phase, event,
+        prediction) and end. Read it with fetch and the Authorization header (EventSource cannot send one)."""
         meta = manager.run(run_id)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        finished = meta.get("outcome") != "running"
-        sub = None if finished else manager.broadcaster.subscribe()
+        test = manager.test
+        live = meta.get("outcome") == "running" and test is not None and test.folder.meta["id"] == run_id
+        cursor, history = None, None
+        if live and points is not None:
+            cursor, history = manager.broadcaster.snapshot(points)
+        elif live:
+            cursor = manager.broadcaster.subscribe(from_start=since == "start")
 
         async def events():
-            try:
-                yield sse("run", meta)
-                if sub is None:
-                    yield sse("end", meta)
+            yield sse("run", meta)
+            if history is not None:
+                yield sse("history", history)
+            if cursor is None:
+                yield sse("end", meta)
+                return
+            while not await request.is_disconnected():
+                items = cursor.take()
+                ended = any(kind == "end" for kind, _ in items)
+                if items:
+                    yield "".join(text for _, text in items)   # one write per batch, not per event
+                if ended:
                     return
-                while not await request.is_disconnected():
-                    chunk, ended = [], False
-                    while (item := sub.get(timeout=0)) is not None:
-                        kind, data, text = item
-                        chunk.append(text or sse(kind, data))
-                        if kind == "end":
-                            ended = True
-                            break
-                    if chunk:
-                        yield "".join(chunk)   # one write per batch, not per event
-                    if ended:
-                        return
+                if len(items) < 5000:
                     await asyncio.sleep(STREAM_POLL_S)
-            finally:
-                if sub is not None:
-                    manager.broadcaster.unsubscribe(sub)
 
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/", include_in_schema=False)
+    async def dashboard() -> FileResponse:
+        """The lab dashboard: the page needs no token, every data call it makes does."""
+        return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @app.get("/protocol", dependencies=auth)
+    async def protocol() -> dict[str, Any]:
+        """What a start form needs: wheels, bounds and defaults, the limits, the clock."""
+        p = manager.config.protocol
+        return {"wheels": list(all_wheels()), "max_braking_power_w": p.max_braking_power_w,
+                "free_roll_h": p.free_roll_h, "braking_h": p.braking_h, "brake_limit_c": p.brake_limit_c,
+                "tyre_limit_c": p.tyre_limit_c, "operator_max_chars": OPERATOR_MAX_CHARS,
+                "notes_max_chars": NOTES_MAX_CHARS, "simulated": manager.sim, "speed": manager.speed}
 
     return app

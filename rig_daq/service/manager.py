@@ -12,9 +12,10 @@ from typing import Any
 from drivers.config import RigConfig
 from rig_daq.acquisition import RigIO, connect_rig
 from rig_daq.live import Broadcaster
+from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
-from rig_daq.runfolder import list_runs, read_run, recover_interrupted
+from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
 
 UNITS = {"speed_kmh": "km/h", "axle_force_n": "N", "driving_power_w": "W", "braking_power_w": "W",
          "shoe_c": "°C", "beam_c": "°C", "tyre_avg_c": "°C", "tyre_max_c": "°C", "rim_c": "°C"}
@@ -31,13 +32,14 @@ class RunManager:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.sim = sim
         self.speed = speed
-        self.broadcaster = Broadcaster()
+        self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
         self.interrupted = recover_interrupted(self.data_dir)
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self.test: AlpineTest | None = None
         self.error: str | None = None
         self._latest: dict[str, tuple[float, float]] = {}   # reading: (value, wall time)
+        self._series: dict[tuple[str, int], dict[str, Any]] = {}   # finished runs' plot series
 
     # -- runs ---------------------------------------------------------------------------------
     def start(self, request: TestRequest, faults: list[str] | None = None) -> dict[str, Any]:
@@ -88,6 +90,7 @@ class RunManager:
                     meta["simulator"] = {"wheel": request.wheel, "speed": self.speed}
                     meta["drills"] = [d.spec for d in drills]
                     hooks = [DrillSchedule(drills, io.simulator)] if drills else []
+                self.broadcaster.reset()
                 test = AlpineTest(io, request, self.data_dir, broadcaster=self.broadcaster,
                                   progress=self._remember, meta=meta, hooks=hooks)
                 self.test = test
@@ -145,17 +148,49 @@ class RunManager:
             return None
         return path
 
+    def files(self, run_id: str) -> list[dict[str, Any]] | None:
+        """Every file of a run (camera exports included), with its size; None when there is no such run."""
+        if self.run(run_id) is None:
+            return None
+        folder = self.data_dir / run_id
+        return [{"name": p.relative_to(folder).as_posix(), "bytes": p.stat().st_size}
+                for p in sorted(folder.rglob("*")) if p.is_file() and p.name not in (LOCK, RESERVE)]
+
+    def series(self, run_id: str, points: int) -> dict[str, Any] | None:
+        """A run's plot series from its files, thinned to ``points`` (a finished run's is kept)."""
+        meta = self.run(run_id)
+        if meta is None:
+            return None
+        key = (run_id, points)
+        if key in self._series:
+            return self._series[key]
+        view = {"run": meta, **from_run_folder(self.data_dir / run_id, points)}
+        if meta.get("outcome") != "running":
+            if len(self._series) > 16:
+                self._series.clear()
+            self._series[key] = view
+        return view
+
     def rig_state(self) -> dict[str, Any]:
         test = self.test
         now = time.monotonic()
         readings = {k: {"value": v, "unit": UNITS[k], "age_s": round(now - at, 3)}
                     for k, (v, at) in self._latest.items()}
+        running = test is not None and self.active
+        p = self.config.protocol
+        limits = test.folder.meta["limits"] if running else {"brake_c": p.brake_limit_c, "tyre_c": p.tyre_limit_c}
+        status = test.status() if running else None
         return {
             "state": "running" if self.active else "idle",
             "phase": test.phase.value if test is not None else "idle",
             "run_id": test.folder.meta["id"] if test is not None else None,
-            "simulated": self.sim, "readings": readings, "last_error": self.error,
-            "prediction": test.prediction if test is not None and self.active else None,
+            "simulated": self.sim, "clock": {"simulated": self.sim, "speed": self.speed},
+            "readings": readings, "last_error": self.error,
+            "plc_link": status["plc_link"] if status else None,
+            "t_s": status["t_s"] if status else None, "phase_t_s": status["phase_t_s"] if status else None,
+            "durations_h": test.folder.meta["durations_h"] if running else None,
+            "limits": {"brake_c": limits["brake_c"], "tyre_c": limits["tyre_c"]},
+            "prediction": test.prediction if running else None,
         }
 
     def expected(self, request: TestRequest) -> dict[str, Any]:

@@ -1,0 +1,513 @@
+// rig-daq dashboard: the rig panel, the live plot with the model's estimate, start/abort, runs.
+// Plain JavaScript, no build step. Every data call sends the token in the Authorization header;
+// the live stream is a fetch stream for the same reason (EventSource cannot send a header).
+"use strict";
+
+const TOKEN_KEY = "rig-daq-token";
+const HISTORY_POINTS = 3000;    // a late joiner's first view of the run: rows a series
+const MAX_ROWS = 8000;          // beyond this the plot keeps every other row: memory and frame time stay flat
+const SERIES = ["shoe_c", "beam_c", "rim_c", "tyre_avg_c", "tyre_max_c", "braking_power_w"];
+const READINGS = [["speed_kmh", "Speed"], ["axle_force_n", "Axle load"], ["driving_power_w", "Driving power"],
+  ["braking_power_w", "Braking power"], ["shoe_c", "Shoe (thermocouple)"], ["beam_c", "Beam (thermocouple)"],
+  ["tyre_avg_c", "Tyre average (L1)"], ["tyre_max_c", "Tyre maximum (A1)"], ["rim_c", "Rim (A2)"]];
+const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);
+
+const $ = (selector) => document.querySelector(selector);
+const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0 };   // read by bench/dashboard.py
+let token = sessionStorage.getItem(TOKEN_KEY);
+let protocol = null;
+
+class AuthError extends Error {}
+
+// -- the server -------------------------------------------------------------------------------
+async function api(path, options = {}) {
+  const headers = { ...(options.headers || {}), Authorization: `Bearer ${token}` };
+  const response = await fetch(path, { ...options, headers });
+  if (response.status === 401) {
+    showLogin("The token was refused: it is wrong, or the service now has another one. Paste the current token.");
+    throw new AuthError("401");
+  }
+  return response;
+}
+
+async function apiJson(path, options) {
+  const response = await api(path, options);
+  const body = await response.json();
+  if (!response.ok) throw new Error(body.detail || response.statusText);
+  return body;
+}
+
+// Server-sent events read from a fetch stream: "event: kind" / "data: json" blocks split on a blank line.
+async function readStream(path, onEvent, signal) {
+  const response = await api(path, { signal });
+  if (!response.ok) throw new Error(`stream: ${response.status}`);
+  const reader = response.body.pipeThrough(new TextDecoderStream()).getReader();
+  let buffer = "";
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) return;
+    const blocks = (buffer + value).split("\n\n");
+    buffer = blocks.pop();
+    for (const block of blocks) {
+      let kind = "message", data = "";
+      for (const line of block.split("\n")) {
+        if (line.startsWith("event: ")) kind = line.slice(7);
+        else if (line.startsWith("data: ")) data += line.slice(6);
+      }
+      if (data) onEvent(kind, JSON.parse(data));
+    }
+  }
+}
+
+// -- formatting -------------------------------------------------------------------------------
+const fmt = (v, digits = 1) => (v === null || v === undefined || Number.isNaN(v) ? "—" : Number(v).toFixed(digits));
+const hours = (s) => `${(s / 3600).toFixed(2)} h`;
+function clock(s) {
+  const h = Math.floor(s / 3600), m = Math.floor((s % 3600) / 60), sec = Math.floor(s % 60);
+  return `${h}:${String(m).padStart(2, "0")}:${String(sec).padStart(2, "0")}`;
+}
+function estimateWords(p) {
+  if (!p) return "";
+  const what = p.limit === null ? "no limit before the end of braking"
+    : `the ${p.limit} limit (${p.limit_c} °C) in about ${hours(p.limit_in_s)} of test time`;
+  return `Model estimate (not a safety function): ${what}.`;
+}
+function element(tag, text, className) {
+  const e = document.createElement(tag);
+  if (text !== undefined) e.textContent = text;
+  if (className) e.className = className;
+  return e;
+}
+
+// -- the plot ---------------------------------------------------------------------------------
+// One row a second (the PLC's samples), with the latest thermocouple and camera values then.
+class Trace {
+  constructor() { this.t = []; this.cols = SERIES.map(() => []); this.held = {}; }
+
+  load(series) {
+    this.t = series.t_s.slice();
+    this.cols = SERIES.map((name) => series[name].slice());
+    SERIES.forEach((name, i) => { this.held[name] = this.cols[i][this.cols[i].length - 1] ?? null; });
+  }
+
+  hold(data) { for (const name of SERIES) if (name in data) this.held[name] = data[name]; }
+
+  push(t, plc) {
+    if (this.t.length && t <= this.t[this.t.length - 1]) return;
+    this.t.push(t);
+    SERIES.forEach((name, i) => this.cols[i].push(name === "braking_power_w" ? plc.braking_power_w : this.held[name] ?? null));
+    if (this.t.length > MAX_ROWS) this.thin();
+  }
+
+  thin() {   // every other row, the newest kept
+    const keep = (a) => a.filter((_, i) => i % 2 === (a.length - 1) % 2);
+    this.t = keep(this.t);
+    this.cols = this.cols.map(keep);
+  }
+}
+
+class Chart {
+  constructor(container, limits) {
+    this.trace = new Trace();
+    this.limits = limits;            // {brake_c, tyre_c}
+    this.marks = [];                 // {t_s, label, fault}
+    this.prediction = null;
+    this.pending = false;
+    this.started = null;
+    this.container = container;
+    container.replaceChildren();
+    const brake = "#d1495b", tyre = "#30638e";
+    this.plot = new uPlot({
+      width: Math.max(container.clientWidth - 2, 400), height: 420,
+      scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) }, W: { auto: true } },
+      axes: [
+        { label: "test time (h)", values: (u, v) => v.map((x) => (x / 3600).toFixed(2)) },
+        { scale: "C", label: "°C" },
+        { scale: "W", side: 1, label: "braking power (W)", grid: { show: false } },
+      ],
+      series: [
+        { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
+        { label: "shoe", scale: "C", stroke: brake, width: 2 },
+        { label: "beam", scale: "C", stroke: "#edae49" },
+        { label: "rim (A2)", scale: "C", stroke: "#00798c" },
+        { label: "tyre avg (L1)", scale: "C", stroke: tyre, width: 2 },
+        { label: "tyre max (A1)", scale: "C", stroke: "#7a9cc6" },
+        { label: "braking power", scale: "W", stroke: "#8c8c8c", width: 1 },
+        { label: "shoe (model)", scale: "C", stroke: brake, dash: [6, 4] },
+        { label: "tyre avg (model)", scale: "C", stroke: tyre, dash: [6, 4] },
+      ],
+      hooks: { draw: [(u) => this.overlay(u)] },
+    }, this.data(), container);
+    window.addEventListener("resize", () => this.plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: 420 }));
+  }
+
+  range(lo, hi) {
+    const top = Math.max(hi ?? 0, this.limits.brake_c ?? 0, this.limits.tyre_c ?? 0);
+    return [Math.min(lo ?? 0, 0), Math.ceil(top * 1.08 / 10) * 10];
+  }
+
+  // measured rows, then the model's curve beyond the last of them
+  data() {
+    const tr = this.trace, n = tr.t.length, none = new Array(n).fill(null);
+    const x = tr.t.slice(), cols = tr.cols.map((c) => c.slice()), shoe = none.slice(), tyre = none.slice();
+    const p = this.prediction, last = n ? tr.t[n - 1] : -Infinity;
+    if (p && p.curve) {
+      p.curve.t_from_now_s.forEach((dt, i) => {
+        const t = p.t_s + dt;
+        if (t <= last) return;
+        x.push(t);
+        cols.forEach((c) => c.push(null));
+        shoe.push(p.curve.shoe_c[i]);
+        tyre.push(p.curve.tyre_c[i]);
+      });
+    }
+    return [x, ...cols, shoe, tyre];
+  }
+
+  schedule() {
+    if (this.pending) return;
+    this.pending = true;
+    requestAnimationFrame(() => {
+      this.pending = false;
+      this.started = performance.now();
+      this.plot.setData(this.data());
+    });
+  }
+
+  overlay(u) {   // limit lines, phase changes and faults, drawn over the series
+    const { ctx, bbox } = u, dpr = devicePixelRatio || 1;
+    ctx.save();
+    ctx.font = `${11 * dpr}px sans-serif`;
+    for (const [value, name, color] of [[this.limits.brake_c, "brake limit", "#d1495b"], [this.limits.tyre_c, "tyre limit", "#30638e"]]) {
+      if (value == null) continue;
+      const y = u.valToPos(value, "C", true);
+      ctx.strokeStyle = ctx.fillStyle = color;
+      ctx.setLineDash([2 * dpr, 3 * dpr]);
+      ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
+      ctx.fillText(`${name} ${value} °C`, bbox.left + 4 * dpr, y - 3 * dpr);
+    }
+    ctx.setLineDash([]);
+    let labelledTo = -Infinity;   // a label only where it does not run into the one before
+    for (const mark of this.marks) {
+      const x = u.valToPos(mark.t_s, "x", true);
+      if (!(x >= bbox.left && x <= bbox.left + bbox.width)) continue;
+      ctx.strokeStyle = ctx.fillStyle = mark.fault ? "#b42318" : "#6e7781";
+      ctx.beginPath(); ctx.moveTo(x, bbox.top); ctx.lineTo(x, bbox.top + bbox.height); ctx.stroke();
+      if (x > labelledTo) {
+        ctx.fillText(mark.label, x + 3 * dpr, bbox.top + (mark.fault ? 26 : 12) * dpr);
+        labelledTo = x + ctx.measureText(mark.label).width + 6 * dpr;
+      }
+    }
+    ctx.restore();
+    if (this.trace.t.length && stats.firstDraw === null) stats.firstDraw = performance.now();
+    if (this.started !== null) {
+      stats.frames += 1;
+      stats.frameMs.push(performance.now() - this.started);
+      if (stats.frameMs.length > 600) stats.frameMs.splice(0, 300);
+      this.started = null;
+    }
+    stats.rows = this.trace.t.length;
+  }
+}
+
+function addEvent(list, e) {
+  const item = element("li", `${clock(e.t_s)}  ${e.kind}: ${e.message}`, e.kind);
+  list.prepend(item);
+  while (list.children.length > 500) list.lastChild.remove();
+}
+
+// -- live view --------------------------------------------------------------------------------
+const live = { runId: null, chart: null, controller: null, rig: null };
+
+async function follow(runId) {
+  if (live.controller) live.controller.abort();
+  live.runId = runId;
+  live.controller = new AbortController();
+  const events = $("#events");
+  events.replaceChildren();
+  $("#outcome").textContent = "";
+  let chart = null;
+  const ensure = (meta) => { chart = chart || (live.chart = new Chart($("#plot"), meta.limits || (live.rig && live.rig.limits) || {})); return chart; };
+  const onEvent = (kind, d) => {
+    if (kind === "run") { ensure(d); return; }
+    const c = ensure({});
+    if (kind === "history") {
+      c.trace.load(d.series);
+      c.marks = d.phases.map((p) => ({ t_s: p.t_s, label: p.phase }))
+        .concat(d.events.filter((e) => MARKED.has(e.kind)).map((e) => ({ t_s: e.t_s, label: e.kind, fault: true })));
+      d.phases.forEach((p) => addEvent(events, { t_s: p.t_s, kind: "phase", message: p.phase }));
+      d.events.forEach((e) => addEvent(events, e));
+      c.prediction = d.prediction;
+    } else if (kind === "thermocouples" || kind === "thermal") {
+      c.trace.hold(d);
+      return;
+    } else if (kind === "plc") {
+      c.trace.push(d.t_s, d);
+    } else if (kind === "phase") {
+      c.marks.push({ t_s: d.t_s, label: d.phase });
+      addEvent(events, { t_s: d.t_s, kind: "phase", message: d.phase });
+    } else if (kind === "event") {
+      if (MARKED.has(d.kind)) c.marks.push({ t_s: d.t_s, label: d.kind, fault: true });
+      addEvent(events, d);
+    } else if (kind === "prediction") {
+      c.prediction = d;
+      $("#prediction").textContent = estimateWords(d);
+    } else if (kind === "end") {
+      const reason = d.abort_reason ? `: ${d.abort_reason}` : "";
+      $("#outcome").textContent = `Run ${d.id} ${d.outcome}${reason}`;
+      $("#outcome").className = `outcome-${d.outcome}`;
+    }
+    c.schedule();
+  };
+  try {
+    await readStream(`/runs/${encodeURIComponent(runId)}/stream?points=${HISTORY_POINTS}`, onEvent, live.controller.signal);
+  } catch (err) {
+    if (err.name !== "AbortError" && !(err instanceof AuthError)) $("#connection").textContent = `stream broke: ${err.message}`;
+  }
+}
+
+function showRig(rig) {
+  live.rig = rig;
+  $("#plc-link").textContent = rig.plc_link === null ? "—" : rig.plc_link ? "connected" : "LOST";
+  $("#clock").textContent = rig.clock.simulated ? `simulated ×${rig.clock.speed}` : "real time";
+  $("#phase").textContent = rig.phase;
+  $("#run-id").textContent = rig.run_id || "—";
+  const over = { shoe_c: rig.limits.brake_c, tyre_avg_c: rig.limits.tyre_c };
+  const cells = READINGS.map(([key, label]) => {
+    const r = rig.readings[key];
+    const box = element("div", undefined, r && over[key] !== undefined && r.value >= over[key] ? "over" : "");
+    box.append(element("dt", label), element("dd", r ? `${fmt(r.value, key.endsWith("_c") ? 1 : 0)} ${r.unit}` : "—"));
+    return box;
+  });
+  const limits = element("div");
+  limits.append(element("dt", "Limits in force"), element("dd", `brake ${rig.limits.brake_c} °C · tyre ${rig.limits.tyre_c} °C`));
+  $("#readings").replaceChildren(...cells, limits);
+  showProgress(rig);
+  $("#prediction").textContent = rig.state === "running" ? estimateWords(rig.prediction) : "";
+  $("#abort").disabled = rig.state !== "running";
+}
+
+function showProgress(rig) {
+  const bar = $("#phase-bar");
+  if (rig.state !== "running" || !rig.durations_h) {
+    bar.replaceChildren();
+    $("#progress-text").textContent = rig.state === "running" ? "" : "No test is running.";
+    return;
+  }
+  const setUp = 60, free = rig.durations_h.free_roll * 3600, braking = rig.durations_h.braking * 3600;
+  const total = setUp + free + braking, t = rig.t_s || 0;
+  const parts = [["set-up", 0, setUp], ["free roll", setUp, free], ["braking", setUp + free, braking]];
+  bar.replaceChildren(...parts.map(([name, from, length]) => {
+    const cell = element("div");
+    cell.style.width = `${(100 * length) / total}%`;
+    const fill = element("i");
+    fill.style.width = `${Math.min(Math.max((t - from) / length, 0), 1) * 100}%`;
+    cell.append(fill, element("span", name));
+    return cell;
+  }));
+  const left = Math.max(total - t, 0), speed = rig.clock.simulated ? rig.clock.speed : 1;
+  const eta = new Date(Date.now() + (left / speed) * 1000).toLocaleTimeString();
+  $("#progress-text").textContent = `${rig.phase}: ${hours(t)} done, ${hours(left)} left of ${hours(total)} ` +
+    `(${Math.min(100, (100 * t) / total).toFixed(0)} %), ends about ${eta}`;
+}
+
+async function pollRig() {
+  try {
+    const rig = await apiJson("/rig");
+    $("#connection").textContent = "";
+    showRig(rig);
+    if (rig.state === "running" && rig.run_id !== live.runId) follow(rig.run_id);
+  } catch (err) {
+    if (!(err instanceof AuthError)) $("#connection").textContent = `the service does not answer (${err.message})`;
+  }
+}
+
+// -- start and abort --------------------------------------------------------------------------
+function fillForm() {
+  const form = $("#start-form");
+  form.wheel.replaceChildren(...protocol.wheels.map((w) => element("option", w)));
+  form.braking_power_w.placeholder = `0 < P ≤ ${protocol.max_braking_power_w}`;
+  form.free_roll_h.placeholder = `default ${protocol.free_roll_h}`;
+  form.braking_h.placeholder = `default ${protocol.braking_h}`;
+  form.operator.maxLength = protocol.operator_max_chars;
+  form.notes.maxLength = protocol.notes_max_chars;
+}
+
+async function start(event) {
+  event.preventDefault();
+  const form = event.target, number = (v) => (v === "" ? null : Number(v));
+  form.querySelectorAll(".field-error").forEach((e) => { e.textContent = ""; });
+  const message = $("#start-message");
+  message.textContent = "starting…";
+  message.className = "";
+  const body = { wheel: form.wheel.value, braking_power_w: number(form.braking_power_w.value),
+    free_roll_h: number(form.free_roll_h.value), braking_h: number(form.braking_h.value),
+    operator: form.operator.value, notes: form.notes.value };
+  let response;
+  try {
+    response = await api("/runs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+  } catch (err) {
+    message.textContent = err instanceof AuthError ? "" : `the service does not answer (${err.message})`;
+    return;
+  }
+  const answer = await response.json();
+  if (response.status === 201) {
+    message.textContent = `started ${answer.id}`;
+    $("#expected").textContent = answer.expected ? `${answer.expected.words} (a model estimate, not a safety function)` : "";
+    follow(answer.id);
+    pollRig();
+    return;
+  }
+  message.className = "error";
+  const fields = answer.fields || {};
+  if (Array.isArray(answer.detail)) {   // the API's own type checks: [{loc: ["body", field], msg}]
+    answer.detail.forEach((d) => { fields[d.loc[d.loc.length - 1]] = d.msg; });
+  }
+  let shown = 0;
+  for (const [field, text] of Object.entries(fields)) {
+    const slot = form.querySelector(`.field-error[data-field="${field}"]`);
+    if (slot) { slot.textContent = text; shown += 1; }
+  }
+  message.textContent = shown ? `not started (${response.status}): see the fields above`
+    : `not started (${response.status}): ${typeof answer.detail === "string" ? answer.detail : JSON.stringify(answer.detail)}`;
+}
+
+async function abortRun() {
+  const runId = live.rig && live.rig.run_id;
+  if (!runId || !confirm(`Stop run ${runId} now? The rig makes its safe stop: brake released, load off, drive stopped.`)) return;
+  try {
+    await apiJson(`/runs/${encodeURIComponent(runId)}/abort`, { method: "POST" });
+    $("#outcome").textContent = "safe stop requested…";
+  } catch (err) {
+    if (!(err instanceof AuthError)) $("#outcome").textContent = `abort failed: ${err.message}`;
+  }
+}
+
+// -- runs and a finished run --------------------------------------------------------------------
+async function showRuns() {
+  const runs = await apiJson("/runs");
+  $("#runs tbody").replaceChildren(...runs.slice().reverse().map((r) => {
+    const row = element("tr"), link = element("a", r.id);
+    link.href = `#run=${encodeURIComponent(r.id)}`;
+    const first = element("td");
+    first.append(link);
+    row.append(first, element("td", r.wheel ?? ""), element("td", r.setpoints ? `${r.setpoints.braking_power_w} W` : ""),
+      element("td", r.outcome ?? "", `outcome-${r.outcome}`), element("td", r.abort_reason ?? ""), element("td", r.started_utc ?? ""));
+    return row;
+  }));
+}
+
+async function download(runId, name) {
+  const response = await api(`/runs/${encodeURIComponent(runId)}/files/${name}`);
+  const link = element("a");
+  link.href = URL.createObjectURL(await response.blob());
+  link.download = name.split("/").pop();
+  link.click();
+  setTimeout(() => URL.revokeObjectURL(link.href), 30000);
+}
+
+function fileLink(runId, file) {
+  const item = element("li"), button = element("a", file.name);
+  button.href = "#";
+  button.dataset.file = file.name;
+  button.addEventListener("click", (e) => { e.preventDefault(); download(runId, file.name); });
+  item.append(button, ` ${(file.bytes / 1024).toFixed(1)} kB`);
+  return item;
+}
+
+async function showRun(runId) {
+  const [view, files] = await Promise.all([apiJson(`/runs/${encodeURIComponent(runId)}/series?points=${HISTORY_POINTS}`),
+    apiJson(`/runs/${encodeURIComponent(runId)}/files`)]);
+  const meta = view.run;
+  $("#run-title").textContent = `Run ${meta.id}`;
+  const predicted = meta.prediction_at_brake_on;
+  const words = [`${meta.wheel} at ${meta.setpoints.braking_power_w} W`, `operator ${meta.operator || "—"}`,
+    `${meta.outcome}${meta.abort_reason ? `: ${meta.abort_reason}` : ""}`];
+  if (meta.abort_t_s !== null && meta.abort_t_s !== undefined) words.push(`stopped at ${clock(meta.abort_t_s)} test time`);
+  if (predicted) words.push(`model at brake-on: ${predicted.limit === null ? "no limit" : `${predicted.limit} limit after ${hours(predicted.limit_in_s)} of braking`}`);
+  $("#run-summary").textContent = words.join(" · ");
+  $("#run-summary").className = `outcome-${meta.outcome}`;
+  const chart = new Chart($("#run-plot"), meta.limits);
+  chart.trace.load(view.series);
+  chart.marks = view.phases.map((p) => ({ t_s: p.t_s, label: p.phase }))
+    .concat(view.events.filter((e) => MARKED.has(e.kind)).map((e) => ({ t_s: e.t_s, label: e.kind, fault: true })));
+  chart.schedule();
+  const events = $("#run-events");
+  events.replaceChildren();
+  view.phases.map((p) => ({ t_s: p.t_s, kind: "phase", message: p.phase })).concat(view.events)
+    .sort((a, b) => a.t_s - b.t_s).forEach((e) => addEvent(events, e));
+  const top = files.filter((f) => !f.name.includes("/")), camera = files.filter((f) => f.name.includes("/"));
+  const list = $("#run-files");
+  list.replaceChildren(...top.map((f) => fileLink(meta.id, f)));
+  if (camera.length) {
+    const more = element("details"), items = element("ul");
+    more.append(element("summary", `camera exports (${camera.length})`), items);
+    items.append(...camera.map((f) => fileLink(meta.id, f)));
+    const li = element("li");
+    li.append(more);
+    list.append(li);
+  }
+}
+
+// -- log in and routes --------------------------------------------------------------------------
+function showLogin(message) {
+  token = null;
+  sessionStorage.removeItem(TOKEN_KEY);
+  if (live.controller) live.controller.abort();
+  live.runId = null;
+  for (const id of ["#live-view", "#runs-view", "#run-view"]) $(id).hidden = true;
+  $("#logout").hidden = true;
+  $("#login").hidden = false;
+  $("#login-message").textContent = message || "";
+}
+
+async function logIn(candidate) {
+  token = candidate;
+  try {
+    protocol = await apiJson("/protocol");
+  } catch (err) {
+    if (!(err instanceof AuthError)) showLogin(`The service does not answer: ${err.message}`);
+    return false;
+  }
+  sessionStorage.setItem(TOKEN_KEY, token);
+  $("#login").hidden = true;
+  $("#logout").hidden = false;
+  fillForm();
+  return true;
+}
+
+async function route() {
+  if (!token) return;
+  const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/);
+  $("#live-view").hidden = hash !== "" && hash !== "#";
+  $("#runs-view").hidden = hash !== "#runs";
+  $("#run-view").hidden = !runMatch;
+  try {
+    if (hash === "#runs") await showRuns();
+    else if (runMatch) await showRun(decodeURIComponent(runMatch[1]));
+    else await pollRig();
+  } catch (err) {
+    if (!(err instanceof AuthError)) $("#connection").textContent = err.message;
+  }
+}
+
+async function main() {
+  const fragment = location.hash.match(/^#token=(.+)$/);
+  if (fragment) {   // a link with the token: kept for the session, taken out of the address bar
+    token = decodeURIComponent(fragment[1]);
+    history.replaceState(null, "", location.pathname);
+  }
+  $("#login-form").addEventListener("submit", async (e) => {
+    e.preventDefault();
+    if (await logIn($("#token").value.trim())) route();
+  });
+  $("#logout").addEventListener("click", () => showLogin("Logged out."));
+  $("#start-form").addEventListener("submit", start);
+  $("#abort").addEventListener("click", abortRun);
+  window.addEventListener("hashchange", route);
+  setInterval(() => { if (token && !$("#live-view").hidden) pollRig(); }, 1000);
+  if (!token) { showLogin(); return; }
+  if (await logIn(token)) route();
+}
+
+main();

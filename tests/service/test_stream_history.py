@@ -1,0 +1,137 @@
+"""What the dashboard relies on: late joiners get the run so far, the series, file lists, field errors."""
+
+import csv
+import io
+import json
+import threading
+import time
+
+import pytest
+
+from .test_api import SHORT
+
+LONGER = {**SHORT, "free_roll_h": 0.5, "braking_h": 0.5}
+
+
+def stream_events(api, run_id, query=""):
+    events, kind = [], None
+    with api.stream("GET", f"/runs/{run_id}/stream{query}", timeout=180) as response:
+        assert response.status_code == 200
+        for line in response.iter_lines():
+            if line.startswith("event: "):
+                kind = line[7:]
+            elif line.startswith("data: "):
+                events.append((kind, json.loads(line[6:])))
+                if kind == "end":
+                    break
+    return events
+
+
+def rows(api, run_id, name):
+    return list(csv.DictReader(io.StringIO(api.get(f"/runs/{run_id}/files/{name}").text)))
+
+
+def test_every_subscriber_ends_with_every_sample_however_late_it_joins(api, live):
+    run_id = api.post("/runs", json=LONGER).json()["id"]
+    results = {}
+
+    def subscribe(name, delay_s, query=""):
+        time.sleep(delay_s)
+        results[name] = stream_events(api, run_id, query)
+
+    threads = [threading.Thread(target=subscribe, args=("early", 0.0)),
+               threading.Thread(target=subscribe, args=("late", 2.0)),
+               threading.Thread(target=subscribe, args=("dashboard", 2.0, "?points=20000"))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(240)
+    live.manager.wait(60)
+    thermocouples = rows(api, run_id, "thermocouples.csv")
+    plc_times = [round(float(r["t_s"]), 3) for r in rows(api, run_id, "plc.csv")]
+    for name in ("early", "late"):
+        tc = [d for k, d in results[name] if k == "thermocouples"]
+        assert len(tc) == len(thermocouples), name                    # every 10 Hz sample, none twice
+        assert [round(d["t_s"], 3) for k, d in results[name] if k == "plc"] == plc_times, name
+    dashboard = results["dashboard"]
+    history = next(d for k, d in dashboard if k == "history")
+    assert 0 < len(history["series"]["t_s"]) < len(plc_times)        # joined mid-run: some history, not all
+    live_plc = [round(d["t_s"], 3) for k, d in dashboard if k == "plc"]
+    assert [round(t, 3) for t in history["series"]["t_s"]] + live_plc == plc_times   # history then live, no seam
+    assert [p["phase"] for p in history["phases"]][:3] == ["checks", "loading", "spin-up"]
+    assert dashboard[-1][1]["outcome"] == "completed"
+
+
+def test_the_history_is_thinned_to_the_points_asked_and_keeps_the_newest_row(api, live):
+    run_id = api.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
+    time.sleep(3.0)
+    with api.stream("GET", f"/runs/{run_id}/stream?points=50", timeout=60) as response:
+        lines = response.iter_lines()
+        assert next(lines) == "event: run"
+        next(lines), next(lines)
+        assert next(lines) == "event: history"
+        history = json.loads(next(lines)[6:])
+    series = history["series"]
+    assert 2 <= len(series["t_s"]) <= 50 and set(series) >= {"shoe_c", "tyre_avg_c", "braking_power_w"}
+    assert all(len(v) == len(series["t_s"]) for v in series.values())
+    assert series["t_s"] == sorted(series["t_s"])
+    api.post(f"/runs/{run_id}/abort")
+    live.manager.wait(60)
+    plc = rows(api, run_id, "plc.csv")
+    assert series["t_s"][-1] <= float(plc[-1]["t_s"])
+
+
+def test_a_finished_runs_series_come_from_its_files(api, live):
+    run_id = api.post("/runs", json=SHORT).json()["id"]
+    live.manager.wait(120)
+    view = api.get(f"/runs/{run_id}/series", params={"points": 20000}).json()
+    plc, tcs = rows(api, run_id, "plc.csv"), rows(api, run_id, "thermocouples.csv")
+    series = view["series"]
+    assert len(series["t_s"]) == len(plc) and view["run"]["outcome"] == "completed"
+    i = [n for n, r in enumerate(plc) if r["phase"] == "braking"][-10]   # one row, worked out by hand from the CSVs
+    t = float(plc[i]["t_s"])
+    shoe_then = [r["shoe_c"] for r in tcs if float(r["t_s"]) <= t][-1]
+    assert series["shoe_c"][i] == (None if shoe_then == "" else pytest.approx(float(shoe_then), abs=1e-3))
+    assert series["braking_power_w"][i] == pytest.approx(float(plc[i]["braking_power_w"]), abs=1e-3)
+    assert [p["phase"] for p in view["phases"]][-1] == "done"
+    thin = api.get(f"/runs/{run_id}/series", params={"points": 100}).json()["series"]
+    assert len(thin["t_s"]) <= 100 and thin["t_s"][-1] == series["t_s"][-1]
+    assert api.get(f"/runs/{run_id}/series", params={"points": 1}).status_code == 422
+    assert api.get("/runs/nope/series").status_code == 404
+
+
+def test_file_list_protocol_and_field_errors(api, live):
+    response = api.post("/runs", json={**SHORT, "braking_power_w": 9999, "operator": "x" * 201})
+    assert response.status_code == 422
+    fields = response.json()["fields"]
+    assert "9999" in fields["braking_power_w"] and "200 characters" in fields["operator"]
+    run_id = api.post("/runs", json=SHORT).json()["id"]
+    live.manager.wait(120)
+    names = {f["name"] for f in api.get(f"/runs/{run_id}/files").json()}
+    assert {"run.json", "plc.csv", "thermocouples.csv", "events.csv"} <= names
+    assert any(n.startswith("camera/") for n in names) and "run.lock" not in names
+    assert api.get("/runs/nope/files").status_code == 404
+    protocol = api.get("/protocol").json()
+    assert "single-aluminium" in protocol["wheels"] and protocol["brake_limit_c"] == 300
+    assert protocol["simulated"] is True
+
+
+def test_the_page_needs_no_token_its_data_does(live):
+    with live.client(token=None) as anonymous:
+        page = anonymous.get("/")
+        assert page.status_code == 200 and "dashboard.js" in page.text and "uPlot.iife.min.js" in page.text
+        assert "cdn" not in page.text.lower()                         # offline lab PCs: everything is local
+        assert anonymous.get("/static/uplot/uPlot.iife.min.js").status_code == 200
+        assert "MIT" in anonymous.get("/static/uplot/LICENSE").text
+        assert anonymous.get("/static/dashboard.js").status_code == 200
+        for path in ("/protocol", "/runs/x/series", "/runs/x/files"):
+            assert anonymous.get(path).status_code == 401, path
+
+
+def test_events_are_streamed_as_they_are_logged(api, live):
+    run_id = api.post("/runs", json={**SHORT, "faults": ["drive-fault@braking+1m"]}).json()["id"]
+    events = [d for k, d in stream_events(api, run_id) if k == "event"]
+    assert any(e["kind"] == "drill" and "drive-fault" in e["message"] for e in events)
+    assert any(e["kind"] == "fault" and "abort: drive fault" in e["message"] for e in events)
+    logged = [r for r in rows(api, run_id, "events.csv") if r["kind"] != "phase"]
+    assert [e["message"] for e in events] == [r["message"] for r in logged]
