@@ -1,9 +1,11 @@
 """The REST service under load: status latency and stream delivery with 50 subscribers.
 
 Starts `rig-daq serve --sim --speed S` as its own process, starts a simulated test, opens 50
-server-sent-event streams and polls GET /rig while the test runs. Prints GET /rig latency p50/p99
-(target p99 < 20 ms), events delivered per subscriber against what the logger wrote, and whether
-the logger lost any sample (thermocouples.csv must hold one row per 0.1 s of test time).
+server-sent-event streams and polls GET /rig while the test runs. A fifth of the streams are the
+dashboard's (`?points=3000`: the run so far, then live) and a fifth of all join late, a third of the
+way into the run. Prints GET /rig latency p50/p99 (target p99 < 20 ms), what each subscriber ended
+with against what the logger wrote (every one must end with every sample), and whether the logger
+lost any sample (thermocouples.csv must hold one row per 0.1 s of test time).
 
     python bench/api.py [--subscribers 50] [--speed 200] [--minutes 20]
 """
@@ -14,6 +16,7 @@ import argparse
 import csv
 import io
 import json
+import multiprocessing
 import os
 import statistics
 import subprocess
@@ -28,17 +31,21 @@ from plc_sim.harness import free_port
 TOKEN = "bench-token"
 
 
-def subscriber(url: str, run_id: str, counts: dict, done: threading.Event) -> None:
+def subscriber(url: str, run_id: str, counts: dict, done: threading.Event, delay_s: float, query: str) -> None:
     """Counts events by kind from the raw bytes (cheap, so the bench's own threads do not
-    skew the latency it measures)."""
+    skew the latency it measures); a history event's rows are counted from its JSON."""
+    time.sleep(delay_s)
     headers = {"Authorization": f"Bearer {TOKEN}"}
     tail = b""
     with httpx.Client(base_url=url, headers=headers, timeout=None) as client, \
-            client.stream("GET", f"/runs/{run_id}/stream") as response:
+            client.stream("GET", f"/runs/{run_id}/stream{query}") as response:
         for chunk in response.iter_bytes():
             text = tail + chunk
-            cut = text.rfind(b"\n\n") + 2
+            cut = text.rfind(b"\n\n") + 2 if b"\n\n" in text else 0   # whole events only
             whole, tail = text[:cut], text[cut:]
+            if b"event: history\n" in whole:
+                block = whole[whole.index(b"event: history\n"):].split(b"\n\n", 1)[0]
+                counts["history_rows"] = len(json.loads(block.split(b"data: ", 1)[1])["series"]["t_s"])
             for kind in (b"thermocouples", b"plc", b"thermal", b"phase", b"end"):
                 n = whole.count(b"event: " + kind + b"\n")
                 if n:
@@ -46,6 +53,18 @@ def subscriber(url: str, run_id: str, counts: dict, done: threading.Event) -> No
             if counts.get("end"):
                 break
     done.set()
+
+
+def subscribers(url: str, run_id: str, specs: list[tuple[float, str]], results: multiprocessing.Queue) -> None:
+    counts = [dict() for _ in specs]
+    done = [threading.Event() for _ in specs]
+    threads = [threading.Thread(target=subscriber, args=(url, run_id, counts[i], done[i], delay, query), daemon=True)
+               for i, (delay, query) in enumerate(specs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(1800)
+    results.put(counts)
 
 
 def main() -> None:
@@ -70,46 +89,64 @@ def main() -> None:
                 break
             except httpx.HTTPError:
                 time.sleep(0.1)
+        idle = []
+        for _ in range(200):   # the baseline: the same call with no test and no subscriber
+            t0 = time.perf_counter()
+            client.get("/rig").raise_for_status()
+            idle.append(time.perf_counter() - t0)
+            time.sleep(0.01)
         hours = args.minutes / 60
         run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": hours,
                                             "braking_h": hours}).json()["id"]
-        counts = [dict() for _ in range(args.subscribers)]
-        finished = [threading.Event() for _ in range(args.subscribers)]
-        threads = [threading.Thread(target=subscriber, args=(url, run_id, counts[i], finished[i]), daemon=True)
-                   for i in range(args.subscribers)]
-        for t in threads:
-            t.start()
+        n = args.subscribers
+        late_s = 2 * args.minutes * 60 / args.speed / 3                    # a third of the way into the run
+        dashboard = [i % 5 == 0 for i in range(n)]                           # a fifth are the dashboard's streams
+        late = [i % 5 == 1 or i % 10 == 5 for i in range(n)]                 # a fifth join late, dashboards among them
+        specs = [(late_s if late[i] else 0.0, "?points=3000" if dashboard[i] else "") for i in range(n)]
+        # the subscribers read in a process of their own: their parsing must not slow the poller's clock
+        results: multiprocessing.Queue = multiprocessing.Queue()
+        readers = multiprocessing.Process(target=subscribers, args=(url, run_id, specs, results))
+        readers.start()
         latencies = []
         start = time.monotonic()
-        while not all(f.is_set() for f in finished) and time.monotonic() - start < 1800:
+        while readers.is_alive() and time.monotonic() - start < 1800:
             t0 = time.perf_counter()
             client.get("/rig").raise_for_status()
             latencies.append(time.perf_counter() - t0)
             time.sleep(0.05)
+        counts = results.get(timeout=60)
+        readers.join()
         wall = time.monotonic() - start
         meta = client.get(f"/runs/{run_id}").json()
         rows = list(csv.DictReader(io.StringIO(client.get(f"/runs/{run_id}/files/thermocouples.csv").text)))
+        plc_rows = len(list(csv.DictReader(io.StringIO(client.get(f"/runs/{run_id}/files/plc.csv").text))))
     finally:
         server.terminate()
         server.wait(timeout=30)
     times = [float(r["t_s"]) for r in rows]
     gaps = max(b - a for a, b in zip(times, times[1:], strict=False))
     expected = round((times[-1] - times[0]) / 0.1) + 1
-    delivered = [c.get("thermocouples", 0) for c in counts]
+    plain = [c.get("thermocouples", 0) for c, d in zip(counts, dashboard, strict=True) if not d]
+    pages = [c.get("history_rows", 0) + c.get("plc", 0) for c, d in zip(counts, dashboard, strict=True) if d]
     latencies.sort()
     p50 = statistics.median(latencies) * 1e3
     p99 = latencies[int(0.99 * (len(latencies) - 1))] * 1e3
     print(f"run {meta['outcome']}: {times[-1] / 3600:.2f} h simulated in {wall:.1f} s "
           f"({times[-1] / wall:.0f}× real time; asked {args.speed:g}×), {args.subscribers} subscribers")
-    print(f"GET /rig latency over {len(latencies)} requests: p50 {p50:.1f} ms, p99 {p99:.1f} ms (target p99 < 20 ms)")
+    idle.sort()
+    idle_p99 = idle[int(0.99 * (len(idle) - 1))] * 1e3
+    print(f"GET /rig latency over {len(latencies)} requests: p50 {p50:.1f} ms, p99 {p99:.1f} ms (target p99 < 20 ms; "
+          f"{p99 / idle_p99:.1f}× the idle service's p99 of {idle_p99:.1f} ms)")
     print(f"logger: {len(rows)} thermocouple rows for {expected} expected 0.1 s samples, largest gap {gaps:.3f} s "
           f"→ {'no sample lost' if len(rows) >= expected and gaps < 0.101 else 'SAMPLES LOST'}")
-    print(f"stream: thermocouple events per subscriber min {min(delivered)}, median "
-          f"{statistics.median(delivered):.0f}, max {max(delivered)} of {len(rows)} written "
-          f"({min(delivered) / len(rows):.1%} delivered to the slowest); "
-          f"all subscribers saw the end: {all(c.get('end') for c in counts)}")
+    print(f"stream: {len(plain)} plain subscribers ({sum(1 for i in range(n) if late[i] and not dashboard[i])} "
+          f"late): thermocouple events min {min(plain)}, max {max(plain)} of {len(rows)} written "
+          f"({min(plain) / len(rows):.1%} delivered to the slowest)")
+    print(f"stream: {len(pages)} dashboard streams ({sum(1 for i in range(n) if late[i] and dashboard[i])} late): "
+          f"history rows + live PLC samples min {min(pages)}, max {max(pages)} of {plc_rows} written "
+          f"({min(pages) / plc_rows:.1%}); all subscribers saw the end: {all(c.get('end') for c in counts)}")
     print(json.dumps({"p50_ms": round(p50, 2), "p99_ms": round(p99, 2), "rows": len(rows), "expected": expected,
-                      "min_delivered": min(delivered)}))
+                      "min_delivered": min(plain), "dashboard_min": min(pages), "plc_rows": plc_rows}))
 
 
 if __name__ == "__main__":

@@ -28,7 +28,8 @@ from .manager import Busy, RunManager
 
 STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
 MAX_POINTS = 20000
-STREAM_POLL_S = 0.02   # a subscriber drains its queue this often: latency bound, no thread per client
+STREAM_BATCH = 1000    # items a write
+STREAM_POLL_S = 0.05   # a subscriber reads the log this often: latency bound, no thread per client
 BEARER = HTTPBearer(auto_error=False)
 
 
@@ -194,14 +195,14 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
                 yield sse("end", meta)
                 return
             while not await request.is_disconnected():
-                items = cursor.take()
+                items = cursor.take(STREAM_BATCH)
                 ended = any(kind == "end" for kind, _ in items)
                 if items:
                     yield "".join(text for _, text in items)   # one write per batch, not per event
                 if ended:
                     return
-                if len(items) < 5000:
-                    await asyncio.sleep(STREAM_POLL_S)
+                # a late joiner catching up gives way between batches: the loop keeps answering others
+                await asyncio.sleep(STREAM_POLL_S if len(items) < STREAM_BATCH else 0)
 
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

@@ -1,0 +1,156 @@
+"""The dashboard in a real browser: headless Chromium (Debian's) driven by Playwright, against a real
+`rig-daq serve --sim` process. Skipped without Chromium or Playwright, except under CI, where it fails."""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import free_port
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _need_browser() -> None:
+    missing = "Chromium (apt-get install chromium)" if CHROMIUM is None else None
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing = "Playwright for Python (pip install -e '.[dev]')"
+    if missing is None:
+        return
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"the browser tests need {missing}; .ci/run installs it")
+    pytest.skip(f"no browser here: the dashboard tests need {missing}")
+
+
+@pytest.fixture
+def served(tmp_path):
+    """`rig-daq serve --sim` in its own process; yields (base URL, the login link it printed)."""
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}   # --sim makes a token and prints its link
+    server = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "150", "--port", str(port),
+                               "--data-dir", str(tmp_path / "runs")], env=env, stdout=subprocess.PIPE, text=True)
+    link = None
+    try:
+        for line in server.stdout:
+            if found := re.search(r"dashboard (http://\S+/#token=\S+)", line):
+                link = found.group(1)
+                break
+        assert link is not None, "serve --sim printed no dashboard link"
+        yield f"http://127.0.0.1:{port}", link
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+
+
+@pytest.fixture
+def browser():
+    _need_browser()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield chromium
+        chromium.close()
+
+
+def watched(context):
+    """A page, and the console errors and uncaught exceptions it reports."""
+    page = context.new_page()
+    problems = []
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
+    return page, problems
+
+
+def rows(page) -> int:
+    return page.evaluate("window.rigStats.rows")
+
+
+def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, tmp_path):
+    base, link = served
+    wrong, _ = watched(browser.new_context())
+    wrong.goto(f"{base}/#token=not-the-token")
+    wrong.wait_for_selector("#login:not([hidden])")
+    assert "token was refused" in wrong.text_content("#login-message")
+    assert "not-the-token" not in wrong.url                         # the fragment is taken out of the address bar
+
+    page, problems = watched(browser.new_context(viewport={"width": 1300, "height": 1000}))
+    page.goto(link)
+    page.wait_for_selector("#start-form select option", state="attached")
+    assert "#token=" not in page.url
+    page.fill("[name=braking_power_w]", "9999")
+    page.click("#start-form button[type=submit]")
+    error = page.wait_for_selector("[data-field=braking_power_w]:has-text('9999')")
+    assert "4000 W" in error.text_content()
+    assert problems == ["Failed to load resource: the server responded with a status of 422 (Unprocessable Entity)"]
+    problems.clear()
+    assert page.text_content("#run-id") == "—"                     # nothing started
+
+    page.select_option("[name=wheel]", "single-aluminium")
+    page.fill("[name=braking_power_w]", "4000")
+    page.fill("[name=free_roll_h]", "0.1")
+    page.fill("[name=braking_h]", "1")
+    page.fill("[name=operator]", "browser test")
+    page.click("#start-form button[type=submit]")
+    page.wait_for_selector("#start-message:has-text('started')")
+    assert "model expects" in page.text_content("#expected")
+    run_id = page.text_content("#start-message").split()[-1]
+    page.wait_for_function("window.rigStats.rows > 5")
+    first = rows(page)
+    page.wait_for_selector("#phase:has-text('braking')", timeout=60_000)
+    page.wait_for_function(f"window.rigStats.rows > {first + 30}")   # the plot's points grow
+    page.wait_for_selector("#prediction:has-text('not a safety function')", timeout=30_000)
+    assert "braking" in page.text_content("#events")
+    assert "Limits in force" in page.text_content("#readings")
+    shot = tmp_path / "dashboard-braking.png"
+    page.screenshot(path=shot, full_page=True)
+    print(f"screenshot of the dashboard during braking: {shot}")
+
+    other, other_problems = watched(browser.new_context())        # a second PC: the same run, history first
+    other.goto(link)
+    other.wait_for_selector(f"#run-id:has-text('{run_id}')")
+    other.wait_for_function("window.rigStats.rows > 30")
+    assert other.text_content("#phase") == "braking"
+
+    page.on("dialog", lambda dialog: dialog.accept())               # the abort asks to confirm
+    page.click("#abort")
+    page.wait_for_selector("#outcome:has-text('aborted')", timeout=60_000)
+    assert "operator" in page.text_content("#outcome")
+    other.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
+
+    page.click("text=Runs")
+    page.wait_for_selector(f"#runs td:has-text('{run_id}')")
+    assert "aborted" in page.text_content("#runs tbody")
+    page.click(f"#runs a:has-text('{run_id}')")
+    page.wait_for_selector("#run-files a[data-file='run.json']")
+    assert "operator" in page.text_content("#run-summary") and "aborted" in page.text_content("#run-summary")
+    with page.expect_download() as download:
+        page.click("#run-files a[data-file='run.json']")
+    saved = Path(download.value.path())
+    assert json.loads(saved.read_text())["id"] == run_id
+    page.wait_for_function("window.rigStats.rows > 30")               # the finished run drawn from its files
+    assert problems == [] and other_problems == []
+
+
+def test_a_token_that_changes_under_the_page_gets_a_clear_message(served, browser):
+    base, link = served
+    page, _ = watched(browser.new_context())
+    page.goto(link)
+    page.wait_for_selector("#start-form select option", state="attached")
+    page.evaluate("sessionStorage.setItem('rig-daq-token', 'expired'); token = 'expired'")
+    page.click("text=Runs")
+    page.wait_for_selector("#login:not([hidden])")
+    assert "token was refused" in page.text_content("#login-message")
+    page.fill("#token", link.split("#token=")[1])                   # pasting the right one logs in again
+    page.click("#login-form button")
+    page.wait_for_selector("#login", state="hidden")
+    time.sleep(0.5)
+    assert page.is_visible("#runs-view")
