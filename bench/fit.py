@@ -5,20 +5,24 @@ Prints each method's wall time and overall RMSE, the noise floor (the plant's ow
 anneal/lsq RMSE ratio (target ≤ 1.5), and both against the dissertation's figure of about one
 minute per annealing solution in MATLAB (target: lsq under 2 s); then one annealing solution with
 the plain cost (Problem.rmse, the code before fastcost.py) against the fast one, same seed, same
-run: their times, the ratio (target ≥ 10×), against MATLAB (target ≥ 20×), and whether they agree.
+run: their times, the ratio (target ≥ 10×), against MATLAB (target ≥ 20×), and whether they agree;
+then the wall time of a campaign of N solutions on a local Dask cluster of this machine's cores
+(SPEC 4.2 ran 100), against N one-at-a-time solutions and against MATLAB's N minutes.
 
-    python bench/fit.py [--seed 1]
+    python bench/fit.py [--seed 1] [--campaign 100]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 
 import numpy as np
 
 from plc_sim.synth import synthesize_run
+from rig_daq.analysis.campaign import anneal_campaign, progress_bar
 from rig_daq.analysis.fastcost import FastCost
 from rig_daq.analysis.fit import Problem, anneal_once, fit_anneal, fit_lsq
 from rig_daq.analysis.runs import load_run, power_average
@@ -32,6 +36,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--restarts", type=int, default=3, help="annealing solutions (best kept)")
+    parser.add_argument("--campaign", type=int, default=100, metavar="N", help="solutions in the Dask campaign")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as data:
         start = time.perf_counter()
@@ -71,6 +76,19 @@ def main() -> None:
           f"fast cost {fast.fit_s:.2f} s → {plain.fit_s / fast.fit_s:.1f}× (target ≥ 10×), "
           f"{MATLAB_ANNEAL_S / fast.fit_s:.0f}× MATLAB's ~{MATLAB_ANNEAL_S:.0f} s (target ≥ 20×, ≤ 3 s); {same}; "
           f"numba build or cache load {compiled:.1f} s once")
+    if args.campaign:
+        seeds = list(range(args.seed, args.seed + args.campaign))
+        start = time.perf_counter()
+        results = anneal_campaign(problem, seeds, workers=os.cpu_count(), progress=progress_bar("solutions"))
+        wall = time.perf_counter() - start
+        rmse = [r.rmse_pct for r in results]
+        serial = args.campaign * fast.fit_s
+        print(f"campaign of {args.campaign} solutions on a local Dask cluster ({os.cpu_count()} worker processes, "
+              f"started and stopped in the figure): {wall:.1f} s wall, {serial / wall:.2f}× one-at-a-time "
+              f"({serial:.0f} s at {fast.fit_s:.2f} s each), {args.campaign * MATLAB_ANNEAL_S / wall:.0f}× MATLAB's "
+              f"~{args.campaign * MATLAB_ANNEAL_S / 60:.0f} min; RMSE best {min(rmse):.3f} %, mean "
+              f"{np.mean(rmse):.3f} %, spread {np.std(rmse):.3f} %; first solution equals the serial one: "
+              f"{np.array_equal(results[0].u, fast.u)}")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from plc_sim.synth import synthesize_run
-from rig_daq.analysis.fit import Problem, Weights, fit_anneal, fit_lsq, search_weights
+from rig_daq.analysis.campaign import grid_problems, weights_campaign
+from rig_daq.analysis.fit import Problem, Weights, fit_anneal, fit_lsq
 from rig_daq.analysis.report import fit_max_tyre
 from rig_daq.analysis.runs import AnalysisError, load_run, power_average
 from rig_daq.thermal import WheelModel, max_tyre_model, wheel_parameters
@@ -66,8 +67,9 @@ def test_anneal_is_reproducible_for_a_seed(problem):
 
 def test_weight_search_finds_the_plants_weighting(folders):
     wheels = power_average([load_run(f) for f in folders])
-    weights, result = search_weights(wheels, grid=(0.1, 0.2, 0.3, 1.0))
-    assert (weights.W_b, weights.W_r) == (0.2, 1.0)
+    fits = weights_campaign(grid_problems(wheels, 4, grid=(0.1, 0.2, 0.3, 1.0)), workers=2)   # a local cluster
+    (wb, wr), result = min(fits.items(), key=lambda item: item[1].rmse_pct)
+    assert (wb, wr) == (0.2, 1.0) and len(fits) == 16
     assert result.rmse_pct < fit_lsq(Problem(wheels, weights=Weights(0.1, 1.0))).rmse_pct
 
 

@@ -180,27 +180,6 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     return FitResult("anneal", problem.parameters(best_u), best, time.perf_counter() - start, iterations + 1, best_u)
 
 
-def search_weights(wheels: dict[str, WheelData], dof: int = 4, grid: tuple[float, ...] | None = None,
-                   progress=None) -> tuple[Weights, FitResult]:
-    """The grid search of SPEC 4 over (W_b, W_r) ∈ {0, 0.1, …, 1}², one lsq fit per pair."""
-    grid = tuple(round(0.1 * k, 1) for k in range(11)) if grid is None else grid
-    best: tuple[Weights, FitResult] | None = None
-    start = None
-    for wb in grid:
-        for wr in grid:
-            if wb == 0 or wr == 0:
-                continue  # a zero weight erases the measurement it corrects
-            problem = Problem(wheels, dof, Weights(wb, wr))
-            result = fit_lsq(problem, start)
-            start = result.u
-            if progress is not None:
-                progress(wb, wr, result.rmse_pct)
-            if best is None or result.rmse_pct < best[1].rmse_pct:
-                best = (problem.weights, result)
-    assert best is not None
-    return best
-
-
 def run_errors(problem: Problem, params: dict[str, ThermalParameters], run: BrakingRun) -> dict[str, float]:
     """Percentage RMSE per component of one run, simulated with its own power and start."""
     target = problem.weights.averages(run.measured)

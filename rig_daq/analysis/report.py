@@ -170,12 +170,51 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
               "| wheel | τ1 (s) | τ2 (s) | K (W/°C) | RMSE (°C) |", "|---|---|---|---|---|"]
     for w, m in summary["max_tyre"].items():
         lines.append(f"| {w} | {m['tau1_s']:.0f} | {m['tau2_s']:.0f} | {m['K_w_per_c']:.2f} | {m['rmse_c']:.3f} |")
+    campaign = summary.get("campaign")
+    if campaign:
+        lines += ["", f"## Annealing campaign: {len(campaign['solutions'])} solutions", "",
+                  f"Best: seed {campaign['best']['seed']}, RMSE {campaign['best']['rmse_pct']:.3f} %; mean solution "
+                  f"(parameters averaged): RMSE {campaign['mean']['rmse_pct']:.3f} %; RMSE over the solutions "
+                  f"{campaign['rmse_pct']['mean']:.3f} ± {campaign['rmse_pct']['std']:.3f} %.", "",
+                  "| seed | RMSE % |", "|---|---|"]
+        lines += [f"| {s['seed']} | {s['rmse_pct']:.3f} |" for s in campaign["solutions"]]
+        lines += ["", "| parameter | min | mean | max | std | bounds |", "|---|---|---|---|---|---|"]
+        lines += [f"| {n} | {v['min']:.4g} | {v['mean']:.4g} | {v['max']:.4g} | {v['std']:.3g} | "
+                  f"{v['bounds'][0]:g}–{v['bounds'][1]:g} |" for n, v in campaign["spread"].items()]
     lines += ["", "## Plots", ""] + [f"![{p.stem}]({p.name})" for p in images]
     return "\n".join(lines) + "\n"
 
 
-def write_report(out: Path, summary: dict[str, Any], problem: Problem, result: FitResult) -> None:
+def campaign_plot(summary: dict[str, Any], solutions_u: list, names: list[str], out: Path) -> Path:
+    """Each parameter's spread over the solutions, as its position within its bounds (0–1)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    u = np.asarray(solutions_u)
+    fig, ax = plt.subplots(figsize=(10, 0.28 * len(names) + 1.5), dpi=100)
+    for k in range(len(names)):
+        ax.scatter(u[:, k], np.full(len(u), k), s=12, alpha=0.6, color="tab:blue")
+    best = int(np.argmin([s["rmse_pct"] for s in summary["campaign"]["solutions"]]))
+    ax.scatter(u[best], range(len(names)), marker="|", s=120, color="tab:red", label="best solution")
+    ax.set_yticks(range(len(names)), names, fontsize=7)
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_xlabel("position within the parameter's bounds (0 = lower, 1 = upper)")
+    ax.set_title(f"{len(u)} annealing solutions: spread of each parameter")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    path = out / "campaign_spread.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def write_report(out: Path, summary: dict[str, Any], problem: Problem, result: FitResult,
+                 campaign: list[FitResult] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     images = plots(problem, result, out)
+    if campaign:
+        images.append(campaign_plot(summary, [r.u for r in campaign], problem.names, out))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "report.md").write_text(report_md(summary, images))

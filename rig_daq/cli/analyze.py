@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
-from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq, search_weights
+from rig_daq.analysis.campaign import (
+    anneal_campaign,
+    grid_problems,
+    progress_bar,
+    summarise_campaign,
+    weights_campaign,
+)
+from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq
 from rig_daq.analysis.report import summarise, write_report
 from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_run, power_average
 
@@ -24,8 +32,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="given", metavar="search|WB,WR",
                    help="measured-to-average weightings: 'given' (SPEC 4: 0.2, 1.0), 'search' (grid "
                         "{0.1…1}², one fit each) or two numbers")
-    p.add_argument("--seed", type=int, default=0, help="annealing seed")
-    p.add_argument("--restarts", type=int, default=1, help="annealing: best of this many seeded solutions")
+    p.add_argument("--seed", type=int, default=0, help="annealing: the first solution's seed (then seed+1, …)")
+    p.add_argument("--solutions", type=int, default=1, metavar="N",
+                   help="annealing: a campaign of N seeded solutions on Dask (the best is the fit; SPEC 4.2 ran 100)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                   help="run the campaign (and --weights search) on this Dask scheduler; default: a local "
+                        "cluster of this machine's cores, started and stopped here")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_analyze, prog=p.prog)
 
@@ -46,6 +58,10 @@ def _weights(text: str) -> Weights | None:
 
 def _analyze(args: argparse.Namespace) -> int:
     weights = _weights(args.weights)
+    if args.solutions < 1:
+        raise ValueError(f"--solutions must be at least 1, got {args.solutions}")
+    if args.method == "lsq" and args.solutions > 1:
+        raise ValueError("--solutions is for --method anneal")
     runs = []
     for folder in args.runs:
         try:
@@ -55,18 +71,32 @@ def _analyze(args: argparse.Namespace) -> int:
             hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
             raise ValueError(f"{exc}{hint}") from None
     wheels = power_average(runs)
+    Problem(wheels, args.dof, weights or default_weights())   # ValueError for one wheel only: nothing written
+    distributed = args.scheduler is not None or args.solutions > 1 or weights is None
     if weights is None:
-        print(f"grid search of the weightings over {len(wheels)} wheels…", file=sys.stderr)
-        weights, _ = search_weights(wheels, args.dof, progress=lambda wb, wr, e: print(
-            f"  W_b {wb:.1f}  W_r {wr:.1f}: {e:.3f} %", file=sys.stderr))
-        searched = True
+        print(f"grid search of the weightings over {len(wheels)} wheels, one fit per pair on Dask…", file=sys.stderr)
+        fits = weights_campaign(grid_problems(wheels, args.dof), scheduler=args.scheduler,
+                                progress=progress_bar("weight pairs"))
+        (wb, wr), _ = min(fits.items(), key=lambda item: item[1].rmse_pct)
+        weights, searched = Weights(wb, wr, default_weights().reference_c), True
     else:
         searched = False
-    problem = Problem(wheels, args.dof, weights)     # ValueError for one wheel only: nothing written
-    result = fit_lsq(problem) if args.method == "lsq" else fit_anneal(problem, seed=args.seed,
-                                                                              restarts=max(1, args.restarts))
+    problem = Problem(wheels, args.dof, weights)
+    campaign = None
+    if args.method == "lsq":
+        result = fit_lsq(problem)
+    elif distributed:
+        seeds = list(range(args.seed, args.seed + args.solutions))
+        started = time.perf_counter()
+        campaign = anneal_campaign(problem, seeds, scheduler=args.scheduler, progress=progress_bar("solutions"))
+        result = min(campaign, key=lambda r: r.rmse_pct)
+        result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+    else:
+        result = fit_anneal(problem, seed=args.seed)
     summary = summarise(problem, result, searched)
-    write_report(args.out, summary, problem, result)
+    if campaign:
+        summary["campaign"] = summarise_campaign(problem, campaign, list(range(args.seed, args.seed + args.solutions)))
+    write_report(args.out, summary, problem, result, campaign)
     if args.json:
         emit_json(summary)
         return 0

@@ -1,0 +1,126 @@
+"""Fit campaigns on a real Dask cluster on loopback: a scheduler and two workers started with
+distributed's own command line. A campaign gives the same solutions on the lab's cluster, on a
+local one and serially; a worker killed mid-campaign costs nothing but time; an unreachable
+scheduler is said within seconds, with nothing written."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from plc_sim.synth import synthesize_run
+from rig_daq.analysis.campaign import anneal_campaign, grid_problems, weights_campaign
+from rig_daq.analysis.fit import Problem, anneal_once, fit_lsq
+from rig_daq.analysis.runs import load_run, power_average
+from tests.conftest import free_port
+
+WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
+SHORT = {"t0_sim": 1.0, "decay": 2e-2}          # ~1,000 moves a solution (the SPEC schedule is in bench/fit.py)
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    data = tmp_path_factory.mktemp("runs")
+    return [synthesize_run(data, w, p, seed=i) for i, (w, p) in enumerate((w, p) for w in WHEELS for p in (1000, 3000))]
+
+
+@pytest.fixture(scope="module")
+def problem(folders):
+    return Problem(power_average([load_run(f) for f in folders]))
+
+
+def dask_cli(*args):
+    exe = str(__import__("pathlib").Path(sys.executable).with_name("dask"))
+    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@pytest.fixture
+def cluster():
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1."""
+    from distributed import Client
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = dask_cli("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    # --no-nanny: the process the test kills is the worker itself, not a nanny that would restart it
+    workers = [dask_cli("worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard", "--host",
+                        "127.0.0.1") for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(address, timeout=5) as client:
+                    client.wait_for_workers(2, timeout=60)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the scheduler did not start"
+                time.sleep(0.5)
+        yield address, workers
+    finally:
+        for proc in (*workers, scheduler):
+            proc.terminate()
+        for proc in (*workers, scheduler):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, cluster):
+    address, _ = cluster
+    seeds = list(range(10, 16))
+    remote = anneal_campaign(problem, seeds, scheduler=address, **SHORT)
+    local = anneal_campaign(problem, seeds, workers=2, **SHORT)
+    serial = [anneal_once(problem, s, **SHORT) for s in seeds]
+    for r, lo, s in zip(remote, local, serial, strict=True):
+        assert np.array_equal(r.u, s.u) and np.array_equal(lo.u, s.u) and r.rmse_pct == s.rmse_pct
+    grid = grid_problems(problem.wheels, 4, grid=(0.2, 1.0))
+    fits = weights_campaign(grid, scheduler=address)                  # --weights search: one lsq fit per pair
+    assert set(fits) == {(0.2, 0.2), (0.2, 1.0), (1.0, 0.2), (1.0, 1.0)}
+    for pair, fit in fits.items():
+        assert np.array_equal(fit.u, fit_lsq(grid[pair]).u), pair
+
+
+def test_a_worker_killed_mid_campaign_costs_only_time(problem, cluster):
+    address, workers = cluster
+    seeds = list(range(20, 28))
+    longer = {"t0_sim": 1.0, "decay": 1e-3}          # ~21,000 moves: a fraction of a second a solution
+    killed = []
+
+    def kill_after_the_first(done, total):          # mid-campaign for certain: one solution in, seven to go
+        if not killed:
+            killed.append(workers[0].poll() is None)
+            workers[0].kill()
+            workers[0].wait(10)
+    results = anneal_campaign(problem, seeds, scheduler=address, progress=kill_after_the_first, **longer)
+    assert killed == [True], "the worker was not alive to be killed mid-campaign"
+    serial = [anneal_once(problem, s, **longer) for s in seeds]
+    assert all(np.array_equal(r.u, s.u) for r, s in zip(results, serial, strict=True))
+
+
+def test_an_unreachable_scheduler_is_said_within_seconds_and_nothing_is_written(folders, tmp_path):
+    start = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
+                          "--method", "anneal", "--solutions", "4", "--scheduler", f"tcp://127.0.0.1:{free_port()}"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and "cannot reach the Dask scheduler at tcp://127.0.0.1:" in out.stderr, out.stderr
+    assert time.monotonic() - start < 30 and not (tmp_path / "r").exists()
+
+
+def test_the_report_shows_the_campaign(folders, tmp_path):
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
+                          "--method", "anneal", "--solutions", "3", "--seed", "5"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    campaign = summary["campaign"]
+    assert [s["seed"] for s in campaign["solutions"]] == [5, 6, 7]
+    assert campaign["best"]["rmse_pct"] == min(s["rmse_pct"] for s in campaign["solutions"])
+    assert summary["rmse_pct"]["overall"] == pytest.approx(campaign["best"]["rmse_pct"], abs=1e-4)
+    assert set(campaign["spread"]) == set(Problem(power_average([load_run(f) for f in folders])).names)
+    report = (tmp_path / "r" / "report.md").read_text()
+    assert "## Annealing campaign: 3 solutions" in report and "campaign_spread.png" in report
+    assert (tmp_path / "r" / "campaign_spread.png").stat().st_size > 5000
