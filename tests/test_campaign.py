@@ -59,14 +59,14 @@ def cluster():
                 assert time.monotonic() < deadline, "the scheduler did not start"
                 time.sleep(0.5)
         yield address, workers
-    finally:
+    finally:   # the workers first (a worker left without its scheduler waits out its timeouts), then it
         for proc in (*workers, scheduler):
             proc.terminate()
-        for proc in (*workers, scheduler):
             try:
-                proc.wait(timeout=20)
+                proc.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 proc.kill()
+                proc.wait()
 
 
 def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, cluster):
@@ -80,8 +80,9 @@ def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, clu
     grid = grid_problems(problem.wheels, 4, grid=(0.2, 1.0))
     fits = weights_campaign(grid, scheduler=address)                  # --weights search: one lsq fit per pair
     assert set(fits) == {(0.2, 0.2), (0.2, 1.0), (1.0, 0.2), (1.0, 1.0)}
-    for pair, fit in fits.items():
-        assert np.array_equal(fit.u, fit_lsq(grid[pair]).u), pair
+    for pair, fit in fits.items():   # BLAS sums in another order with a worker's one thread: equal to ~1e-7
+        here = fit_lsq(grid[pair])
+        assert np.allclose(fit.u, here.u, rtol=1e-5, atol=1e-9) and fit.rmse_pct == pytest.approx(here.rmse_pct), pair
 
 
 def test_a_worker_killed_mid_campaign_costs_only_time(problem, cluster):
@@ -110,14 +111,18 @@ def test_an_unreachable_scheduler_is_said_within_seconds_and_nothing_is_written(
     assert time.monotonic() - start < 30 and not (tmp_path / "r").exists()
 
 
-def test_the_report_shows_the_campaign(folders, tmp_path):
+def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, problem, cluster, tmp_path):
+    address, _ = cluster
     out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
-                          "--method", "anneal", "--solutions", "3", "--seed", "5"],
+                          "--method", "anneal", "--solutions", "3", "--seed", "5", "--scheduler", address],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
+    assert "solutions: 3/3 done" in out.stderr and "ETA" in out.stderr        # progress, off a terminal
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     campaign = summary["campaign"]
     assert [s["seed"] for s in campaign["solutions"]] == [5, 6, 7]
+    serial = [anneal_once(problem, s) for s in (5, 6, 7)]                    # the SPEC schedule, one at a time
+    assert [s["rmse_pct"] for s in campaign["solutions"]] == [round(r.rmse_pct, 4) for r in serial]
     assert campaign["best"]["rmse_pct"] == min(s["rmse_pct"] for s in campaign["solutions"])
     assert summary["rmse_pct"]["overall"] == pytest.approx(campaign["best"]["rmse_pct"], abs=1e-4)
     assert set(campaign["spread"]) == set(Problem(power_average([load_run(f) for f in folders])).names)
