@@ -38,6 +38,14 @@ def machine() -> str:
     return f"{model}, {os.cpu_count()} cores"
 
 
+def rss_mb(pid: int) -> float:
+    """A process's resident memory (Linux /proc), in MB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
 def heap_mb(cdp) -> float:
     """The JS heap still held after a garbage collection (what the page keeps, not its passing garbage)."""
     cdp.send("HeapProfiler.collectGarbage")
@@ -94,12 +102,14 @@ def main() -> None:
             run_id = api.post("/runs", json={"wheel": "single-aluminium", "braking_power_w": 2500,
                                               "free_roll_h": args.hours, "braking_h": args.hours}).json()["id"]
             samples, frames, wall0 = [(0.0, heap_mb(cdp), 0)], [], time.monotonic()
+            server_before = rss_mb(server.pid)
             while api.get(f"/runs/{run_id}").json()["outcome"] == "running":
                 time.sleep(2.0)
                 stats = page.evaluate("(() => { const s = window.rigStats; const f = s.frameMs.splice(0); "
                                       "return {rows: s.rows, frames: s.frames, f}; })()")
                 frames.extend(stats["f"])
                 samples.append((time.monotonic() - wall0, heap_mb(cdp), stats["rows"]))
+            server_after = rss_mb(server.pid)   # the run's items are still held: the service's cost of one run
             chromium.close()
     finally:
         server.terminate()
@@ -116,6 +126,8 @@ def main() -> None:
     print(f"JS heap kept over the run (after GC): at the start {heaps[0]:.1f} MB, first third median {early:.1f} MB, "
           f"last third {late:.1f} MB (×{late / early:.2f}; max {max(heaps):.1f} MB); "
           f"plot rows at the end {samples[-1][2]} (thinned beyond 8000)")
+    print(f"service resident memory: {server_before:.0f} MB before the followed run, {server_after:.0f} MB at its "
+          f"end (+{server_after - server_before:.0f} MB: the run's items kept for late subscribers, and the rest)")
     print(f"machine: {machine()}")
 
 

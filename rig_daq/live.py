@@ -3,7 +3,7 @@
 The service keeps every item of the current run in one append-only log (``keep=True``); a
 subscriber is a cursor into it, so a slow one lags but loses nothing and never slows the rig, and
 one that joins late starts from the beginning. Each item is encoded once, however many read it.
-About 50 MB for an 8 h run at 10 Hz, given up when the next run starts. Without ``keep`` (the
+About 70 MB for an 8 h run (318,000 items), given up when the next run starts. Without ``keep`` (the
 CLI's own test) nothing is kept and nothing is encoded.
 """
 
@@ -16,15 +16,15 @@ from typing import Any
 
 from rig_daq.live_history import History
 
-Item = tuple[str, str]   # (kind, encoded text)
+END = "event: end\n"   # the last item of a run starts so (sse's encoding)
 
 
 @dataclass
 class Cursor:
-    log: list[Item]
+    log: list[str]
     position: int = 0
 
-    def take(self, most: int = 5000) -> list[Item]:
+    def take(self, most: int = 5000) -> list[str]:
         """The items published since the last call (at most ``most``); [] when there is none."""
         items = self.log[self.position:self.position + most]
         self.position += len(items)
@@ -36,7 +36,7 @@ class Broadcaster:
         self.encode = encode
         self.keep = keep
         self._lock = threading.Lock()
-        self._log: list[Item] = []
+        self._log: list[str] = []   # encoded items only: a (kind, text) pair would cost 56 bytes more each
         self.history = History()
         self.published = 0
 
@@ -53,9 +53,9 @@ class Broadcaster:
         self.published += 1
         if not self.keep:
             return
-        text = self.encode(kind, data) if self.encode is not None else ""
+        text = self.encode(kind, data) if self.encode is not None else f"event: {kind}\n\n"
         with self._lock:   # the log and the history move together (see snapshot)
-            self._log.append((kind, text))
+            self._log.append(text)
             self.history.add(kind, data)
 
     def subscribe(self, from_start: bool = True) -> Cursor:

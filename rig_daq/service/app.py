@@ -19,6 +19,7 @@ from pydantic import BaseModel, Field
 
 from drivers.config import ProtocolConfig
 from rig_daq import __version__
+from rig_daq.live import END
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
@@ -196,9 +197,9 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
                 return
             while not await request.is_disconnected():
                 items = cursor.take(STREAM_BATCH)
-                ended = any(kind == "end" for kind, _ in items)
+                ended = any(text.startswith(END) for text in items)
                 if items:
-                    yield "".join(text for _, text in items)   # one write per batch, not per event
+                    yield "".join(items)   # one write per batch, not per event
                 if ended:
                     return
                 # a late joiner catching up gives way between batches: the loop keeps answering others

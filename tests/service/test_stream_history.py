@@ -135,3 +135,15 @@ def test_events_are_streamed_as_they_are_logged(api, live):
     assert any(e["kind"] == "fault" and "abort: drive fault" in e["message"] for e in events)
     logged = [r for r in rows(api, run_id, "events.csv") if r["kind"] != "phase"]
     assert [e["message"] for e in events] == [r["message"] for r in logged]
+
+
+def test_since_now_gives_only_new_items(api, live):
+    run_id = api.post("/runs", json=LONGER).json()["id"]
+    time.sleep(1.5)
+    events = stream_events(api, run_id, "?since=now")
+    live.manager.wait(60)
+    plc = [d["t_s"] for k, d in events if k == "plc"]
+    written = rows(api, run_id, "plc.csv")
+    assert plc and plc[0] > float(written[0]["t_s"]) and len(plc) < len(written)
+    assert [round(t, 3) for t in plc] == [round(float(r["t_s"]), 3) for r in written][-len(plc):]
+    assert api.get(f"/runs/{run_id}/stream", params={"since": "yesterday"}).status_code == 422
