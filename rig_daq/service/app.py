@@ -215,6 +215,15 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         """The lab dashboard: the page needs no token, every data call it makes does."""
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
 
+    @app.get("/expected", dependencies=auth, responses={422: {"description": "invalid request"}})
+    def expected(wheel: str, braking_power_w: float, braking_h: float | None = None) -> Any:
+        """What the thermal model expects of a test before it is started (the start form asks as it is
+        filled in). A model estimate, not a safety function."""
+        try:
+            return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
+        except RequestError as exc:
+            return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
+
     @app.get("/protocol", dependencies=auth)
     async def protocol() -> dict[str, Any]:
         """What a start form needs: wheels, bounds and defaults, the limits, the clock."""

@@ -95,7 +95,8 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     assert page.text_content("#run-id") == "—"                     # nothing started
 
     page.select_option("[name=wheel]", "single-aluminium")
-    page.fill("[name=braking_power_w]", "4000")
+    page.fill("[name=braking_power_w]", "4000")                   # the form says what the model expects…
+    page.wait_for_selector("#expected:has-text('tyre limit (80 °C) about 2.4 h into braking')")
     page.fill("[name=free_roll_h]", "0.1")
     page.fill("[name=braking_h]", "1")
     page.fill("[name=operator]", "browser test")

@@ -111,6 +111,10 @@ def test_file_list_protocol_and_field_errors(api, live):
     assert {"run.json", "plc.csv", "thermocouples.csv", "events.csv"} <= names
     assert any(n.startswith("camera/") for n in names) and "run.lock" not in names
     assert api.get("/runs/nope/files").status_code == 404
+    expected = api.get("/expected", params={"wheel": "single-aluminium", "braking_power_w": 4000}).json()
+    assert expected["limit"] == "tyre" and "about 2.4 h into braking" in expected["words"]
+    refused = api.get("/expected", params={"wheel": "single-aluminium", "braking_power_w": 9999})
+    assert refused.status_code == 422 and "9999" in refused.json()["fields"]["braking_power_w"]
     protocol = api.get("/protocol").json()
     assert "single-aluminium" in protocol["wheels"] and protocol["brake_limit_c"] == 300
     assert protocol["simulated"] is True

@@ -372,6 +372,25 @@ async function start(event) {
     : `not started (${response.status}): ${typeof answer.detail === "string" ? answer.detail : JSON.stringify(answer.detail)}`;
 }
 
+// what the model expects of the test as the form is filled in (a model estimate, not a safety function)
+let expectedTimer = null;
+function askExpected() {
+  clearTimeout(expectedTimer);
+  expectedTimer = setTimeout(async () => {
+    const form = $("#start-form"), power = form.braking_power_w.value;
+    if (power === "") { $("#expected").textContent = ""; return; }
+    const query = new URLSearchParams({ wheel: form.wheel.value, braking_power_w: power });
+    if (form.braking_h.value !== "") query.set("braking_h", form.braking_h.value);
+    try {
+      const response = await api(`/expected?${query}`);
+      const answer = await response.json();
+      $("#expected").textContent = response.ok ? `${answer.words} (a model estimate, not a safety function)` : "";
+    } catch (err) {
+      if (!(err instanceof AuthError)) $("#expected").textContent = "";
+    }
+  }, 300);
+}
+
 async function abortRun() {
   const runId = live.rig && live.rig.run_id;
   if (!runId || !confirm(`Stop run ${runId} now? The rig makes its safe stop: brake released, load off, drive stopped.`)) return;
@@ -503,6 +522,7 @@ async function main() {
   });
   $("#logout").addEventListener("click", () => showLogin("Logged out."));
   $("#start-form").addEventListener("submit", start);
+  for (const name of ["wheel", "braking_power_w", "braking_h"]) $("#start-form")[name].addEventListener("input", askExpected);
   $("#abort").addEventListener("click", abortRun);
   window.addEventListener("hashchange", route);
   setInterval(() => { if (token && !$("#live-view").hidden) pollRig(); }, 1000);
