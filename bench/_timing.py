@@ -16,3 +16,16 @@ def median_time(repeats: int, fn: Callable[..., Any], *args: Any, **kwargs: Any)
         result = fn(*args, **kwargs)
         times.append(time.perf_counter() - start)
     return statistics.median(times), result
+
+
+def wait_for_health(client: Any, tries: int = 200) -> None:
+    """Until a just-started `rig-daq serve` answers GET /health (20 s at most)."""
+    import httpx
+
+    for _ in range(tries):
+        try:
+            client.get("/health")
+            return
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    raise RuntimeError("rig-daq serve did not answer within 20 s")

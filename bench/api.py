@@ -25,6 +25,7 @@ import threading
 import time
 
 import httpx
+from _timing import wait_for_health
 
 from plc_sim.harness import free_port
 
@@ -83,12 +84,7 @@ def main() -> None:
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=30)
-        for _ in range(200):
-            try:
-                client.get("/health")
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
+        wait_for_health(client)
         idle = []
         for _ in range(200):   # the baseline: the same call with no test and no subscriber
             t0 = time.perf_counter()

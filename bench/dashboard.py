@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import httpx
+from _timing import wait_for_health
 
 from plc_sim.harness import free_port
 
@@ -73,12 +74,7 @@ def main() -> None:
                               env={**os.environ, "RIG_DAQ_TOKEN": TOKEN}, stdout=subprocess.DEVNULL)
     api = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
     try:
-        for _ in range(200):
-            try:
-                api.get("/health")
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
+        wait_for_health(api)
         with sync_playwright() as p:
             chromium = p.chromium.launch(executable_path=shutil.which("chromium"), args=["--no-sandbox"])
             page = chromium.new_context(viewport={"width": 1400, "height": 1000}).new_page()
