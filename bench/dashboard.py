@@ -86,7 +86,7 @@ def main() -> None:
                 page.reload()                                    # a whole page load, straight to the run
                 page.wait_for_function("window.rigStats.firstDraw !== null", timeout=30_000)
                 draws.append(page.evaluate("window.rigStats.firstDraw"))
-            rows = page.evaluate("window.rigStats.rows")
+            rows, max_rows = page.evaluate("[window.rigStats.rows, window.rigStats.maxRows]")
             print(f"first draw of the finished 8 h run: {draws[0]:.0f} ms from navigation start the first time (the "
                   f"server reads the CSVs), then {draws[1]:.0f} and {draws[2]:.0f} ms; {rows} rows a series; "
                   f"target ≤ 1000 ms")
@@ -121,7 +121,7 @@ def main() -> None:
     early, late = statistics.median(heaps[:third]), statistics.median(heaps[-third:])
     print(f"JS heap kept over the run (after GC): at the start {heaps[0]:.1f} MB, first third median {early:.1f} MB, "
           f"last third {late:.1f} MB (×{late / early:.2f}; max {max(heaps):.1f} MB); "
-          f"plot rows at the end {samples[-1][2]} (thinned beyond 8000)")
+          f"plot rows at the end {samples[-1][2]} (thinned beyond {max_rows})")
     print(f"service resident memory: {server_before:.0f} MB before the followed run, {server_after:.0f} MB at its "
           f"end (+{server_after - server_before:.0f} MB: the run's items kept for late subscribers, and the rest)")
     print(f"machine: {machine()}")

@@ -24,7 +24,7 @@ class Cursor:
     log: list[str]
     position: int = 0
 
-    def take(self, most: int = 5000) -> list[str]:
+    def take(self, most: int) -> list[str]:
         """The items published since the last call (at most ``most``); [] when there is none."""
         items = self.log[self.position:self.position + most]
         self.position += len(items)

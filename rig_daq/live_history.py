@@ -81,16 +81,16 @@ def from_run_folder(folder: Path, points: int) -> dict[str, Any]:
     def read(name: str, columns: tuple[str, ...]) -> pd.DataFrame:
         path = folder / name
         try:
-            return pd.read_csv(path, usecols=lambda c: c in columns).sort_values("t_s")
+            frame = pd.read_csv(path, usecols=lambda c: c in columns).sort_values("t_s")
         except (FileNotFoundError, pd.errors.EmptyDataError, ValueError, KeyError):
-            return pd.DataFrame({c: pd.Series(dtype=float) for c in columns})
+            frame = pd.DataFrame()
+        return frame.reindex(columns=list(columns))   # a column the file lacks: empty, not an error
 
-    plc = read("plc.csv", ("t_s", *PLC_SERIES))
+    rows = read("plc.csv", ("t_s", *PLC_SERIES)).astype(float)
     for name, cols in (("thermocouples.csv", THERMOCOUPLE_SERIES), ("thermal.csv", CAMERA_SERIES)):
-        other = read(name, ("t_s", *cols)).astype(float)
-        plc = pd.merge_asof(plc.astype({"t_s": float}), other, on="t_s", direction="backward") if len(plc) else \
-            plc.assign(**{c: pd.Series(dtype=float) for c in cols})
-    table = {name: plc[name].to_numpy(dtype=float) if name in plc else np.array([]) for name in SERIES}
+        # each PLC second with the latest reading at or before it, as History holds them live
+        rows = pd.merge_asof(rows, read(name, ("t_s", *cols)).astype(float), on="t_s", direction="backward")
+    table = {name: rows[name].to_numpy(dtype=float) for name in SERIES}
     events = read("events.csv", ("t_s", "kind", "message"))
     phases = [{"t_s": float(r.t_s), "phase": r.message} for r in events.itertuples() if r.kind == "phase"]
     others = [{"t_s": float(r.t_s), "kind": r.kind, "message": r.message}

@@ -106,10 +106,7 @@ def _gather(client: Any, futures: list[Any], progress: Progress | None) -> list[
 def _shared(client: Any, problem: Problem) -> Any:
     """The problem as a task of its own, sent once: if the worker holding it is lost, the scheduler
     makes it again from the task (scattered data would be lost with it)."""
-    from dask.base import tokenize
-
-    key = f"problem-{tokenize(problem.names, problem.low, problem.high, id(problem))}"
-    return client.submit(_same, problem, key=key)
+    return client.submit(_same, problem)
 
 
 def anneal_campaign(problem: Problem, seeds: Sequence[int], scheduler: str | None = None,

@@ -82,11 +82,10 @@ def _analyze(args: argparse.Namespace) -> int:
     else:
         searched = False
     problem = Problem(wheels, args.dof, weights)
-    campaign = None
+    campaign, seeds = None, list(range(args.seed, args.seed + args.solutions))
     if args.method == "lsq":
         result = fit_lsq(problem)
     elif distributed:
-        seeds = list(range(args.seed, args.seed + args.solutions))
         started = time.perf_counter()
         campaign = anneal_campaign(problem, seeds, scheduler=args.scheduler, progress=progress_bar("solutions"))
         result = min(campaign, key=lambda r: r.rmse_pct)
@@ -95,7 +94,7 @@ def _analyze(args: argparse.Namespace) -> int:
         result = fit_anneal(problem, seed=args.seed)
     summary = summarise(problem, result, searched)
     if campaign:
-        summary["campaign"] = summarise_campaign(problem, campaign, list(range(args.seed, args.seed + args.solutions)))
+        summary["campaign"] = summarise_campaign(problem, campaign, seeds)
     write_report(args.out, summary, problem, result, campaign)
     if args.json:
         emit_json(summary)

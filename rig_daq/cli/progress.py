@@ -14,8 +14,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
 
 from rig_daq.prediction import estimate_words
+from rig_daq.protocol.phases import SET_UP_S
 
-SET_UP_S = 60.0          # checks, loading and spin-up: about a minute before the free roll starts
 LINE_EVERY_S = 900.0
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import enum
 
+SET_UP_S = 60.0   # checks, loading and spin-up: about a minute before the free roll starts (progress bars)
+
 
 class Phase(enum.Enum):
     IDLE = "idle"

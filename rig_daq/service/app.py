@@ -94,6 +94,11 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
                               "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
                               "<token>`.")
     app.add_middleware(BodyLimit)
+
+    @app.exception_handler(RequestError)
+    async def refused(request: Request, exc: RequestError) -> JSONResponse:
+        """A request the rig cannot run: the reasons as ever, and each by its field for a form."""
+        return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
     async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
         if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
             raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
@@ -113,13 +118,11 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
 
     @app.post("/runs", status_code=201, response_model=Created, dependencies=auth,
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
-    def start(body: RunRequest, request: Request) -> Created | JSONResponse:
+    def start(body: RunRequest, request: Request) -> Created:
         try:
             fields = body.model_dump()
             test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
             meta = manager.start(test_request, fields["faults"])
-        except RequestError as exc:   # detail as ever, and each problem by its field for a form
-            return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
         except Busy as exc:
             raise HTTPException(409, str(exc)) from None
         except OSError as exc:
@@ -219,10 +222,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
     def expected(wheel: str, braking_power_w: float, braking_h: float | None = None) -> Any:
         """What the thermal model expects of a test before it is started (the start form asks as it is
         filled in). A model estimate, not a safety function."""
-        try:
-            return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
-        except RequestError as exc:
-            return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
+        return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
 
     @app.get("/protocol", dependencies=auth)
     async def protocol() -> dict[str, Any]:

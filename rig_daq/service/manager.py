@@ -15,6 +15,7 @@ from rig_daq.live import Broadcaster
 from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
+from rig_daq.protocol.phases import SET_UP_S
 from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
 
 UNITS = {"speed_kmh": "km/h", "axle_force_n": "N", "driving_power_w": "W", "braking_power_w": "W",
@@ -178,7 +179,7 @@ class RunManager:
                     for k, (v, at) in self._latest.items()}
         running = test is not None and self.active
         p = self.config.protocol
-        limits = test.folder.meta["limits"] if running else {"brake_c": p.brake_limit_c, "tyre_c": p.tyre_limit_c}
+        limits = (test.limits.brake_c, test.limits.tyre_c) if running else (p.brake_limit_c, p.tyre_limit_c)
         status = test.status() if running else None
         return {
             "state": "running" if self.active else "idle",
@@ -188,8 +189,8 @@ class RunManager:
             "readings": readings, "last_error": self.error,
             "plc_link": status["plc_link"] if status else None,
             "t_s": status["t_s"] if status else None, "phase_t_s": status["phase_t_s"] if status else None,
-            "durations_h": test.folder.meta["durations_h"] if running else None,
-            "limits": {"brake_c": limits["brake_c"], "tyre_c": limits["tyre_c"]},
+            "durations_h": test.folder.meta["durations_h"] if running else None, "set_up_s": SET_UP_S,
+            "limits": {"brake_c": limits[0], "tyre_c": limits[1]},
             "prediction": test.prediction if running else None,
         }
 

@@ -137,7 +137,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
         page.click("#run-files a[data-file='run.json']")
     saved = Path(download.value.path())
     assert json.loads(saved.read_text())["id"] == run_id
-    page.wait_for_function("window.rigStats.rows > 30")               # the finished run drawn from its files
+    page.wait_for_function("Number(document.querySelector('#run-plot').dataset.rows) > 30")   # drawn from its files
     assert problems == [] and other_problems == []
 
 

@@ -13,7 +13,7 @@ const READINGS = [["speed_kmh", "Speed"], ["axle_force_n", "Axle load"], ["drivi
 const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);
 
 const $ = (selector) => document.querySelector(selector);
-const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0 };   // read by bench/dashboard.py
+const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0, maxRows: MAX_ROWS };   // bench/dashboard.py
 let token = sessionStorage.getItem(TOKEN_KEY);
 let protocol = null;
 
@@ -207,6 +207,7 @@ class Chart {
       this.started = null;
     }
     stats.rows = this.trace.t.length;
+    this.container.dataset.rows = String(this.trace.t.length);   // each plot's own count (tests)
   }
 }
 
@@ -294,7 +295,7 @@ function showProgress(rig) {
     $("#progress-text").textContent = rig.state === "running" ? "" : "No test is running.";
     return;
   }
-  const setUp = 60, free = rig.durations_h.free_roll * 3600, braking = rig.durations_h.braking * 3600;
+  const setUp = rig.set_up_s, free = rig.durations_h.free_roll * 3600, braking = rig.durations_h.braking * 3600;
   const total = setUp + free + braking, t = rig.t_s || 0;
   const parts = [["set-up", 0, setUp], ["free roll", setUp, free], ["braking", setUp + free, braking]];
   bar.replaceChildren(...parts.map(([name, from, length]) => {
