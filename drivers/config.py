@@ -164,7 +164,8 @@ class RigConfig:
 _SECTIONS = {f.name: f.type for f in dataclasses.fields(RigConfig)}
 
 
-def _build(cls: type, raw: dict[str, Any], where: str) -> Any:
+def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
+    """An instance of the dataclass ``cls`` from a TOML table; ConfigError names a bad key as [where].key."""
     if not isinstance(raw, dict):
         raise ConfigError(f"[{where}] must be a table")
     known = {f.name: f for f in dataclasses.fields(cls)}
@@ -228,7 +229,7 @@ def parse_config(raw: dict[str, Any]) -> RigConfig:
     unknown = set(raw) - set(_SECTIONS)
     if unknown:
         raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}; valid: {', '.join(_SECTIONS)}")
-    sections = {name: _build(type(getattr(RigConfig(), name)), raw[name], name) for name in raw}
+    sections = {name: build_section(type(getattr(RigConfig(), name)), raw[name], name) for name in raw}
     return dataclasses.replace(RigConfig(), **sections)
 
 
