@@ -95,12 +95,13 @@ def detect_phases(plc: Source, protocol: ProtocolConfig = PROTOCOL) -> Phases:
     on = up
     while on > free and power[on - 1] > free_roll_w + STEP_STARTED * step:
         on -= 1
-    starts[Phase.BRAKING] = float(t[on - 1])
+    # the loop answers a new setpoint within about a row: the step was asked for before the last low row
+    starts[Phase.BRAKING] = float(t[on - 1] - 0.5 * (t[on] - t[on - 1]))
     after = np.flatnonzero((power[up:] < free_roll_w + STEP_ENDED * step)
                            | (speed[up:] < v_held - protocol.speed_tolerance_kmh))
     if after.size:
         off = up + int(after[0])
-        starts[Phase.STOPPING] = float(t[off - 1])
+        starts[Phase.STOPPING] = float(0.5 * (t[off - 1] + t[off]))   # the brake lets go at once
         still = speed[off:] <= protocol.speed_tolerance_kmh
         if f_held is not None:
             still &= force[off:] <= LOAD_STARTED * f_held

@@ -1,0 +1,52 @@
+"""Tests made with `rig-daq run --sim` (1 h free roll, 1 h braking), the map that fits its camera,
+and helpers to run `rig-daq import`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drivers.config import CameraConfig
+from plc_sim.harness import SERVICE_SIM_DEFAULTS
+from plc_sim.rig import scaled_camera
+
+WHEELS = ("dual-steel", "single-steel")
+POWER_W = 2500
+
+
+def run_cli(*args: object) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rig_daq", *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="session")
+def sim_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One simulated test per wheel: {wheel: run folder}."""
+    data = tmp_path_factory.mktemp("original")
+    runs = {}
+    for wheel in WHEELS:
+        done = run_cli("run", "--sim", "--wheel", wheel, "--power", POWER_W, "--out", data, "--free-roll-h", 1,
+                       "--braking-h", 1, "--json", "--quiet")
+        assert done.returncode == 0, done.stderr
+        runs[wheel] = data / json.loads(done.stdout)["id"]
+    return runs
+
+
+@pytest.fixture(scope="session")
+def sim_map(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """legacy.toml with the L1 / A1 / A2 geometry of the simulator's camera (scaled from the T640's)."""
+    cam = scaled_camera(CameraConfig(), *SERVICE_SIM_DEFAULTS["camera_size"])
+    path = tmp_path_factory.mktemp("map") / "legacy.toml"
+    path.write_text(f"[camera]\nline_l1 = {[list(p) for p in cam.line_l1]}\nregion_a1 = {list(cam.region_a1)}\n"
+                    f"region_a2 = {list(cam.region_a2)}\n")
+    return path
+
+
+def import_args(files: dict, wheel: str, sim_map: Path, out: Path, *extra: object) -> list[object]:
+    return ["import", "--wheel", wheel, "--braking-power", POWER_W, "--plc", files["plc"],
+            "--thermocouples", files["thermocouples"], "--camera", files["camera"], "--map", sim_map,
+            "--ambient", 25, "--out", out, *extra]
