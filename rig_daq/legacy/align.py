@@ -125,22 +125,30 @@ def camera_offset(cam_clock: np.ndarray, rim: np.ndarray, tyre: np.ndarray, shoe
     rim_heat, tyre_heat = cumulative(cam_clock, rim), cumulative(cam_clock, tyre)
     interval = float(np.median(np.diff(cam_clock))) if cam_clock.size > 1 else 30.0
 
+    keep = np.ones(cam_clock.size, dtype=bool)   # images not set aside as misdated
+
+    def fit(offset: float, base_offset: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(indices, residuals) of the window's images at ``offset``; None for an unphysical fit."""
+        base = cam_clock - base_offset
+        inside = np.flatnonzero(keep & (base >= brake_on + RIM_WINDOW_S[0]) & (base <= brake_on + RIM_WINDOW_S[1]))
+        if inside.size < 12:
+            return None
+        t = cam_clock[inside] - offset
+        x = np.column_stack([t - brake_on, np.interp(t, grid, shoe_heat), rim_heat[inside], tyre_heat[inside]])
+        x = x - x.mean(axis=0)
+        x = x / np.maximum(x.std(axis=0), 1e-300)   # centred and scaled: see _fit_residuals
+        y = rim[inside] - rim[inside].mean()
+        beta = np.linalg.lstsq(x, y, rcond=None)[0]
+        if beta[1] <= 0 or beta[2] > 0 or beta[3] < 0:   # heat flows shoe → rim → tyre and air
+            return None
+        return inside, (y - x @ beta) / (np.sqrt(float((y ** 2).mean())) or 1.0)
+
     def costs(candidates: np.ndarray, fixed_at: float | None) -> np.ndarray:
         out = np.full(candidates.size, np.inf)
         for k, offset in enumerate(candidates):
-            base = cam_clock - (offset if fixed_at is None else fixed_at)
-            inside = (base >= brake_on + RIM_WINDOW_S[0]) & (base <= brake_on + RIM_WINDOW_S[1])
-            if inside.sum() < 12:
-                continue
-            t = cam_clock[inside] - offset
-            x = np.column_stack([t - brake_on, np.interp(t, grid, shoe_heat), rim_heat[inside], tyre_heat[inside]])
-            x = x - x.mean(axis=0)
-            x = x / np.maximum(x.std(axis=0), 1e-300)   # centred and scaled: see _fit_residuals
-            y = rim[inside] - rim[inside].mean()
-            beta = np.linalg.lstsq(x, y, rcond=None)[0]
-            if beta[1] <= 0 or beta[2] > 0 or beta[3] < 0:   # heat flows shoe → rim → tyre and air
-                continue
-            out[k] = float(((y - x @ beta) ** 2).sum()) / (float((y ** 2).sum()) or 1.0)
+            result = fit(offset, offset if fixed_at is None else fixed_at)
+            if result is not None:
+                out[k] = float((result[1] ** 2).mean())
         return out
 
     coarse_step = max(interval / 6.0, STEP_S)
@@ -149,10 +157,24 @@ def camera_offset(cam_clock: np.ndarray, rim: np.ndarray, tyre: np.ndarray, shoe
     if not np.isfinite(first).any():
         return Estimate(None, "no camera images fit the rim's response around brake-on")
     best = float(coarse[int(np.argmin(first))])
-    for _ in range(2):   # 0.1 s steps on the samples of the best so far; then once more, centred on the answer
-        fine = best + np.arange(-2 * coarse_step, 2 * coarse_step + 1e-9, STEP_S)
-        second = costs(fine, best)
-        if not np.isfinite(second).any():
-            return Estimate(None, "no camera images fit the rim's response around brake-on")
-        best = _refine(fine, np.where(np.isfinite(second), second, np.nanmax(second[np.isfinite(second)])))
-    return Estimate(best, f"rim's response to the shoe (residual {np.min(second):.3%} of its variance)")
+    set_aside = 0
+    for attempt in range(2):
+        for _ in range(2):   # 0.1 s steps on the samples of the best so far; then once more, centred on the answer
+            fine = best + np.arange(-2 * coarse_step, 2 * coarse_step + 1e-9, STEP_S)
+            second = costs(fine, best)
+            if not np.isfinite(second).any():
+                return Estimate(None, "no camera images fit the rim's response around brake-on")
+            best = _refine(fine, np.where(np.isfinite(second), second, np.nanmax(second[np.isfinite(second)])))
+        # an image stamped a second or so off (a PC that saved it late) stands out of the fit: set it aside once
+        result = fit(best, best)
+        if attempt or result is None:
+            break
+        inside, residual = result
+        spread = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+        outliers = inside[np.abs(residual) > 6.0 * spread] if spread > 0 else inside[:0]
+        if outliers.size == 0 or outliers.size > inside.size // 10:
+            break
+        keep[outliers] = False
+        set_aside = int(outliers.size)
+    aside = f"; {set_aside} image(s) set aside as misdated" if set_aside else ""
+    return Estimate(best, f"rim's response to the shoe (residual {np.min(second):.3%} of its variance{aside})")

@@ -29,7 +29,7 @@ def exif_time(path: Path, legacy: LegacyMap) -> float:
         with Image.open(path) as image:
             exif = image.getexif().get_ifd(_EXIF_IFD)
     except (OSError, UnidentifiedImageError) as exc:
-        raise LegacyFileError(path, f"not a readable JPEG ({exc})") from None
+        raise LegacyFileError(path, f"not a readable JPEG ({exc}): truncated, or not an image") from None
     stamp = exif.get(_DATE_ORIGINAL)
     if not stamp:
         raise LegacyFileError(path, "has no EXIF DateTimeOriginal: the capture time is unknown (was it saved "
@@ -87,7 +87,7 @@ def read_camera(paths: list[Path], legacy: LegacyMap) -> Source:
                 stats.append(tyre_statistics(celsius, geometry, f"{path} ({label})"))
                 names.append(label)
             frames.append(path)
-    except CameraFileError:
+    except (CameraFileError, LegacyFileError):
         raise   # names the file already
     except ValueError as exc:   # the geometry does not fit the image
         raise LegacyFileError(files[len(frames)], f"{exc}; set [camera] line_l1 / region_a1 / region_a2 in "

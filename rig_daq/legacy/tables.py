@@ -47,10 +47,20 @@ def read_table(path: Path, time_column: str, time_format: str, columns: dict[str
     if frame.empty:
         raise LegacyFileError(path, f"has a header but no rows: not a {what}")
     line = lambda i: int(i) + 2  # noqa: E731  (row 0 is line 2, under the header)
+    with path.open("rb") as handle:
+        handle.seek(max(path.stat().st_size - 1, 0))
+        cut = handle.read(1) not in (b"\n", b"\r")
+
+    def cut_off(i: int) -> None:
+        """A bad last row of a file that does not end with a line end: the file was cut there."""
+        if cut and i == len(frame) - 1:
+            raise LegacyFileError(path, "the last row is cut off (truncated file?)", line(i))
+
     stamps = pd.to_datetime(frame[time_column].str.strip(), format=time_format, errors="coerce")
     bad = np.flatnonzero(stamps.isna().to_numpy())
     if bad.size:
         i = bad[0]
+        cut_off(i)
         cell = frame[time_column].iloc[i]
         if not isinstance(cell, str) or not cell.strip():
             raise LegacyFileError(path, "the row has no time (a cut-off row: truncated file?)", line(i))
@@ -63,6 +73,8 @@ def read_table(path: Path, time_column: str, time_format: str, columns: dict[str
             raise LegacyFileError(path, f"time {frame[time_column].iloc[bad[0]]!r} does not exist or is ambiguous in "
                                         f"{zone.key} (a daylight-saving change)", line(bad[0]))
     clock_s = stamps.to_numpy(dtype="datetime64[ns]").astype(np.int64) / 1e9
+    if clock_s.size > 1 and clock_s[-1] < clock_s[-2]:
+        cut_off(len(frame) - 1)   # "12:12:3" of a cut "12:12:34" still parses
     check_forward(path, clock_s)
     values = {}
     for column, quantity in wanted.items():
@@ -75,6 +87,7 @@ def read_table(path: Path, time_column: str, time_format: str, columns: dict[str
         bad = np.flatnonzero(~np.isfinite(numbers))
         if bad.size:
             i = bad[0]
+            cut_off(i)
             cell = frame[column].iloc[i]
             empty = not isinstance(cell, str) or not cell.strip()
             why = "is empty (a cut-off row: truncated file?)" if empty else f"{cell!r} is not a number"
