@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -48,6 +49,16 @@ def pandas_alone(files: dict, camera: Path) -> int:
     return rows
 
 
+def _machine() -> str:
+    """The CPU model and core count (benchmark figures differ about 2× between machines of one kind)."""
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or platform.machine()
+    return f"{model}, {os.cpu_count()} cores"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -75,34 +86,30 @@ def main() -> None:
 
         def do_import(camera: Path, out: Path) -> dict:
             shutil.rmtree(out, ignore_errors=True)
-            last = [time.perf_counter()]
             stages.clear()
 
-            def say(text: str) -> None:
-                now = time.perf_counter()
-                stages.append((text, now - last[0]))
-                last[0] = now
+            def say(text: str) -> None:   # each stage's start
+                stages.append((text, time.perf_counter()))
 
             _, meta = import_test(ImportRequest(wheel="dual-steel", braking_power_w=2500, plc=files["plc"],
                                                 out=out, thermocouples=[files["thermocouples"]], camera=[camera],
                                                 map_path=legacy_map, ambient_c=25.0), say)
-            stages.append(("(end)", time.perf_counter() - last[0]))
+            stages.append(("", time.perf_counter()))
             return meta
 
         peer_s, rows = median_time(args.repeats, pandas_alone, files, tools)
         csv_s, meta = median_time(args.repeats, do_import, tools, tmp / "imported-csv")
         csv_stages = list(stages)
         jpeg_s, meta_jpeg = median_time(args.repeats, do_import, jpegs, tmp / "imported-jpeg")
-        print(f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-              f"{platform.python_version()}")
+        print(f"machine: {_machine()}, Python {platform.python_version()}")
         print(f"pandas.read_csv alone (LVM + PLC + 960 FLIR Tools CSV, {rows} rows): {peer_s:6.2f} s")
         print(f"rig-daq import, FLIR Tools CSV exports:                          {csv_s:6.2f} s   "
               f"{csv_s / peer_s:.2f}× pandas (target ≤ 3×)")
         print(f"rig-daq import, radiometric JPEGs:                               {jpeg_s:6.2f} s   "
               f"{jpeg_s / peer_s:.2f}× pandas")
-        print("stages of the CSV import (after the step named):")
-        for text, seconds in csv_stages:
-            print(f"  {seconds:6.2f} s  {text}")
+        print("stages of the CSV import:")
+        for (text, began), (_, ended) in zip(csv_stages, csv_stages[1:], strict=False):
+            print(f"  {ended - began:6.2f} s  {text.split(' /')[0]}")
         offsets = meta_jpeg["imported"]["offsets"]
         print(f"offsets found (JPEG import): thermocouples {offsets['thermocouples']['used_s']:+.2f} s "
               f"(true {files['true_offsets']['thermocouples']:+.2f}), camera {offsets['camera']['used_s']:+.2f} s "

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from plc_sim.legacy_export import export_run
+from rig_daq.live_history import from_run_folder
 
 from .conftest import import_args, run_cli
 
@@ -90,6 +91,12 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
     for phase in ("loading", "spin-up", "free-roll", "braking", "stopping", "done"):
         assert found[phase] == pytest.approx(truth[phase], abs=3.0), phase
     assert (folder / "camera" / Path(imported["thermal"]["file"].iloc[5]).name.split("#")[0]).exists()
+
+    # the dashboard's run page draws it like any other run
+    view = from_run_folder(folder, 500)
+    assert [p["phase"] for p in view["phases"]] == ["loading", "spin-up", "free-roll", "braking", "stopping", "done"]
+    assert max(v for v in view["series"]["shoe_c"] if v is not None) == pytest.approx(original["thermocouples"]
+                                                                                      ["shoe_c"].max(), abs=1.0)
 
 
 def _with_zone(sim_map: Path, tmp_path: Path, zone: object) -> Path:
