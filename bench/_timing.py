@@ -1,10 +1,13 @@
-"""Shared by the benchmarks: the median wall time of a call, after one warm-up call."""
+"""Shared by the benchmarks: the median wall time of a call (after one warm-up call), the machine's name."""
 
 from __future__ import annotations
 
+import os
+import platform
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
@@ -29,3 +32,13 @@ def wait_for_health(client: Any, tries: int = 200) -> None:
         except httpx.HTTPError:
             time.sleep(0.1)
     raise RuntimeError("rig-daq serve did not answer within 20 s")
+
+
+def machine() -> str:
+    """The CPU model and core count (benchmark figures differ about 2× between machines of one kind)."""
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or platform.machine()
+    return f"{model}, {os.cpu_count()} cores"

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import statistics
 import subprocess
@@ -23,20 +22,11 @@ import time
 from pathlib import Path
 
 import httpx
-from _timing import wait_for_health
+from _timing import machine, wait_for_health
 
 from plc_sim.harness import free_port
 
 TOKEN = "bench-token"
-
-
-def machine() -> str:
-    try:
-        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                     if line.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or platform.machine()
-    return f"{model}, {os.cpu_count()} cores"
 
 
 def rss_mb(pid: int) -> float:

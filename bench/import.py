@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import shutil
 import subprocess
@@ -23,7 +22,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
-from _timing import median_time
+from _timing import machine, median_time
 
 from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
@@ -47,16 +46,6 @@ def pandas_alone(files: dict, camera: Path) -> int:
     for path in sorted(camera.iterdir()):
         rows += len(pd.read_csv(path, skiprows=10, header=None, encoding="utf-8"))
     return rows
-
-
-def _machine() -> str:
-    """The CPU model and core count (benchmark figures differ about 2× between machines of one kind)."""
-    try:
-        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                     if line.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or platform.machine()
-    return f"{model}, {os.cpu_count()} cores"
 
 
 def main() -> None:
@@ -101,7 +90,7 @@ def main() -> None:
         csv_s, meta = median_time(args.repeats, do_import, tools, tmp / "imported-csv")
         csv_stages = list(stages)
         jpeg_s, meta_jpeg = median_time(args.repeats, do_import, jpegs, tmp / "imported-jpeg")
-        print(f"machine: {_machine()}, Python {platform.python_version()}")
+        print(f"machine: {machine()}, Python {platform.python_version()}")
         print(f"pandas.read_csv alone (LVM + PLC + 960 FLIR Tools CSV, {rows} rows): {peer_s:6.2f} s")
         print(f"rig-daq import, FLIR Tools CSV exports:                          {csv_s:6.2f} s   "
               f"{csv_s / peer_s:.2f}× pandas (target ≤ 3×)")

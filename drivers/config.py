@@ -9,9 +9,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 class ConfigError(ValueError):
@@ -161,7 +164,6 @@ class RigConfig:
     service: ServiceConfig = ServiceConfig()
 
 
-_SECTIONS = {f.name: f.type for f in dataclasses.fields(RigConfig)}
 
 
 def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
@@ -224,25 +226,37 @@ def _tuple_like(template: tuple, value: Any, key: str) -> tuple:
     return convert(template, value)
 
 
+def build_document(cls: type[T], raw: dict[str, Any]) -> T:
+    """A dataclass of sections (each a dataclass) from a parsed TOML document; unknown sections refused."""
+    defaults = cls()
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = set(raw) - set(names)
+    if unknown:
+        raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}; valid: {', '.join(names)}")
+    sections = {name: build_section(type(getattr(defaults, name)), raw[name], name) for name in raw}
+    return dataclasses.replace(defaults, **sections)
+
+
 def parse_config(raw: dict[str, Any]) -> RigConfig:
     """A RigConfig from a parsed TOML document."""
-    unknown = set(raw) - set(_SECTIONS)
-    if unknown:
-        raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}; valid: {', '.join(_SECTIONS)}")
-    sections = {name: build_section(type(getattr(RigConfig(), name)), raw[name], name) for name in raw}
-    return dataclasses.replace(RigConfig(), **sections)
+    return build_document(RigConfig, raw)
 
 
-def load_config(path: str | Path) -> RigConfig:
-    """Read rig.toml; a missing file or a bad key is a ConfigError naming it."""
+def load_toml(path: str | Path, what: str, parse: Callable[[dict[str, Any]], T]) -> T:
+    """``parse`` of a TOML file; a missing file, bad TOML or a bad key is a ConfigError naming the file."""
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ConfigError(f"config file {path} does not exist") from None
+        raise ConfigError(f"{what} {path} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{what} {path} is not valid TOML: {exc}") from None
     try:
-        return parse_config(raw)
+        return parse(raw)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+def load_config(path: str | Path) -> RigConfig:
+    """Read rig.toml; a missing file or a bad key is a ConfigError naming it."""
+    return load_toml(path, "config file", parse_config)

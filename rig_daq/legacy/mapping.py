@@ -6,14 +6,12 @@ defaults are the ones its CSV header had on the rig of SPEC 1. Every key is opti
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
 import zoneinfo
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drivers.config import CameraConfig, ConfigError, build_section
+from drivers.config import CameraConfig, ConfigError, build_document, load_toml
 
 PLC_QUANTITIES = ("speed_kmh", "driving_power_w", "axle_force_n", "motor_torque_nm", "braking_pressure_bar")
 
@@ -63,12 +61,7 @@ class LegacyMap:
 
 
 def parse_map(raw: dict[str, Any]) -> LegacyMap:
-    sections = {f.name: f.type for f in dataclasses.fields(LegacyMap)}
-    unknown = set(raw) - set(sections)
-    if unknown:
-        raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}; valid: {', '.join(sections)}")
-    built = {name: build_section(type(getattr(LegacyMap(), name)), raw[name], name) for name in raw}
-    legacy = dataclasses.replace(LegacyMap(), **built)
+    legacy = build_document(LegacyMap, raw)
     unknown_q = set(legacy.plc.columns) - set(PLC_QUANTITIES)
     if unknown_q:
         raise ConfigError(f"[plc].columns: unknown quantity {', '.join(sorted(unknown_q))}; "
@@ -90,16 +83,4 @@ def parse_map(raw: dict[str, Any]) -> LegacyMap:
 
 def load_map(path: str | Path | None) -> LegacyMap:
     """legacy.toml, or the defaults when ``path`` is None; a bad key is a ConfigError naming it."""
-    if path is None:
-        return LegacyMap()
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"column map {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"column map {path} is not valid TOML: {exc}") from None
-    try:
-        return parse_map(raw)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    return LegacyMap() if path is None else load_toml(path, "column map", parse_map)
