@@ -62,7 +62,11 @@ def camera_files(paths: list[Path]) -> list[Path]:
     kinds = {p.suffix.lower() in JPEG for p in files}
     if len(kinds) > 1:
         raise LegacyFileError(files[0].parent, "mixes radiometric JPEGs and CSV exports: import one kind")
+    seen: dict[str, Path] = {}
     for path in files:
+        if path.name in seen:   # both would be copied to camera/<name> in the run folder
+            raise LegacyFileError(path, f"has the same name as {seen[path.name]}: give each image once")
+        seen[path.name] = path
         if path.suffix.lower() not in JPEG + CSV:
             raise LegacyFileError(path, f"unknown camera export type {path.suffix!r}: .jpg (radiometric) or .csv")
     return files

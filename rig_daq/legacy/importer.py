@@ -116,35 +116,8 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
     if request.camera:
         say("reading the camera images")
         cam = read_camera(request.camera, legacy)
-    offsets: dict[str, dict[str, Any]] = {}   # for run.json
-    used: dict[str, float] = {}                 # source clock − PLC clock, s
-    warnings: list[str] = []
-    excess = plc.values["driving_power_w"] - phases.free_roll_w
-    if tc is not None:
-        given = request.offsets.get("thermocouples")
-        _check_overlap(tc, given or 0.0, plc)
-        found = thermocouple_offset(tc.clock_s, tc.values["shoe"], tc.values.get("beam"), plc.clock_s, excess,
-                                    brake_on)
-        used["thermocouples"], offsets["thermocouples"] = _offset(given, found, warnings, "thermocouples")
-    if cam is not None:
-        given = request.offsets.get("camera")
-        plc_start = float(plc.clock_s[0])
-        if not cam.has_clock and given is not None:
-            given = -(plc_start + given)   # given as "the first image was S s after the PLC log's first row"
-        if cam.has_clock:
-            _check_overlap(cam, given or 0.0, plc)
-        found = Estimate(None, "no thermocouple log to align it with")
-        if tc is not None:
-            # a clockless export is taken to start within CLOCK_SPAN_S of the PLC log
-            centre = 0.0 if cam.has_clock else -plc_start
-            found = camera_offset(cam.clock_s, cam.values["rim_c"], cam.values["tyre_avg_c"],
-                                  tc.clock_s - used["thermocouples"], tc.values["shoe"], brake_on,
-                                  (centre - CLOCK_SPAN_S, centre + CLOCK_SPAN_S))
-        if not cam.has_clock and given is None and found.offset_s is None:
-            raise LegacyFileError(cam.files[0], f"CSV exports carry no capture time and it could not be found "
-                                                f"({found.why}): give --offset camera=SECONDS, the first image's "
-                                                "time after the PLC log's first row")
-        used["camera"], offsets["camera"] = _offset(given, found, warnings, "camera", cam.has_clock, plc_start)
+    say("finding the clock offsets")
+    used, offsets, warnings = _align(plc, phases.free_roll_w, brake_on, tc, cam, request.offsets)
     say("aligning and writing the run folder")
     aligned = {"plc": plc.clock_s}
     for kind, source in (("thermocouples", tc), ("camera", cam)):
@@ -155,10 +128,10 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
     braking_w, free_roll_w, losses = braking_power(plc, phases, tyre_clock,
                                                    cam.values["tyre_avg_c"] if cam is not None else None, protocol)
     ambient, ambient_from = request.ambient_c, "given"
-    if ambient is None and tc is not None:
+    if ambient is None and tc is not None:   # the rig starts cold: at the lab's temperature
         first = aligned["thermocouples"] < aligned["thermocouples"][0] + 60.0
-        ambient, ambient_from = float(np.mean([tc.values[n][first].mean() for n in tc.values])), \
-            "the thermocouples' first minute"
+        ambient = float(np.mean([tc.values[n][first].mean() for n in tc.values]))
+        ambient_from = "the thermocouples' first minute"
     for kind in ("thermocouples", "camera"):
         if {"thermocouples": tc, "camera": cam}[kind] is None:
             warnings.append(f"no {kind} given: `rig-daq analyze` needs them")
@@ -196,6 +169,40 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
         shutil.rmtree(partial, ignore_errors=True)
         raise
     return target, meta
+
+
+def _align(plc: Source, free_roll_w: float, brake_on: float, tc: Source | None, cam: Source | None,
+           requested: dict[str, float]) -> tuple[dict[str, float], dict[str, dict[str, Any]], list[str]]:
+    """(offset used per source: its clock − the PLC's, s; their run.json records; warnings)."""
+    offsets: dict[str, dict[str, Any]] = {}
+    used: dict[str, float] = {}
+    warnings: list[str] = []
+    if tc is not None:
+        given = requested.get("thermocouples")
+        _check_overlap(tc, given or 0.0, plc)
+        found = thermocouple_offset(tc.clock_s, tc.values["shoe"], tc.values.get("beam"), plc.clock_s,
+                                    plc.values["driving_power_w"] - free_roll_w, brake_on)
+        used["thermocouples"], offsets["thermocouples"] = _offset(given, found, warnings, "thermocouples")
+    if cam is not None:
+        given = requested.get("camera")
+        plc_start = float(plc.clock_s[0])
+        if not cam.has_clock and given is not None:
+            given = -(plc_start + given)   # given as "the first image was S s after the PLC log's first row"
+        if cam.has_clock:
+            _check_overlap(cam, given or 0.0, plc)
+        found = Estimate(None, "no thermocouple log to align it with")
+        if tc is not None:
+            # a clockless export is taken to start within CLOCK_SPAN_S of the PLC log
+            centre = 0.0 if cam.has_clock else -plc_start
+            found = camera_offset(cam.clock_s, cam.values["rim_c"], cam.values["tyre_avg_c"],
+                                  tc.clock_s - used["thermocouples"], tc.values["shoe"], brake_on,
+                                  (centre - CLOCK_SPAN_S, centre + CLOCK_SPAN_S))
+        if not cam.has_clock and given is None and found.offset_s is None:
+            raise LegacyFileError(cam.files[0], f"CSV exports carry no capture time and it could not be found "
+                                                f"({found.why}): give --offset camera=SECONDS, the first image's "
+                                                "time after the PLC log's first row")
+        used["camera"], offsets["camera"] = _offset(given, found, warnings, "camera", cam.has_clock, plc_start)
+    return used, offsets, warnings
 
 
 def _offset(given: float | None, found: Estimate, warnings: list[str], kind: str, clock: bool = True,

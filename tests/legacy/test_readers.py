@@ -16,9 +16,10 @@ from PIL import Image
 
 from drivers.camera.flir_tools import read_tools_csv
 from drivers.config import ConfigError
-from rig_daq.legacy.camera import exif_time
+from rig_daq.legacy.camera import camera_files, exif_time
 from rig_daq.legacy.mapping import load_map, parse_map
 from rig_daq.legacy.plc_log import read_plc_log
+from rig_daq.legacy.sources import LegacyFileError
 from rig_daq.legacy.thermocouples import read_lvm, read_tdms
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -117,3 +118,18 @@ def test_lvm_datetime_is_read_in_the_map_zone() -> None:
     joburg = read_lvm(FIXTURES / "two_segments_decimal_comma.lvm", JOBURG)
     assert utc.clock_s[0] - joburg.clock_s[0] == pytest.approx(2 * 3600)
     assert datetime.fromtimestamp(utc.clock_s[0]).microsecond == 500000
+
+
+def test_camera_files_in_order_once_each(tmp_path: Path) -> None:
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        for name in ("IR_00002.jpg", "IR_00001.jpg"):
+            (tmp_path / folder / name).write_bytes(b"")
+    assert [p.name for p in camera_files([tmp_path / "a"])] == ["IR_00001.jpg", "IR_00002.jpg"]
+    with pytest.raises(LegacyFileError, match="same name as"):
+        camera_files([tmp_path / "a", tmp_path / "b"])
+    (tmp_path / "a" / "IR_00003.csv").write_text("1,2\n")
+    with pytest.raises(LegacyFileError, match="mixes radiometric JPEGs and CSV exports"):
+        camera_files([tmp_path / "a"])
+    with pytest.raises(LegacyFileError, match="does not exist"):
+        camera_files([tmp_path / "c"])
