@@ -151,6 +151,9 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
                       "braking_power_w": request.braking_power_w, "free_roll_power_w": losses["free_roll_power_w"],
                       "driving_power_setpoint_w": round(losses["free_roll_power_w"] + request.braking_power_w, 2)},
         "durations_h": _durations(phases.starts, float(plc.clock_s[-1])),
+        # the protocol's limits, which the old rig's operator watched (rig-daq did not enforce them then)
+        "limits": {"brake_c": protocol.brake_limit_c, "tyre_c": protocol.tyre_limit_c, "raised": False,
+                   "override": None},
         "software_version": __version__, "phase": Phase.DONE.value,
         "ambient_c": None if ambient is None else round(ambient, 3), "ambient_from": ambient_from,
         "started_utc": utc_iso(started), "ended_utc": utc_iso(datetime.fromtimestamp(
