@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rig_daq.thermal import all_wheels
+from rig_daq.thermal import tested_wheels
 
 from .output import emit_json, table
 
@@ -18,7 +18,8 @@ def register(commands: argparse._SubParsersAction) -> None:
                     "braking power come from it), LabVIEW's thermocouple log (.lvm, .tdms or .csv) and the FLIR "
                     "images (radiometric .jpg or FLIR Tools .csv). The other PCs' clock offsets are found from "
                     "the data (brake-on) unless given. Exit 0 imported, 2 bad input (nothing written), 1 error.")
-    p.add_argument("--wheel", required=True, choices=all_wheels(), metavar="WHEEL", help=", ".join(all_wheels()))
+    p.add_argument("--wheel", required=True, choices=tested_wheels(), metavar="WHEEL",
+                   help=", ".join(tested_wheels()) + " (the wheels the old rig tested)")
     p.add_argument("--braking-power", required=True, type=float, metavar="WATTS", help="the test's braking power (W)")
     p.add_argument("--plc", required=True, type=Path, metavar="FILE", help="the PLC GUI's CSV log")
     p.add_argument("--thermocouples", nargs="+", type=Path, default=[], metavar="FILE",

@@ -24,7 +24,7 @@ from drivers.thermocouples import THERMOCOUPLES
 from rig_daq import __version__
 from rig_daq.protocol.phases import Phase
 from rig_daq.runfolder import COLUMNS, RUN_JSON, _write_json, utc_iso
-from rig_daq.thermal import all_wheels
+from rig_daq.thermal import tested_wheels
 
 from .align import Estimate, camera_offset, thermocouple_offset
 from .camera import read_camera
@@ -96,8 +96,8 @@ def _check_overlap(source: Source, offset: float, plc: Source) -> None:
 def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: None) -> tuple[Path, dict[str, Any]]:
     """Import one test; returns the run folder and its run.json. ValueError (LegacyFileError,
     ConfigError) for bad input, OSError for a disk that refuses; in both cases nothing is left."""
-    if request.wheel not in all_wheels():
-        raise ValueError(f"unknown wheel {request.wheel!r}; valid: {', '.join(all_wheels())}")
+    if request.wheel not in tested_wheels():   # a CFRP rim is a what-if: no rig ever tested one
+        raise ValueError(f"unknown wheel {request.wheel!r}; the old rig tested {', '.join(tested_wheels())}")
     if not (math.isfinite(request.braking_power_w) and request.braking_power_w > 0):
         raise ValueError(f"braking power must be a positive number of watts, got {request.braking_power_w!r}")
     for path in [request.plc, *request.thermocouples]:

@@ -99,7 +99,8 @@ def test_refused_and_nothing_written(legacy_files: dict, sim_map: Path, tmp_path
 
 def test_bad_arguments_and_a_second_import(legacy_files: dict, sim_map: Path, tmp_path: Path) -> None:
     out = tmp_path / "runs"
-    for extra, word in ((["--offset", "plc=3"], "reference clock"), (["--offset", "camera=soon"], "not a number")):
+    for extra, word in ((["--offset", "plc=3"], "reference clock"), (["--offset", "camera=soon"], "not a number"),
+                        (["--wheel", "dual-cfrp"], "invalid choice: 'dual-cfrp'")):
         done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out, *extra))
         assert done.returncode == 2 and word in done.stderr, done.stderr
     done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out))
