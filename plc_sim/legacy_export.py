@@ -10,6 +10,7 @@ its GUI logged. Used by the round-trip tests and bench/import.py.
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from datetime import UTC, datetime
@@ -21,6 +22,8 @@ import pandas as pd
 from PIL import Image
 
 from drivers.camera.flir import read_flir_jpeg
+
+from .plant import constants
 
 LABVIEW_EPOCH = datetime(1904, 1, 1, tzinfo=UTC)
 TC_CHANNELS = {"beam": "Temperature_0", "shoe": "Temperature_1", "bolt": "Temperature_2"}
@@ -118,11 +121,21 @@ def _exif_segment(moment: datetime) -> bytes:
     return b"\xff\xe1" + (len(data) + 2).to_bytes(2, "big") + data
 
 
+def capture_utc(run: Path) -> np.ndarray:
+    """When the simulator took each image of thermal.csv (s since 1970). thermal.csv has when the run
+    noticed it, up to a poll or more later; the simulator takes image N at (N − 1) camera intervals
+    of simulated time, which is the run's test time (without camera faults, which skip numbers)."""
+    thermal = pd.read_csv(run / "thermal.csv")
+    start = _epoch(pd.Series([json.loads((run / "run.json").read_text())["started_utc"]]))[0]
+    numbers = thermal["file"].str.extract(r"IR_(\d+)\.", expand=False).astype(float).to_numpy()
+    return start + (numbers - 1) * constants()["sensors"]["camera_interval_s"]
+
+
 def write_camera_jpegs(run: Path, folder: Path, offset_s: float, zone: ZoneInfo) -> None:
     """The run's radiometric JPEGs with the camera's EXIF capture time (its clock) put in."""
     folder.mkdir(parents=True, exist_ok=True)
     thermal = pd.read_csv(run / "thermal.csv")
-    for name, clock in zip(thermal["file"], _epoch(thermal["utc"]) + offset_s, strict=True):
+    for name, clock in zip(thermal["file"], capture_utc(run) + offset_s, strict=True):
         data = (run / name).read_bytes()
         (folder / Path(name).name).write_bytes(data[:2] + _exif_segment(_local(clock, zone)) + data[2:])
 
@@ -176,6 +189,7 @@ def export_run(run: Path, out: Path, offsets: dict[str, float], thermocouples: s
         write_tools_csv(run, cam_dir, header=camera == "tools-csv")
     else:
         raise ValueError(f"camera format {camera!r}: jpeg, tools-csv or matrix")
+    first_capture = float(capture_utc(run)[0]) - first_utc   # the first image after the PLC log's first row
     return {"plc": plc_path, "thermocouples": tc_path, "camera": cam_dir,
             "true_offsets": {"thermocouples": tc_offset - plc_shift, "camera": offsets.get("camera", 0.0) - plc_shift},
-            "plc_shift_s": plc_shift}
+            "plc_shift_s": plc_shift, "first_capture_after_plc_start_s": first_capture}

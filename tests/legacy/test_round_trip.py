@@ -58,9 +58,9 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
     imported = {name: pd.read_csv(folder / f"{name}.csv") for name in ("plc", "thermocouples", "thermal", "events")}
     if formats["camera"] == "jpeg":
         assert offsets["camera"]["used_s"] == pytest.approx(files["true_offsets"]["camera"], abs=1.0)
-    else:   # no clock: the sequence is placed on the 30 s grid of its second image onwards
-        grid_start = _epoch(original["thermal"]["utc"])[1] - 30.0 - _epoch(original["plc"]["utc"])[0]
-        assert offsets["camera"]["first_image_after_plc_start_s"] == pytest.approx(grid_start, abs=1.0)
+    else:   # no clock: the sequence is placed on the camera's 30 s grid
+        assert offsets["camera"]["first_image_after_plc_start_s"] == pytest.approx(
+            files["first_capture_after_plc_start_s"], abs=1.0)
 
     # the same samples, at the same instants (on the PLC PC's clock: the original's + shift)
     for name, columns in (("plc", ["speed_kmh", "driving_power_w", "axle_force_n", "motor_torque_nm",
@@ -71,13 +71,13 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
         assert len(a) == len(b), name
         tolerance = 2e-3 if name == "thermal" and formats["camera"] != "jpeg" else 1e-4   # CSV exports: 3 decimals
         np.testing.assert_allclose(b[columns].to_numpy(), a[columns].to_numpy(), atol=tolerance, err_msg=name)
-        moved = np.abs(_epoch(b["utc"]) - (_epoch(a["utc"]) + shift))
-        if name == "thermal" and formats["camera"] != "jpeg":
-            # no capture times: the frames sit on a 30 s grid, while the original logged each image when it
-            # saw it (the first at 1 s, a few others a second late)
-            assert np.median(moved) < 1.0 and moved.max() < 2.0
+        moved = _epoch(b["utc"]) - (_epoch(a["utc"]) + shift)
+        if name == "thermal":
+            # the original logged each image when it noticed it (the first at 1 s, others a poll or
+            # two late); the import has when the camera took it
+            assert np.median(np.abs(moved)) < 1.0 and -4.0 < moved.min() and moved.max() < 1.0, name
         else:
-            assert moved.max() < 1.0, name
+            assert np.abs(moved).max() < 1.0, name
     # the braking power as `rig-daq run` computed it
     np.testing.assert_allclose(imported["plc"]["braking_power_w"].dropna(), original["plc"]["braking_power_w"].dropna(),
                                atol=3.0)
