@@ -79,8 +79,11 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
         else:
             assert np.abs(moved).max() < 1.0, name
     # the braking power as `rig-daq run` computed it
-    np.testing.assert_allclose(imported["plc"]["braking_power_w"].dropna(), original["plc"]["braking_power_w"].dropna(),
-                               atol=3.0)
+    # (row by row: the phase edges found from the data may fall a row either side of the original's)
+    found, logged = imported["plc"]["braking_power_w"], original["plc"]["braking_power_w"]
+    both = found.notna() & logged.notna()
+    assert abs(int(found.notna().sum()) - int(logged.notna().sum())) <= 2 and both.sum() > 3000
+    np.testing.assert_allclose(found[both], logged[both], atol=3.0)
 
     # the phases within a few seconds
     def phase_times(events: pd.DataFrame, extra: float = 0.0) -> dict[str, float]:
