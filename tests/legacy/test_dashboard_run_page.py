@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from plc_sim.legacy_export import export_run
-from tests.service.test_dashboard import browser, served, watched  # noqa: F401  (fixtures)
+from tests.service.test_dashboard import browser, open_run_page, served, watched  # noqa: F401  (fixtures)
 
 from .conftest import import_args, run_cli
 
@@ -20,12 +20,8 @@ def test_an_imported_test_opens_on_the_run_page(served, browser, sim_runs: dict,
     run_id = next(p.name for p in data_dir.iterdir() if p.name.endswith("-imported"))
     page, problems = watched(browser.new_context())
     page.goto(link)
-    page.click("text=Runs")
-    page.wait_for_selector(f"#runs td:has-text('{run_id}')")
-    assert "imported" in page.text_content("#runs tbody")
-    page.click(f"#runs a:has-text('{run_id}')")
-    page.wait_for_selector("#run-files a[data-file='run.json']")
-    assert "T. Ndlovu" in page.text_content("#run-summary") and "imported" in page.text_content("#run-summary")
+    summary = open_run_page(page, run_id, "imported")
+    assert "T. Ndlovu" in summary and "imported" in summary
     page.wait_for_function("Number(document.querySelector('#run-plot').dataset.rows) > 30")   # drawn from its files
     assert page.is_visible("#run-files a[data-file='thermocouples.csv']")
     assert problems == []

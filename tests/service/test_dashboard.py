@@ -70,6 +70,16 @@ def watched(context):
     return page, problems
 
 
+def open_run_page(page, run_id: str, outcome: str) -> str:
+    """From the runs list (which must show ``outcome``) to the run's page; its summary text."""
+    page.click("text=Runs")
+    page.wait_for_selector(f"#runs td:has-text('{run_id}')")
+    assert outcome in page.text_content("#runs tbody")
+    page.click(f"#runs a:has-text('{run_id}')")
+    page.wait_for_selector("#run-files a[data-file='run.json']")
+    return page.text_content("#run-summary")
+
+
 def rows(page) -> int:
     return page.evaluate("window.rigStats.rows")
 
@@ -127,12 +137,8 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     assert "operator" in page.text_content("#outcome")
     other.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
 
-    page.click("text=Runs")
-    page.wait_for_selector(f"#runs td:has-text('{run_id}')")
-    assert "aborted" in page.text_content("#runs tbody")
-    page.click(f"#runs a:has-text('{run_id}')")
-    page.wait_for_selector("#run-files a[data-file='run.json']")
-    assert "operator" in page.text_content("#run-summary") and "aborted" in page.text_content("#run-summary")
+    summary = open_run_page(page, run_id, "aborted")
+    assert "operator" in summary and "aborted" in summary
     with page.expect_download() as download:
         page.click("#run-files a[data-file='run.json']")
     saved = Path(download.value.path())
