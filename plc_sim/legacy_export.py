@@ -22,28 +22,31 @@ import pandas as pd
 from PIL import Image
 
 from drivers.camera.flir import read_flir_jpeg
+from rig_daq.legacy.mapping import PlcLogMap, ThermocoupleMap
+from rig_daq.legacy.thermocouples import LABVIEW_EPOCH_S  # checked by hand in tests/legacy/test_readers.py
 
 from .plant import constants
 
-LABVIEW_EPOCH = datetime(1904, 1, 1, tzinfo=UTC)
-TC_CHANNELS = {"beam": "Temperature_0", "shoe": "Temperature_1", "bolt": "Temperature_2"}
-PLC_COLUMNS = {"speed_kmh": "Speed", "driving_power_w": "Power", "axle_force_n": "Force",
-               "motor_torque_nm": "Torque", "braking_pressure_bar": "Pressure"}
+# the old programs' names, as the column map's defaults describe them (the lab's legacy.toml)
+PLC_LOG = PlcLogMap()
+PLC_COLUMNS = PLC_LOG.columns
+TC_CHANNELS = ThermocoupleMap().channels
 
 
-def _epoch(utc: pd.Series) -> np.ndarray:
+def epoch_s(utc: pd.Series) -> np.ndarray:
+    """Seconds since 1970 of a run folder's utc column."""
     return pd.to_datetime(utc, utc=True).to_numpy(dtype="datetime64[ns]").astype(np.int64) / 1e9
 
 
-def _local(epoch_s: float, zone: ZoneInfo) -> datetime:
-    return datetime.fromtimestamp(epoch_s, UTC).astimezone(zone).replace(tzinfo=None)
+def _local(seconds: float, zone: ZoneInfo) -> datetime:
+    return datetime.fromtimestamp(seconds, UTC).astimezone(zone).replace(tzinfo=None)
 
 
 def write_plc_gui(run: Path, path: Path, shift_s: float, zone: ZoneInfo, sep: str = ",") -> None:
     """The PLC GUI's 1 Hz log: Time (dd/mm/yyyy hh:mm:ss on the PLC PC) and the five measured values."""
     plc = pd.read_csv(run / "plc.csv")
-    clock = _epoch(plc["utc"]) + shift_s
-    out = pd.DataFrame({"Time": [_local(round(c), zone).strftime("%d/%m/%Y %H:%M:%S") for c in clock]})
+    clock = epoch_s(plc["utc"]) + shift_s
+    out = pd.DataFrame({"Time": [_local(round(c), zone).strftime(PLC_LOG.time_format) for c in clock]})
     for ours, theirs in PLC_COLUMNS.items():
         out[theirs] = plc[ours].map(lambda v: f"{v:.4f}")
     out.to_csv(path, index=False, sep=sep, lineterminator="\r\n")
@@ -58,7 +61,7 @@ def write_lvm(run: Path, path: Path, offset_s: float, zone: ZoneInfo, segment_s:
     """The LabVIEW program's log (NI LVM 2.0): one segment per ``segment_s`` of samples."""
     sep = {"Tab": "\t", "Comma": ","}[separator]
     tcs = pd.read_csv(run / "thermocouples.csv")
-    clock = _epoch(tcs["utc"]) + offset_s
+    clock = epoch_s(tcs["utc"]) + offset_s
     values = np.column_stack([tcs[f"{n}_c"].to_numpy() for n in TC_CHANNELS])
     number = lambda v: f"{v:.6f}".replace(".", decimal)  # noqa: E731
     start = _local(clock[0], zone)
@@ -85,7 +88,7 @@ def write_lvm(run: Path, path: Path, offset_s: float, zone: ZoneInfo, segment_s:
                   "***End_of_Header***" + sep,
                   sep.join(["X_Value", *TC_CHANNELS.values(), "Comment"])]
         if time_pref == "Absolute":
-            x = clock[a:b] - LABVIEW_EPOCH.timestamp()
+            x = clock[a:b] - LABVIEW_EPOCH_S
         else:   # relative to the segment's Date/Time, which has microseconds
             x = clock[a:b] - (seg_start.replace(tzinfo=zone).timestamp())
         lines += [sep.join([number(xi), *map(number, row)]) for xi, row in zip(x, values[a:b], strict=True)]
@@ -98,7 +101,7 @@ def write_tdms(run: Path, path: Path, offset_s: float, segment_s: float = 3600.0
     from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
 
     tcs = pd.read_csv(run / "thermocouples.csv")
-    clock = _epoch(tcs["utc"]) + offset_s
+    clock = epoch_s(tcs["utc"]) + offset_s
     dx = float(np.median(np.diff(clock)))
     start = np.datetime64(int(round(clock[0] * 1e6)), "us")
     props = {"wf_start_time": start, "wf_increment": dx, "wf_start_offset": 0.0, "unit_string": "degC"}
@@ -126,7 +129,7 @@ def capture_utc(run: Path) -> np.ndarray:
     noticed it, up to a poll or more later; the simulator takes image N at (N − 1) camera intervals
     of simulated time, which is the run's test time (without camera faults, which skip numbers)."""
     thermal = pd.read_csv(run / "thermal.csv")
-    start = _epoch(pd.Series([json.loads((run / "run.json").read_text())["started_utc"]]))[0]
+    start = epoch_s(pd.Series([json.loads((run / "run.json").read_text())["started_utc"]]))[0]
     numbers = thermal["file"].str.extract(r"IR_(\d+)\.", expand=False).astype(float).to_numpy()
     return start + (numbers - 1) * constants()["sensors"]["camera_interval_s"]
 
@@ -168,7 +171,7 @@ def export_run(run: Path, out: Path, offsets: dict[str, float], thermocouples: s
     (source clock − PLC PC clock), which an import should find."""
     zone = ZoneInfo(timezone)
     out.mkdir(parents=True, exist_ok=True)
-    first_utc = float(_epoch(pd.read_csv(run / "plc.csv", nrows=1)["utc"])[0])
+    first_utc = float(epoch_s(pd.read_csv(run / "plc.csv", nrows=1)["utc"])[0])
     plc_shift = math.ceil(first_utc) - first_utc   # the PLC PC logged on its own whole seconds
     plc_path = out / "plc_gui.csv"
     write_plc_gui(run, plc_path, plc_shift, zone)

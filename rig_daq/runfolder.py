@@ -120,7 +120,7 @@ class CsvLog:
                 self._fd = -1
 
 
-def _write_json(path: Path, data: dict[str, Any]) -> None:
+def write_json(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_suffix(".json.tmp")
     try:
         tmp.write_text(json.dumps(data, indent=2) + "\n")
@@ -248,7 +248,7 @@ class RunFolder:
     def save(self, **changes: Any) -> None:
         self.meta.update(changes)
         try:
-            self._guarded(lambda: _write_json(self.path / RUN_JSON, self.meta))
+            self._guarded(lambda: write_json(self.path / RUN_JSON, self.meta))
         except OSError:
             pass
 
@@ -318,7 +318,7 @@ def recover_interrupted(data_dir: str | Path) -> list[dict[str, Any]]:
         run.update(outcome="interrupted", ended_utc=utc_iso(ended), abort_t_s=last_t,
                    abort_reason="the service stopped during the run (crash, kill or power cut); "
                                 f"data up to t_s={last_t} is on disk")
-        _write_json(folder / RUN_JSON, run)
+        write_json(folder / RUN_JSON, run)
         (folder / LOCK).unlink(missing_ok=True)
         found.append(run)
     return found

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 
 SHOE_WINDOW_S = (-300.0, 900.0)    # around brake-on (PLC time)
 RIM_WINDOW_S = (-1200.0, 1200.0)
@@ -29,9 +30,14 @@ MAX_SAMPLES = 2400                 # thermocouple samples in the fit (10 Hz thin
 
 def cumulative(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Running trapezoid integral of y over x, from 0."""
-    out = np.zeros(y.size)
-    out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))
-    return out
+    return cumulative_trapezoid(y, x, initial=0.0)
+
+
+def _standardised(x: np.ndarray, axis: int) -> np.ndarray:
+    """Each regressor centred and scaled to unit spread along ``axis``: their raw sizes (J, °C·s, s²)
+    differ by 1e10, which would leave the normal equations singular."""
+    x = x - x.mean(axis=axis, keepdims=True)
+    return x / np.maximum(np.sqrt((x ** 2).mean(axis=axis, keepdims=True)), 1e-300)
 
 
 @dataclass(frozen=True)
@@ -42,18 +48,15 @@ class Estimate:
 
 def _fit_residuals(y: np.ndarray, regressors: np.ndarray) -> np.ndarray:
     """1 − R² of y on [1, regressors…] for each candidate (``regressors``: candidates × regressors ×
-    samples). Columns are centred and scaled first: their raw sizes (J, °C·s, s²) differ by 1e10."""
-    x = regressors - regressors.mean(axis=2, keepdims=True)
-    x = x / np.maximum(np.sqrt((x ** 2).mean(axis=2, keepdims=True)), 1e-300)
+    samples)."""
+    x = _standardised(regressors, axis=2)
     yc = y - y.mean()
     xtx = np.einsum("cin,cjn->cij", x, x)
     xty = np.einsum("cin,n->ci", x, yc)
-    beta = np.linalg.lstsq(xtx[0], xty[0], rcond=None)[0][None] if x.shape[0] == 1 else None
-    if beta is None:
-        try:
-            beta = np.linalg.solve(xtx, xty[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            beta = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(xtx, xty, strict=True)])
+    try:
+        beta = np.linalg.solve(xtx, xty[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        beta = np.stack([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(xtx, xty, strict=True)])
     residual = yc[None, :] - np.einsum("ci,cin->cn", beta, x)
     return (residual ** 2).sum(axis=1) / (float((yc ** 2).sum()) or 1.0)
 
@@ -134,9 +137,8 @@ def camera_offset(cam_clock: np.ndarray, rim: np.ndarray, tyre: np.ndarray, shoe
         if inside.size < 12:
             return None
         t = cam_clock[inside] - offset
-        x = np.column_stack([t - brake_on, np.interp(t, grid, shoe_heat), rim_heat[inside], tyre_heat[inside]])
-        x = x - x.mean(axis=0)
-        x = x / np.maximum(x.std(axis=0), 1e-300)   # centred and scaled: see _fit_residuals
+        x = _standardised(np.column_stack([t - brake_on, np.interp(t, grid, shoe_heat), rim_heat[inside],
+                                           tyre_heat[inside]]), axis=0)
         y = rim[inside] - rim[inside].mean()
         beta = np.linalg.lstsq(x, y, rcond=None)[0]
         if beta[1] <= 0 or beta[2] > 0 or beta[3] < 0:   # heat flows shoe → rim → tyre and air

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from drivers.camera.flir import CameraFileError, read_flir_jpeg
+from drivers.camera.flir import read_flir_jpeg
 from drivers.camera.flir_tools import read_tools_csv
 from drivers.camera.regions import TyreGeometry, tyre_statistics
 
@@ -59,16 +59,15 @@ def camera_files(paths: list[Path]) -> list[Path]:
             files.append(path)
         else:
             raise LegacyFileError(path, "does not exist")
-    kinds = {p.suffix.lower() in JPEG for p in files}
-    if len(kinds) > 1:
-        raise LegacyFileError(files[0].parent, "mixes radiometric JPEGs and CSV exports: import one kind")
     seen: dict[str, Path] = {}
     for path in files:
+        if path.suffix.lower() not in JPEG + CSV:
+            raise LegacyFileError(path, f"unknown camera export type {path.suffix!r}: .jpg (radiometric) or .csv")
         if path.name in seen:   # both would be copied to camera/<name> in the run folder
             raise LegacyFileError(path, f"has the same name as {seen[path.name]}: give each image once")
         seen[path.name] = path
-        if path.suffix.lower() not in JPEG + CSV:
-            raise LegacyFileError(path, f"unknown camera export type {path.suffix!r}: .jpg (radiometric) or .csv")
+    if len({p.suffix.lower() in JPEG for p in files}) > 1:
+        raise LegacyFileError(files[0].parent, "mixes radiometric JPEGs and CSV exports: import one kind")
     return files
 
 
@@ -77,25 +76,22 @@ def read_camera(paths: list[Path], legacy: LegacyMap) -> Source:
     files = camera_files(paths)
     geometry = TyreGeometry.from_config(legacy.camera)
     cam = legacy.camera
-    clock, stats, names, frames = [], [], [], []
+    clock, stats, names = [], [], []
     jpeg = files[0].suffix.lower() in JPEG
-    try:
-        for path in files:
-            if jpeg:
-                clock.append(exif_time(path, legacy))
-                images = [(path.name, read_flir_jpeg(path, cam.emissivity, cam.reflected_c).celsius)]
-            else:
-                export = read_tools_csv(path)
-                images = [(f"{path.name}#{n}" if len(export.frames) > 1 else path.name, c) for n, c in export.frames]
-            for label, celsius in images:
+    for path in files:   # unreadable files raise CameraFileError / LegacyFileError naming them
+        if jpeg:
+            clock.append(exif_time(path, legacy))
+            images = [(path.name, read_flir_jpeg(path, cam.emissivity, cam.reflected_c).celsius)]
+        else:
+            export = read_tools_csv(path)
+            images = [(f"{path.name}#{n}" if len(export.frames) > 1 else path.name, c) for n, c in export.frames]
+        for label, celsius in images:
+            try:
                 stats.append(tyre_statistics(celsius, geometry, f"{path} ({label})"))
-                names.append(label)
-            frames.append(path)
-    except (CameraFileError, LegacyFileError):
-        raise   # names the file already
-    except ValueError as exc:   # the geometry does not fit the image
-        raise LegacyFileError(files[len(frames)], f"{exc}; set [camera] line_l1 / region_a1 / region_a2 in "
-                                                  "legacy.toml") from None
+            except ValueError as exc:   # the geometry does not fit the image
+                raise LegacyFileError(path, f"{exc}; set [camera] line_l1 / region_a1 / region_a2 in "
+                                            "legacy.toml") from None
+            names.append(label)
     if jpeg:
         clock_s = np.asarray(clock)
         order = np.argsort(clock_s, kind="stable")

@@ -23,19 +23,20 @@ from drivers.config import ProtocolConfig
 from drivers.thermocouples import THERMOCOUPLES
 from rig_daq import __version__
 from rig_daq.protocol.phases import Phase
-from rig_daq.runfolder import COLUMNS, RUN_JSON, _write_json, utc_iso
+from rig_daq.runfolder import COLUMNS, RUN_JSON, utc_iso, write_json
 from rig_daq.thermal import tested_wheels
 
 from .align import Estimate, camera_offset, thermocouple_offset
 from .camera import read_camera
 from .mapping import load_map
-from .phases import braking_power, detect_phases
+from .phases import Phases, braking_power, detect_phases
 from .plc_log import read_plc_log
 from .sources import LegacyFileError, Source
 from .thermocouples import read_thermocouples
 
 SOURCES = ("thermocouples", "camera")   # the PLC log is the reference clock
 WARN_OFFSET_S = 30.0
+DISAGREE_S = 5.0                        # a given offset this far from the data's is pointed out
 CLOCK_SPAN_S = 1800.0                   # a camera with a clock is searched this far either side
 
 
@@ -79,12 +80,8 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _span(source: Source, offset: float) -> tuple[float, float]:
-    return float(source.clock_s[0] - offset), float(source.clock_s[-1] - offset)
-
-
 def _check_overlap(source: Source, offset: float, plc: Source) -> None:
-    low, high = _span(source, offset)
+    low, high = float(source.clock_s[0] - offset), float(source.clock_s[-1] - offset)
     if high < plc.clock_s[0] or low > plc.clock_s[-1]:
         when = lambda s: datetime.fromtimestamp(s, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")  # noqa: E731
         raise LegacyFileError(source.files[0], f"its {source.kind} ({when(low)} … {when(high)}) do not overlap the PLC "
@@ -132,8 +129,8 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
         first = aligned["thermocouples"] < aligned["thermocouples"][0] + 60.0
         ambient = float(np.mean([tc.values[n][first].mean() for n in tc.values]))
         ambient_from = "the thermocouples' first minute"
-    for kind in ("thermocouples", "camera"):
-        if {"thermocouples": tc, "camera": cam}[kind] is None:
+    for kind, source in (("thermocouples", tc), ("camera", cam)):
+        if source is None:
             warnings.append(f"no {kind} given: `rig-daq analyze` needs them")
     started = datetime.fromtimestamp(t0, UTC)
     run_id = f"{started:%Y%m%dT%H%M%SZ}-{request.wheel}-{request.braking_power_w:g}W-imported"
@@ -225,7 +222,7 @@ def _offset(given: float | None, found: Estimate, warnings: list[str], kind: str
     elif abs(used) > WARN_OFFSET_S:
         warnings.append(f"{kind}: its clock was {used:+.1f} s off the PLC's "
                         f"({'given' if given is not None else found.why})")
-    if given is not None and estimate is not None and abs(given - estimate) > 5.0:
+    if given is not None and estimate is not None and abs(given - estimate) > DISAGREE_S:
         warnings.append(f"{kind}: --offset {given:+.1f} s, the data suggest {estimate:+.1f} s")
     return used, record
 
@@ -238,8 +235,9 @@ def _durations(starts: dict[Phase, float], end: float) -> dict[str, float]:
 
 
 def _frame(t_s: np.ndarray, clock: np.ndarray, columns: tuple[str, ...], data: dict[str, Any]) -> pd.DataFrame:
+    """A run-folder table: t_s, utc as runfolder.utc_iso writes it (here for whole arrays), then ``columns``."""
     utc = np.datetime_as_string(np.round(clock * 1000).astype("int64").astype("datetime64[ms]"), unit="ms")
-    frame = pd.DataFrame({"t_s": np.round(t_s, 3), "utc": np.char.add(utc.astype(str), "Z")})
+    frame = pd.DataFrame({"t_s": np.round(t_s, 3), "utc": np.char.add(utc, "Z")})
     for name in columns[2:]:
         frame[name] = data.get(name, None)
     return frame
@@ -249,8 +247,9 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> None:
     frame.to_csv(path, index=False, float_format="%.4f", lineterminator="\n")
 
 
-def _write_folder(folder: Path, meta: dict[str, Any], t0: float, plc: Source, phases, braking_w, free_roll_w,
-                  tc: Source | None, cam: Source | None, aligned: dict[str, np.ndarray], warnings: list[str]) -> None:
+def _write_folder(folder: Path, meta: dict[str, Any], t0: float, plc: Source, phases: Phases, braking_w: np.ndarray,
+                  free_roll_w: np.ndarray, tc: Source | None, cam: Source | None, aligned: dict[str, np.ndarray],
+                  warnings: list[str]) -> None:
     folder.mkdir(parents=True)
     (folder / "camera").mkdir()
     names = phases.at(plc.clock_s)
@@ -259,9 +258,8 @@ def _write_folder(folder: Path, meta: dict[str, Any], t0: float, plc: Source, ph
     if tc is not None:
         clock = aligned["thermocouples"]
         data = {f"{n}_c": tc.values[n] for n in tc.values}
-        data.update({f"{n}_status": np.where(np.isfinite(tc.values[n]), "ok", "missing") for n in tc.values})
-        for name in THERMOCOUPLES:
-            data.setdefault(f"{name}_status", "absent")
+        for name in THERMOCOUPLES:   # the readers refuse empty cells; a junction the map leaves out is absent
+            data[f"{name}_status"] = "ok" if name in tc.values else "absent"
         _write_csv(folder / "thermocouples.csv", _frame(clock - t0, clock, COLUMNS["thermocouples.csv"], data))
     else:
         _write_csv(folder / "thermocouples.csv", pd.DataFrame(columns=list(COLUMNS["thermocouples.csv"])))
@@ -286,4 +284,4 @@ def _write_folder(folder: Path, meta: dict[str, Any], t0: float, plc: Source, ph
     clock = np.array([e[0] for e in events])
     _write_csv(folder / "events.csv", _frame(clock - t0, clock, COLUMNS["events.csv"],
                                              {"kind": [e[1] for e in events], "message": [e[2] for e in events]}))
-    _write_json(folder / RUN_JSON, meta)
+    write_json(folder / RUN_JSON, meta)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.config import ProtocolConfig
-from rig_daq.protocol.losses import LOSS_FIT_SKIP_S, LossFit
+from rig_daq.protocol.losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
 from rig_daq.protocol.phases import Phase
 
 from .sources import LegacyFileError, Source
@@ -27,11 +27,11 @@ PROTOCOL = ProtocolConfig()
 
 @dataclass(frozen=True)
 class Phases:
-    """Start of each phase on the PLC clock, and the free-roll power before brake-on."""
+    """Start of each phase on the PLC clock, and the free-roll power before brake-on (the mean of the
+    free roll's last minutes, as `rig-daq run` takes it)."""
 
     starts: dict[Phase, float]
     free_roll_w: float
-    step_w: float
     held_speed_kmh: float
     held_force_n: float | None
 
@@ -90,14 +90,14 @@ def detect_phases(plc: Source, protocol: ProtocolConfig = PROTOCOL) -> Phases:
                                     "speed (a free-roll-only test cannot be analysed)")
     up = int(crossing[0])
     before = (t >= t[up] - protocol.free_roll_average_min * 60) & (t < t[up]) & (np.arange(t.size) >= free)
-    free_roll_w = float(np.mean(power[before])) if before.any() else float(low)
-    step = float(np.median(power[up:up + 600])) - free_roll_w
+    level = float(np.mean(power[before])) if before.any() else float(low)   # before the step, to size it
+    step = float(np.median(power[up:up + 600])) - level
     on = up
-    while on > free and power[on - 1] > free_roll_w + STEP_STARTED * step:
+    while on > free and power[on - 1] > level + STEP_STARTED * step:
         on -= 1
     # the loop answers a new setpoint within about a row: the step was asked for before the last low row
     starts[Phase.BRAKING] = float(t[on - 1] - 0.5 * (t[on] - t[on - 1]))
-    after = np.flatnonzero((power[up:] < free_roll_w + STEP_ENDED * step)
+    after = np.flatnonzero((power[up:] < level + STEP_ENDED * step)
                            | (speed[up:] < v_held - protocol.speed_tolerance_kmh))
     if after.size:
         off = up + int(after[0])
@@ -108,7 +108,9 @@ def detect_phases(plc: Source, protocol: ProtocolConfig = PROTOCOL) -> Phases:
         done = np.flatnonzero(still)
         if done.size:
             starts[Phase.DONE] = float(t[off + int(done[0])])
-    return Phases(starts, free_roll_w, step, v_held, f_held)
+    in_free = (t >= starts[Phase.FREE_ROLL]) & (t < starts[Phase.BRAKING])
+    window = in_free & (t >= t[in_free][-1] - protocol.free_roll_average_min * 60)
+    return Phases(starts, float(power[window].mean()), v_held, f_held)
 
 
 def braking_power(plc: Source, phases: Phases, tyre_clock: np.ndarray | None, tyre_c: np.ndarray | None,
@@ -118,24 +120,20 @@ def braking_power(plc: Source, phases: Phases, tyre_clock: np.ndarray | None, ty
     on = phases.starts[Phase.BRAKING]
     off = phases.starts.get(Phase.STOPPING, np.inf)
     free = phases.starts[Phase.FREE_ROLL]
-    in_free = (t >= free) & (t < on)
-    last = t[in_free][-1]
-    window = in_free & (t >= last - protocol.free_roll_average_min * 60)
-    free_roll_w = float(power[window].mean())
+    free_roll_w = phases.free_roll_w
     tyre = np.full(t.size, np.nan)
     if tyre_clock is not None and tyre_clock.size:
         latest = np.searchsorted(tyre_clock, t, side="right") - 1   # the last image at or before each row
         tyre = np.where(latest >= 0, tyre_c[np.clip(latest, 0, None)], np.nan)
     fit = LossFit()
-    for x, y in zip(tyre[in_free & (t - free >= LOSS_FIT_SKIP_S)], power[in_free & (t - free >= LOSS_FIT_SKIP_S)],
-                    strict=True):
-        if np.isfinite(x):
-            fit.add(float(x), float(y))
+    fitted = (t >= free + LOSS_FIT_SKIP_S) & (t < on) & np.isfinite(tyre)
+    for x, y in zip(tyre[fitted], power[fitted], strict=True):
+        fit.add(float(x), float(y))
     slope = fit.slope()
     reference = tyre[np.searchsorted(t, on, side="right") - 1] if np.isfinite(tyre).any() else np.nan
     braking = (t >= on) & (t < off)
-    losses = free_roll_w + (slope * (tyre - reference) if np.isfinite(reference) else 0.0)
-    losses = np.where(np.isfinite(losses), losses, free_roll_w)
+    losses = free_roll_losses_w(free_roll_w, slope, reference, tyre) if np.isfinite(reference) else np.nan
+    losses = np.where(np.isfinite(losses), losses, free_roll_w)   # no tyre reading yet: the mean alone
     braking_w = np.where(braking, power - losses, np.nan)
     free_roll = np.where(braking, losses, np.nan)
     info = {"free_roll_power_w": round(free_roll_w, 2), "w_per_tyre_c": round(slope, 3),

@@ -31,9 +31,6 @@ class Source:
     has_clock: bool = True
     extra: dict[str, Any] = field(default_factory=dict)
 
-    def __len__(self) -> int:
-        return int(self.clock_s.size)
-
 
 def local_epoch(moment: datetime, zone: ZoneInfo) -> float:
     """Seconds since 1970 of a wall-clock time read in ``zone`` (an aware time keeps its own)."""

@@ -40,7 +40,7 @@ def read_table(path: Path, time_column: str, time_format: str, columns: dict[str
         raise LegacyFileError(path, f"no column {', '.join(map(repr, missing))} in the header (it has "
                                     f"{', '.join(map(repr, names))}); name the columns in legacy.toml", 1)
     try:
-        frame = pd.read_csv(path, sep=sep, decimal=decimal, usecols=list(wanted), dtype=str,
+        frame = pd.read_csv(path, sep=sep, usecols=list(wanted), dtype=str,   # text: numbers are parsed below
                             skipinitialspace=True, encoding="utf-8-sig", keep_default_na=False)
     except (pd.errors.ParserError, ValueError) as exc:
         raise LegacyFileError(path, f"not a readable CSV {what} ({exc})") from None

@@ -28,7 +28,7 @@ from rig_daq.runfolder import RunFolder
 
 from .checks import run_checks
 from .disk import MB, free_bytes
-from .losses import LOSS_FIT_SKIP_S, LossFit
+from .losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
 from .phases import NEXT, Phase
 from .request import TestRequest, validate
 from .safety import Abort, Safety, safety_table
@@ -405,7 +405,7 @@ class AlpineTest:
         tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
         if tyre is None or self._loss_reference_c is None:
             return self.free_roll_power_w
-        return self.free_roll_power_w + self._loss_slope_w_per_c * (tyre - self._loss_reference_c)
+        return free_roll_losses_w(self.free_roll_power_w, self._loss_slope_w_per_c, self._loss_reference_c, tyre)
 
     def _release_brake(self) -> None:
         self.io.plc.write_commands(brake_loop_on=False)

@@ -8,6 +8,12 @@ LOSS_FIT_SKIP_S = 300.0      # spin-up transients out of the free-roll loss fit
 LOSS_FIT_MIN_SPAN_C = 2.0    # below this tyre-temperature spread the losses are taken as constant
 
 
+def free_roll_losses_w(free_roll_w: float, slope_w_per_c: float, reference_tyre_c: float, tyre_c: object) -> object:
+    """The free-roll losses at tyre temperature ``tyre_c`` (a number or an array): the end-of-free-roll
+    power moved along the fitted slope. SPEC 2: they fall as the rig warms."""
+    return free_roll_w + slope_w_per_c * (tyre_c - reference_tyre_c)
+
+
 class LossFit:
     """Least-squares line of free-roll driving power against tyre temperature, in O(1) memory."""
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from plc_sim.legacy_export import export_run
+from tests.protocol.test_disk import small_disk  # noqa: F401  (fixture: a real small disk)
 
 from .conftest import import_args, run_cli
 
@@ -127,3 +128,13 @@ def test_a_clock_far_off_is_warned_and_can_be_given(legacy_files: dict, sim_runs
     assert found and float(found.group(1)) == pytest.approx(truth["camera"], abs=1.0), given.stdout
     meta = json.loads((next((tmp_path / "given").iterdir()) / "run.json").read_text())
     assert meta["imported"]["offsets"]["camera"]["used_s"] == -20.0
+
+
+def test_a_disk_that_fills_while_writing_leaves_nothing(legacy_files: dict, sim_map: Path, small_disk) -> None:  # noqa: F811
+    """The import is checked, then written under a hidden name: a disk too small for the run folder
+    (a 2 MB tmpfs; the thermocouples alone are larger) ends in exit 1 and no folder, half or whole."""
+    out = small_disk(2)
+    done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out))
+    assert done.returncode == 1, (done.stdout, done.stderr)
+    assert "No space left on device" in done.stderr
+    assert list(out.iterdir()) == []

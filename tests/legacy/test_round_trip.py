@@ -14,16 +14,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from plc_sim.legacy_export import export_run
+from plc_sim.legacy_export import epoch_s, export_run
 from rig_daq.live_history import from_run_folder
 
 from .conftest import import_args, run_cli
 
 OFFSETS = {"thermocouples": -3.0, "camera": 7.0}
-
-
-def _epoch(utc: pd.Series) -> np.ndarray:
-    return pd.to_datetime(utc, utc=True).to_numpy(dtype="datetime64[ns]").astype(np.int64) / 1e9
 
 
 def _import(run: Path, wheel: str, sim_map: Path, tmp: Path, **formats: object) -> tuple[dict, Path, dict]:
@@ -71,7 +67,7 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
         assert len(a) == len(b), name
         tolerance = 2e-3 if name == "thermal" and formats["camera"] != "jpeg" else 1e-4   # CSV exports: 3 decimals
         np.testing.assert_allclose(b[columns].to_numpy(), a[columns].to_numpy(), atol=tolerance, err_msg=name)
-        moved = _epoch(b["utc"]) - (_epoch(a["utc"]) + shift)
+        moved = epoch_s(b["utc"]) - (epoch_s(a["utc"]) + shift)
         if name == "thermal":
             # the original logged each image when it noticed it (the first at 1 s, others a poll or
             # two late); the import has when the camera took it
@@ -88,7 +84,7 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
     # the phases within a few seconds
     def phase_times(events: pd.DataFrame, extra: float = 0.0) -> dict[str, float]:
         phases = events[events["kind"] == "phase"]
-        return dict(zip(phases["message"], _epoch(phases["utc"]) + extra, strict=True))
+        return dict(zip(phases["message"], epoch_s(phases["utc"]) + extra, strict=True))
 
     found, truth = phase_times(imported["events"]), phase_times(original["events"], shift)
     for phase in ("loading", "spin-up", "free-roll", "braking", "stopping", "done"):
