@@ -7,7 +7,7 @@ minute per annealing solution in MATLAB (target: lsq under 2 s); then one anneal
 the plain cost (Problem.rmse, the code before fastcost.py) against the fast one, same seed, same
 run: their times, the ratio (target ≥ 10×), against MATLAB (target ≥ 20×), and whether they agree;
 then the wall time of a campaign of N solutions on a local Dask cluster of this machine's cores
-(SPEC 4.2 ran 100), against N one-at-a-time solutions and against MATLAB's N minutes.
+(spec §4.2 ran 100), against N one-at-a-time solutions and against MATLAB's N minutes.
 
     python bench/fit.py [--seed 1] [--campaign 100]
 """
@@ -21,12 +21,12 @@ import time
 
 import numpy as np
 
-from plc_sim.synth import synthesize_run
 from rig_daq.analysis.campaign import anneal_campaign, progress_bar
 from rig_daq.analysis.fastcost import FastCost
 from rig_daq.analysis.fit import Problem, anneal_once, fit_anneal, fit_lsq
 from rig_daq.analysis.runs import load_run, power_average
 from rig_daq.thermal import WheelModel, wheel_parameters
+from rig_testdata.synth import synthesize_run
 
 MATLAB_ANNEAL_S = 60.0
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")

@@ -1,7 +1,7 @@
 """Importing an 8 h test of the old rig (`rig-daq import`) against reading the same files with pandas alone.
 
 A full simulated 8 h test (288,000 thermocouple rows, 960 images) is written in the old rig's
-formats (plc_sim.legacy_export: LabVIEW LVM, PLC GUI CSV, FLIR Tools CSV exports and radiometric
+formats (rig_testdata.legacy_export: LabVIEW LVM, PLC GUI CSV, FLIR Tools CSV exports and radiometric
 JPEGs), then imported; the peer is pandas.read_csv on the same LVM, PLC and CSV files, which only
 parses them (no times, checks, statistics, alignment or run folder). Prints both wall times and
 their ratio (target: import ≤ 3× pandas), the JPEG import beside it, and the stages.
@@ -26,9 +26,9 @@ from _timing import machine, median_time
 
 from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
-from plc_sim.legacy_export import export_run
 from plc_sim.rig import scaled_camera
 from rig_daq.legacy.importer import ImportRequest, import_test
+from rig_testdata.legacy_export import export_run
 
 
 def _lvm_header_lines(path: Path) -> int:

@@ -22,8 +22,8 @@ from pathlib import Path
 
 from wire_floor import measure as wire_floor
 
-from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.rig.simulated import simulated_rig
 
 
 def rss_mb(pid: int | str = "self") -> float:

@@ -3,7 +3,7 @@
 Same system (dT/dt = -B⁻¹A·T + B⁻¹C), same input (braking power 2.5 kW from the free-roll steady
 state, constant loads as a second input held at 1), same grids (30 s and 1 s). Prints wall times
 (median of repeats), the speed ratio against each peer and the largest difference in °C.
-A second table runs the SPEC 2 drift (2506 → 2703 W, held over each interval) against lsim with
+A second table runs the spec §2 drift (2506 → 2703 W, held over each interval) against lsim with
 zero-order hold only: python-control interpolates inputs linearly, so it solves another problem.
 
     python bench/simulate.py [--repeats N]
@@ -72,7 +72,7 @@ def main() -> None:
           f"median {statistics.median(ratios_control):.1f}×")
     print(f"largest difference: {worst:.2e} °C (target < 1e-6 °C)")
     print()
-    print("SPEC 2 drift profile (array input, zero-order hold), against scipy.signal.lsim")
+    print("spec §2 drift profile (array input, zero-order hold), against scipy.signal.lsim")
     print(f"{'wheel':18s} {'grid':>5s} {'ours ms':>8s} {'lsim ms':>8s} {'×lsim':>6s} {'max Δ °C':>9s}")
     drift_ratios = []
     for name in all_wheels():

@@ -1,4 +1,4 @@
-"""The one clock: every time-dependent piece takes one (DESIGN.md), never time.time() directly."""
+"""The one clock: every time-dependent piece takes one, never time.time() directly (docs/design-notes.md)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,10 @@
-"""The rig configuration (rig.toml): addresses, register maps, camera geometry, rig limits.
+"""The wires' sections of rig.toml: addresses, register maps, camera geometry, rig limits.
 
-Sites differ, so everything a site may change lives here rather than in code. Every section
-has defaults that match the built-in simulator; `load_config` reports the offending key.
+Sites differ, so everything a site may change lives in rig.toml rather than in code. Each driver's
+section is a dataclass here with defaults that match the built-in simulator, and every setting
+carries what it allows (`setting`: a range, a choice); `build_section` refuses anything else,
+naming `[section].key`, the value and what is allowed. The application owns the whole file
+(`rig_daq.config`: the protocol's and the service's sections, and the loader).
 """
 
 from __future__ import annotations
@@ -19,6 +22,58 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A rig configuration that cannot be used, naming the key."""
+
+
+@dataclass(frozen=True)
+class Allowed:
+    """What a setting may be: a range (each end closed or open, None for none) or a set of choices."""
+
+    low: float | None = None
+    high: float | None = None
+    unit: str = ""
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+
+    def words(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        unit = f" {self.unit}" if self.unit else ""
+        if self.high is None:
+            return f"{'>' if self.low_open else '>='} {self.low:g}{unit}"
+        if self.low is None:
+            return f"{'<' if self.high_open else '<='} {self.high:g}{unit}"
+        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}{unit}"
+
+    def admits(self, value: Any) -> bool:
+        if self.choices:
+            return value in self.choices
+        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+            return False
+        return not (self.high is not None and (value >= self.high if self.high_open else value > self.high))
+
+
+def setting(default: Any, low: float | None = None, high: float | None = None, unit: str = "", *,
+            low_open: bool = False, high_open: bool = False, choices: tuple[str, ...] = ()) -> Any:
+    """A dataclass field with what it allows (`build_section` checks it)."""
+    return field(default=default, metadata={"allowed": Allowed(low, high, unit, low_open, high_open, choices)})
+
+
+def positive(default: float, unit: str, high: float | None = None) -> Any:
+    """A setting that must be > 0 (an interval, a hold time, a rate), and at most ``high``."""
+    return setting(default, 0.0, high, unit, low_open=True)
+
+
+def allowed(cls: type, name: str) -> Allowed | None:
+    return next((f.metadata.get("allowed") for f in dataclasses.fields(cls) if f.name == name), None)
+
+
+def check_value(key: str, value: Any, rule: Allowed | None) -> None:
+    """ConfigError naming ``key`` (as [section].key), the value and what is allowed."""
+    if rule is None or value is None or rule.admits(value):
+        return
+    shown = f"{value:g} {rule.unit}".rstrip() if isinstance(value, int | float) else repr(value)
+    raise ConfigError(f"{key} = {shown}: must be {rule.words()}")
 
 
 @dataclass(frozen=True)
@@ -52,14 +107,14 @@ class PlcConfig:
     """The S7-1200 (CPU 1212C): PUT/GET enabled, non-optimised DBs (see drivers/s7/dbmap.py)."""
 
     host: str = "127.0.0.1"
-    port: int = 102
-    rack: int = 0
-    slot: int = 1
-    connect_timeout_s: float = 2.0
-    read_timeout_s: float = 1.0
-    reconnect_attempts: int = 3
-    reconnect_delay_s: float = 0.5
-    reconnect_backoff: float = 2.0
+    port: int = setting(102, 1, 65535)
+    rack: int = setting(0, 0, 7)
+    slot: int = setting(1, 0, 31)
+    connect_timeout_s: float = positive(2.0, "s", 60.0)
+    read_timeout_s: float = positive(1.0, "s", 10.0)       # under the PLC monitor's hold (spec §2 watchdog: 2 s)
+    reconnect_attempts: int = setting(3, 0, 100)
+    reconnect_delay_s: float = positive(0.5, "s", 60.0)
+    reconnect_backoff: float = setting(2.0, 1.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -67,14 +122,14 @@ class LoadCellConfig:
     """SIWAREX WP231 process value over Modbus TCP; the register map is the site's."""
 
     host: str = "127.0.0.1"
-    port: int = 502
-    device_id: int = 1
-    register: int = 100
-    register_type: str = "holding"      # holding | input
-    data_type: str = "float32"          # float32 | int32 | uint32 | int16 | uint16
-    word_order: str = "big"             # big | little
-    scale: float = 9.80665              # N per register unit (the WP231 reports kg)
-    timeout_s: float = 1.0
+    port: int = setting(502, 1, 65535)
+    device_id: int = setting(1, 0, 247)                 # Modbus unit identifiers
+    register: int = setting(100, 0, 65535)
+    register_type: str = setting("holding", choices=("holding", "input"))
+    data_type: str = setting("float32", choices=("float32", "int32", "uint32", "int16", "uint16"))
+    word_order: str = setting("big", choices=("big", "little"))
+    scale: float = setting(9.80665, 0.0, unit="N per register unit", low_open=True)   # the WP231 reports kg
+    timeout_s: float = positive(1.0, "s", 10.0)
 
 
 @dataclass(frozen=True)
@@ -84,11 +139,11 @@ class CanThermocoupleConfig:
 
     interface: str = "socketcan"
     channel: str = "can0"
-    bitrate: int = 500000
+    bitrate: int = setting(500000, 10000, 1000000, "bit/s")
     channels: dict[str, str] = field(default_factory=lambda: {"beam": "TL", "shoe": "TR", "bolt": "BL"})
     frame_ids: dict[str, int] = field(default_factory=dict)
     dbc: str | None = None
-    frame_timeout_s: float = 1.0
+    frame_timeout_s: float = positive(1.0, "s", 10.0)
     options: dict[str, Any] = field(default_factory=dict)   # extra python-can Bus arguments (host, port…)
 
 
@@ -98,8 +153,7 @@ class NiThermocoupleConfig:
 
     channels: dict[str, str] = field(default_factory=lambda: {
         "beam": "SC1Mod1/ai0", "shoe": "SC1Mod1/ai1", "bolt": "SC1Mod1/ai2"})
-    cold_junction_channel: str = "SC1Mod1/_cjTemp"
-    rate_hz: float = 10.0
+    cold_junction_channel: str = "SC1Mod1/_cjTemp"   # the SCXI-1303's sensor, read as a channel of its own
 
 
 @dataclass(frozen=True)
@@ -108,66 +162,34 @@ class CameraConfig:
 
     export_dir: str = "camera"
     pattern: str = "*.jpg"
-    interval_s: float = 30.0
-    emissivity: float | None = None          # None: as stored in each file
-    reflected_c: float | None = None
+    interval_s: float = positive(30.0, "s", 3600.0)
+    emissivity: float | None = setting(None, 0.0, 1.0, low_open=True)   # None: as stored in each file
+    reflected_c: float | None = setting(None, -50.0, 500.0, "°C")
     line_l1: tuple[tuple[int, int], tuple[int, int]] = ((320, 300), (320, 460))   # bead → tread
     region_a1: tuple[int, int, int, int] = (280, 300, 80, 24)   # x, y, width, height: band near the bead
     region_a2: tuple[int, int, int, int] = (280, 262, 80, 24)   # outer rim edge
 
 
 @dataclass(frozen=True)
-class ProtocolConfig:
-    """The alpine-braking protocol (SPEC 2), its abort limits and tolerances (the safety table's)."""
+class WireConfig:
+    """The rig's wires and what they may be asked for: what a driver or the simulator needs of rig.toml."""
 
-    brake_limit_c: float = 300.0             # SPEC 2: stop above this brake (shoe) temperature
-    tyre_limit_c: float = 80.0               # SPEC 2: stop above this average tyre temperature
-    speed_kmh: float = 20.0
-    axle_force_n: float = 20000.0
-    free_roll_h: float = 4.0
-    braking_h: float = 4.0
-    max_braking_power_w: float = 4000.0      # SPEC 2: limited to 4 kW for safety
-    load_tolerance_pct: float = 2.0          # to reach before going on
-    load_fault_pct: float = 5.0              # sustained deviation that aborts
-    load_fault_s: float = 10.0
-    speed_tolerance_kmh: float = 0.5
-    settle_s: float = 5.0                    # a target must hold this long to count as reached
-    reach_timeout_s: float = 180.0
-    free_roll_average_min: float = 10.0      # free-roll power = mean of this last stretch
-    plc_lost_abort_s: float = 5.0
-    plc_frozen_s: float = 3.0                # DB12's scan counter unchanged this long: the PLC is not running
-    loadcell_silent_s: float = 10.0
-    camera_silent_intervals: float = 2.0
-    ppr_saturated_abort_s: float = 30.0
-    thermocouple_source: str = "can"         # can | ni
-
-
-@dataclass(frozen=True)
-class ServiceConfig:
-    """`rig-daq serve`: where runs go and how clients prove who they are."""
-
-    data_dir: str = "runs"
-    host: str = "127.0.0.1"
-    port: int = 8000
-    token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins
-
-
-@dataclass(frozen=True)
-class RigConfig:
     plc: PlcConfig = PlcConfig()
     limits: RigLimits = RigLimits()
     loadcell: LoadCellConfig = LoadCellConfig()
     can_thermocouples: CanThermocoupleConfig = CanThermocoupleConfig()
     ni_thermocouples: NiThermocoupleConfig = NiThermocoupleConfig()
     camera: CameraConfig = CameraConfig()
-    protocol: ProtocolConfig = ProtocolConfig()
-    service: ServiceConfig = ServiceConfig()
 
-
+    def wires(self) -> WireConfig:
+        """The wire sections alone (a RigConfig's, for the simulator's processes)."""
+        return WireConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(WireConfig)})
 
 
 def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
-    """An instance of the dataclass ``cls`` from a TOML table; ConfigError names a bad key as [where].key."""
+    """An instance of the dataclass ``cls`` from a TOML table; ConfigError names a bad key as [where].key.
+
+    Types first, then each setting's `Allowed`, then the section's own ``check()`` (rules across keys)."""
     if not isinstance(raw, dict):
         raise ConfigError(f"[{where}] must be a table")
     known = {f.name: f for f in dataclasses.fields(cls)}
@@ -179,11 +201,13 @@ def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
     default = cls()
     for name, value in raw.items():
         current = getattr(default, name)
-        key = f"{where}.{name}"
+        key = f"[{where}].{name}"
         if isinstance(current, Range):
             if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int | float) for v in value)
                     and value[0] <= value[1]):
                 raise ConfigError(f"{key} must be [low, high] in {current.unit}, got {value!r}")
+            if not all(math.isfinite(v) and v >= 0 for v in value):
+                raise ConfigError(f"{key} must be finite and >= 0 {current.unit}, got {value!r}")
             values[name] = Range(float(value[0]), float(value[1]), current.unit)
         elif isinstance(current, tuple):
             values[name] = _tuple_like(current, value, key)
@@ -194,20 +218,29 @@ def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
                     raise ConfigError(f"{key} must be a str, got {value!r}")
                 values[name] = value
                 continue
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"{key} must be a number, got {value!r}")
-            values[name] = float(value)
+            values[name] = _number(key, value, float)
         elif isinstance(current, bool | str | dict):
             if not isinstance(value, type(current)):
                 raise ConfigError(f"{key} must be a {type(current).__name__}, got {value!r}")
             values[name] = value
         elif isinstance(current, int | float):
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ConfigError(f"{key} must be a number, got {value!r}")
-            values[name] = type(current)(value)
+            values[name] = _number(key, value, type(current))
         else:
             values[name] = value
-    return dataclasses.replace(default, **values)
+        check_value(key, values[name], known[name].metadata.get("allowed"))
+    section = dataclasses.replace(default, **values)
+    check = getattr(section, "check", None)
+    if check is not None:
+        check(where)
+    return section
+
+
+def _number(key: str, value: Any, kind: type) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{key} must be a number, got {value!r}")
+    if kind is int and not float(value).is_integer():
+        raise ConfigError(f"{key} must be a whole number, got {value!r}")
+    return kind(value)
 
 
 def _tuple_like(template: tuple, value: Any, key: str) -> tuple:
@@ -237,11 +270,6 @@ def build_document(cls: type[T], raw: dict[str, Any]) -> T:
     return dataclasses.replace(defaults, **sections)
 
 
-def parse_config(raw: dict[str, Any]) -> RigConfig:
-    """A RigConfig from a parsed TOML document."""
-    return build_document(RigConfig, raw)
-
-
 def load_toml(path: str | Path, what: str, parse: Callable[[dict[str, Any]], T]) -> T:
     """``parse`` of a TOML file; a missing file, bad TOML or a bad key is a ConfigError naming the file."""
     path = Path(path)
@@ -255,8 +283,3 @@ def load_toml(path: str | Path, what: str, parse: Callable[[dict[str, Any]], T])
         return parse(raw)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-
-
-def load_config(path: str | Path) -> RigConfig:
-    """Read rig.toml; a missing file or a bad key is a ConfigError naming it."""
-    return load_toml(path, "config file", parse_config)

@@ -14,8 +14,8 @@ import signal
 import sys
 import threading
 
-from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, RigConfig
-from rig_daq.thermal import all_wheels
+from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, WireConfig
+from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels
 
 from .clock import ScaledClock
 from .rig import SimOptions, SimulatedRig, scaled_camera
@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m plc_sim", description="the simulated brake test rig")
     parser.add_argument("--wheel", choices=all_wheels(), default="dual-steel")
     parser.add_argument("--dof", type=int, choices=(4, 5), default=4)
-    parser.add_argument("--ambient", type=float, default=25.0, metavar="C")
+    parser.add_argument("--ambient", type=float, default=DEFAULT_AMBIENT_C, metavar="C")
     parser.add_argument("--bind", default="127.0.0.1", metavar="ADDRESS",
                         help="address the S7 and Modbus servers listen on (default loopback only)")
     parser.add_argument("--s7-port", type=int, default=10102)
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.speed <= 0:
         parser.error("--speed must be > 0")
     camera = scaled_camera(CameraConfig(export_dir=args.export_dir), width, height)
-    config = RigConfig(plc=PlcConfig(host=args.bind, port=args.s7_port),
+    config = WireConfig(plc=PlcConfig(host=args.bind, port=args.s7_port),
                        loadcell=LoadCellConfig(host=args.bind, port=args.modbus_port),
                        camera=camera)
     options = SimOptions(wheel=args.wheel, dof=args.dof, ambient_c=args.ambient, seed=args.seed,

@@ -1,5 +1,6 @@
 """Fault drills: a named simulator fault at a test time, `KIND@WHEN`, for `rig-daq run --sim --fault`
-and `POST /runs` with `faults` on a service that runs the simulator.
+and `POST /runs` with `faults` on a service that runs the simulator (fired by
+`rig_daq.rig.simulated.DrillSchedule`).
 
 WHEN is test time (`5h`, `90m`, `30s`) or relative to the start of a phase (`braking+5m`,
 `free-roll`). A drill fires once, when its time comes, and is written to events.csv.
@@ -89,22 +90,3 @@ def parse_drills(specs: Iterable[str], free_roll_h: float | None = None, braking
         if length is not None and d.offset_s >= length * 3600:
             raise DrillError(f"fault {d.spec!r} comes after the end of {d.phase} ({length:g} h): it would never fire")
     return drills
-
-
-class DrillSchedule:
-    """A hook for AlpineTest: fires each drill on the simulator when it is due."""
-
-    def __init__(self, drills: Iterable[Drill], simulator: Any) -> None:
-        self.pending = list(drills)
-        self.simulator = simulator
-        self.fired: list[dict[str, Any]] = []
-
-    def __call__(self, test: Any) -> None:
-        if not self.pending or test.stopping:
-            return
-        for drill in [d for d in self.pending if d.due(test.phase.value, test.phase_started, test.t)]:
-            self.pending.remove(drill)
-            test.folder.event(test.t, "drill", f"fault drill {drill.spec}: {drill.what}")
-            DRILLS[drill.kind][1](self.simulator)
-            self.fired.append({"fault": drill.spec, "t_s": round(test.t, 1)})
-            test.folder.save(drills_fired=list(self.fired))

@@ -1,6 +1,6 @@
-"""The simulated rig and the drivers connected to it: what `--sim` runs (the CLI, the service, the
-tests, the benches). The simulator starts on free loopback ports and the drivers are pointed at
-it, so every value still crosses a real socket or bus.
+"""The simulated rig on free loopback ports, and the drivers' sections pointed at it: what `--sim`
+starts (the CLI, the service, the tests, the benches). Every value still crosses a real socket or
+bus; the product composes its drivers on top (`rig_daq.rig.simulated`).
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ import tempfile
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 from drivers.clock import Clock
-from drivers.config import CameraConfig, RigConfig
-from rig_daq.acquisition import RigIO, connect_rig
+from drivers.config import CameraConfig, WireConfig
 
 from .rig import SimOptions, scaled_camera
 
@@ -33,18 +33,32 @@ def free_port() -> int:
 SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
 
 
+@dataclass
+class Simulator:
+    """A running simulated rig: the wires to reach it, its handle (faults, snapshot()) and its clock."""
+
+    wires: WireConfig
+    rig: Any            # plc_sim.rig.SimulatedRig, or plc_sim.process.RemoteRig with ``process``
+    clock: Clock
+    process: bool
+
+    def start(self) -> None:
+        """Let the simulator's processes run (once the drivers are connected)."""
+        if self.process:
+            self.rig.run()
+
+
 @contextmanager
-def simulated_rig(base: RigConfig | None = None, speed: float | None = None, process: bool = False,
-                  **options: Any) -> Iterator[RigIO]:
-    """The simulator and the drivers connected to it.
+def simulator(base: WireConfig | None = None, speed: float | None = None, process: bool = False,
+              **options: Any) -> Iterator[Simulator]:
+    """The simulator on loopback, and ``base``'s wire sections pointed at it.
 
     ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
     runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in
     processes of its own (plc_sim.process; POSIX only, elsewhere it stays in-process), CAN then
-    over loopback socketcand; ``io.simulator`` is then a plc_sim.process.RemoteRig (faults and
-    snapshot()), else the SimulatedRig itself.
+    over loopback socketcand.
     """
-    base = base or RigConfig()
+    base = (base or WireConfig()).wires()
     options = {**SERVICE_SIM_DEFAULTS, **options}
     process = process and os.name == "posix"
     with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
@@ -59,28 +73,20 @@ def simulated_rig(base: RigConfig | None = None, speed: float | None = None, pro
             channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
             can = dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel, options={})
             options.update(can_channel=channel)
-        config = dataclasses.replace(
+        wires = dataclasses.replace(
             base,
             plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
                                     reconnect_attempts=2, reconnect_delay_s=0.1),
             loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
             can_thermocouples=can,
             camera=camera,
-            protocol=dataclasses.replace(base.protocol, thermocouple_source="can"),
         )
-        with _simulator(config, SimOptions(**options), speed, process) as (rig, clock):
-            io = connect_rig(config, clock)
-            io.simulator = rig
-            try:
-                if process:
-                    rig.run()
-                yield io
-            finally:
-                io.close()
+        with _simulator(wires, SimOptions(**options), speed, process) as (rig, clock):
+            yield Simulator(wires, rig, clock, process)
 
 
 @contextmanager
-def _simulator(config: RigConfig, options: Any, speed: float | None, process: bool) -> Iterator[tuple[Any, Clock]]:
+def _simulator(config: WireConfig, options: Any, speed: float | None, process: bool) -> Iterator[tuple[Any, Clock]]:
     if process:
         from .process import ProcessSimClock, RemoteRig
 

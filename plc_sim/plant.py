@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from rig_daq.thermal import max_tyre_model, profiles, wheel_model, wheel_spec
+from rig_daq.thermal import DEFAULT_AMBIENT_C, max_tyre_model, profiles, wheel_model, wheel_spec
 from rig_daq.thermal.max_tyre import MaxTyreModel
 from rig_daq.thermal.parameters import derivation, tested_wheels
 
@@ -48,7 +48,7 @@ def wheel_radius_m(wheel: str) -> float:
 
 
 def driveline_slope_w_per_c(wheel: str) -> float:
-    """How fast the driveline losses fall as the tyre warms (W/°C), from the drift of SPEC 2.
+    """How fast the driveline losses fall as the tyre warms (W/°C), from the drift of spec §2.
 
     The measured braking power under constant driving power rose from ``start`` to ``at_4h``; the
     model under that linear drift gives the tyre's rise over the same 4 h; their ratio is the
@@ -65,7 +65,7 @@ def driveline_slope_w_per_c(wheel: str) -> float:
 
 
 def max_tyre_for(wheel: str) -> MaxTyreModel:
-    """SPEC 5 fit; derived wheels have none, so they use their references' mean (a stand-in)."""
+    """spec §5 fit; derived wheels have none, so they use their references' mean (a stand-in)."""
     if wheel in tested_wheels():
         return max_tyre_model(wheel)
     fits = [max_tyre_model(w) for w in reference_wheels(wheel)]
@@ -85,7 +85,7 @@ class PlantInputs:
 class Plant:
     """True state of the rig; `step(dt, inputs)` advances it."""
 
-    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = 25.0) -> None:
+    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C) -> None:
         c = constants()
         self.wheel = wheel
         self.model = wheel_model(wheel, dof=dof)
@@ -147,7 +147,7 @@ class Plant:
 
     @property
     def max_tyre_c(self) -> float:
-        """Region A1: the tyre average until the brakes first act, then base + SPEC 5 rise."""
+        """Region A1: the tyre average until the brakes first act, then base + spec §5 rise."""
         if self._max_tyre_base_c is None:
             return self.temperature("tyre")
         return self._max_tyre_base_c + float(self._max_tyre_state[1])
@@ -196,7 +196,7 @@ class Plant:
                 return
             self._max_tyre_base_c = self.temperature("tyre")
         m = self.max_tyre
-        # the two cascaded lags of SPEC 5, exact for the held input (x1 → x2, both from rest)
+        # the two cascaded lags of spec §5, exact for the held input (x1 → x2, both from rest)
         a1, a2 = math.exp(-dt_s / m.tau1_s), math.exp(-dt_s / m.tau2_s)
         x1, x2 = self._max_tyre_state
         u = braking_power_w / m.K_w_per_c

@@ -21,7 +21,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from drivers.config import RigConfig
+from drivers.config import WireConfig
 
 from . import servers
 from .child import Child, SimulatorGone, answer, connection_from_argv
@@ -110,7 +110,7 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
 class RemoteRig:
     """The parent's handle on the simulator processes: start, fault injection, state, stop."""
 
-    def __init__(self, config: RigConfig, options: SimOptions, lead_s: float = 0.8, sync_s: float = 1.0,
+    def __init__(self, config: WireConfig, options: SimOptions, lead_s: float = 0.8, sync_s: float = 1.0,
                  pin_cpus: bool = True) -> None:
         """``pin_cpus``: put the calling thread (the one that runs the test) and the servers on
         one CPU and the scan loop on another (Linux, two CPUs or more); undone by close()."""

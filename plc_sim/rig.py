@@ -11,7 +11,8 @@ import can
 import numpy as np
 
 from drivers.camera.regions import TyreGeometry
-from drivers.config import CameraConfig, RigConfig
+from drivers.config import CameraConfig, WireConfig
+from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .can_module import CanModuleSender
 from .flir_export import write_flir_jpeg
@@ -28,7 +29,7 @@ from .socketcand import SocketcandServer
 class SimOptions:
     wheel: str = "dual-steel"
     dof: int = 4
-    ambient_c: float = 25.0
+    ambient_c: float = DEFAULT_AMBIENT_C
     seed: int = 0
     scan_s: float | None = None               # default: plant.toml [scan] period_s
     camera_size: tuple[int, int] = (640, 480)  # width, height (T640)
@@ -66,7 +67,7 @@ class RigFaults:
 class SimulatedRig:
     """Servers answer on ``config``'s ports and folders; the service connects as to the real rig."""
 
-    def __init__(self, config: RigConfig, options: SimOptions | None = None,
+    def __init__(self, config: WireConfig, options: SimOptions | None = None,
                  memory: SharedMemory | None = None) -> None:
         """``memory``: the PLC's DBs and the load cell's force live there, served by plc_sim.servers
         in another process, instead of by servers started here."""

@@ -14,7 +14,7 @@ from .plant import Plant, constants
 
 
 class Thermocouples:
-    """Beam at the hot end (SPEC 4 weighting), shoe on the inner face, axle bolt; each with a
+    """Beam at the hot end (spec §4 weighting), shoe on the inner face, axle bolt; each with a
     fixed offset within the rated accuracy and noise."""
 
     def __init__(self, rng: np.random.Generator) -> None:
@@ -22,7 +22,7 @@ class Thermocouples:
         self.rng = rng
         self.noise_c = s["thermocouple_noise_c"]
         self.offset_c = dict(zip(THERMOCOUPLES, rng.uniform(-1, 1, 3) * s["thermocouple_accuracy_c"], strict=True))
-        weights = spec_weights()   # SPEC 4: beam average = W_b·measured + (1 − W_b)·T_ref
+        weights = spec_weights()   # spec §4: beam average = W_b·measured + (1 − W_b)·T_ref
         self.beam_weight = weights["W_b"]
         self.beam_reference_c = weights["reference_c"]
         self.bolt_fraction = s["bolt_fraction"]

@@ -10,7 +10,7 @@ import os
 from multiprocessing.connection import Connection
 from pathlib import Path
 
-from drivers.config import RigConfig
+from drivers.config import WireConfig
 
 from .child import answer, connection_from_argv
 from .modbus_server import LoadCellServer
@@ -25,7 +25,7 @@ class Servers:
     the scan loop is another process, else on memory of their own (the in-process SimulatedRig).
     They listen on the config's addresses (127.0.0.1 by default)."""
 
-    def __init__(self, config: RigConfig, memory: SharedMemory | None = None) -> None:
+    def __init__(self, config: WireConfig, memory: SharedMemory | None = None) -> None:
         self.s7 = S7Server(config.plc.port, memory=memory, host=config.plc.host).start()
         force = None if memory is None else (lambda: memory.force_n)
         try:

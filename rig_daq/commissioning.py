@@ -19,13 +19,13 @@ from snap7.error import S7Error
 from drivers.camera import read_export
 from drivers.camera.flir import CameraFileError
 from drivers.camera.regions import TyreGeometry, annotate
-from drivers.config import RigConfig
 from drivers.loadcell import LoadCell
 from drivers.loadcell.wp231 import decode_force_n
 from drivers.s7 import PlcClient, PlcMapError, PlcUnavailable
 from drivers.s7.dbmap import BLOCKS, COMMANDS
 from drivers.thermocouples.canmod import MODULE_STATUS, module_layout, open_bus
-from rig_daq.runfolder import COLUMNS
+from rig_daq.config import RigConfig
+from rig_daq.schema import FILES
 
 PUT_GET = ('in TIA Portal: the CPU > Properties > Protection & Security > Connection mechanisms > tick "Permit '
            'access with PUT/GET communication from remote partner", then download')
@@ -285,25 +285,11 @@ def check_camera(config: RigConfig, out: Path | None = None) -> Finding:
 
 
 # -- data folder -------------------------------------------------------------------------------
-_TYPICAL_CELL = {"t_s": 9, "utc": 24, "phase": 9, "file": 19, "dcv_state": 1}   # characters, as the run folder writes
-_FLAGS = ("drive_running", "load_active", "brake_loop_active", "safe_state", "ok")
-
-
-def _cell_chars(column: str) -> int:
-    if column in _TYPICAL_CELL:
-        return _TYPICAL_CELL[column]
-    if column.endswith("_status"):
-        return 2                                   # "ok"
-    if column in _FLAGS or column.startswith("alarm_"):
-        return 1                                   # 0 / 1
-    return 9                                       # a number with four decimals: 2512.3456
-
-
 def eight_hour_bytes(config: RigConfig, image_bytes: int) -> float:
-    """What an 8 h test writes: each CSV's rows at its rate × a typical row, and one image per interval."""
-    rates = {"thermocouples.csv": 10.0, "plc.csv": 1.0, "loadcell.csv": 1.0,
-             "thermal.csv": 1 / config.camera.interval_s}
-    per_second = sum(rate * sum(_cell_chars(c) + 1 for c in COLUMNS[name]) for name, rate in rates.items())
+    """What an 8 h test writes: each CSV's rows at its rate × a typical row (both from the run folder's
+    schema), and one image per interval."""
+    per_second = sum(f.row_chars() * (f.rows_per_s or 0.0) for f in FILES.values())
+    per_second += FILES["thermal.csv"].row_chars() / config.camera.interval_s
     return TEST_HOURS * 3600 * (per_second + image_bytes / config.camera.interval_s)
 
 

@@ -78,11 +78,12 @@ def from_run_folder(folder: Path, points: int) -> dict[str, Any]:
     """The same view, from a run's CSV files (a finished run, or one read back after the service restarted)."""
     import pandas as pd
 
+    from rig_daq.runfolder import read_table
+
     def read(name: str, columns: tuple[str, ...]) -> pd.DataFrame:
-        path = folder / name
         try:
-            frame = pd.read_csv(path, usecols=lambda c: c in columns).sort_values("t_s")
-        except (FileNotFoundError, pd.errors.EmptyDataError, ValueError, KeyError):
+            frame = read_table(folder, name, columns).sort_values("t_s")   # the schema's columns and dtypes
+        except (FileNotFoundError, pd.errors.EmptyDataError, ValueError):
             frame = pd.DataFrame()
         return frame.reindex(columns=list(columns))   # a column the file lacks: empty, not an error
 

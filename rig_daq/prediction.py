@@ -3,7 +3,7 @@
 A model estimate for the technician, not a safety function: the limits are the monitors' (the
 safety table), whatever this says. The wheel's lumped model (rig_daq.thermal) starts from the
 measured state — beam and shoe from the thermocouples, rim (A2) and tyre (L1) from the camera,
-the beam corrected to its body average as in SPEC 4 — and runs at the current braking power to
+the beam corrected to its body average as in spec §4 — and runs at the current braking power to
 the end of braking.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rig_daq.thermal import wheel_model
+from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_model
 from rig_daq.thermal.parameters import spec_weights
 
 LIMIT_NAMES = {"shoe": "brake", "tyre": "tyre"}
@@ -23,14 +23,14 @@ CURVE_STEP_S = 60.0
 class Predictor:
     """Predictions for one test: ``limits_c`` as the test has them ({"shoe": brake, "tyre": tyre})."""
 
-    def __init__(self, wheel: str, limits_c: dict[str, float], ambient_c: float = 25.0) -> None:
+    def __init__(self, wheel: str, limits_c: dict[str, float], ambient_c: float = DEFAULT_AMBIENT_C) -> None:
         self.model = wheel_model(wheel)
         self.limits_c, self.ambient_c = dict(limits_c), ambient_c
         w = spec_weights()
         self._w_b, self._w_r, self._ref = w["W_b"], w["W_r"], w["reference_c"]
 
     def state(self, beam_c: float, shoe_c: float, rim_c: float, tyre_c: float) -> list[float]:
-        """Body averages from the measurements (SPEC 4: beam and rim weighted against the reference)."""
+        """Body averages from the measurements (spec §4: beam and rim weighted against the reference)."""
         return [self._w_b * beam_c + (1 - self._w_b) * self._ref, shoe_c,
                 self._w_r * rim_c + (1 - self._w_r) * self._ref, tyre_c]
 
@@ -56,7 +56,7 @@ class Predictor:
 
 
 def expected(wheel: str, braking_power_w: float, braking_h: float, limits_c: dict[str, float],
-             ambient_c: float = 25.0) -> dict[str, Any]:
+             ambient_c: float = DEFAULT_AMBIENT_C) -> dict[str, Any]:
     """What the model expects of a test before it starts, from the free-roll steady state."""
     out = Predictor(wheel, limits_c, ambient_c).predict(None, braking_power_w, braking_h * 3600)
     out.pop("curve")

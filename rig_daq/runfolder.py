@@ -15,26 +15,24 @@ import operator
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from drivers.thermocouples import THERMOCOUPLES
+from rig_daq.schema import FILES, RunMeta, read_meta
 
-COLUMNS = {
-    "plc.csv": ("t_s", "utc", "phase", "speed_kmh", "driving_power_w", "braking_power_w", "free_roll_power_w",
-                "motor_torque_nm",
-                "braking_pressure_bar", "axle_force_n", "ppr_command_bar", "pcv_command_pct", "dcv_state",
-                "drive_running", "load_active", "brake_loop_active", "safe_state", "alarm_watchdog",
-                "alarm_ppr_saturated", "alarm_overload", "alarm_drive_fault"),
-    "thermocouples.csv": ("t_s", "utc", *(f"{n}_c" for n in THERMOCOUPLES), *(f"{n}_status" for n in THERMOCOUPLES),
-                          "cold_junction_c"),
-    "thermal.csv": ("t_s", "utc", "file", "tyre_avg_c", "tyre_max_c", "rim_c"),
-    "loadcell.csv": ("t_s", "utc", "axle_force_n", "ok"),
-    "events.csv": ("t_s", "utc", "kind", "message"),
-}
+if TYPE_CHECKING:
+    import pandas as pd
+
+COLUMNS = {name: f.names for name, f in FILES.items()}   # each CSV's columns (rig_daq.schema)
 RUN_JSON, LOCK, RESERVE = "run.json", "run.lock", "run.reserve"
+MB = 1e6
+
+
+def free_bytes(path: Path) -> int:
+    """Free space on the disk holding ``path``."""
+    return shutil.disk_usage(path).free
 
 
 _TEXT_CELLS: dict[str, str] = {}   # short texts seen before ("ok", phase names): quoted once
@@ -141,9 +139,9 @@ class RunFolder:
     `run.reserve` is given up so the final records fit, and the write is tried again once.
     """
 
-    def __init__(self, path: Path, meta: dict[str, Any]) -> None:
+    def __init__(self, path: Path, meta: RunMeta) -> None:
         self.path = path
-        self.meta = meta
+        self.record = meta
         self.started = datetime.now(UTC)
         self._epoch = self.started.timestamp()
         self._utc_second, self._utc_prefix = None, ""
@@ -152,15 +150,19 @@ class RunFolder:
         path.mkdir(parents=True, exist_ok=False)
         (path / "camera").mkdir()
         (path / LOCK).write_text(str(os.getpid()))
-        self.meta.update(started_utc=utc_iso(self.started), ended_utc=None, outcome="running",
-                         abort_reason=None, abort_t_s=None)
-        self.save()
+        self.save(started_utc=utc_iso(self.started), ended_utc=None, outcome="running", abort_reason=None,
+                  abort_t_s=None)
         self.logs = {name: CsvLog(path / name, cols) for name, cols in COLUMNS.items()}
         self._synced_at = time.monotonic()
 
     @classmethod
-    def create(cls, data_dir: str | Path, run_id: str, meta: dict[str, Any]) -> RunFolder:
-        return cls(Path(data_dir) / run_id, {"id": run_id, **meta})
+    def create(cls, data_dir: str | Path, meta: RunMeta) -> RunFolder:
+        return cls(Path(data_dir) / meta.id, meta)
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """run.json as it stands (a copy: change it with `save`)."""
+        return self.record.as_json()
 
     def utc(self, t_s: float) -> str:
         """ISO UTC with milliseconds of run time t_s; the seconds part is formatted once a second."""
@@ -246,7 +248,10 @@ class RunFolder:
             self._synced_at = now
 
     def save(self, **changes: Any) -> None:
-        self.meta.update(changes)
+        """Change run.json's keys (KeyError for a key RunMeta lacks) and write it."""
+        RunMeta.check_keys(changes)
+        for key, value in changes.items():
+            setattr(self.record, key, value)
         try:
             self._guarded(lambda: write_json(self.path / RUN_JSON, self.meta))
         except OSError:
@@ -265,7 +270,7 @@ class RunFolder:
             (self.path / LOCK).unlink(missing_ok=True)
         except OSError:   # a read-only disk: the next start finds the run "running" and marks it interrupted
             pass
-        return dict(self.meta)
+        return self.meta
 
 
 def _alive(pid: int) -> bool:
@@ -286,10 +291,12 @@ def _lock_pid(folder: Path) -> int | None:
 
 
 def read_run(folder: Path) -> dict[str, Any] | None:
+    """run.json of ``folder`` (a version-1 one with its version and source filled in), or None."""
     try:
-        return json.loads((folder / RUN_JSON).read_text())
+        data = json.loads((folder / RUN_JSON).read_text())
     except (OSError, ValueError):
         return None
+    return read_meta(data) if isinstance(data, dict) else None
 
 
 def active_run(data_dir: str | Path) -> dict[str, Any] | None:
@@ -315,9 +322,11 @@ def recover_interrupted(data_dir: str | Path) -> list[dict[str, Any]]:
             continue
         last_t = _last_t_s(folder / "plc.csv")
         ended = datetime.fromtimestamp(max(p.stat().st_mtime for p in folder.iterdir()), UTC)
-        run.update(outcome="interrupted", ended_utc=utc_iso(ended), abort_t_s=last_t,
-                   abort_reason="the service stopped during the run (crash, kill or power cut); "
-                                f"data up to t_s={last_t} is on disk")
+        changes = {"outcome": "interrupted", "ended_utc": utc_iso(ended), "abort_t_s": last_t,
+                   "abort_reason": "the service stopped during the run (crash, kill or power cut); "
+                                   f"data up to t_s={last_t} is on disk"}
+        RunMeta.check_keys(changes)
+        run.update(changes)
         write_json(folder / RUN_JSON, run)
         (folder / LOCK).unlink(missing_ok=True)
         found.append(run)
@@ -343,3 +352,17 @@ def _last_t_s(csv_path: Path) -> float | None:
 
 def list_runs(data_dir: str | Path) -> list[dict[str, Any]]:
     return [run for folder in sorted(Path(data_dir).glob("*/")) if (run := read_run(folder)) is not None]
+
+
+def read_table(folder: Path, name: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
+    """A run-folder CSV as the schema describes it: ``columns`` (all the file has if None), numbers as
+    float64. A column the schema lacks is a KeyError; one the file lacks (an older folder) is empty."""
+    import pandas as pd  # the readers' dependency, not the writer's
+
+    described = FILES[name]
+    wanted = described.names if columns is None else tuple(columns)
+    for column in wanted:
+        described.column(column)   # KeyError names it
+    numbers = {c.name: "float64" for c in described.columns if c.dtype == "float64" and c.name in wanted}
+    frame = pd.read_csv(folder / name, usecols=lambda c: c in wanted, dtype=numbers)
+    return frame.reindex(columns=[c for c in wanted if columns is not None or c in frame.columns])

@@ -1,4 +1,4 @@
-"""Analysis: run folders → power-averaged curves → joint fit → report (SPEC 4.2)."""
+"""Analysis: run folders → power-averaged curves → joint fit → report (spec §4.2)."""
 
 import json
 import subprocess
@@ -7,12 +7,12 @@ import sys
 import numpy as np
 import pytest
 
-from plc_sim.synth import synthesize_run
 from rig_daq.analysis.campaign import grid_problems, weights_campaign
 from rig_daq.analysis.fit import Problem, Weights, fit_anneal, fit_lsq
 from rig_daq.analysis.report import fit_max_tyre
 from rig_daq.analysis.runs import AnalysisError, load_run, power_average
 from rig_daq.thermal import WheelModel, max_tyre_model, wheel_parameters
+from rig_testdata.synth import synthesize_run
 
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
 POWERS = (1000, 2000, 3000, 4000)
@@ -40,7 +40,7 @@ def truth(problem):
 def test_runs_are_aligned_to_brake_on_on_a_30s_grid(folders):
     run = load_run(folders[0])
     assert run.t_s[0] == 0 and np.all(np.diff(run.t_s) == 30.0) and run.t_s[-1] == pytest.approx(4 * 3600)
-    assert run.power_w[0] == pytest.approx(1000.0, rel=0.01) and run.power_w[-1] > run.power_w[0]  # SPEC 2 drift
+    assert run.power_w[0] == pytest.approx(1000.0, rel=0.01) and run.power_w[-1] > run.power_w[0]  # spec §2 drift
     assert run.measured["shoe"][0] < 40 < run.measured["shoe"][-1]
 
 
@@ -56,7 +56,7 @@ def test_lsq_reaches_the_noise_floor_and_the_plant_steady_state(problem):
 
 
 def test_anneal_is_reproducible_for_a_seed(problem):
-    short = dict(t0_sim=1.0, decay=1e-2)      # the SPEC schedule (T0 1000, d 5e-4) runs in bench/fit.py
+    short = dict(t0_sim=1.0, decay=1e-2)      # the spec schedule (§4.2) (T0 1000, d 5e-4) runs in bench/fit.py
     a, b = fit_anneal(problem, seed=7, **short), fit_anneal(problem, seed=7, **short)
     c = fit_anneal(problem, seed=8, **short)
     assert a.rmse_pct == b.rmse_pct and np.array_equal(a.u, b.u)

@@ -11,14 +11,14 @@ import time
 import numpy as np
 import pytest
 
-from plc_sim.synth import synthesize_run
 from rig_daq.analysis.campaign import anneal_campaign, grid_problems, weights_campaign
 from rig_daq.analysis.fit import Problem, anneal_once, fit_lsq
 from rig_daq.analysis.runs import load_run, power_average
+from rig_testdata.synth import synthesize_run
 from tests.conftest import free_port
 
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
-SHORT = {"t0_sim": 1.0, "decay": 2e-2}          # ~1,000 moves a solution (the SPEC schedule is in bench/fit.py)
+SHORT = {"t0_sim": 1.0, "decay": 2e-2}          # ~1,000 moves a solution (the spec schedule (§4.2) is in bench/fit.py)
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, probl
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     campaign = summary["campaign"]
     assert [s["seed"] for s in campaign["solutions"]] == [5, 6, 7]
-    serial = [anneal_once(problem, s) for s in (5, 6, 7)]                    # the SPEC schedule, one at a time
+    serial = [anneal_once(problem, s) for s in (5, 6, 7)]                    # the spec schedule (§4.2), one at a time
     assert [s["rmse_pct"] for s in campaign["solutions"]] == [round(r.rmse_pct, 4) for r in serial]
     assert campaign["best"]["rmse_pct"] == min(s["rmse_pct"] for s in campaign["solutions"])
     assert summary["rmse_pct"]["overall"] == pytest.approx(campaign["best"]["rmse_pct"], abs=1e-4)

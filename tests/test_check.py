@@ -12,10 +12,11 @@ import pytest
 import snap7
 from snap7 import SrvArea
 
-from drivers.config import CameraConfig, load_config
+from drivers.config import CameraConfig
 from drivers.s7.dbmap import BLOCKS, COMMANDS, MEASUREMENTS
 from plc_sim.s7_server import S7Server
 from rig_daq.commissioning import check_camera, check_can, check_data_folder, check_loadcell, check_ni, check_plc
+from rig_daq.config import load_config
 from tests.conftest import free_port, standalone_rig_toml
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.config import load_config
+from rig_daq.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT = ROOT / "deploy" / "linux" / "rig-daq.service"

@@ -1,5 +1,6 @@
-"""rig_daq proper knows nothing of its test double: plc_sim is picked only by the CLI and the
-service for --sim (and the benches and tests)."""
+"""The layers: rig_daq imports plc_sim only where it composes the simulated rig (rig_daq/rig/
+simulated.py); plc_sim depends on the drivers' wire maps and the thermal model, not on the product;
+and no import circle runs among the product's modules."""
 
 import ast
 import pathlib
@@ -9,30 +10,80 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_rig_daq_imports_plc_sim_only_in_the_cli_and_the_service():
-    offenders = []
-    for path in (ROOT / "rig_daq").rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            if any(n == "plc_sim" or n.startswith("plc_sim.") for n in names):
-                where = path.relative_to(ROOT).parts
-                if where[1] not in ("cli", "service"):
-                    offenders.append(str(path.relative_to(ROOT)))
+def _imports(path: pathlib.Path) -> list[str]:
+    """Every module ``path`` imports, at the top, in a function or under TYPE_CHECKING, relative ones resolved."""
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    if path.name != "__init__.py":
+        package = package.rsplit(".", 1)[0]
+    names = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+            names.append(base)
+            names += [f"{base}.{a.name}" for a in node.names]   # `from pkg import module`
+    return names
+
+
+def _modules(top: str) -> dict[str, pathlib.Path]:
+    out = {}
+    for path in (ROOT / top).rglob("*.py"):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def test_rig_daq_imports_plc_sim_only_where_it_composes_the_simulated_rig():
+    offenders = sorted(str(path.relative_to(ROOT)) for name, path in _modules("rig_daq").items()
+                       if name != "rig_daq.rig.simulated"
+                       and any(n == "plc_sim" or n.startswith("plc_sim.") for n in _imports(path)))
     assert offenders == []
+
+
+def test_plc_sim_depends_on_the_wires_and_the_thermal_model_only():
+    offenders = sorted(f"{path.relative_to(ROOT)}: {n}" for path in (ROOT / "plc_sim").rglob("*.py")
+                       for n in _imports(path)
+                       if n.split(".")[0] == "rig_daq" and not (n == "rig_daq.thermal" or
+                                                                n.startswith("rig_daq.thermal.")))
+    assert offenders == []
+
+
+def test_no_import_circle_among_the_products_modules():
+    modules = _modules("rig_daq")
+    graph = {name: {n for n in _imports(path) if n in modules and n != name} for name, path in modules.items()}
+    done, circles = set(), []
+
+    def visit(name: str, trail: list[str]) -> None:
+        if name in trail:
+            circles.append(" → ".join(trail[trail.index(name):] + [name]))
+            return
+        if name in done:
+            return
+        for n in sorted(graph[name]):
+            visit(n, trail + [name])
+        done.add(name)
+
+    for name in sorted(graph):
+        visit(name, [])
+    assert circles == []
 
 
 def test_the_product_loads_without_the_simulator():
     code = ("import sys, rig_daq.protocol, rig_daq.acquisition, rig_daq.runfolder, rig_daq.service.app, "
-            "rig_daq.analysis; print(sorted(m for m in sys.modules if m.split('.')[0] == 'plc_sim'))")
+            "rig_daq.analysis, rig_daq.rig.lab, rig_daq.cli.main, rig_daq.schema, rig_daq.config; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'plc_sim'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
 
 
 def test_readme_shows_the_safety_table_and_every_drill():
-    from drivers.config import ProtocolConfig
     from plc_sim.drills import DRILLS
+    from rig_daq.config import ProtocolConfig
     from rig_daq.protocol.request import Limits
     from rig_daq.protocol.safety import safety_table, table_markdown
 

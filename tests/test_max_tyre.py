@@ -1,4 +1,4 @@
-"""Maximum tyre temperature: the second-order model of SPEC 5, every case of time constants."""
+"""Maximum tyre temperature: the second-order model of spec §5, every case of time constants."""
 
 import numpy as np
 import pytest

@@ -35,7 +35,7 @@ def test_before_the_start_single_aluminium_at_4kw_meets_the_tyre_limit_about_2_4
 def test_from_a_measured_state_with_a_lowered_limit_and_a_short_horizon():
     predictor = Predictor("dual-steel", {"shoe": 150.0, "tyre": 80.0}, ambient_c=25.0)
     state = predictor.state(beam_c=60.0, shoe_c=120.0, rim_c=50.0, tyre_c=40.0)
-    assert state[0] == pytest.approx(0.2 * 60.0 + 0.8 * 25.0)            # SPEC 4: the beam's body average
+    assert state[0] == pytest.approx(0.2 * 60.0 + 0.8 * 25.0)            # spec §4: the beam's body average
     p = predictor.predict(state, 2500.0, horizon_s=4 * 3600)
     assert p["limit"] == "brake" and p["limit_c"] == 150.0
     assert p["limit_in_s"] == pytest.approx(crossing_s("dual-steel", 2500.0, state, "shoe", 150.0), abs=1.0)

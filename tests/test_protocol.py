@@ -10,9 +10,9 @@ import time
 import pandas as pd
 import pytest
 
-from drivers.config import ProtocolConfig
-from plc_sim.harness import simulated_rig
+from rig_daq.config import ProtocolConfig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
+from rig_daq.rig.simulated import simulated_rig
 from rig_daq.runfolder import active_run, recover_interrupted
 
 
@@ -69,7 +69,7 @@ def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_pa
     start = braking.iloc[60:360].mean()
     end = braking.iloc[-300:].mean()
     assert start == pytest.approx(2500.0, abs=50)
-    assert end - start == pytest.approx(2703 - 2506, rel=0.3)       # SPEC 2: dual steel drifts up ~200 W
+    assert end - start == pytest.approx(2703 - 2506, rel=0.3)       # spec §2: dual steel drifts up ~200 W
     assert tcs["shoe_c"].max() < 300 and thermal["tyre_avg_c"].max() < 80
     phases = events.loc[events["kind"] == "phase", "message"].tolist()
     assert phases == ["checks", "loading", "spin-up", "free-roll", "braking", "stopping", "done"]

@@ -42,7 +42,7 @@ def test_cfrp_material_by_rule_of_mixtures_lies_between_constituents():
 
 @pytest.mark.parametrize("name", wheels_with_a_fit())
 def test_rim_variant_with_own_material_reproduces_the_tested_wheel(name):
-    """Fed one wheel and its own rim material, the SPEC 4.3 method gives that wheel back."""
+    """Fed one wheel and its own rim material, the spec §4.3 method gives that wheel back."""
     spec = wheel_spec(name)
     derived = rim_variant([spec], spec.rim_material)
     assert derived.as_dict() == pytest.approx(spec.parameters().as_dict(), rel=1e-12)

@@ -1,4 +1,4 @@
-"""The tyre statistics of SPEC 1 on a thermal image: line L1, regions A1 and A2.
+"""The tyre statistics of spec §1 on a thermal image: line L1, regions A1 and A2.
 
 L1 (bead → tread) average = tyre temperature; A1 (hottest band near the bead) average =
 maximum tyre temperature; A2 (outer rim edge) average = rim temperature. The geometry is the

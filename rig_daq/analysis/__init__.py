@@ -1,1 +1,1 @@
-"""From run folders to fitted lumped models, error tables and plots (SPEC 4.2)."""
+"""From run folders to fitted lumped models, error tables and plots (spec §4.2)."""

@@ -1,4 +1,4 @@
-"""Fit campaigns (SPEC 4.2): many independent annealing solutions, or the weight grid's fits, run
+"""Fit campaigns (spec §4.2): many independent annealing solutions, or the weight grid's fits, run
 through Dask distributed — on a local cluster of this machine's cores started and stopped here,
 or on the lab's own scheduler (``scheduler="tcp://host:8786"``).
 

@@ -1,4 +1,4 @@
-"""The joint fit of SPEC 4.2: shared axle and brake parameters, per-wheel rim and tyre paths.
+"""The joint fit of spec §4.2: shared axle and brake parameters, per-wheel rim and tyre paths.
 
 Minimises the overall percentage RMSE, e = 100·(T_exp − T_mod)/T_exp over every component of
 every wheel on the 30 s grid, within the published bounds. Parameters are searched in [0, 1]
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.optimize import least_squares
 
-from rig_daq.thermal import ThermalParameters, WheelModel, wheel_parameters
+from rig_daq.thermal import DEFAULT_AMBIENT_C, ThermalParameters, WheelModel, wheel_parameters
 from rig_daq.thermal.parameters import fit_bounds, spec_weights
 
 from .fastcost import FastCost
@@ -31,10 +31,10 @@ PER_WHEEL_5 = ("U_vr", "U_rt", "U_ra", "U_ta")
 class Weights:
     W_b: float
     W_r: float
-    reference_c: float = 25.0
+    reference_c: float = DEFAULT_AMBIENT_C
 
     def averages(self, measured: dict[str, np.ndarray]) -> np.ndarray:
-        """(4, n) body averages from the measured values: beam and rim corrected (SPEC 4)."""
+        """(4, n) body averages from the measured values: beam and rim corrected (spec §4)."""
         ref = self.reference_c
         return np.vstack([self.W_b * measured["beam"] + (1 - self.W_b) * ref, measured["shoe"],
                           self.W_r * measured["rim"] + (1 - self.W_r) * ref, measured["tyre"]])
@@ -136,11 +136,11 @@ def fit_anneal(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: f
 
 def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: float = 1e-9,
                 decay: float = 5e-4, step: float = 0.1, fast: bool = True) -> FitResult:
-    """SPEC 4.2: random start; perturb one randomly chosen parameter; accept a worse cost when
+    """spec §4.2: random start; perturb one randomly chosen parameter; accept a worse cost when
     exp(−ΔRMSE/T) ≥ R, R uniform in [0, 1); T = T0·exp(−d·i) until T ≤ Tmin (≈ 55,000 iterations
     with the published T0, Tmin and d).
 
-    SPEC 4.2 does not give the perturbation's size: here a normal step in the parameter's [0, 1]
+    spec §4.2 does not give the perturbation's size: here a normal step in the parameter's [0, 1]
     range, each parameter's own width adapted from its own acceptance rate (Corana et al., 1987),
     so that sensitive parameters take small steps and insensitive ones large steps.
 

@@ -22,7 +22,7 @@ STEADY_POWER_W = 2500.0
 
 
 def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> dict[str, float]:
-    """τ1, τ2, K of SPEC 5 from the A1 rise after brake-on (least squares on log-parameters)."""
+    """τ1, τ2, K of spec §5 from the A1 rise after brake-on (least squares on log-parameters)."""
     mean_power = float(np.mean(power_w))
     k0 = max(mean_power / max(float(rise_c[-1]), 0.1), 1.0)
 
@@ -32,7 +32,7 @@ def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> di
 
     bounds = (np.log([10.0, 10.0, 1.0]), np.log([50000.0, 50000.0, 1000.0]))
     best = None
-    for tau2 in (100.0, 1000.0, 3000.0):   # a few starts: τ1 = τ2 and τ1 ≫ τ2 both occur (SPEC 5)
+    for tau2 in (100.0, 1000.0, 3000.0):   # a few starts: τ1 = τ2 and τ1 ≫ τ2 both occur (spec §5)
         z0 = np.log([3000.0, tau2, k0])
         result = least_squares(residual, np.clip(z0, bounds[0] + 1e-9, bounds[1] - 1e-9), bounds=bounds)
         if best is None or result.cost < best.cost:
@@ -43,7 +43,7 @@ def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> di
 
 
 def cfrp_what_if(problem: Problem, result: FitResult) -> dict[str, Any]:
-    """SPEC 4.3 on the fitted wheels: CFRP variants whose references were all fitted (4-DoF)."""
+    """spec §4.3 on the fitted wheels: CFRP variants whose references were all fitted (4-DoF)."""
     if problem.dof != 4:
         return {"note": "the CFRP what-if is built from the four-DoF fit only"}
     out = {}
@@ -161,7 +161,7 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
     for w, s in summary["steady_state_2500w"].items():
         lines.append(f"| {w} | " + " | ".join(f"{s[c]:.1f}" for c in COMPONENTS) + " |")
     if any(k != "note" for k in summary["cfrp"]):
-        lines += ["", "## CFRP what-if (SPEC 4.3, from this fit), steady state at 2.5 kW (°C)", ""]
+        lines += ["", "## CFRP what-if (spec §4.3, from this fit), steady state at 2.5 kW (°C)", ""]
         for name, data in summary["cfrp"].items():
             if name != "note":
                 s = data["steady_state_2500w"]

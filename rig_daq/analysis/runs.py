@@ -1,4 +1,4 @@
-"""Read run folders: the braking phase, aligned to brake-on, on the 30 s grid of SPEC 4."""
+"""Read run folders: the braking phase, aligned to brake-on, on the 30 s grid of spec §4."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rig_daq.runfolder import read_run
+from rig_daq.runfolder import read_run, read_table
+from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
 COMPONENTS = ("beam", "shoe", "rim", "tyre")
@@ -44,9 +45,9 @@ def load_run(folder: str | Path) -> BrakingRun:
     if meta is None or "wheel" not in meta:
         raise AnalysisError(f"{folder} is not a run folder (no readable run.json)")
     try:
-        plc = pd.read_csv(folder / "plc.csv")
-        tcs = pd.read_csv(folder / "thermocouples.csv")
-        thermal = pd.read_csv(folder / "thermal.csv")
+        plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
+        tcs = read_table(folder, "thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
+        thermal = read_table(folder, "thermal.csv", ("t_s", "rim_c", "tyre_avg_c", "tyre_max_c"))
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise AnalysisError(f"{folder}: unreadable data file ({exc})") from None
     braking = plc[plc["phase"] == "braking"]
@@ -79,12 +80,12 @@ def load_run(folder: str | Path) -> BrakingRun:
         power_w = np.full(grid.size, requested)
     ambient = meta.get("ambient_c")
     return BrakingRun(meta["id"], meta["wheel"], requested, grid, measured, power_w,
-                      float(ambient) if ambient is not None else 25.0)
+                      float(ambient) if ambient is not None else DEFAULT_AMBIENT_C)
 
 
 @dataclass(frozen=True)
 class WheelData:
-    """Power-averaged curves of one wheel (SPEC 4.2), and the runs behind them."""
+    """Power-averaged curves of one wheel (spec §4.2), and the runs behind them."""
 
     wheel: str
     t_s: np.ndarray

@@ -1,4 +1,4 @@
-"""`rig-daq analyze RUN_DIR... --out DIR`: power-average, fit, report (SPEC 4.2)."""
+"""`rig-daq analyze RUN_DIR... --out DIR`: power-average, fit, report (spec §4.2)."""
 
 from __future__ import annotations
 
@@ -24,17 +24,17 @@ from .output import emit_json, table
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("analyze", help="fit the lumped model to run folders; tables, plots, report.md",
                             description="Braking phases aligned to brake-on on a 30 s grid, power-averaged per "
-                                        "wheel, one joint fit across wheels (SPEC 4.2).")
+                                        "wheel, one joint fit across wheels (spec §4.2).")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
     p.add_argument("--method", choices=("lsq", "anneal"), default="lsq")
     p.add_argument("--dof", type=int, choices=(4, 5), default=4)
     p.add_argument("--weights", default="given", metavar="search|WB,WR",
-                   help="measured-to-average weightings: 'given' (SPEC 4: 0.2, 1.0), 'search' (grid "
+                   help="measured-to-average weightings: 'given' (spec §4: 0.2, 1.0), 'search' (grid "
                         "{0.1…1}², one fit each) or two numbers")
     p.add_argument("--seed", type=int, default=0, help="annealing: the first solution's seed (then seed+1, …)")
     p.add_argument("--solutions", type=int, default=1, metavar="N",
-                   help="annealing: a campaign of N seeded solutions on Dask (the best is the fit; SPEC 4.2 ran 100)")
+                   help="annealing: a campaign of N seeded solutions on Dask (the best is the fit; spec §4.2 ran 100)")
     p.add_argument("--scheduler", metavar="tcp://HOST:8786",
                    help="run the campaign (and --weights search) on this Dask scheduler; default: a local "
                         "cluster of this machine's cores, started and stopped here")

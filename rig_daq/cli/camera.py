@@ -7,7 +7,7 @@ from pathlib import Path
 
 from drivers.camera import read_export
 from drivers.camera.regions import TyreGeometry, annotate, tyre_statistics
-from drivers.config import RigConfig, load_config
+from rig_daq.config import RigConfig, load_config
 
 from .output import emit_json, table
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from drivers.config import load_config
 from rig_daq.commissioning import run_checks
+from rig_daq.config import load_config
 
 from .output import emit_json
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import analyze, camera, check, legacy, model, plc, run, serve
+from . import analyze, camera, check, legacy, model, plc, run, schema, serve
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -36,6 +36,7 @@ def build_parser() -> Parser:
     plc.register(commands)
     check.register(commands)
     legacy.register(commands)
+    schema.register(commands)
     return parser
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drivers.config import ProtocolConfig
-from rig_daq.thermal import all_wheels, max_tyre_model, wheel_model
+from rig_daq.config import ProtocolConfig
+from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels, max_tyre_model, wheel_model
 from rig_daq.thermal.model import WheelModel
 from rig_daq.thermal.parameters import rim_material
 from rig_daq.thermal.plot import plot_temperatures
@@ -68,14 +68,16 @@ def register(commands: argparse._SubParsersAction) -> None:
     action("params", "every parameter of a wheel's model", _params)
     p = action("steady", "steady-state temperatures and heat flows at a braking power", _steady)
     p.add_argument("--power", required=True, type=_power, metavar="WATTS", help="braking power (W)")
-    p.add_argument("--ambient", type=_number, default=25.0, metavar="C", help="ambient (°C, default 25)")
+    p.add_argument("--ambient", type=_number, default=DEFAULT_AMBIENT_C, metavar="C",
+                   help=f"ambient (°C, default {DEFAULT_AMBIENT_C:g})")
 
     p = action("simulate", "temperatures over time at a constant braking power", _simulate)
     p.add_argument("--power", required=True, type=_power, metavar="WATTS", help="braking power (W)")
     p.add_argument("--hours", required=True, type=_positive, metavar="H", help="duration (h)")
     p.add_argument("--initial", type=_temperatures, metavar="B,S,R,T",
                    help="initial temperatures (°C) in state order; default: free-roll steady state")
-    p.add_argument("--ambient", type=_number, default=25.0, metavar="C", help="ambient (°C, default 25)")
+    p.add_argument("--ambient", type=_number, default=DEFAULT_AMBIENT_C, metavar="C",
+                   help=f"ambient (°C, default {DEFAULT_AMBIENT_C:g})")
     p.add_argument("--step", type=_positive, default=30.0, metavar="S", help="time step (s, default 30)")
     p.add_argument("--csv", required=True, type=Path, metavar="FILE", help="where to write the series")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="also draw the series to this PNG")
@@ -84,7 +86,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--power", required=True, type=_power, metavar="WATTS", help="braking power (W)")
     p.add_argument("--initial", type=_temperatures, metavar="B,S,R,T",
                    help="initial temperatures (°C); default: free-roll steady state")
-    p.add_argument("--ambient", type=_number, default=25.0, metavar="C", help="ambient (°C, default 25)")
+    p.add_argument("--ambient", type=_number, default=DEFAULT_AMBIENT_C, metavar="C",
+                   help=f"ambient (°C, default {DEFAULT_AMBIENT_C:g})")
 
     p = action("max-tyre", "maximum tyre temperature (camera region A1) after a braking step", _max_tyre)
     p.add_argument("--power", required=True, type=_power, metavar="WATTS", help="braking power (W)")
@@ -140,7 +143,7 @@ def _steady(args: argparse.Namespace) -> int:
 
 
 def limits_c() -> dict[str, float]:
-    """The protocol's abort limits (rig.toml [protocol], SPEC 2 by default) by model state."""
+    """The protocol's abort limits (rig.toml [protocol], spec §2 by default) by model state."""
     p = ProtocolConfig()
     return {"shoe": p.brake_limit_c, "tyre": p.tyre_limit_c}
 

@@ -6,13 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import pandas as pd
-
-from drivers.config import ProtocolConfig, RigConfig, load_config
 from drivers.s7 import PlcError
-from rig_daq.acquisition import connect_rig
+from rig_daq.config import ProtocolConfig, RigConfig, load_config
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
-from rig_daq.runfolder import active_run, recover_interrupted
+from rig_daq.rig import fault_help, make_rig
+from rig_daq.runfolder import active_run, read_table, recover_interrupted
 from rig_daq.thermal import all_wheels
 
 from .output import emit_json, table
@@ -21,17 +19,24 @@ from .progress import TestProgress
 EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
 
 
-def register(commands: argparse._SubParsersAction) -> None:
-    from plc_sim.drills import drill_help  # names and words only: the simulator starts with --sim
+_FAULTS = "fault drills (--sim --fault KIND@WHEN; WHEN: 5h, 90m, 30s, braking+5m, …):"
 
+
+class _RunHelp(argparse.RawDescriptionHelpFormatter):
+    """Lists the simulator's drills when help is asked for, not on every run (the lab path never loads them)."""
+
+    def add_text(self, text: str | None) -> None:
+        super().add_text(f"{text}\n{fault_help()}" if text is _FAULTS else text)
+
+
+def register(commands: argparse._SubParsersAction) -> None:
     protocol = ProtocolConfig()
     p = commands.add_parser("run", help="run the alpine-braking test and write a run folder",
-                            formatter_class=argparse.RawDescriptionHelpFormatter,
-                            description="Run the alpine-braking test (SPEC 2): checks, 20 kN, 20 km/h, free roll, "
+                            formatter_class=_RunHelp,
+                            description="Run the alpine-braking test (spec §2): checks, 20 kN, 20 km/h, free roll, "
                                         "braking at constant driving power, safe stop. Exit 0 completed, 3 aborted "
                                         "by a limit or fault, 1 error, 2 bad usage.",
-                            epilog="fault drills (--sim --fault KIND@WHEN; WHEN: 5h, 90m, 30s, braking+5m, …):\n"
-                                   + drill_help())
+                            epilog=_FAULTS)
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", action="store_true", help="against the built-in simulator, on simulated time")
     where.add_argument("--config", type=Path, metavar="rig.toml", help="the lab rig described in this file")
@@ -62,9 +67,9 @@ def _f(value: float | None, digits: int = 1) -> str:
 
 
 def _summary(meta: dict, folder: Path) -> None:
-    plc = pd.read_csv(folder / "plc.csv")
-    tcs = pd.read_csv(folder / "thermocouples.csv", usecols=["t_s", "shoe_c"])
-    thermal = pd.read_csv(folder / "thermal.csv")
+    plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w"))
+    tcs = read_table(folder, "thermocouples.csv", ("t_s", "shoe_c"))
+    thermal = read_table(folder, "thermal.csv", ("t_s", "tyre_avg_c"))
     braking = plc.loc[plc["phase"] == "braking", "braking_power_w"].dropna()
     minute = 60
     rows = [("outcome", meta["outcome"]), ("reason", meta["abort_reason"] or "—"),
@@ -83,18 +88,18 @@ def _summary(meta: dict, folder: Path) -> None:
 def _run(args: argparse.Namespace) -> int:
     if not args.sim and (args.ambient is not None or args.dof != 4):
         raise ValueError("--ambient and --dof describe the simulator: use them with --sim")
-    config = RigConfig() if args.sim else load_config(args.config)
-    request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
-                          args.brake_limit, args.tyre_limit, args.override_limits)
-    try:
-        filled, _ = validate(request, config.protocol)
-    except RequestError as exc:
-        raise ValueError(str(exc)) from None
     if args.fault and not args.sim:
         raise ValueError("--fault drills the simulator: use it with --sim")
-    from plc_sim.drills import DrillSchedule, parse_drills
-
-    drills = parse_drills(args.fault, filled.free_roll_h, filled.braking_h)   # DrillError: a ValueError
+    config = RigConfig() if args.sim else load_config(args.config)   # ConfigError (exit 2) before anything connects
+    request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
+                          args.brake_limit, args.tyre_limit, args.override_limits)
+    rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient) if args.sim \
+        else make_rig("lab", config, config_path=str(args.config))
+    try:
+        filled, _ = validate(request, config.protocol)
+        drills = rig.faults(args.fault, filled)
+    except RequestError as exc:
+        raise ValueError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     for run in recover_interrupted(args.out):
         print(f"note: run {run['id']} was interrupted; marked so in its run.json", file=sys.stderr)
@@ -105,24 +110,9 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_ERROR
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet)
     try:
-        if args.sim:
-            simulator = {"wheel": args.wheel, "dof": args.dof, "seed": args.seed,
-                         "ambient_c": 25.0 if args.ambient is None else args.ambient}
-            # the simulator in processes of its own: the test uses both cores (plc_sim.process)
-            from plc_sim.harness import simulated_rig  # the simulator only when asked for
-
-            with simulated_rig(config, process=True, **simulator) as io:
-                meta = {"clock": "simulated", "simulator": {**simulator, "processes": True},
-                        "drills": [d.spec for d in drills]}
-                result = AlpineTest(io, request, args.out, progress=progress, meta=meta,
-                                    hooks=[DrillSchedule(drills, io.simulator)] if drills else []).run()
-        else:
-            io = connect_rig(config)
-            try:
-                meta = {"clock": "real", "config": str(args.config)}
-                result = AlpineTest(io, request, args.out, progress=progress, meta=meta).run()
-            finally:
-                io.close()
+        with rig.open(filled, drills) as session:
+            result = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
+                                hooks=session.hooks).run()
     except PlcError as exc:
         progress.close()
         print(f"{args.prog}: error: {exc}", file=sys.stderr)

@@ -9,7 +9,7 @@ import secrets
 import sys
 from pathlib import Path
 
-from drivers.config import RigConfig, load_config
+from rig_daq.config import RigConfig, load_config
 from rig_daq.prediction import estimate_words
 
 from .output import emit_json, table
@@ -70,7 +70,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"rig-daq serve: simulator token {token}  (export RIG_DAQ_TOKEN={token})", flush=True)
     host, port = args.host or config.service.host, args.port or config.service.port
     data_dir = args.data_dir or Path(config.service.data_dir)
-    manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None)
+    manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None,
+                         config_path=None if args.config is None else str(args.config))
     for run in manager.interrupted:
         print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
     rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"

@@ -19,11 +19,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drivers.config import ProtocolConfig
 from drivers.thermocouples import THERMOCOUPLES
 from rig_daq import __version__
+from rig_daq.config import ProtocolConfig
 from rig_daq.protocol.phases import Phase
 from rig_daq.runfolder import COLUMNS, RUN_JSON, utc_iso, write_json
+from rig_daq.schema import RunMeta
 from rig_daq.thermal import tested_wheels
 
 from .align import Estimate, camera_offset, thermocouple_offset
@@ -140,27 +141,26 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
     originals = [{"kind": kind, "path": str(path.resolve()), "bytes": path.stat().st_size, "sha256": _sha256(path)}
                  for kind, paths in (("plc", [plc.files[0]]), ("thermocouples", tc.files if tc else []),
                                      ("camera", cam.files if cam else [])) for path in paths]
-    meta = {
-        "id": run_id, "source": "imported", "operator": request.operator, "notes": request.notes,
-        "wheel": request.wheel,
-        "setpoints": {"speed_kmh": round(phases.held_speed_kmh, 2),
-                      "axle_force_n": None if phases.held_force_n is None else round(phases.held_force_n, 1),
-                      "braking_power_w": request.braking_power_w, "free_roll_power_w": losses["free_roll_power_w"],
-                      "driving_power_setpoint_w": round(losses["free_roll_power_w"] + request.braking_power_w, 2)},
-        "durations_h": _durations(phases.starts, float(plc.clock_s[-1])),
+    meta = RunMeta(
+        id=run_id, source="imported", operator=request.operator, notes=request.notes, wheel=request.wheel,
+        setpoints={"speed_kmh": round(phases.held_speed_kmh, 2),
+                   "axle_force_n": None if phases.held_force_n is None else round(phases.held_force_n, 1),
+                   "braking_power_w": request.braking_power_w, "free_roll_power_w": losses["free_roll_power_w"],
+                   "driving_power_setpoint_w": round(losses["free_roll_power_w"] + request.braking_power_w, 2)},
+        durations_h=_durations(phases.starts, float(plc.clock_s[-1])),
         # the protocol's limits, which the old rig's operator watched (rig-daq did not enforce them then)
-        "limits": {"brake_c": protocol.brake_limit_c, "tyre_c": protocol.tyre_limit_c, "raised": False,
-                   "override": None},
-        "software_version": __version__, "phase": Phase.DONE.value,
-        "ambient_c": None if ambient is None else round(ambient, 3), "ambient_from": ambient_from,
-        "started_utc": utc_iso(started), "ended_utc": utc_iso(datetime.fromtimestamp(
+        limits={"brake_c": protocol.brake_limit_c, "tyre_c": protocol.tyre_limit_c, "raised": False,
+                "override": None},
+        software_version=__version__, phase=Phase.DONE.value,
+        ambient_c=None if ambient is None else round(ambient, 3), ambient_from=ambient_from,
+        started_utc=utc_iso(started), ended_utc=utc_iso(datetime.fromtimestamp(
             max(float(times[-1]) for times in aligned.values()), UTC)),
-        "outcome": "imported", "abort_reason": None, "abort_t_s": None,
-        "free_roll_losses": {k: losses[k] for k in ("w_per_tyre_c", "reference_tyre_c", "samples")},
-        "imported": {"at_utc": utc_iso(datetime.now(UTC)), "originals": originals, "offsets": offsets,
-                     "map": None if request.map_path is None else str(request.map_path.resolve()),
-                     "timezone": legacy.clock.timezone, "warnings": warnings},
-    }
+        outcome="imported",
+        free_roll_losses={k: losses[k] for k in ("w_per_tyre_c", "reference_tyre_c", "samples")},
+        imported={"at_utc": utc_iso(datetime.now(UTC)), "originals": originals, "offsets": offsets,
+                  "map": None if request.map_path is None else str(request.map_path.resolve()),
+                  "timezone": legacy.clock.timezone, "warnings": warnings},
+    ).as_json()
     partial = request.out / f".{run_id}.partial"
     try:
         _write_folder(partial, meta, t0, plc, phases, braking_w, free_roll_w, tc, cam, aligned, warnings)

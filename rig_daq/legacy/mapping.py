@@ -1,7 +1,7 @@
 """legacy.toml: how the old rig's files name their columns, and what clock they kept.
 
 The PLC GUI was the lab's own program, so its columns and time format are the site's; the
-defaults are the ones its CSV header had on the rig of SPEC 1. Every key is optional.
+defaults are the ones its CSV header had on the rig of spec §1. Every key is optional.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.config import ProtocolConfig
+from rig_daq.config import ProtocolConfig
 from rig_daq.protocol.losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
 from rig_daq.protocol.phases import Phase
 

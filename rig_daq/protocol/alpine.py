@@ -1,10 +1,11 @@
-"""The alpine-braking test (SPEC 2) from checks to safe stop, on the one clock.
+"""The alpine-braking test (spec §2) from checks to safe stop: the sequence, on the one clock.
 
-The sequence reads top to bottom in `_sequence`: checks → loading → spin-up → free-roll →
-braking. Samplers feed the safety table (`safety.py`), whose monitors decide the aborts; a trip
-raises `Abort`, and `run` then stops the rig safely (brake released, power setpoint back to
-free-roll, speed down, load down) and records the reason. Thermocouples every tick (10 Hz);
-PLC, heartbeat, load cell, camera folder and data disk every tenth tick (1 Hz).
+It reads top to bottom in `_sequence`: checks → loading → spin-up → free-roll → braking. The
+devices are sampled by the acquisition loop (`rig_daq.acquisition`: sample → record → publish →
+check), whose safety table (`safety.py`) decides the aborts; the test adds what only it knows to
+the PLC's rows (phase, braking power), watches the free roll's losses and the model's estimate.
+A trip raises `Abort`, and `run` then stops the rig safely (brake released, power setpoint back
+to free-roll, speed down, load down) and records the reason.
 """
 
 from __future__ import annotations
@@ -16,32 +17,30 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from drivers.camera.regions import TyreGeometry, tyre_statistics
-from drivers.link import Link
-from drivers.s7 import PlcError, PlcUnavailable
-from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcStatus
+from drivers.s7 import PlcError
 from rig_daq import __version__
-from rig_daq.acquisition import RigIO
+from rig_daq.acquisition import Acquisition, RigIO, devices
 from rig_daq.live import Broadcaster
 from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
+from rig_daq.schema import RunMeta
+from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .checks import run_checks
-from .disk import MB, free_bytes
 from .losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
 from .phases import NEXT, Phase
 from .request import TestRequest, validate
 from .safety import Abort, Safety, safety_table
 
-TICK_S = 0.1
-TICKS_PER_SECOND = 10
-# the safe stop's steps: what is done, how it is confirmed on DB12, how long that may take (s)
-SAFE_STOP = (("brake released", lambda m: m["braking_pressure_bar"] < 0.1, 15.0),
-             ("wheel stopped", lambda m: m["speed_kmh"] < 0.5, 120.0),
-             ("axle unloaded", lambda m: m["axle_force_n"] < 500.0, 120.0))
 PREDICT_EVERY_S = 60.0   # the model's estimate of the limits, recomputed this often while braking
 Hook = Callable[["AlpineTest"], None]
-_TC_KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)   # thermocouples.csv columns
+
+
+def safe_stop_steps(p: Any) -> tuple[tuple[str, Callable[[dict], bool], float], ...]:
+    """The safe stop's steps: what is done, how it is confirmed on DB12, how long that may take (s)."""
+    return (("brake released", lambda m: m["braking_pressure_bar"] < p.released_pressure_bar, p.release_timeout_s),
+            ("wheel stopped", lambda m: m["speed_kmh"] < p.stopped_speed_kmh, p.stop_timeout_s),
+            ("axle unloaded", lambda m: m["axle_force_n"] < p.unloaded_force_n, p.unload_timeout_s))
 
 
 class AlpineTest:
@@ -57,40 +56,40 @@ class AlpineTest:
         self.broadcaster = broadcaster or Broadcaster()
         self.progress = progress
         self.hooks = list(hooks)
-        self.geometry = TyreGeometry.from_config(io.config.camera)
         run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{request.wheel}-{request.braking_power_w:g}W"
         r = self.request
-        self.folder = RunFolder.create(data_dir, run_id, {
-            "operator": r.operator, "notes": r.notes, "wheel": r.wheel,
-            "setpoints": {"speed_kmh": self.protocol.speed_kmh, "axle_force_n": self.protocol.axle_force_n,
-                          "braking_power_w": r.braking_power_w, "free_roll_power_w": None,
-                          "driving_power_setpoint_w": None},
-            "durations_h": {"free_roll": r.free_roll_h, "braking": r.braking_h},
-            "limits": {"brake_c": self.limits.brake_c, "tyre_c": self.limits.tyre_c,
-                       "raised": self.limits.raised, "override": self.limits.override},
-            "software_version": __version__, "phase": Phase.IDLE.value, "ambient_c": None,
-            **(meta or {}),
-        })
+        self.folder = RunFolder.create(data_dir, RunMeta(
+            id=run_id, operator=r.operator, notes=r.notes, wheel=r.wheel,
+            setpoints={"speed_kmh": self.protocol.speed_kmh, "axle_force_n": self.protocol.axle_force_n,
+                       "braking_power_w": r.braking_power_w, "free_roll_power_w": None,
+                       "driving_power_setpoint_w": None},
+            durations_h={"free_roll": r.free_roll_h, "braking": r.braking_h},
+            limits={"brake_c": self.limits.brake_c, "tyre_c": self.limits.tyre_c,
+                    "raised": self.limits.raised, "override": self.limits.override},
+            software_version=__version__, phase=Phase.IDLE.value, **(meta or {})))
         self.folder.on_event = self._tell_event
+        if self.limits.raised:
+            self.folder.event(0.0, "info", f"limits raised above the protocol's: brake {self.limits.brake_c:g} °C, "
+                                           f"tyre {self.limits.tyre_c:g} °C; reason: {self.limits.override}")
         self.safety = Safety(safety_table(self.protocol, self.limits, self.config.camera.interval_s))
-        self.safe_stop_max_s = sum(timeout for _, _, timeout in SAFE_STOP)
+        self.safe_stop = safe_stop_steps(self.protocol)
+        self.safe_stop_max_s = sum(timeout for _, _, timeout in self.safe_stop)
         self.phase = Phase.IDLE
         self.phase_started = 0.0
         self.t0 = self.clock.now()
-        self.t = 0.0
-        self._tick_count = 0
+        self.acquisition = loop = Acquisition(self.clock, self.folder, self.safety, self.broadcaster,
+                                              devices(io, self.t0), self.t0)
+        self.thermocouples, self.plc_device, self.camera = (loop.device(f) for f in ("thermocouples.csv", "plc.csv",
+                                                                                      "thermal.csv"))
+        loop.derive["plc.csv"] = [self._derive_plc]
+        loop.observe["plc.csv"] = [self._observe_plc]
+        loop.every_second.append(self._every_second)
         self.stopping = False
-        self.latest: dict[str, Any] = {}
         self.free_roll_power_w: float | None = None
         self._free_roll_window: deque[tuple[float, float]] = deque()
         self._loss_fit = LossFit()
         self._loss_slope_w_per_c = 0.0
         self._loss_reference_c: float | None = None
-        self._health = {name: ChannelHealth() for name in THERMOCOUPLES}
-        self._tc_row: dict[str, Any] = {}
-        self._tc_checked: dict[str, Any] = {}
-        self._gaps_logged = {"PLC link": (0, 0), "load cell": (0, 0)}   # outages, regains already in events.csv
-        self.plc_measurement: dict[str, Any] | None = None
         self._requested_abort: str | None = None
         self.prediction: dict[str, Any] | None = None
         self._predictor: Predictor | None = None
@@ -134,7 +133,10 @@ class AlpineTest:
     def _sequence(self) -> None:
         p, plc = self.protocol, self.io.plc
         self._enter(Phase.CHECKS)
-        run_checks(self)
+        checked = run_checks(self.acquisition, self.io, p, (self.request.free_roll_h + self.request.braking_h) * 3600,
+                             self.safe_stop_max_s)
+        self.folder.save(ambient_c=checked.ambient_c)
+        self.arm_disk(checked.reserve_mb)
         self._enter(Phase.LOADING)
         plc.write_setpoints(axle_force_n=p.axle_force_n, speed_kmh=0.0, driving_power_w=0.0)
         plc.write_commands(load_on=True, brake_loop_on=False)
@@ -150,7 +152,7 @@ class AlpineTest:
         # never empty: the free roll lasts longer than the PLC monitor lets the PLC stay silent (request.py)
         self.free_roll_power_w = sum(v for _, v in self._free_roll_window) / len(self._free_roll_window)
         self._loss_slope_w_per_c = self._loss_fit.slope()
-        self._loss_reference_c = self.latest.get("thermal", {}).get("tyre_avg_c")
+        self._loss_reference_c = self.thermal().get("tyre_avg_c")
         setpoint = self.free_roll_power_w + self.request.braking_power_w
         self.folder.save(setpoints={**self.folder.meta["setpoints"], "driving_power_setpoint_w": round(setpoint, 2),
                                     "free_roll_power_w": round(self.free_roll_power_w, 2)},
@@ -170,13 +172,13 @@ class AlpineTest:
     def _start_predictions(self) -> None:
         ambient = self.folder.meta.get("ambient_c")
         self._predictor = Predictor(self.request.wheel, {"shoe": self.limits.brake_c, "tyre": self.limits.tyre_c},
-                                    25.0 if ambient is None else ambient)
+                                    DEFAULT_AMBIENT_C if ambient is None else ambient)
         self._predict(self.request.braking_power_w)
         if self.prediction is not None:
             self.folder.save(prediction_at_brake_on={k: v for k, v in self.prediction.items() if k != "curve"})
 
     def _predict(self, braking_power_w: float | None = None) -> None:
-        tcs, thermal = self.latest.get("thermocouples", {}), self.latest.get("thermal", {})
+        tcs, thermal = self.thermocouples.readings, self.thermal()
         beam, shoe = tcs.get("beam"), tcs.get("shoe")
         if self._predictor is None or beam is None or shoe is None or not (beam.ok and shoe.ok) or not thermal:
             return
@@ -195,24 +197,39 @@ class AlpineTest:
         self.safety.monitor("data disk free space").limit = reserve_mb
 
     # -- time passing -------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Test time (s since the start) on the one clock."""
+        return self.acquisition.t
+
+    @property
+    def _tick_count(self) -> int:
+        return self.acquisition.ticks_done
+
+    @property
+    def plc_measurement(self) -> dict[str, Any] | None:
+        """DB12 as last read (None while the PLC does not answer)."""
+        return self.plc_device.measurement
+
+    def thermal(self) -> dict[str, Any]:
+        """The camera's last statistics (empty before the first export)."""
+        return self.camera.latest or {}
+
     def ticks(self, n: int) -> None:
-        for _ in range(n):
-            self._tick()
+        self.acquisition.ticks(n)
 
     def wait(self, done: Callable[[], bool], timeout_s: float) -> bool:
-        end = self.t + timeout_s
-        while self.t < end:
-            self._tick()
-            if done():
-                return True
-        return False
+        return self.acquisition.wait(done, timeout_s)
+
+    def _second(self) -> None:
+        self.acquisition.ticks(self.acquisition.ticks_per_s)
 
     def _hold_until(self, ok: Callable[[dict], bool], what: str) -> None:
         """Tick until ``ok`` has held on the PLC's measurements for settle_s, or abort."""
         p = self.protocol
         held_since, end = None, self.t + p.reach_timeout_s
         while self.t < end:
-            self.ticks(TICKS_PER_SECOND)
+            self._second()
             m = self.plc_measurement
             if m is not None and ok(m):
                 held_since = self.t if held_since is None else held_since
@@ -225,7 +242,7 @@ class AlpineTest:
     def _run_for(self, seconds: float) -> None:
         end = self.phase_started + seconds
         while self.t < end - 1e-9:
-            self._tick()
+            self.acquisition.tick()
 
     def _enter(self, phase: Phase) -> None:
         if phase not in NEXT[self.phase] and phase is not self.phase:
@@ -236,132 +253,34 @@ class AlpineTest:
         self.folder.save(phase=phase.value)
         self.broadcaster.publish("phase", {"t_s": self.t, "phase": phase.value})
 
-    def _tick(self) -> None:
-        self.clock.sleep(TICK_S)
-        self._tick_count += 1
-        self.t = self.clock.now() - self.t0
-        self._sample_thermocouples()
-        if self._tick_count % TICKS_PER_SECOND == 0:
-            self._sample_plc()
-            self._sample_loadcell()
-            self._poll_camera()
-            self.folder.flush()
-            self._check_disk()
-            for hook in self.hooks:
-                hook(self)
-            if self._requested_abort and not self.stopping:
-                raise Abort(self._requested_abort, "operator")
-            if self.progress is not None:
-                self.progress(self.status())
+    def _every_second(self) -> None:
+        for hook in self.hooks:
+            hook(self)
+        if self._requested_abort and not self.stopping:
+            raise Abort(self._requested_abort, "operator")
+        if self.progress is not None:
+            self.progress(self.status())
 
-    # -- samplers -------------------------------------------------------------------------------
-    def _sample_thermocouples(self) -> None:
-        t, health = self.t, self._health
-        readings = {n: health[n].check(s) for n, s in self.io.thermocouples.read().items() if n in health}
-        self.latest["thermocouples"] = readings
-        row, checked = self._tc_row, self._tc_checked   # the same keys every tick: reused (10 Hz path)
-        cold_junction = None
-        for name, temperature, status in _TC_KEYS:
-            s = readings.get(name)
-            if s is None:
-                row[temperature], row[status], checked[name] = None, "missing", "missing"
-                continue
-            cold_junction = s.cold_junction_c
-            row[temperature] = s.temperature_c
-            if s.status is TcStatus.OK:
-                row[status], checked[name] = "ok", None
-            else:
-                row[status] = s.status.value
-                checked[name] = s.status.value.replace("_", " ") + (f" ({s.detail})" if s.detail else "")
-        row["cold_junction_c"] = cold_junction
-        shoe = readings.get("shoe")
-        checked["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.status is TcStatus.OK else None
-        self.folder.row("thermocouples.csv", t, row)
-        if self.broadcaster.listening:
-            self.broadcaster.publish("thermocouples",
-                                     {"t_s": t, **{f"{n}_c": s.temperature_c for n, s in readings.items()}})
-        self.safety.check("thermocouples", t, checked)
-
-    def _sample_plc(self) -> None:
-        t, plc, p = self.t, self.io.plc, self.protocol
-        try:
-            plc.beat()
-            m = plc.read_measurements()
-        except PlcUnavailable as exc:
-            self._log_gaps("PLC link", plc.link, t, str(exc))
-            self.plc_measurement = None
-            self.safety.check("plc", t, {"answered_t": self._test_time(plc.link.answered_at)})
-            return
-        self._log_gaps("PLC link", plc.link, t)
-        self.plc_measurement = m
+    # -- what the test adds to the PLC's rows, and learns from them ------------------------------
+    def _derive_plc(self, t: float, m: dict[str, Any]) -> None:
         free_roll = self.free_roll_losses_w() if self.phase is Phase.BRAKING else None
         m["braking_power_w"] = None if free_roll is None else m["driving_power_w"] - free_roll
         m["free_roll_power_w"] = free_roll
         m["phase"] = self.phase.value
-        self.folder.row("plc.csv", t, m)
-        self.broadcaster.publish("plc", {"t_s": t, **m})
+
+    def _observe_plc(self, t: float, m: dict[str, Any]) -> None:
         if m["braking_power_w"] is not None:
             self._braking_powers.append(m["braking_power_w"])
             if t - self._predicted_at >= PREDICT_EVERY_S - 1e-9 and not self.stopping:
                 self._predict()
         if self.phase is Phase.FREE_ROLL:
-            tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
+            tyre = self.thermal().get("tyre_avg_c")
             if tyre is not None and t - self.phase_started >= LOSS_FIT_SKIP_S:
                 self._loss_fit.add(tyre, m["driving_power_w"])
             window = self._free_roll_window
             window.append((t, m["driving_power_w"]))
-            while window and window[0][0] < t - p.free_roll_average_min * 60:
+            while window and window[0][0] < t - self.protocol.free_roll_average_min * 60:
                 window.popleft()
-        m["answered_t"] = self._test_time(plc.link.answered_at)
-        self.safety.check("plc", t, m)
-
-    def _sample_loadcell(self) -> None:
-        cell = self.io.loadcell
-        sample = cell.read()
-        self.folder.row("loadcell.csv", self.t, {"axle_force_n": sample.force_n, "ok": sample.ok})
-        self._log_gaps("load cell", cell.link, self.t, sample.error)
-        self.safety.check("loadcell", self.t, {"answered_t": self._test_time(cell.link.answered_at)})
-
-    def _test_time(self, clock_time: float | None) -> float | None:
-        """A time the drivers took from the clock, as test time (seconds since the start)."""
-        return None if clock_time is None else clock_time - self.t0
-
-    def _log_gaps(self, what: str, link: Link, t: float, detail: str | None = None) -> None:
-        """One events.csv line when ``link`` is lost and one when it is back (the driver keeps the record)."""
-        logged_lost, logged_back = self._gaps_logged[what]
-        outages = link.outages
-        if len(outages) > logged_lost:
-            logged_lost = len(outages)
-            self.folder.event(t, "gap", f"{what} lost" + (f": {detail}" if detail else ""))
-        if outages and outages[-1].regained_at is not None and logged_back < len(outages):
-            o = outages[-1]
-            self.folder.event(t, "gap", f"{what} back after {o.regained_at - o.lost_at:.1f} s")
-            logged_back = len(outages)
-        self._gaps_logged[what] = (logged_lost, logged_back)
-
-    def _poll_camera(self) -> None:
-        t, camera = self.t, self.io.camera
-        for export in camera.poll():
-            if not export.ok:
-                self.folder.event(t, "fault", f"camera export skipped: {export.error}")
-                continue
-            try:
-                stats = tyre_statistics(export.thermogram.celsius, self.geometry, str(export.path))
-            except ValueError as exc:
-                self.folder.event(t, "fault", f"camera geometry: {exc}")
-                continue
-            name = self.folder.ingest_image(export.path)
-            self.latest["thermal"], self.latest["thermal_file"] = stats, name
-            self.folder.row("thermal.csv", t, {"file": name, **stats})
-            self.broadcaster.publish("thermal", {"t_s": t, **stats})
-            self.safety.check("camera", t, stats)
-        readable = camera.last_readable_at if camera.last_readable_at is not None else camera.started_at
-        self.safety.check("camera", t, {"readable_t": readable - self.t0})
-
-    def _check_disk(self) -> None:
-        folder = self.folder
-        self.safety.check("disk", self.t, {"write_error": folder.write_error,
-                                           "free_mb": free_bytes(folder.path) / MB})
 
     # -- safe stop ------------------------------------------------------------------------------
     def _safe_stop(self) -> None:
@@ -371,7 +290,7 @@ class AlpineTest:
         plc = self.io.plc
         acts = (self._release_brake, lambda: plc.write_commands(drive_on=False),
                 lambda: plc.write_commands(load_on=False))
-        for act, (what, done, timeout) in zip(acts, SAFE_STOP, strict=True):
+        for act, (what, done, timeout) in zip(acts, self.safe_stop, strict=True):
             try:
                 act()
             except PlcError as exc:
@@ -381,7 +300,7 @@ class AlpineTest:
             # DB12's scan counter unchanged as long as the monitor allows: the PLC program is not running
             end, scans = self.t + timeout, deque(maxlen=int(math.ceil(self.protocol.plc_frozen_s)) + 1)
             while self.t < end:
-                self.ticks(TICKS_PER_SECOND)
+                self._second()
                 m = self.plc_measurement
                 if m is not None and done(m):
                     self.folder.event(self.t, "info", f"safe stop: {what}")
@@ -398,11 +317,11 @@ class AlpineTest:
     def free_roll_losses_w(self) -> float | None:
         """Free-roll power now: the end-of-free-roll mean, moved along the losses' measured
         dependence on tyre temperature (fitted over the free roll, where all driving power is loss).
-        SPEC 2: the losses fall as the rig warms, so the braking power rises at constant driving power.
+        spec §2: the losses fall as the rig warms, so the braking power rises at constant driving power.
         """
         if self.free_roll_power_w is None:
             return None
-        tyre = self.latest.get("thermal", {}).get("tyre_avg_c")
+        tyre = self.thermal().get("tyre_avg_c")
         if tyre is None or self._loss_reference_c is None:
             return self.free_roll_power_w
         return free_roll_losses_w(self.free_roll_power_w, self._loss_slope_w_per_c, self._loss_reference_c, tyre)
@@ -414,9 +333,9 @@ class AlpineTest:
 
     # -- status ---------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        tcs = self.latest.get("thermocouples", {})
+        tcs = self.thermocouples.readings
         m = self.plc_measurement or {}
-        thermal = self.latest.get("thermal", {})
+        thermal = self.thermal()
         return {
             "run_id": self.folder.meta["id"], "phase": self.phase.value, "t_s": round(self.t, 1),
             "phase_t_s": round(self.t - self.phase_started, 1),

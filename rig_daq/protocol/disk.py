@@ -3,12 +3,11 @@ back so that the records of a safe stop still fit when the disk fills."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-from rig_daq.runfolder import RUN_JSON, RunFolder
+from rig_daq.runfolder import MB, RUN_JSON, RunFolder, free_bytes
 
-MB = 1e6
+__all__ = ["MB", "RESERVE_MARGIN_BYTES", "free_bytes", "reserve_bytes", "write_rate_bytes_per_s"]
 RESERVE_MARGIN_BYTES = 64 * 1024
 
 
@@ -30,6 +29,3 @@ def reserve_bytes(folder: RunFolder, rate_bytes_per_s: float, safe_stop_s: float
     meta = (folder.path / RUN_JSON).stat().st_size
     return int(rate_bytes_per_s * safe_stop_s + 2 * meta + RESERVE_MARGIN_BYTES)
 
-
-def free_bytes(path: Path) -> int:
-    return shutil.disk_usage(path).free

@@ -10,7 +10,7 @@ LOSS_FIT_MIN_SPAN_C = 2.0    # below this tyre-temperature spread the losses are
 
 def free_roll_losses_w(free_roll_w: float, slope_w_per_c: float, reference_tyre_c: float, tyre_c: object) -> object:
     """The free-roll losses at tyre temperature ``tyre_c`` (a number or an array): the end-of-free-roll
-    power moved along the fitted slope. SPEC 2: they fall as the rig warms."""
+    power moved along the fitted slope. spec §2: they fall as the rig warms."""
     return free_roll_w + slope_w_per_c * (tyre_c - reference_tyre_c)
 
 

@@ -1,4 +1,4 @@
-"""The phases of the alpine-braking test (SPEC 2), in order."""
+"""The phases of the alpine-braking test (spec §2), in order."""
 
 from __future__ import annotations
 

@@ -5,7 +5,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from drivers.config import ProtocolConfig
+from rig_daq.config import (
+    BRAKE_LIMIT_CEILING_C,
+    PROTOCOL_BRAKE_LIMIT_C,
+    PROTOCOL_TYRE_LIMIT_C,
+    TYRE_LIMIT_CEILING_C,
+    ProtocolConfig,
+)
 from rig_daq.thermal import all_wheels
 
 OPERATOR_MAX_CHARS, NOTES_MAX_CHARS = 200, 4000
@@ -25,7 +31,7 @@ class RequestError(ValueError):
 class TestRequest:
     wheel: str
     braking_power_w: float
-    free_roll_h: float | None = None          # None: the config's (SPEC 2: 4 h)
+    free_roll_h: float | None = None          # None: the config's (spec §2: 4 h)
     braking_h: float | None = None
     operator: str = ""
     notes: str = ""
@@ -72,18 +78,22 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
             problems.append((name, f"{name} must be text of at most {most} characters, got {len(str(text))}"))
     brake = protocol.brake_limit_c if request.brake_limit_c is None else request.brake_limit_c
     tyre = protocol.tyre_limit_c if request.tyre_limit_c is None else request.tyre_limit_c
-    raised = False
-    for field, name, value, default in (("brake_limit_c", "brake limit", brake, protocol.brake_limit_c),
-                                        ("tyre_limit_c", "tyre limit", tyre, protocol.tyre_limit_c)):
+    reason = (request.limit_override or "").strip()
+    for field, name, value, configured, ceiling in (
+            ("brake_limit_c", "brake limit", brake, protocol.brake_limit_c, BRAKE_LIMIT_CEILING_C),
+            ("tyre_limit_c", "tyre limit", tyre, protocol.tyre_limit_c, TYRE_LIMIT_CEILING_C)):
         if not _finite(value) or value <= 0:
             problems.append((field, f"{name} must be a positive temperature in °C, got {value!r}"))
-        elif value > default:
-            raised = True
-            if not (request.limit_override or "").strip():
-                problems.append((field, f"{name} {value:g} °C is above the {default:g} °C of the protocol: raising "
-                                        "it needs an explicit override with a reason"))
+        elif value > ceiling:
+            problems.append((field, f"{name} {value:g} °C is above {ceiling:g} °C, which no override may pass"))
+        elif value > configured and not reason:
+            problems.append((field, f"{name} {value:g} °C is above the {configured:g} °C of the protocol: raising "
+                                    "it needs an explicit override with a reason"))
+    raised = not problems and (brake > PROTOCOL_BRAKE_LIMIT_C or tyre > PROTOCOL_TYRE_LIMIT_C)
+    if raised:   # rig.toml's reason stands for what rig.toml raised; a request's own reason for the rest
+        reason = reason or protocol.limits_override_reason.strip()
     if problems:
         raise RequestError("; ".join(m for _, m in problems), dict(problems))
     filled = TestRequest(request.wheel, float(p), float(free_roll), float(braking), request.operator, request.notes,
                          float(brake), float(tyre), request.limit_override)
-    return filled, Limits(float(brake), float(tyre), raised, request.limit_override if raised else None)
+    return filled, Limits(float(brake), float(tyre), raised, reason if raised else None)

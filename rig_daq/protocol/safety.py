@@ -12,8 +12,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.config import ProtocolConfig
 from drivers.thermocouples import THERMOCOUPLES
+from rig_daq.config import ProtocolConfig
 
 from .monitors import Above, Alarm, Condition, Deviation, Frozen, Monitor, Silent
 from .phases import Phase

@@ -17,8 +17,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
-from drivers.config import ProtocolConfig
-from rig_daq import __version__
+from rig_daq import __version__, schema
+from rig_daq.config import ProtocolConfig
 from rig_daq.live import END
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
@@ -226,11 +226,13 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
 
     @app.get("/protocol", dependencies=auth)
     async def protocol() -> dict[str, Any]:
-        """What a start form needs: wheels, bounds and defaults, the limits, the clock."""
+        """What a start form needs: wheels, bounds and defaults, the limits, the clock, and each column's
+        unit (the run folder's schema)."""
         p = manager.config.protocol
         return {"wheels": list(all_wheels()), "max_braking_power_w": p.max_braking_power_w,
                 "free_roll_h": p.free_roll_h, "braking_h": p.braking_h, "brake_limit_c": p.brake_limit_c,
                 "tyre_limit_c": p.tyre_limit_c, "operator_max_chars": OPERATOR_MAX_CHARS,
-                "notes_max_chars": NOTES_MAX_CHARS, "simulated": manager.sim, "speed": manager.speed}
+                "notes_max_chars": NOTES_MAX_CHARS, "simulated": manager.sim, "speed": manager.speed,
+                "units": schema.units()}
 
     return app

@@ -5,21 +5,23 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from contextlib import AbstractContextManager, closing
 from pathlib import Path
 from typing import Any
 
-from drivers.config import RigConfig
-from rig_daq.acquisition import RigIO, connect_rig
+from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
 from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
-from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
+from rig_daq.protocol import AlpineTest, TestRequest, validate
 from rig_daq.protocol.phases import SET_UP_S
+from rig_daq.rig import make_rig
 from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
+from rig_daq.schema import units
 
-UNITS = {"speed_kmh": "km/h", "axle_force_n": "N", "driving_power_w": "W", "braking_power_w": "W",
-         "shoe_c": "°C", "beam_c": "°C", "tyre_avg_c": "°C", "tyre_max_c": "°C", "rim_c": "°C"}
+# the readings /rig shows, each with its unit from the run folder's schema
+READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
+            "tyre_max_c", "rim_c")
+UNITS = {key: units()[key] for key in READINGS}
 
 
 class Busy(RuntimeError):
@@ -27,8 +29,11 @@ class Busy(RuntimeError):
 
 
 class RunManager:
-    def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None) -> None:
+    def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None,
+                 config_path: str | None = None) -> None:
         self.config = config
+        self.rig = make_rig("sim", config, speed=speed, process=True) if sim else \
+            make_rig("lab", config, config_path=config_path)
         self.data_dir = Path(data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.sim = sim
@@ -47,7 +52,7 @@ class RunManager:
         """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise.
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
         filled, _ = validate(request, self.config.protocol)
-        drills = self._drills(faults or [], filled)
+        drills = self.rig.faults(faults or [], filled)
         with self._lock:
             if self.active:
                 raise Busy(f"run {self.test.folder.meta['id']} is in progress; one test at a time")
@@ -61,39 +66,12 @@ class RunManager:
             raise box["error"]
         return box["meta"]
 
-    def _rig(self, request: TestRequest) -> AbstractContextManager[RigIO]:
-        if self.sim:
-            from plc_sim.harness import simulated_rig  # the simulator only when asked for
-
-            return simulated_rig(self.config, speed=self.speed, process=True, wheel=request.wheel)
-        return closing(connect_rig(self.config))
-
-    def _drills(self, faults: list[str], request: TestRequest) -> list[Any]:
-        if not faults:
-            return []
-        if not self.sim:
-            raise RequestError("fault drills need the simulator (rig-daq serve --sim); this service runs the rig")
-        from plc_sim.drills import DrillError, parse_drills
-
-        try:
-            return parse_drills(faults, request.free_roll_h, request.braking_h)
-        except DrillError as exc:
-            raise RequestError(str(exc)) from None
-
     def _run(self, request: TestRequest, drills: list[Any], ready: threading.Event, box: dict[str, Any]) -> None:
         try:
-            with self._rig(request) as io:
-                meta: dict[str, Any] = {"clock": "simulated" if self.sim else "real"}
-                hooks = []
-                if self.sim:
-                    from plc_sim.drills import DrillSchedule
-
-                    meta["simulator"] = {"wheel": request.wheel, "speed": self.speed}
-                    meta["drills"] = [d.spec for d in drills]
-                    hooks = [DrillSchedule(drills, io.simulator)] if drills else []
+            with self.rig.open(request, drills) as session:
                 self.broadcaster.reset()
-                test = AlpineTest(io, request, self.data_dir, broadcaster=self.broadcaster,
-                                  progress=self._remember, meta=meta, hooks=hooks)
+                test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
+                                  progress=self._remember, meta=session.meta, hooks=session.hooks)
                 self.test = test
                 box["meta"] = dict(test.folder.meta)
                 ready.set()

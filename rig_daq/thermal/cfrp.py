@@ -1,4 +1,4 @@
-"""Rim-material what-if (SPEC 4.3): a wheel's parameters built from tested wheels."""
+"""Rim-material what-if (spec §4.3): a wheel's parameters built from tested wheels."""
 
 from __future__ import annotations
 

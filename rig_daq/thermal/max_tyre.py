@@ -1,4 +1,4 @@
-"""Maximum tyre temperature (camera region A1, SPEC 5): an over-damped second-order lag.
+"""Maximum tyre temperature (camera region A1, spec §5): an over-damped second-order lag.
 
 ΔT(s)/P_b(s) = 1 / (K·(τ1·s + 1)·(τ2·s + 1)). The dual wheels have τ1 = τ2 (critically damped):
 the published closed form divides by zero there, so the step uses its limit, and profiles run

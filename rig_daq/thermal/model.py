@@ -1,4 +1,4 @@
-"""The wheel assembly as a lumped network (SPEC 4): four bodies, or five with node v."""
+"""The wheel assembly as a lumped network (spec §4): four bodies, or five with node v."""
 
 from __future__ import annotations
 

@@ -15,6 +15,8 @@ import pandas as pd
 from scipy.optimize import brentq
 from scipy.signal import lfilter
 
+from .parameters import DEFAULT_AMBIENT_C
+
 # Largest λ·(t_end − t_start) for the one-pass closed form; exp(500) ≈ 1e217 is far from overflow.
 _MAX_DECADES = 500.0
 
@@ -118,7 +120,7 @@ class ThermalNetwork:
         """Modal time constants, slowest first."""
         return np.sort(1.0 / self.rates_per_s)[::-1]
 
-    def load_vector(self, braking_power_w: float, ambient_c: float = 25.0) -> np.ndarray:
+    def load_vector(self, braking_power_w: float, ambient_c: float = DEFAULT_AMBIENT_C) -> np.ndarray:
         """C: heat into each body with every body at 0 °C (W)."""
         return self.air_w_per_c * ambient_c + self.heat_w + self.braking_input * braking_power_w
 
@@ -127,10 +129,10 @@ class ThermalNetwork:
         const = self._target_heat + ambient_c * self._target_per_ambient_c
         return const + np.multiply.outer(braking_power_w, self._target_per_watt)
 
-    def steady_temperatures(self, braking_power_w: float, ambient_c: float = 25.0) -> np.ndarray:
+    def steady_temperatures(self, braking_power_w: float, ambient_c: float = DEFAULT_AMBIENT_C) -> np.ndarray:
         return np.linalg.solve(self.A, self.load_vector(braking_power_w, ambient_c))
 
-    def heat_flows_w(self, temperatures_c: np.ndarray, ambient_c: float = 25.0) -> dict[str, float]:
+    def heat_flows_w(self, temperatures_c: np.ndarray, ambient_c: float = DEFAULT_AMBIENT_C) -> dict[str, float]:
         """Flow on every path, hot→cold (W), named ``hot_cold`` and ``body_air``."""
         T = np.asarray(temperatures_c, dtype=float)
         flows = {f"{k.hot}_{k.cold}": k.U * (T[self._index[k.hot]] - T[self._index[k.cold]]) for k in self.links}
@@ -139,7 +141,7 @@ class ThermalNetwork:
                 flows[f"{s}_air"] = u * (T[self._index[s]] - ambient_c)
         return {k: float(v) for k, v in flows.items()}
 
-    def steady_state(self, braking_power_w: float, ambient_c: float = 25.0) -> dict[str, dict[str, float]]:
+    def steady_state(self, braking_power_w: float, ambient_c: float = DEFAULT_AMBIENT_C) -> dict[str, dict[str, float]]:
         """Steady temperatures (°C) and heat flows (W) at a constant braking power."""
         as_power_profile(braking_power_w, 1)
         T = self.steady_temperatures(braking_power_w, ambient_c)
@@ -163,7 +165,7 @@ class ThermalNetwork:
         return T0
 
     def step(self, temperatures_c: np.ndarray, dt_s: float, braking_power_w: float,
-             ambient_c: float = 25.0, heat_w: Mapping[str, float] | None = None) -> np.ndarray:
+             ambient_c: float = DEFAULT_AMBIENT_C, heat_w: Mapping[str, float] | None = None) -> np.ndarray:
         """Exact state after ``dt_s`` seconds with the inputs held constant.
 
         ``heat_w`` replaces the constant sources of the named bodies for this step (a plant whose
@@ -183,12 +185,12 @@ class ThermalNetwork:
         return self._P @ (target + decay * (z - target))
 
     def simulate_array(self, t_s: object, braking_power_w: object, initial_c: object = None,
-                       ambient_c: float = 25.0) -> np.ndarray:
+                       ambient_c: float = DEFAULT_AMBIENT_C) -> np.ndarray:
         """Temperatures (len(t) × states, °C); power held over [t_k, t_k+1)."""
         return self._simulate(*_grid(t_s), braking_power_w, initial_c, ambient_c)
 
     def simulate(self, t_s: object, braking_power_w: object, initial_c: object = None,
-                 ambient_c: float = 25.0) -> pd.DataFrame:
+                 ambient_c: float = DEFAULT_AMBIENT_C) -> pd.DataFrame:
         """Temperatures on ``t_s`` as a DataFrame indexed by ``t_s``, columns ``<state>_c``."""
         t, h = _grid(t_s)
         T = self._simulate(t, h, braking_power_w, initial_c, ambient_c)
@@ -227,7 +229,7 @@ class ThermalNetwork:
         return Z @ self._P.T
 
     def time_to_limit(self, braking_power_w: float, limits_c: Mapping[str, float],
-                      initial_c: object = None, ambient_c: float = 25.0) -> dict[str, float | None]:
+                      initial_c: object = None, ambient_c: float = DEFAULT_AMBIENT_C) -> dict[str, float | None]:
         """Seconds until each limited state first reaches its limit at constant power.
 
         0.0 when it is already at or above it; None when it never gets there.

@@ -86,7 +86,7 @@ class ThermalParameters:
 
 @dataclass(frozen=True)
 class WheelSpec:
-    """One tested wheel assembly: hardware (SPEC 3) and its four-DoF fit (SPEC 4.1)."""
+    """One tested wheel assembly: hardware (spec §3) and its four-DoF fit (spec §4.1)."""
 
     name: str
     layout: str
@@ -156,12 +156,17 @@ def five_dof_defaults() -> dict[str, float]:
 
 
 def max_tyre_validated_up_to_c() -> float:
-    """Upper end of the temperatures the maximum-tyre model was validated on (SPEC 5)."""
+    """Upper end of the temperatures the maximum-tyre model was validated on (spec §5)."""
     return float(_data()["max_tyre"]["validated_up_to_c"])
 
 
 def fit_bounds() -> dict[str, tuple[float, float]]:
     return {k: (float(v[0]), float(v[1])) for k, v in _data()["fit_bounds"].items()}
+
+
+def default_ambient_c() -> float:
+    """The ambient T∞ assumed wherever none was measured (spec §4's 25 °C; data: [weights] reference_c)."""
+    return float(_data()["weights"]["reference_c"])
 
 
 def spec_weights() -> dict[str, float]:
@@ -213,3 +218,6 @@ def derivation(name: str) -> dict[str, Any]:
     """How a derived wheel is built: its reference wheels and rim material."""
     check_wheel(name)
     return dict(_data()["derived"][name])
+
+
+DEFAULT_AMBIENT_C = default_ambient_c()   # one ambient default: the model, the rig, the simulator, the CLI

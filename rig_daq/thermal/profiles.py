@@ -16,7 +16,7 @@ def constant(t_s: object, power_w: float) -> np.ndarray:
 def linear_drift(t_s: object, start_w: float, end_w: float, duration_s: float | None = None) -> np.ndarray:
     """From ``start_w`` at t_s[0] to ``end_w`` after ``duration_s`` (default: the grid's span).
 
-    SPEC 2: under a constant driving-power setpoint the braking power drifts upward, about
+    spec §2: under a constant driving-power setpoint the braking power drifts upward, about
     linearly, as the free-roll losses fall.
     """
     t = as_time_grid(t_s)

@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from drivers.config import ConfigError, RigConfig, load_config, parse_config
+from drivers.config import ConfigError
+from rig_daq.config import RigConfig, load_config, parse_config
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "deploy" / "rig.example.toml"
 
@@ -28,12 +29,12 @@ def test_empty_config_is_the_defaults():
 @pytest.mark.parametrize("raw, fragment", [
     ({"plcc": {}}, "unknown section(s) plcc"),
     ({"plc": {"hots": "x"}}, "unknown key(s) hots in [plc]"),
-    ({"plc": {"port": "102"}}, "plc.port must be a number"),
-    ({"limits": {"speed_kmh": [30, 10]}}, "limits.speed_kmh must be [low, high] in km/h"),
-    ({"camera": {"region_a1": [1, 2, 3]}}, "camera.region_a1 must look like"),
+    ({"plc": {"port": "102"}}, "[plc].port must be a number"),
+    ({"limits": {"speed_kmh": [30, 10]}}, "[limits].speed_kmh must be [low, high] in km/h"),
+    ({"camera": {"region_a1": [1, 2, 3]}}, "[camera].region_a1 must look like"),
     ({"camera": {"line_l1": [[1, 2], [3, -4]]}}, "non-negative pixel integers"),
-    ({"loadcell": {"word_order": 1}}, "loadcell.word_order must be a str"),
-    ({"camera": {"emissivity": "high"}}, "camera.emissivity must be a number"),
+    ({"loadcell": {"word_order": 1}}, "[loadcell].word_order must be a str"),
+    ({"camera": {"emissivity": "high"}}, "[camera].emissivity must be a number"),
 ])
 def test_bad_keys_are_named(raw, fragment):
     with pytest.raises(ConfigError) as info:
@@ -50,5 +51,5 @@ def test_file_errors_name_the_file(tmp_path):
         load_config(bad)
     wrong = tmp_path / "wrong.toml"
     wrong.write_text("[plc]\nslot = 'one'\n")
-    with pytest.raises(ConfigError, match=r"wrong.toml: plc.slot must be a number"):
+    with pytest.raises(ConfigError, match=r"wrong.toml: \[plc\].slot must be a number"):
         load_config(wrong)

@@ -149,3 +149,14 @@ def test_fast_frame_codec_agrees_with_cantools():
             assert fast.encode(values) == message.encode(values, scaling=True, strict=False)
             data = bytes(rng.randrange(256) for _ in range(8))
             assert fast.decode(data) == pytest.approx(message.decode(data, decode_choices=False))
+
+
+def test_the_ni_source_reports_its_cold_junction_with_every_sample():
+    """One DAQmx read is the thermocouples in channel order, then the SCXI-1303's CJC sensor."""
+    from drivers.thermocouples.nidaq import samples
+
+    out = samples(("beam", "shoe", "bolt"), [31.5, float("nan"), 2000.0, 22.75], now=5.0)
+    assert {n: s.cold_junction_c for n, s in out.items()} == {"beam": 22.75, "shoe": 22.75, "bolt": 22.75}
+    assert out["beam"].ok and out["beam"].temperature_c == 31.5
+    assert out["shoe"].status is TcStatus.OPEN_CIRCUIT and out["bolt"].status is TcStatus.OUT_OF_RANGE
+    assert all(s.t_s == 5.0 for s in out.values())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from plc_sim.legacy_export import export_run
+from rig_testdata.legacy_export import export_run
 from tests.service.test_dashboard import browser, open_run_page, served, watched  # noqa: F401  (fixtures)
 
 from .conftest import import_args, run_cli

@@ -1,7 +1,7 @@
 """A simulated test written in the old rig's formats with its PCs' clocks off, imported back.
 
 The camera's clock is 7 s fast and the thermocouple PC's 3 s slow; the PLC PC logged on its own
-whole seconds (plc_sim.legacy_export). The import must find those offsets within 1 s, give the
+whole seconds (rig_testdata.legacy_export). The import must find those offsets within 1 s, give the
 same values at the same instants, the phases within seconds, and the same fit.
 """
 
@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from plc_sim.legacy_export import epoch_s, export_run
 from rig_daq.live_history import from_run_folder
+from rig_testdata.legacy_export import epoch_s, export_run
 
 from .conftest import import_args, run_cli
 
@@ -117,7 +117,7 @@ def test_analyze_gives_the_same_fit(sim_runs: dict, sim_map: Path, tmp_path: Pat
         assert done.returncode == 0, done.stderr
         fits.append(json.loads(done.stdout))
     original, imported = fits
-    # The lumped model is under-determined (SPEC 4.1: "one good solution"), so single coefficients may
+    # The lumped model is under-determined (spec §4.1: "one good solution"), so single coefficients may
     # trade against each other; what the fit says of the wheel (its error, its steady state, its
     # maximum-tyre response) must not change. (The original logs each image when it noticed it, the
     # import when it was taken: a second or two apart under load, which moves the fit a little.)
@@ -125,6 +125,6 @@ def test_analyze_gives_the_same_fit(sim_runs: dict, sim_map: Path, tmp_path: Pat
     for wheel in sim_runs:
         for body, value in original["steady_state_2500w"][wheel].items():
             assert imported["steady_state_2500w"][wheel][body] == pytest.approx(value, rel=0.02), (wheel, body)
-        # of the maximum-tyre response (SPEC 5) its gain; τ1 and τ2 trade against each other too
+        # of the maximum-tyre response (spec §5) its gain; τ1 and τ2 trade against each other too
         assert imported["max_tyre"][wheel]["K_w_per_c"] == pytest.approx(original["max_tyre"][wheel]["K_w_per_c"],
                                                                          rel=0.05)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from plc_sim.legacy_export import TC_CHANNELS, export_run
+from rig_testdata.legacy_export import TC_CHANNELS, export_run
 
 from .conftest import POWER_W, run_cli
 

@@ -5,11 +5,12 @@ import uuid
 import can
 import pytest
 
-from drivers.config import CameraConfig, CanThermocoupleConfig, LoadCellConfig, PlcConfig, RigConfig
+from drivers.config import CameraConfig, CanThermocoupleConfig, LoadCellConfig, PlcConfig
 from drivers.s7 import PlcClient
 from drivers.thermocouples import CanThermocouples
 from plc_sim.clock import SimClock
 from plc_sim.rig import SimOptions, SimulatedRig, scaled_camera
+from rig_daq.config import RigConfig
 from tests.conftest import free_port
 
 

@@ -1,4 +1,4 @@
-"""The plant's physics: published steady state, SPEC 2 drift, sensors, PID and the clocks."""
+"""The plant's physics: published steady state, spec §2 drift, sensors, PID and the clocks."""
 
 import numpy as np
 import pytest

@@ -13,11 +13,11 @@ from drivers.config import LoadCellConfig
 from drivers.loadcell import LoadCell
 from drivers.s7.dbmap import COMMANDS, MEASUREMENTS
 from plc_sim.child import SimulatorGone
-from plc_sim.harness import simulated_rig
 from plc_sim.modbus_server import LoadCellServer
 from plc_sim.s7_server import S7Server
 from plc_sim.shared import SharedMemory
 from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.rig.simulated import simulated_rig
 from tests.conftest import free_port
 
 

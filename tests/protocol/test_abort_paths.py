@@ -7,8 +7,8 @@ import json
 import pandas as pd
 import pytest
 
-from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.rig.simulated import simulated_rig
 
 
 def run(tmp_path, setup=None, free_roll_h=0.1, braking_h=0.1, **request):

@@ -12,8 +12,8 @@ import uuid
 import pandas as pd
 import pytest
 
-from plc_sim.harness import simulated_rig
 from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.rig.simulated import simulated_rig
 from rig_daq.runfolder import COLUMNS
 
 

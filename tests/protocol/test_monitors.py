@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from drivers.config import ProtocolConfig
+from rig_daq.config import ProtocolConfig
 from rig_daq.protocol import Abort, Phase
 from rig_daq.protocol.monitors import Above, Alarm, Condition, Deviation, Frozen, Silent, beyond
 from rig_daq.protocol.request import Limits

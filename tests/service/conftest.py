@@ -7,7 +7,7 @@ import httpx
 import pytest
 import uvicorn
 
-from drivers.config import RigConfig
+from rig_daq.config import RigConfig
 from rig_daq.service.app import create_app
 from rig_daq.service.manager import RunManager
 from tests.conftest import free_port

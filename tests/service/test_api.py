@@ -179,7 +179,7 @@ def test_bad_fault_drills_are_422_and_start_nothing(api, live, faults, words):
 
 
 def test_drills_need_the_simulator_and_descriptions_read_the_protocol(tmp_path, api):
-    from drivers.config import RigConfig
+    from rig_daq.config import RigConfig
     from rig_daq.protocol import RequestError, TestRequest
     from rig_daq.service.manager import RunManager
 

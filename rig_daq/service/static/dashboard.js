@@ -16,6 +16,8 @@ const $ = (selector) => document.querySelector(selector);
 const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0, maxRows: MAX_ROWS };   // bench/dashboard.py
 let token = sessionStorage.getItem(TOKEN_KEY);
 let protocol = null;
+// a column's unit from the run folder's schema (GET /protocol: units), e.g. unit("shoe_c") → "°C"
+const unit = (column) => (protocol && protocol.units && protocol.units[column]) || "";
 
 class AuthError extends Error {}
 
@@ -122,8 +124,8 @@ class Chart {
       scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) }, W: { auto: true } },
       axes: [
         { label: "test time (h)", values: (u, v) => v.map((x) => (x / 3600).toFixed(2)) },
-        { scale: "C", label: "°C" },
-        { scale: "W", side: 1, label: "braking power (W)", grid: { show: false } },
+        { scale: "C", label: unit("shoe_c") },
+        { scale: "W", side: 1, label: `braking power (${unit("braking_power_w")})`, grid: { show: false } },
       ],
       series: [
         { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
@@ -184,7 +186,7 @@ class Chart {
       ctx.strokeStyle = ctx.fillStyle = color;
       ctx.setLineDash([2 * dpr, 3 * dpr]);
       ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
-      ctx.fillText(`${name} ${value} °C`, bbox.left + 4 * dpr, y - 3 * dpr);
+      ctx.fillText(`${name} ${value} ${unit("shoe_c")}`, bbox.left + 4 * dpr, y - 3 * dpr);
     }
     ctx.setLineDash([]);
     let labelledTo = -Infinity;   // a label only where it does not run into the one before
@@ -281,7 +283,8 @@ function showRig(rig) {
     return box;
   });
   const limits = element("div");
-  limits.append(element("dt", "Limits in force"), element("dd", `brake ${rig.limits.brake_c} °C · tyre ${rig.limits.tyre_c} °C`));
+  limits.append(element("dt", "Limits in force"),
+    element("dd", `brake ${rig.limits.brake_c} ${unit("shoe_c")} · tyre ${rig.limits.tyre_c} ${unit("tyre_avg_c")}`));
   $("#readings").replaceChildren(...cells, limits);
   showProgress(rig);
   $("#prediction").textContent = rig.state === "running" ? estimateWords(rig.prediction) : "";

@@ -2,7 +2,7 @@
 
 For the analysis tests: sixteen 4 h braking runs in seconds instead of sixteen minutes. The
 files have the run-folder format of rig_daq.runfolder (coarser rows: every `step_s`), the
-braking power drifts up as in SPEC 2, and the sensors are the simulator's own (beam at the hot
+braking power drifts up as in spec §2, and the sensors are the simulator's own (beam at the hot
 end, offsets within ±2.2 °C, noise; camera L1/A1/A2).
 """
 
@@ -12,24 +12,24 @@ from pathlib import Path
 
 import numpy as np
 
+from plc_sim.plant import Plant, PlantInputs, constants, reference_wheels
+from plc_sim.sensors import THERMOCOUPLES, Thermocouples
 from rig_daq.runfolder import COLUMNS, RunFolder
-from rig_daq.thermal import wheel_spec
-
-from .plant import Plant, PlantInputs, constants, reference_wheels
-from .sensors import THERMOCOUPLES, Thermocouples
+from rig_daq.schema import RunMeta
+from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_spec
 
 PLC_COLUMNS = COLUMNS["plc.csv"][2:]
 
 
 def drift_ratio(wheel: str) -> float:
-    """SPEC 2: braking power at 4 h over its start value (references' mean for derived wheels)."""
+    """spec §2: braking power at 4 h over its start value (references' mean for derived wheels)."""
     drifts = [wheel_spec(w).braking_power_w for w in reference_wheels(wheel)]
     ratios = [d["at_4h"] / d["start"] for d in drifts]
     return float(np.mean(ratios))
 
 
 def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, free_roll_h: float = 1.0,
-                   braking_h: float = 4.0, seed: int = 0, ambient_c: float = 25.0, step_s: float = 10.0,
+                   braking_h: float = 4.0, seed: int = 0, ambient_c: float = DEFAULT_AMBIENT_C, step_s: float = 10.0,
                    camera_noise_c: float = 0.1) -> Path:
     rng = np.random.default_rng(seed)
     c = constants()
@@ -39,11 +39,9 @@ def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, 
     inputs = PlantInputs(drive_on=True, speed_setpoint_kmh=plant.speed_kmh)
     sensors = Thermocouples(rng)
     run_id = f"synthetic-{wheel}-{braking_power_w:g}W-{seed}"
-    folder = RunFolder.create(data_dir, run_id, {
-        "wheel": wheel, "operator": "synthetic", "clock": "synthetic", "ambient_c": ambient_c,
-        "setpoints": {"braking_power_w": braking_power_w},
-        "durations_h": {"free_roll": free_roll_h, "braking": braking_h},
-    })
+    folder = RunFolder.create(data_dir, RunMeta(
+        id=run_id, source="synthetic", wheel=wheel, operator="synthetic", clock="synthetic", ambient_c=ambient_c,
+        setpoints={"braking_power_w": braking_power_w}, durations_h={"free_roll": free_roll_h, "braking": braking_h}))
     ratio = drift_ratio(wheel)
     t, total = 0.0, (free_roll_h + braking_h) * 3600
     next_image = 0.0

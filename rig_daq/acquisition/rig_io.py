@@ -1,7 +1,7 @@
-"""The rig's devices on one clock: PLC, thermocouples, load cell, camera exports.
+"""The rig's drivers opened on one clock: PLC, thermocouples, load cell, camera exports.
 
-`connect_rig` opens the drivers named in a RigConfig. The simulated rig is assembled by the
-simulator's own harness (`plc_sim.harness.simulated_rig`): rig_daq knows nothing of its test double.
+`connect_rig` opens the drivers named in a RigConfig (the lab's, or the simulator's loopback
+addresses: `rig_daq.rig`). `devices` wraps them for the acquisition loop.
 """
 
 from __future__ import annotations
@@ -9,12 +9,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from drivers.camera.regions import TyreGeometry
 from drivers.camera.watcher import ExportWatcher
 from drivers.clock import REAL_CLOCK, Clock
-from drivers.config import RigConfig
 from drivers.loadcell import LoadCell
 from drivers.s7 import PlcClient
 from drivers.thermocouples import CanThermocouples, ThermocoupleSource
+from rig_daq.config import RigConfig
+
+from .devices import Camera, Device, LoadCellDevice, Plc, Thermocouples
 
 
 @dataclass
@@ -36,12 +39,11 @@ class RigIO:
 
 
 def _thermocouples(config: RigConfig, clock: Clock) -> ThermocoupleSource:
+    """The source [protocol] thermocouple_source names (rig_daq.config allows can and ni)."""
     if config.protocol.thermocouple_source == "ni":
-        from drivers.thermocouples.nidaq import NiThermocouples
+        from drivers.thermocouples.nidaq import NiThermocouples  # the optional extra, only when chosen
 
         return NiThermocouples(config.ni_thermocouples, clock=clock)
-    if config.protocol.thermocouple_source != "can":
-        raise ValueError(f"protocol.thermocouple_source must be can or ni, got {config.protocol.thermocouple_source!r}")
     return CanThermocouples(config.can_thermocouples, clock=clock)
 
 
@@ -54,3 +56,9 @@ def connect_rig(config: RigConfig, clock: Clock = REAL_CLOCK) -> RigIO:
         plc.close()
         raise
     return RigIO(clock, plc, tcs, LoadCell(config.loadcell, clock), ExportWatcher(config.camera, clock), config)
+
+
+def devices(io: RigIO, t0: float) -> tuple[Device, ...]:
+    """The devices the acquisition loop samples, in the order it reads them each second."""
+    return (Thermocouples(io.thermocouples), Plc(io.plc, t0), LoadCellDevice(io.loadcell, t0),
+            Camera(io.camera, TyreGeometry.from_config(io.config.camera), t0))

@@ -22,10 +22,9 @@ import pandas as pd
 from PIL import Image
 
 from drivers.camera.flir import read_flir_jpeg
+from plc_sim.plant import constants
 from rig_daq.legacy.mapping import PlcLogMap, ThermocoupleMap
 from rig_daq.legacy.thermocouples import LABVIEW_EPOCH_S  # checked by hand in tests/legacy/test_readers.py
-
-from .plant import constants
 
 # the old programs' names, as the column map's defaults describe them (the lab's legacy.toml)
 PLC_LOG = PlcLogMap()

@@ -1,0 +1,198 @@
+"""The rig's devices with one face, in the manner of ophyd's: `describe()` (the columns of the
+run-folder file a device fills, from `rig_daq.schema`) and `read(t)` (its records now).
+
+A `Record` is what one reading gives the acquisition loop: the row for its CSV (by the schema's
+column names), the readings its safety-table group checks, events in words and, for the camera,
+the export to keep. The loop (`loop.py`) does the rest, the same for every device.
+"""
+
+from __future__ import annotations
+
+from collections import ChainMap
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+from drivers.camera.regions import TyreGeometry, tyre_statistics
+from drivers.camera.watcher import ExportWatcher
+from drivers.link import Link
+from drivers.loadcell import LoadCell
+from drivers.s7 import PlcClient, PlcUnavailable
+from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcSample, TcStatus, ThermocoupleSource
+from rig_daq.runfolder import MB, RunFolder, free_bytes
+from rig_daq.schema import FILES, Column
+
+POLL_HZ = 1.0   # the camera folder and the data disk are looked at once a second
+
+Event = tuple[str, str]
+
+
+class Record(NamedTuple):
+    row: dict[str, Any] | None            # the CSV row (None: nothing to write)
+    checks: Mapping[str, Any] | None      # readings for the safety table's group (None: nothing to check)
+    events: tuple[Event, ...] = ()        # (kind, message) for events.csv
+    image: Path | None = None             # a camera export to keep; the row's "file" gets its name
+
+
+class Device(Protocol):
+    file: str | None                      # the run-folder CSV it fills (rig_daq.schema.FILES), None: none
+    group: str                            # its group in the safety table
+    live: str | None                      # the kind of item subscribers get (None: not published)
+    live_keys: tuple[str, ...] | None     # the row's keys in that item (None: every value read)
+    rate_hz: float
+
+    def describe(self) -> dict[str, Column]: ...
+
+    def read(self, t: float) -> tuple[Record, ...]: ...
+
+
+class _Described:
+    file: str | None = None
+
+    def describe(self) -> dict[str, Column]:
+        return {c.name: c for c in FILES[self.file].columns} if self.file else {}
+
+
+class Gaps:
+    """One event when a link is lost and one when it is back (the driver keeps the record)."""
+
+    def __init__(self, what: str) -> None:
+        self.what, self.lost, self.back = what, 0, 0
+
+    def events(self, link: Link, detail: str | None = None) -> tuple[Event, ...]:
+        out: list[Event] = []
+        outages = link.outages
+        if len(outages) > self.lost:
+            self.lost = len(outages)
+            out.append(("gap", f"{self.what} lost" + (f": {detail}" if detail else "")))
+        if outages and outages[-1].regained_at is not None and self.back < len(outages):
+            o = outages[-1]
+            out.append(("gap", f"{self.what} back after {o.regained_at - o.lost_at:.1f} s"))
+            self.back = len(outages)
+        return tuple(out)
+
+
+class Thermocouples(_Described):
+    """The J-type chain, with rig-daq's health checks (stale, frozen, jump) on each channel."""
+
+    file, group, live = "thermocouples.csv", "thermocouples", "thermocouples"
+    live_keys = tuple(f"{n}_c" for n in THERMOCOUPLES)
+    rate_hz = FILES["thermocouples.csv"].rows_per_s
+    _KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)
+
+    def __init__(self, source: ThermocoupleSource) -> None:
+        self.source = source
+        self.health = {name: ChannelHealth() for name in THERMOCOUPLES}
+        self.readings: dict[str, TcSample] = {}
+        self._row: dict[str, Any] = {}       # the same keys every tick: reused (the 10 Hz path)
+        self._checks: dict[str, Any] = {}
+
+    def read(self, t: float) -> tuple[Record, ...]:
+        health = self.health
+        self.readings = readings = {n: health[n].check(s) for n, s in self.source.read().items() if n in health}
+        row, checks = self._row, self._checks
+        cold_junction = None
+        for name, temperature, status in self._KEYS:
+            s = readings.get(name)
+            if s is None:
+                row[temperature], row[status], checks[name] = None, "missing", "missing"
+                continue
+            cold_junction = s.cold_junction_c
+            row[temperature] = s.temperature_c
+            if s.status is TcStatus.OK:
+                row[status], checks[name] = "ok", None
+            else:
+                row[status] = s.status.value
+                checks[name] = s.status.value.replace("_", " ") + (f" ({s.detail})" if s.detail else "")
+        row["cold_junction_c"] = cold_junction
+        shoe = readings.get("shoe")
+        checks["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.status is TcStatus.OK else None
+        return (Record(row, checks),)
+
+
+class Plc(_Described):
+    """DB12 through the S7 client, the heartbeat with each read. The row's computed columns (phase,
+    braking power) are added by the test (the loop's ``derive``)."""
+
+    file, group, live, live_keys = "plc.csv", "plc", "plc", None
+    rate_hz = FILES["plc.csv"].rows_per_s
+
+    def __init__(self, plc: PlcClient, t0: float) -> None:
+        self.plc, self.t0 = plc, t0
+        self.measurement: dict[str, Any] | None = None
+        self.gaps = Gaps("PLC link")
+
+    def answered_t(self) -> float | None:
+        at = self.plc.link.answered_at
+        return None if at is None else at - self.t0
+
+    def read(self, t: float) -> tuple[Record, ...]:
+        plc = self.plc
+        try:
+            plc.beat()
+            m = plc.read_measurements()
+        except PlcUnavailable as exc:
+            self.measurement = None
+            return (Record(None, {"answered_t": self.answered_t()}, self.gaps.events(plc.link, str(exc))),)
+        self.measurement = m
+        return (Record(m, ChainMap({"answered_t": self.answered_t()}, m), self.gaps.events(plc.link)),)
+
+
+class LoadCellDevice(_Described):
+    """The WP231 over Modbus."""
+
+    file, group, live, live_keys = "loadcell.csv", "loadcell", None, None
+    rate_hz = FILES["loadcell.csv"].rows_per_s
+
+    def __init__(self, cell: LoadCell, t0: float) -> None:
+        self.cell, self.t0 = cell, t0
+        self.gaps = Gaps("load cell")
+
+    def read(self, t: float) -> tuple[Record, ...]:
+        sample = self.cell.read()
+        at = self.cell.link.answered_at
+        return (Record({"axle_force_n": sample.force_n, "ok": sample.ok},
+                       {"answered_t": None if at is None else at - self.t0},
+                       self.gaps.events(self.cell.link, sample.error)),)
+
+
+class Camera(_Described):
+    """The FLIR export folder: L1 / A1 / A2 of each new export, and how long the camera has been silent."""
+
+    file, group, live = "thermal.csv", "camera", "thermal"
+    live_keys = ("tyre_avg_c", "tyre_max_c", "rim_c")
+    rate_hz = POLL_HZ
+
+    def __init__(self, watcher: ExportWatcher, geometry: TyreGeometry, t0: float) -> None:
+        self.watcher, self.geometry, self.t0 = watcher, geometry, t0
+        self.latest: dict[str, Any] | None = None   # the last row: file and statistics
+
+    def read(self, t: float) -> tuple[Record, ...]:
+        records = []
+        for export in self.watcher.poll():
+            if not export.ok:
+                records.append(Record(None, None, (("fault", f"camera export skipped: {export.error}"),)))
+                continue
+            try:
+                stats = tyre_statistics(export.thermogram.celsius, self.geometry, str(export.path))
+            except ValueError as exc:
+                records.append(Record(None, None, (("fault", f"camera geometry: {exc}"),)))
+                continue
+            self.latest = row = {"file": "", **stats}
+            records.append(Record(row, stats, image=export.path))
+        w = self.watcher
+        readable = w.last_readable_at if w.last_readable_at is not None else w.started_at
+        records.append(Record(None, {"readable_t": readable - self.t0}))
+        return tuple(records)
+
+
+class DataDisk(_Described):
+    """The run folder's disk: a failed write, and the free space."""
+
+    group, live, live_keys, rate_hz = "disk", None, None, POLL_HZ
+
+    def __init__(self, folder: RunFolder) -> None:
+        self.folder = folder
+
+    def read(self, t: float) -> tuple[Record, ...]:
+        return (Record(None, {"write_error": self.folder.write_error, "free_mb": free_bytes(self.folder.path) / MB}),)

@@ -1,0 +1,92 @@
+"""The acquisition loop: sample → record → publish → check, written once for every device.
+
+Each tick of the one clock (the fastest stream's period: the thermocouples' 10 Hz, from the
+schema) reads the devices that are due; each record's events go to events.csv, its row (after the
+test's ``derive`` hooks have added computed columns) to its CSV and to live subscribers, then the
+test's ``observe`` hooks see it, then the safety table checks it. Once a second the files are
+flushed, the data disk is checked and the ``every_second`` hooks run (drills, abort requests,
+progress). A trip raises `Abort` from the check, out of `tick`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from drivers.clock import Clock
+from rig_daq.live import Broadcaster
+from rig_daq.runfolder import RunFolder
+
+from .devices import DataDisk, Device
+
+Hook = Callable[[float, dict[str, Any]], None]
+
+
+class Acquisition:
+    def __init__(self, clock: Clock, folder: RunFolder, safety: Any, broadcaster: Broadcaster,
+                 devices: Sequence[Device], t0: float | None = None) -> None:
+        """``safety``: anything with ``check(group, t, readings)`` (rig_daq.protocol.safety.Safety);
+        ``t0``: the clock time test time counts from (now if None)."""
+        self.clock, self.folder, self.safety, self.broadcaster = clock, folder, safety, broadcaster
+        self.devices = tuple(devices)
+        self.ticks_per_s = round(max(d.rate_hz for d in self.devices))
+        self.tick_s = 1.0 / self.ticks_per_s
+        self._every = {d: max(1, round(self.ticks_per_s / d.rate_hz)) for d in self.devices}
+        self.disk = DataDisk(folder)
+        self.derive: dict[str, list[Hook]] = {}       # by file: add computed columns before the row is written
+        self.observe: dict[str, list[Hook]] = {}      # by file: see the row once it is written and published
+        self.every_second: list[Callable[[], None]] = []
+        self.t0 = clock.now() if t0 is None else t0
+        self.t = 0.0
+        self.ticks_done = 0
+
+    def device(self, file: str) -> Any:
+        return next(d for d in self.devices if d.file == file)
+
+    def tick(self) -> None:
+        self.clock.sleep(self.tick_s)
+        self.ticks_done += 1
+        self.t = self.clock.now() - self.t0
+        n = self.ticks_done
+        for device in self.devices:
+            if n % self._every[device] == 0:
+                self._sample(device)
+        if n % self.ticks_per_s == 0:
+            self.folder.flush()
+            self._sample(self.disk)
+            for hook in self.every_second:
+                hook()
+
+    def ticks(self, n: int) -> None:
+        for _ in range(n):
+            self.tick()
+
+    def wait(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        """Tick until ``done()`` or ``timeout_s`` of test time has passed; whether it was done."""
+        end = self.t + timeout_s
+        while self.t < end:
+            self.tick()
+            if done():
+                return True
+        return False
+
+    def _sample(self, device: Device) -> None:
+        t, folder = self.t, self.folder
+        for record in device.read(t):
+            for kind, message in record.events:
+                folder.event(t, kind, message)
+            row = record.row
+            if row is not None:
+                if record.image is not None:
+                    row["file"] = folder.ingest_image(record.image)
+                for hook in self.derive.get(device.file, ()):
+                    hook(t, row)
+                folder.row(device.file, t, row)
+                if device.live is not None and self.broadcaster.listening:
+                    keys = device.live_keys
+                    self.broadcaster.publish(device.live, {"t_s": t, **row} if keys is None else
+                                             {"t_s": t, **{k: row[k] for k in keys}})
+                for hook in self.observe.get(device.file, ()):
+                    hook(t, row)
+            if record.checks is not None:
+                self.safety.check(device.group, t, record.checks)

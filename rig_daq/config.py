@@ -1,0 +1,105 @@
+"""rig.toml, the whole of it: the wires' sections (each driver's, `drivers.config`) and the
+application's own — the protocol with its safety settings, and the service.
+
+Every numeric setting has a range and every choice its set; a bad value is refused with
+`[section].key`, the value and what is allowed (exit 2), before anything connects. The safety
+settings have hard bounds: the brake and tyre limits may be lowered, never raised above the
+protocol's (spec §2: 300 °C, 80 °C) unless `[protocol] limits_override_reason` says why, and then
+the reason is logged in every run; the braking power is capped at the rig's 4 kW.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from drivers.config import ConfigError, WireConfig, build_document, load_toml, positive, setting
+
+# spec §2: the test is stopped above these; braking power was limited to 4 kW for safety
+PROTOCOL_BRAKE_LIMIT_C = 300.0
+PROTOCOL_TYRE_LIMIT_C = 80.0
+RIG_MAX_BRAKING_POWER_W = 4000.0
+# however good the reason, a limit is never raised past these: brake fade and rubber fatigue (spec §5)
+BRAKE_LIMIT_CEILING_C = 400.0
+TYRE_LIMIT_CEILING_C = 120.0
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """The alpine-braking protocol (spec §2), its abort limits, tolerances and the safe stop's thresholds."""
+
+    brake_limit_c: float = setting(PROTOCOL_BRAKE_LIMIT_C, 0.0, BRAKE_LIMIT_CEILING_C, "°C", low_open=True)
+    tyre_limit_c: float = setting(PROTOCOL_TYRE_LIMIT_C, 0.0, TYRE_LIMIT_CEILING_C, "°C", low_open=True)
+    limits_override_reason: str = ""         # required to raise a limit above the protocol's; logged in every run
+    speed_kmh: float = positive(20.0, "km/h", 25.0)
+    axle_force_n: float = positive(20000.0, "N", 25000.0)
+    free_roll_h: float = positive(4.0, "h", 48.0)
+    braking_h: float = positive(4.0, "h", 48.0)
+    max_braking_power_w: float = positive(RIG_MAX_BRAKING_POWER_W, "W", RIG_MAX_BRAKING_POWER_W)
+    load_tolerance_pct: float = positive(2.0, "%", 50.0)   # to reach before going on
+    load_fault_pct: float = positive(5.0, "%", 50.0)       # sustained deviation that aborts
+    load_fault_s: float = positive(10.0, "s", 600.0)
+    speed_tolerance_kmh: float = positive(0.5, "km/h", 5.0)
+    settle_s: float = positive(5.0, "s", 600.0)          # a target must hold this long to count as reached
+    reach_timeout_s: float = positive(180.0, "s", 3600.0)
+    free_roll_average_min: float = positive(10.0, "min", 240.0)   # free-roll power = mean of this last stretch
+    plc_lost_abort_s: float = positive(5.0, "s", 60.0)
+    plc_frozen_s: float = positive(3.0, "s", 60.0)       # DB12's scan counter unchanged this long: PLC not running
+    loadcell_silent_s: float = positive(10.0, "s", 600.0)
+    camera_silent_intervals: float = positive(2.0, "intervals", 20.0)
+    ppr_saturated_abort_s: float = positive(30.0, "s", 600.0)
+    thermocouple_source: str = setting("can", choices=("can", "ni"))
+    # the safe stop: each step confirmed on DB12 below its threshold within its time
+    released_pressure_bar: float = positive(0.1, "bar", 1.0)      # brake released
+    stopped_speed_kmh: float = positive(0.5, "km/h", 5.0)         # wheel stopped (and, at the checks, not moving)
+    unloaded_force_n: float = positive(500.0, "N", 5000.0)        # axle unloaded
+    release_timeout_s: float = positive(15.0, "s", 600.0)
+    stop_timeout_s: float = positive(120.0, "s", 600.0)
+    unload_timeout_s: float = positive(120.0, "s", 600.0)
+    # the start-up checks
+    checks_thermocouple_s: float = positive(2.0, "s", 60.0)       # samples looked at before judging them
+    checks_camera_margin_s: float = positive(5.0, "s", 600.0)     # beyond camera_silent_intervals for a first export
+
+    def check(self, where: str) -> None:
+        """Rules across keys: a raised limit needs its reason; the fault band lies beyond the reach band."""
+        for key, value, protocol in (("brake_limit_c", self.brake_limit_c, PROTOCOL_BRAKE_LIMIT_C),
+                                     ("tyre_limit_c", self.tyre_limit_c, PROTOCOL_TYRE_LIMIT_C)):
+            if value > protocol and not self.limits_override_reason.strip():
+                raise ConfigError(f"[{where}].{key} = {value:g} °C is above the protocol's {protocol:g} °C: "
+                                  f"lower it, or say why in [{where}].limits_override_reason (logged in every run)")
+        if self.load_fault_pct <= self.load_tolerance_pct:
+            raise ConfigError(f"[{where}].load_fault_pct = {self.load_fault_pct:g} %: must be above "
+                              f"load_tolerance_pct ({self.load_tolerance_pct:g} %), or reaching the load would trip")
+
+    @property
+    def raised_limits(self) -> bool:
+        return self.brake_limit_c > PROTOCOL_BRAKE_LIMIT_C or self.tyre_limit_c > PROTOCOL_TYRE_LIMIT_C
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """`rig-daq serve`: where runs go and how clients prove who they are."""
+
+    data_dir: str = "runs"
+    host: str = "127.0.0.1"
+    port: int = setting(8000, 1, 65535)
+    token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins
+
+
+@dataclass(frozen=True)
+class RigConfig(WireConfig):
+    """rig.toml: the wires (drivers.config) and the application's sections."""
+
+    protocol: ProtocolConfig = ProtocolConfig()
+    service: ServiceConfig = ServiceConfig()
+
+
+def parse_config(raw: dict[str, Any]) -> RigConfig:
+    """A RigConfig from a parsed TOML document; ConfigError names [section].key."""
+    return build_document(RigConfig, raw)
+
+
+def load_config(path: str | Path) -> RigConfig:
+    """Read rig.toml; a missing file or a bad key is a ConfigError naming it."""
+    return load_toml(path, "config file", parse_config)

@@ -1,0 +1,254 @@
+"""The run folder, described once: every file's columns (name, unit, dtype, meaning, origin) and
+run.json's keys (`RunMeta`).
+
+The CSV writer, the importer, recovery, the service, the dashboard, the check's disk estimate and
+the analysis read this; README's "The run folder" section is rendered from it (`markdown()`), and
+`rig-daq schema` prints it. The PLC's columns come from the DB12 map (`drivers.s7.dbmap`), not a
+list of their own. Adding a column is one edit here.
+
+Versions: 1 is every folder written before run.json carried ``schema_version``; 2 adds the key
+and ``source``. A version-1 folder reads as it is (`read_meta`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from drivers.s7.dbmap import MEASUREMENTS
+from drivers.thermocouples import THERMOCOUPLES, TcStatus
+
+SCHEMA_VERSION = 2
+Dtype = Literal["float64", "int64", "bool", "string"]
+# characters a cell of each kind takes in the CSV, as the run folder writes it (the disk estimate)
+_WIDTH = {"float64": 9, "int64": 2, "bool": 1, "string": 9}   # 2512.3456 · -1 · 0/1 · free-roll
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a run-folder CSV."""
+
+    name: str
+    unit: str            # "" for a count, a flag or text
+    dtype: Dtype
+    description: str
+    origin: str          # where the value comes from: a wire, a driver, a computation
+    width: int = 0       # typical characters in a cell (0: the dtype's)
+
+    @property
+    def chars(self) -> int:
+        return self.width or _WIDTH[self.dtype]
+
+    def as_json(self) -> dict[str, str]:
+        return {"name": self.name, "unit": self.unit, "dtype": self.dtype, "description": self.description,
+                "origin": self.origin}
+
+
+@dataclass(frozen=True)
+class FileSchema:
+    """One CSV of the run folder: what a row is, how often one is written, its columns in order."""
+
+    name: str
+    description: str
+    rows: str                          # in words: "10 a second", "one per camera image"
+    rows_per_s: float | None           # None: as the camera's interval or events happen
+    columns: tuple[Column, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.columns)
+
+    def column(self, name: str) -> Column:
+        for c in self.columns:
+            if c.name == name:
+                return c
+        raise KeyError(f"{self.name} has no column {name!r}; columns: {', '.join(self.names)}")
+
+    def row_chars(self) -> int:
+        """Characters of a typical row: every cell, its separator or newline."""
+        return sum(c.chars + 1 for c in self.columns)
+
+
+_TIME = (Column("t_s", "s", "float64", "seconds since the start of the run, on the run's one clock",
+                "the clock (real, or the simulator's)", width=9),
+         Column("utc", "", "string", "the sample's UTC time (ISO 8601, ms): the run's start on the wall clock plus "
+                "t_s, so on a simulated clock it runs at simulated pace (run.json's ended_utc is the wall clock)",
+                "computed from t_s", width=24))
+
+_S7_TYPES = {"REAL": "float64", "INT": "int64", "UINT": "int64", "DINT": "int64", "UDINT": "int64", "BOOL": "bool"}
+# DB12 fields the run folder does not log: the heartbeat echo and the scan counter feed the monitors only
+_PLC_NOT_LOGGED = ("heartbeat_echo", "scan_count")
+# columns the service adds to DB12's, and after which DB12 field each goes
+_PLC_COMPUTED = {
+    "driving_power_w": (
+        Column("braking_power_w", "W", "float64", "braking power: driving power less the free-roll losses now "
+               "(empty outside braking)", "computed: driving_power_w − free_roll_power_w"),
+        Column("free_roll_power_w", "W", "float64", "free-roll losses now: the free roll's closing mean moved along "
+               "the losses' fitted dependence on tyre temperature (empty outside braking)",
+               "computed: protocol.losses (spec §2)")),
+}
+
+
+def _plc_columns() -> tuple[Column, ...]:
+    columns = [*_TIME, Column("phase", "", "string", "the test's phase when the row was taken",
+                              "rig-daq: the sequence")]
+    for f in MEASUREMENTS.fields:
+        if f.name in _PLC_NOT_LOGGED:
+            continue
+        where = f"{f.offset}.{f.bit}" if f.kind == "BOOL" else str(f.offset)
+        columns.append(Column(f.name, f.unit, _S7_TYPES[f.kind], f.doc,
+                              f"PLC: DB{MEASUREMENTS.number} {MEASUREMENTS.name}.{f.name} ({f.kind} at byte {where})"))
+        columns.extend(_PLC_COMPUTED.get(f.name, ()))
+    return tuple(columns)
+
+
+_TC_SOURCE = "thermocouple source: CANmod.temp frames over CAN, or NI SCXI-1102 through DAQmx ([protocol] " \
+             "thermocouple_source)"
+_TC_STATUSES = ", ".join([s.value for s in TcStatus] + ["missing", "absent"])
+
+FILES: dict[str, FileSchema] = {f.name: f for f in (
+    FileSchema("plc.csv", "the PLC's measurements (DB12 RIG_ACT) and the braking power", "one a second", 1.0,
+               _plc_columns()),
+    FileSchema("thermocouples.csv", "the J-type thermocouples, cold-junction compensated", "ten a second", 10.0, (
+        *_TIME,
+        *(Column(f"{n}_c", "°C", "float64", f"{n} thermocouple temperature", _TC_SOURCE) for n in THERMOCOUPLES),
+        *(Column(f"{n}_status", "", "string", f"{n} channel status: {_TC_STATUSES}",
+                 "the source's status, then rig-daq's health checks (stale, frozen, jump)", width=2)
+          for n in THERMOCOUPLES),
+        Column("cold_junction_c", "°C", "float64", "cold-junction temperature of the terminal block or module",
+               _TC_SOURCE))),
+    FileSchema("thermal.csv", "the thermal camera's statistics of each export", "one per camera image", None, (
+        *_TIME,
+        Column("file", "", "string", "the image kept in the run folder (empty when the disk had no room for it)",
+               "rig-daq: the export ingested", width=19),
+        Column("tyre_avg_c", "°C", "float64", "average tyre temperature: mean along line L1 (bead → tread)",
+               "camera export, [camera] line_l1"),
+        Column("tyre_max_c", "°C", "float64", "maximum tyre temperature: mean of region A1 (hottest band near the "
+               "bead)", "camera export, [camera] region_a1"),
+        Column("rim_c", "°C", "float64", "rim temperature: mean of region A2 (outer rim edge)",
+               "camera export, [camera] region_a2"))),
+    FileSchema("loadcell.csv", "the SIWAREX WP231 load cell", "one a second", 1.0, (
+        *_TIME,
+        Column("axle_force_n", "N", "float64", "axle force measured by the RLC5000 load cell",
+               "WP231 over Modbus TCP ([loadcell] register map)"),
+        Column("ok", "", "bool", "1 when the load cell answered", "the Modbus read"))),
+    FileSchema("events.csv", "what happened, in words", "one per event", None, (
+        *_TIME,
+        Column("kind", "", "string", "phase, info, warning, gap, drill, limit, fault or operator",
+               "rig-daq", width=5),
+        Column("message", "", "string", "the event in words", "rig-daq", width=60))),
+)}
+
+OTHER_FILES = {
+    "run.json": "the run's identity, setpoints, limits, outcome and times (keys below); replaced atomically",
+    "camera/": "the camera exports the run ingested (hard links where the disk allows)",
+    "run.lock": "the pid of the process running the test; gone when the run ends",
+    "run.reserve": "disk space held back for a safe stop's records; given up when the disk fills or the run ends",
+}
+
+
+# -- run.json ----------------------------------------------------------------------------------
+def _key(doc: str, default: Any = None, *, optional: bool = False) -> Any:
+    """A run.json key with its meaning; ``optional`` keys are left out of run.json while None."""
+    if isinstance(default, dict | list):
+        return field(default_factory=lambda: type(default)(default), metadata={"doc": doc, "optional": optional})
+    return field(default=default, metadata={"doc": doc, "optional": optional})
+
+
+@dataclass
+class RunMeta:
+    """run.json. The nested tables' keys are in the docs; every writer builds one of these."""
+
+    id: str = _key("the run's id: its folder's name")
+    schema_version: int = _key("version of this description the folder was written to (none: 1)", SCHEMA_VERSION)
+    source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
+    operator: str = _key("the person at the rig (typed at the start)", "")
+    notes: str = _key("free text", "")
+    wheel: str = _key("wheel configuration (rig-daq model params --wheel …)", "")
+    setpoints: dict = _key("speed_kmh, axle_force_n, braking_power_w, free_roll_power_w (found at the end of the "
+                           "free roll), driving_power_setpoint_w (their sum, held while braking)", {})
+    durations_h: dict = _key("free_roll and braking: the phases' planned lengths (h)", {})
+    limits: dict = _key("brake_c and tyre_c in force; raised (above the protocol's) and override (its reason)", {})
+    software_version: str = _key("rig-daq's version", "")
+    phase: str = _key("the phase now (the last one when the run ended)", "idle")
+    ambient_c: float | None = _key("ambient temperature (°C): the cold junction at the checks")
+    started_utc: str | None = _key("start, UTC on the wall clock")
+    ended_utc: str | None = _key("end, UTC on the wall clock (null while running)")
+    outcome: str = _key("running, completed, aborted, interrupted or imported", "running")
+    abort_reason: str | None = _key("why the run stopped early, in words")
+    abort_t_s: float | None = _key("t_s of the stop")
+    clock: str | None = _key("real, simulated or synthetic", optional=True)
+    config: str | None = _key("the rig.toml the run used", optional=True)
+    simulator: dict | None = _key("the simulator's options (simulated runs)", optional=True)
+    drills: list | None = _key("fault drills KIND@WHEN asked for (simulated runs)", optional=True)
+    drills_fired: list | None = _key("each drill fired: fault, t_s", optional=True)
+    free_roll_losses: dict | None = _key("w_per_tyre_c, reference_tyre_c, samples: the losses' fit over the free "
+                                         "roll", optional=True)
+    prediction_at_brake_on: dict | None = _key("the model's estimate at brake-on (not a safety function)",
+                                               optional=True)
+    ambient_from: str | None = _key("how the ambient was found (imported runs)", optional=True)
+    imported: dict | None = _key("at_utc, originals (path, bytes, sha256), offsets, map, timezone, warnings "
+                                 "(imported runs)", optional=True)
+
+    def as_json(self) -> dict[str, Any]:
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None and f.metadata["optional"]:
+                continue
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def check_keys(cls, keys: Any) -> None:
+        unknown = sorted(set(keys) - set(cls.keys()))
+        if unknown:
+            raise KeyError(f"run.json has no key {', '.join(unknown)} (rig_daq/schema.py RunMeta describes it)")
+
+
+def read_meta(data: dict[str, Any]) -> dict[str, Any]:
+    """A run.json as read, with what version 1 left out filled in: schema_version 1 and the source."""
+    if "schema_version" in data:
+        return data
+    source = "imported" if data.get("source") == "imported" else \
+        {"simulated": "simulated", "synthetic": "synthetic"}.get(data.get("clock"), "rig")
+    return {**data, "schema_version": 1, "source": source}
+
+
+# -- rendering ---------------------------------------------------------------------------------
+def describe() -> dict[str, Any]:
+    """What `rig-daq schema --json` prints."""
+    return {"schema_version": SCHEMA_VERSION,
+            "files": {name: [c.as_json() for c in f.columns] for name, f in FILES.items()},
+            "rows": {name: f.rows for name, f in FILES.items()},
+            "other_files": dict(OTHER_FILES),
+            "run_json": {f.name: {"type": _type_name(f.type), "description": f.metadata["doc"]}
+                         for f in dataclasses.fields(RunMeta)}}
+
+
+def _type_name(hint: Any) -> str:
+    return str(hint).replace("None", "null").replace(" | ", " or ")
+
+
+def markdown() -> str:
+    """README's description of the run folder."""
+    lines = [f"Schema version {SCHEMA_VERSION} (`rig-daq schema --json` prints it). Besides the CSVs below, a "
+             "folder holds:", ""]
+    lines += [f"- `{name}`: {what}" for name, what in OTHER_FILES.items()]
+    for f in FILES.values():
+        lines += ["", f"`{f.name}`: {f.description}, {f.rows}.", "",
+                  "| column | unit | dtype | what it is | from |", "|---|---|---|---|---|"]
+        lines += [f"| `{c.name}` | {c.unit} | {c.dtype} | {c.description} | {c.origin} |" for c in f.columns]
+    lines += ["", "`run.json`:", "", "| key | type | what it is |", "|---|---|---|"]
+    lines += [f"| `{f.name}` | {_type_name(f.type)} | {f.metadata['doc']} |" for f in dataclasses.fields(RunMeta)]
+    return "\n".join(lines)
+
+
+def units() -> dict[str, str]:
+    """Every numeric column's unit by name (the service's readings, the dashboard's labels)."""
+    return {c.name: c.unit for f in FILES.values() for c in f.columns if c.unit and c.dtype == "float64"}
