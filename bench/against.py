@@ -39,9 +39,10 @@ def main() -> None:
     parser.add_argument("ref", help="the commit to compare against (e.g. HEAD~1)")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--pattern", default=r"wall ([0-9.]+) s", help="regex whose group 1 is the figure")
-    parser.add_argument("bench", nargs=argparse.REMAINDER, help="-- BENCH.py [ARGS…] (default: protocol.py)")
-    args = parser.parse_args()
-    bench = [a for a in args.bench if a != "--"] or ["protocol.py"]
+    argv = sys.argv[1:]
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:cut])
+    bench = argv[cut + 1:] or ["protocol.py"]   # after "--": the bench and its arguments
     pattern = re.compile(args.pattern)
     print(f"machine: {machine()}")
     with tempfile.TemporaryDirectory(prefix="rig-daq-against-") as scratch:

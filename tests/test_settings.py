@@ -108,3 +108,16 @@ def test_a_lowered_limit_needs_no_reason_and_is_not_raised():
     config = parse_config({"protocol": {"brake_limit_c": 250.0, "tyre_limit_c": 70.0}})
     assert config.protocol.brake_limit_c == 250.0 and not config.protocol.raised_limits
     assert parse_config({}) == RigConfig()
+
+
+def test_the_example_documents_every_key_of_every_section():
+    """deploy/rig.example.toml is where a lab reads what it may set: every key there, set or commented."""
+    import re
+
+    text = (ROOT / "deploy" / "rig.example.toml").read_text()
+    for section in dataclasses.fields(RigConfig):
+        body = re.search(rf"^\[{section.name}\]\n(.*?)(?=^\[|\Z)", text, re.S | re.M)
+        assert body, f"[{section.name}] is missing from the example"
+        for key in dataclasses.fields(section.type if isinstance(section.type, type) else type(
+                getattr(RigConfig(), section.name))):
+            assert re.search(rf"^#? ?{key.name} =", body.group(1), re.M), f"[{section.name}].{key.name} undocumented"

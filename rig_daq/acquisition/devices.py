@@ -8,7 +8,6 @@ the export to keep. The loop (`loop.py`) does the rest, the same for every devic
 
 from __future__ import annotations
 
-from collections import ChainMap
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
@@ -86,6 +85,7 @@ class Thermocouples(_Described):
         self.readings: dict[str, TcSample] = {}
         self._row: dict[str, Any] = {}       # the same keys every tick: reused (the 10 Hz path)
         self._checks: dict[str, Any] = {}
+        self._records = (Record(self._row, self._checks),)
 
     def read(self, t: float) -> tuple[Record, ...]:
         health = self.health
@@ -107,7 +107,7 @@ class Thermocouples(_Described):
         row["cold_junction_c"] = cold_junction
         shoe = readings.get("shoe")
         checks["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.status is TcStatus.OK else None
-        return (Record(row, checks),)
+        return self._records   # the same row and checks, refilled
 
 
 class Plc(_Described):
@@ -135,7 +135,8 @@ class Plc(_Described):
             self.measurement = None
             return (Record(None, {"answered_t": self.answered_t()}, self.gaps.events(plc.link, str(exc))),)
         self.measurement = m
-        return (Record(m, ChainMap({"answered_t": self.answered_t()}, m), self.gaps.events(plc.link)),)
+        m["answered_t"] = self.answered_t()   # for the PLC monitor; the CSV keeps its own columns only
+        return (Record(m, m, self.gaps.events(plc.link)),)
 
 
 class LoadCellDevice(_Described):

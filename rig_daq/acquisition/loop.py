@@ -5,7 +5,8 @@ schema) reads the devices that are due; each record's events go to events.csv, i
 test's ``derive`` hooks have added computed columns) to its CSV and to live subscribers, then the
 test's ``observe`` hooks see it, then the safety table checks it. Once a second the files are
 flushed, the data disk is checked and the ``every_second`` hooks run (drills, abort requests,
-progress). A trip raises `Abort` from the check, out of `tick`.
+progress). A trip raises `Abort` from the check, out of `tick`. The hooks are taken as they stand
+at the first tick.
 """
 
 from __future__ import annotations
@@ -39,21 +40,24 @@ class Acquisition:
         self.t0 = clock.now() if t0 is None else t0
         self.t = 0.0
         self.ticks_done = 0
+        self._schedule: list[tuple[int, Callable[[], None]]] | None = None
+        self._disk: Callable[[], None] = lambda: None
 
     def device(self, file: str) -> Any:
         return next(d for d in self.devices if d.file == file)
 
     def tick(self) -> None:
+        if self._schedule is None:
+            self._schedule = self._plan()
         self.clock.sleep(self.tick_s)
-        self.ticks_done += 1
+        self.ticks_done = n = self.ticks_done + 1
         self.t = self.clock.now() - self.t0
-        n = self.ticks_done
-        for device in self.devices:
-            if n % self._every[device] == 0:
-                self._sample(device)
+        for every, sample in self._schedule:
+            if n % every == 0:
+                sample()
         if n % self.ticks_per_s == 0:
             self.folder.flush()
-            self._sample(self.disk)
+            self._disk()
             for hook in self.every_second:
                 hook()
 
@@ -70,23 +74,37 @@ class Acquisition:
                 return True
         return False
 
-    def _sample(self, device: Device) -> None:
-        t, folder = self.t, self.folder
-        for record in device.read(t):
-            for kind, message in record.events:
-                folder.event(t, kind, message)
-            row = record.row
-            if row is not None:
-                if record.image is not None:
-                    row["file"] = folder.ingest_image(record.image)
-                for hook in self.derive.get(device.file, ()):
-                    hook(t, row)
-                folder.row(device.file, t, row)
-                if device.live is not None and self.broadcaster.listening:
-                    keys = device.live_keys
-                    self.broadcaster.publish(device.live, {"t_s": t, **row} if keys is None else
-                                             {"t_s": t, **{k: row[k] for k in keys}})
-                for hook in self.observe.get(device.file, ()):
-                    hook(t, row)
-            if record.checks is not None:
-                self.safety.check(device.group, t, record.checks)
+    def _plan(self) -> list[tuple[int, Callable[[], None]]]:
+        """Each device's sampler, built once at the first tick with the hooks registered by then.
+
+        A closure per device rather than one generic method: this runs 10 times a second for 8 h
+        (288,000 ticks), and local names are what CPython looks up fastest."""
+        self._disk = self._sampler(self.disk)
+        return [(self._every[d], self._sampler(d)) for d in self.devices]
+
+    def _sampler(self, device: Device) -> Callable[[], None]:
+        folder, safety, broadcaster = self.folder, self.safety, self.broadcaster
+        read, file, group, live, keys = device.read, device.file, device.group, device.live, device.live_keys
+        derive, observe = tuple(self.derive.get(file, ())), tuple(self.observe.get(file, ()))
+        event, write, ingest, check, publish = folder.event, folder.row, folder.ingest_image, safety.check, \
+            broadcaster.publish
+
+        def sample() -> None:
+            t = self.t
+            for row, checks, events, image in read(t):
+                for kind, message in events:
+                    event(t, kind, message)
+                if row is not None:
+                    if image is not None:
+                        row["file"] = ingest(image)
+                    for hook in derive:
+                        hook(t, row)
+                    write(file, t, row)
+                    if live is not None and broadcaster.listening:
+                        publish(live, {"t_s": t, **row} if keys is None else {"t_s": t, **{k: row[k] for k in keys}})
+                    for hook in observe:
+                        hook(t, row)
+                if checks is not None:
+                    check(group, t, checks)
+
+        return sample

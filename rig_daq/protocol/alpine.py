@@ -240,9 +240,9 @@ class AlpineTest:
         raise Abort(f"{what} not reached within {p.reach_timeout_s:g} s")
 
     def _run_for(self, seconds: float) -> None:
-        end = self.phase_started + seconds
-        while self.t < end - 1e-9:
-            self.acquisition.tick()
+        loop, end = self.acquisition, self.phase_started + seconds - 1e-9
+        while loop.t < end:
+            loop.tick()
 
     def _enter(self, phase: Phase) -> None:
         if phase not in NEXT[self.phase] and phase is not self.phase:
@@ -337,7 +337,7 @@ class AlpineTest:
         m = self.plc_measurement or {}
         thermal = self.thermal()
         return {
-            "run_id": self.folder.meta["id"], "phase": self.phase.value, "t_s": round(self.t, 1),
+            "run_id": self.folder.record.id, "phase": self.phase.value, "t_s": round(self.t, 1),
             "phase_t_s": round(self.t - self.phase_started, 1),
             "shoe_c": tcs["shoe"].temperature_c if "shoe" in tcs else None,
             "beam_c": tcs["beam"].temperature_c if "beam" in tcs else None,
