@@ -10,6 +10,9 @@ the reason is logged in every run; the braking power is capped at the rig's 4 kW
 
 from __future__ import annotations
 
+import dataclasses
+import re
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,12 +90,59 @@ class ServiceConfig:
     token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins
 
 
+RIG_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$")
+
+
+def default_rig_name() -> str:
+    """This machine's host name, as far as it makes a rig name (letters, digits, _ . -)."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname().split(".")[0]).strip("-_.")[:40]
+    return name or "rig"
+
+
+def check_rig_name(name: str, where: str = "[rig].name") -> str:
+    if not RIG_NAME.match(name):
+        raise ConfigError(f"{where} = {name!r}: must be 1–40 letters, digits, '_', '.' or '-', starting with a "
+                          "letter or digit (it names the rig's folder in the store and is part of each run id)")
+    return name
+
+
+@dataclass(frozen=True)
+class RigSection:
+    """Which rig this is: its name goes into every run id and run.json, and its folder in the store."""
+
+    name: str = ""                           # "" : this machine's host name
+
+    def check(self, where: str) -> None:
+        if self.name:
+            check_rig_name(self.name, f"[{where}].name")
+
+    @property
+    def resolved(self) -> str:
+        return self.name or default_rig_name()
+
+
+@dataclass(frozen=True)
+class StoreConfig:
+    """The lab's shared store of every rig's tests (a folder or network share); finished runs are published there."""
+
+    root: str = ""                           # "" : none (the data folder is still queryable as a store)
+
+
 @dataclass(frozen=True)
 class RigConfig(WireConfig):
     """rig.toml: the wires (drivers.config) and the application's sections."""
 
+    rig: RigSection = RigSection()
     protocol: ProtocolConfig = ProtocolConfig()
     service: ServiceConfig = ServiceConfig()
+    store: StoreConfig = StoreConfig()
+
+
+def with_rig(config: RigConfig, name: str | None) -> RigConfig:
+    """``config`` with the rig named ``name`` (--rig), checked; unchanged for None."""
+    if name is None:
+        return config
+    return dataclasses.replace(config, rig=RigSection(check_rig_name(name, "--rig")))
 
 
 def parse_config(raw: dict[str, Any]) -> RigConfig:

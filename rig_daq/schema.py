@@ -6,8 +6,8 @@ the analysis read this; README's "The run folder" section is rendered from it (`
 `rig-daq schema` prints it. The PLC's columns come from the DB12 map (`drivers.s7.dbmap`), not a
 list of their own. Adding a column is one edit here.
 
-Versions: 1 is every folder written before run.json carried ``schema_version``; 2 adds the key
-and ``source``. A version-1 folder reads as it is (`read_meta`).
+Versions: 1 is every folder written before run.json carried ``schema_version``; 2 adds the key,
+``source`` and ``rig``. A version-1 folder reads as it is (`read_meta`; its rig: "unnamed").
 """
 
 from __future__ import annotations
@@ -163,6 +163,7 @@ class RunMeta:
     id: str = _key("the run's id: its folder's name")
     schema_version: int = _key("version of this description the folder was written to (none: 1)", SCHEMA_VERSION)
     source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
+    rig: str = _key("the rig's name ([rig] name, --rig; default the host name): its folder in the store", "")
     operator: str = _key("the person at the rig (typed at the start)", "")
     notes: str = _key("free text", "")
     wheel: str = _key("wheel configuration (rig-daq model params --wheel …)", "")
@@ -217,7 +218,7 @@ def read_meta(data: dict[str, Any]) -> dict[str, Any]:
         return data
     source = "imported" if data.get("source") == "imported" else \
         {"simulated": "simulated", "synthetic": "synthetic"}.get(data.get("clock"), "rig")
-    return {**data, "schema_version": 1, "source": source}
+    return {"rig": "unnamed", **data, "schema_version": 1, "source": source}
 
 
 # -- rendering ---------------------------------------------------------------------------------

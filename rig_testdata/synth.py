@@ -30,7 +30,7 @@ def drift_ratio(wheel: str) -> float:
 
 def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, free_roll_h: float = 1.0,
                    braking_h: float = 4.0, seed: int = 0, ambient_c: float = DEFAULT_AMBIENT_C, step_s: float = 10.0,
-                   camera_noise_c: float = 0.1) -> Path:
+                   camera_noise_c: float = 0.1, rig: str = "synth", run_id: str | None = None) -> Path:
     rng = np.random.default_rng(seed)
     c = constants()
     plant = Plant(wheel, ambient_c=ambient_c)
@@ -38,9 +38,10 @@ def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, 
     plant.speed_kmh = c["rated"]["speed_kmh"]
     inputs = PlantInputs(drive_on=True, speed_setpoint_kmh=plant.speed_kmh)
     sensors = Thermocouples(rng)
-    run_id = f"synthetic-{wheel}-{braking_power_w:g}W-{seed}"
+    run_id = run_id or f"synthetic-{wheel}-{braking_power_w:g}W-{seed}"
     folder = RunFolder.create(data_dir, RunMeta(
-        id=run_id, source="synthetic", wheel=wheel, operator="synthetic", clock="synthetic", ambient_c=ambient_c,
+        id=run_id, source="synthetic", rig=rig, wheel=wheel, operator="synthetic", clock="synthetic",
+        ambient_c=ambient_c,
         setpoints={"braking_power_w": braking_power_w}, durations_h={"free_roll": free_roll_h, "braking": braking_h}))
     ratio = drift_ratio(wheel)
     t, total = 0.0, (free_roll_h + braking_h) * 3600

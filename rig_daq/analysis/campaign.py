@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -114,10 +115,49 @@ def anneal_campaign(problem: Problem, seeds: Sequence[int], scheduler: str | Non
                     **schedule: float) -> list[FitResult]:
     """One annealing solution per seed, in seed order, wherever the cluster ran them."""
     with dask_client(scheduler, workers) as client:
-        shared = _shared(client, problem)
-        futures = [client.submit(_anneal, shared, int(seed), dict(schedule), key=f"anneal-{seed}-{shared.key}",
-                                 retries=2) for seed in seeds]
-        return _gather(client, futures, progress)
+        return _anneal_all(client, _shared(client, problem), seeds, progress, schedule)
+
+
+def _anneal_all(client: Any, shared: Any, seeds: Sequence[int], progress: Progress | None,
+                schedule: dict[str, float]) -> list[FitResult]:
+    futures = [client.submit(_anneal, shared, int(seed), dict(schedule), key=f"anneal-{seed}-{shared.key}",
+                             retries=2) for seed in seeds]
+    return _gather(client, futures, progress)
+
+
+@dataclass(frozen=True)
+class StoredRuns:
+    """Runs a worker loads itself, from their folders in the store (their Parquet twins)."""
+
+    folders: tuple[str, ...]
+    dof: int
+    weights: Weights
+
+
+def _load_stored(runs: StoredRuns) -> tuple[Problem, str]:
+    """On a worker: the problem from the store's files, and where it was made."""
+    from distributed import get_worker
+
+    from .runs import load_run, power_average
+
+    problem = Problem(power_average([load_run(f) for f in runs.folders]), runs.dof, runs.weights)
+    return problem, get_worker().address
+
+
+def _problem(loaded: tuple[Problem, str]) -> Problem:
+    return loaded[0]
+
+
+def anneal_stored(runs: StoredRuns, seeds: Sequence[int], scheduler: str | None = None, workers: int | None = None,
+                  progress: Progress | None = None, **schedule: float) -> tuple[list[FitResult], Problem, str]:
+    """A campaign whose workers read the runs from the store themselves (the client sends paths, not
+    data); the solutions, the problem and the worker that read the files."""
+    with dask_client(scheduler, workers) as client:
+        loaded = client.submit(_load_stored, runs, key=f"load-stored-{abs(hash(runs))}", retries=2)
+        shared = client.submit(_problem, loaded, key=f"problem-{loaded.key}")
+        results = _anneal_all(client, shared, seeds, progress, schedule)
+        problem, worker = loaded.result()
+        return results, problem, worker
 
 
 def weights_campaign(problems: dict[tuple[float, float], Problem], scheduler: str | None = None,

@@ -39,15 +39,28 @@ def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.nd
     return np.interp(t, data["t_s"].to_numpy(), data[column].to_numpy())
 
 
+def _read(folder: Path, name: str, columns: tuple[str, ...]) -> pd.DataFrame:
+    """A stream of a run: its Parquet twin when there is one as new as the CSV (a store's runs
+    always have one), else the CSV."""
+    twin, csv = folder / (name.removesuffix(".csv") + ".parquet"), folder / name
+    if twin.exists() and (not csv.exists() or twin.stat().st_mtime_ns >= csv.stat().st_mtime_ns):
+        try:
+            return pd.read_parquet(twin, columns=list(columns))
+        except (OSError, ValueError) as exc:
+            raise AnalysisError(f"{twin}: unreadable ({exc}); `rig-daq store rebuild {folder.parent}` makes it "
+                                "anew from the CSV") from None
+    return read_table(folder, name, columns)
+
+
 def load_run(folder: str | Path) -> BrakingRun:
     folder = Path(folder)
     meta = read_run(folder)
     if meta is None or "wheel" not in meta:
         raise AnalysisError(f"{folder} is not a run folder (no readable run.json)")
     try:
-        plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
-        tcs = read_table(folder, "thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
-        thermal = read_table(folder, "thermal.csv", ("t_s", "rim_c", "tyre_avg_c", "tyre_max_c"))
+        plc = _read(folder, "plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
+        tcs = _read(folder, "thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
+        thermal = _read(folder, "thermal.csv", ("t_s", "rim_c", "tyre_avg_c", "tyre_max_c"))
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise AnalysisError(f"{folder}: unreadable data file ({exc})") from None
     braking = plc[plc["phase"] == "braking"]

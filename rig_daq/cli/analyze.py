@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 from rig_daq.analysis.campaign import (
+    StoredRuns,
     anneal_campaign,
+    anneal_stored,
     grid_problems,
     progress_bar,
     summarise_campaign,
@@ -25,7 +27,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("analyze", help="fit the lumped model to run folders; tables, plots, report.md",
                             description="Braking phases aligned to brake-on on a 30 s grid, power-averaged per "
                                         "wheel, one joint fit across wheels (spec §4.2).")
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN_DIR")
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUN_DIR", help="run folders (or --store and --where)")
+    p.add_argument("--store", type=Path, action="append", default=[], metavar="DIR",
+                   help="pick the runs from this store's catalog (repeatable); with a campaign on Dask the "
+                        "workers read their Parquet files themselves")
+    p.add_argument("--where", metavar="SQL", help="which stored runs, e.g. \"wheel = 'dual-steel' AND outcome = "
+                                                  "'completed'\" (a condition on `rig-daq runs`' view)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
     p.add_argument("--method", choices=("lsq", "anneal"), default="lsq")
     p.add_argument("--dof", type=int, choices=(4, 5), default=4)
@@ -40,6 +47,21 @@ def register(commands: argparse._SubParsersAction) -> None:
                         "cluster of this machine's cores, started and stopped here")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_analyze, prog=p.prog)
+
+
+def _stored(stores: list[Path], where: str | None) -> list[Path]:
+    """The folders of the stored runs ``where`` picks (every run when None), oldest first."""
+    from rig_daq.store.catalog import Catalog, QueryError
+
+    with Catalog(stores) as catalog:
+        try:
+            result = catalog.query(f"SELECT folder FROM runs {'WHERE ' + where if where else ''} "
+                                   "ORDER BY started_utc, run_id")
+        except QueryError as exc:
+            raise ValueError(f"--where: {exc}") from None
+    if not result.rows:
+        raise ValueError(f"no stored run in {', '.join(map(str, stores))} matches {where or 'anything'}")
+    return [Path(row[0]) for row in result.rows]
 
 
 def _weights(text: str) -> Weights | None:
@@ -62,39 +84,65 @@ def _analyze(args: argparse.Namespace) -> int:
         raise ValueError(f"--solutions must be at least 1, got {args.solutions}")
     if args.method == "lsq" and args.solutions > 1:
         raise ValueError("--solutions is for --method anneal")
-    runs = []
-    for folder in args.runs:
-        try:
-            runs.append(load_run(folder))
-        except AnalysisError as exc:
-            inside = [p for p in Path(folder).glob("*/run.json")] if Path(folder).is_dir() else []
-            hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
-            raise ValueError(f"{exc}{hint}") from None
-    wheels = power_average(runs)
-    Problem(wheels, args.dof, weights or default_weights())   # ValueError for one wheel only: nothing written
+    if args.store and args.runs:
+        raise ValueError("give run folders or --store with --where, not both")
+    if args.where and not args.store:
+        raise ValueError("--where selects from a store: give --store DIR")
+    if not args.store and not args.runs:
+        raise ValueError("give run folders, or --store DIR [--where …]")
+    if args.store:
+        args.runs = _stored(args.store, args.where)
     distributed = args.scheduler is not None or args.solutions > 1 or weights is None
-    if weights is None:
-        print(f"grid search of the weightings over {len(wheels)} wheels, one fit per pair on Dask…", file=sys.stderr)
-        fits = weights_campaign(grid_problems(wheels, args.dof), scheduler=args.scheduler,
-                                progress=progress_bar("weight pairs"))
-        (wb, wr), _ = min(fits.items(), key=lambda item: item[1].rmse_pct)
-        weights, searched = Weights(wb, wr, default_weights().reference_c), True
-    else:
-        searched = False
-    problem = Problem(wheels, args.dof, weights)
-    campaign, seeds = None, list(range(args.seed, args.seed + args.solutions))
-    if args.method == "lsq":
-        result = fit_lsq(problem)
-    elif distributed:
+    on_workers = bool(args.store) and distributed and weights is not None and args.method == "anneal"
+    campaign, seeds, worker = None, list(range(args.seed, args.seed + args.solutions)), None
+    if on_workers:   # the workers read the stored runs themselves: the client sends their folders, not data
         started = time.perf_counter()
-        campaign = anneal_campaign(problem, seeds, scheduler=args.scheduler, progress=progress_bar("solutions"))
+        stored = StoredRuns(tuple(str(f) for f in args.runs), args.dof, weights)
+        try:
+            campaign, problem, worker = anneal_stored(stored, seeds, scheduler=args.scheduler,
+                                                      progress=progress_bar("solutions"))
+        except AnalysisError as exc:
+            raise ValueError(str(exc)) from None
+        print(f"the runs were read from the store by the worker at {worker}", file=sys.stderr)
         result = min(campaign, key=lambda r: r.rmse_pct)
         result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+        searched, runs, wheels = False, args.runs, problem.wheels
     else:
-        result = fit_anneal(problem, seed=args.seed)
+        runs = []
+        for folder in args.runs:
+            try:
+                runs.append(load_run(folder))
+            except AnalysisError as exc:
+                inside = [p for p in Path(folder).glob("*/run.json")] if Path(folder).is_dir() else []
+                hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
+                raise ValueError(f"{exc}{hint}") from None
+        wheels = power_average(runs)
+        Problem(wheels, args.dof, weights or default_weights())   # ValueError for one wheel only: nothing written
+        if weights is None:
+            print(f"grid search of the weightings over {len(wheels)} wheels, one fit per pair on Dask…",
+                  file=sys.stderr)
+            fits = weights_campaign(grid_problems(wheels, args.dof), scheduler=args.scheduler,
+                                    progress=progress_bar("weight pairs"))
+            (wb, wr), _ = min(fits.items(), key=lambda item: item[1].rmse_pct)
+            weights, searched = Weights(wb, wr, default_weights().reference_c), True
+        else:
+            searched = False
+        problem = Problem(wheels, args.dof, weights)
+        if args.method == "lsq":
+            result = fit_lsq(problem)
+        elif distributed:
+            started = time.perf_counter()
+            campaign = anneal_campaign(problem, seeds, scheduler=args.scheduler, progress=progress_bar("solutions"))
+            result = min(campaign, key=lambda r: r.rmse_pct)
+            result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+        else:
+            result = fit_anneal(problem, seed=args.seed)
     summary = summarise(problem, result, searched)
     if campaign:
         summary["campaign"] = summarise_campaign(problem, campaign, seeds)
+    if args.store:
+        summary["store"] = {"stores": [str(d) for d in args.store], "where": args.where,
+                            "runs": [str(f) for f in args.runs], "read_by_worker": worker}
     write_report(args.out, summary, problem, result, campaign)
     if args.json:
         emit_json(summary)

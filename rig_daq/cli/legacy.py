@@ -36,21 +36,28 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--operator", default="", help="who ran the test")
     p.add_argument("--notes", default="", help="free text kept in run.json")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="data folder; the run gets a folder in it")
+    p.add_argument("--rig", metavar="NAME", help="the old rig's name in the store (default: this machine's host name)")
+    p.add_argument("--store", type=Path, metavar="DIR", help="also publish the imported run to this store")
     p.add_argument("--json", action="store_true", help="print run.json (progress goes to stderr)")
     p.set_defaults(handler=_import, prog=p.prog)
 
 
 def _import(args: argparse.Namespace) -> int:
     from rig_daq.legacy.importer import ImportRequest, import_test, parse_offsets
+    from rig_daq.store import note_in_events, settle
 
     request = ImportRequest(wheel=args.wheel, braking_power_w=args.braking_power, plc=args.plc, out=args.out,
                             thermocouples=args.thermocouples, camera=args.camera, map_path=args.map,
                             offsets=parse_offsets(args.offset), operator=args.operator, notes=args.notes,
-                            ambient_c=args.ambient)
+                            ambient_c=args.ambient, rig=args.rig or "")
+
     def say(text: str) -> None:
         print(f"rig-daq import: {text}…", file=sys.stderr, flush=True)
 
     folder, meta = import_test(request, say)
+    problem = settle(folder, args.store, note_in_events(folder))
+    if problem:
+        print(f"warning: {problem}", file=sys.stderr)
     if args.json:
         emit_json(meta)
         return 0

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import analyze, camera, check, legacy, model, plc, run, schema, serve
+from . import analyze, camera, check, legacy, model, plc, run, schema, serve, store
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -37,6 +37,7 @@ def build_parser() -> Parser:
     check.register(commands)
     legacy.register(commands)
     schema.register(commands)
+    store.register(commands)
     return parser
 
 

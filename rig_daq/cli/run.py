@@ -7,10 +7,11 @@ import sys
 from pathlib import Path
 
 from drivers.s7 import PlcError
-from rig_daq.config import ProtocolConfig, RigConfig, load_config
+from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.rig import fault_help, make_rig
 from rig_daq.runfolder import active_run, read_table, recover_interrupted
+from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import all_wheels
 
 from .output import emit_json, table
@@ -57,6 +58,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="KIND@WHEN",
                    help="with --sim: inject this fault at that time (repeatable; the list is below)")
     p.add_argument("--override-limits", metavar="REASON", help="allow raising a limit; the reason is logged")
+    p.add_argument("--rig", metavar="NAME", help="this rig's name in run ids and the store (default: [rig] name, "
+                                                 "else the host name)")
+    p.add_argument("--store", type=Path, metavar="DIR", help="publish the finished run to this store (default: "
+                                                             "[store] root of rig.toml, if any)")
     p.add_argument("--json", action="store_true", help="print run.json at the end (progress goes to stderr)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(handler=_run, prog=p.prog)
@@ -90,7 +95,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError("--ambient and --dof describe the simulator: use them with --sim")
     if args.fault and not args.sim:
         raise ValueError("--fault drills the simulator: use it with --sim")
-    config = RigConfig() if args.sim else load_config(args.config)   # ConfigError (exit 2) before anything connects
+    config = with_rig(RigConfig() if args.sim else load_config(args.config), args.rig)   # exit 2 before connecting
+    store = args.store or (Path(config.store.root) if config.store.root else None)
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
                           args.brake_limit, args.tyre_limit, args.override_limits)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient) if args.sim \
@@ -103,6 +109,7 @@ def _run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     for run in recover_interrupted(args.out):
         print(f"note: run {run['id']} was interrupted; marked so in its run.json", file=sys.stderr)
+        settle(args.out / run["id"], store, note_in_events(args.out / run["id"]))
     busy = active_run(args.out)
     if busy is not None:
         print(f"{args.prog}: error: run {busy['id']} is in progress (pid {busy['pid']}); one test at a time",
@@ -112,7 +119,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         with rig.open(filled, drills) as session:
             result = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
-                                hooks=session.hooks).run()
+                                hooks=session.hooks, store=store).run()
     except PlcError as exc:
         progress.close()
         print(f"{args.prog}: error: {exc}", file=sys.stderr)

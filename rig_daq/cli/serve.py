@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import secrets
 import sys
 from pathlib import Path
 
-from rig_daq.config import RigConfig, load_config
+from rig_daq.config import RigConfig, StoreConfig, load_config, with_rig
 from rig_daq.prediction import estimate_words
 
 from .output import emit_json, table
@@ -28,6 +29,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--host", help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, help="TCP port (default 8000)")
     p.add_argument("--speed", type=float, default=1.0, help="simulated time per real second (--sim; default 1)")
+    p.add_argument("--rig", metavar="NAME", help="this rig's name in run ids and the store (default: [rig] name, "
+                                                 "else the host name)")
+    p.add_argument("--store", type=Path, metavar="DIR", help="the lab's store finished runs are published to "
+                                                             "(default: [store] root)")
     p.set_defaults(handler=_serve, prog=p.prog)
 
     for name, helptext, handler in (("start", "start a test on a running server", _start),
@@ -56,7 +61,9 @@ def _serve(args: argparse.Namespace) -> int:
     from rig_daq.service.app import create_app
     from rig_daq.service.manager import RunManager
 
-    config = load_config(args.config) if args.config else RigConfig()
+    config = with_rig(load_config(args.config) if args.config else RigConfig(), args.rig)
+    if args.store is not None:
+        config = dataclasses.replace(config, store=StoreConfig(str(args.store)))
     if not args.sim and args.config is None:
         raise ValueError("give --config rig.toml for the lab rig, or --sim for the simulator")
     if args.speed <= 0:

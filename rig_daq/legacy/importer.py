@@ -21,7 +21,7 @@ import pandas as pd
 
 from drivers.thermocouples import THERMOCOUPLES
 from rig_daq import __version__
-from rig_daq.config import ProtocolConfig
+from rig_daq.config import ProtocolConfig, check_rig_name, default_rig_name
 from rig_daq.protocol.phases import Phase
 from rig_daq.runfolder import COLUMNS, RUN_JSON, utc_iso, write_json
 from rig_daq.schema import RunMeta
@@ -54,6 +54,7 @@ class ImportRequest:
     operator: str = ""
     notes: str = ""
     ambient_c: float | None = None
+    rig: str = ""                      # the old rig's name in the store ("" : this machine's host name)
 
 
 def parse_offsets(items: list[str]) -> dict[str, float]:
@@ -134,7 +135,8 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
         if source is None:
             warnings.append(f"no {kind} given: `rig-daq analyze` needs them")
     started = datetime.fromtimestamp(t0, UTC)
-    run_id = f"{started:%Y%m%dT%H%M%SZ}-{request.wheel}-{request.braking_power_w:g}W-imported"
+    rig = check_rig_name(request.rig, "--rig") if request.rig else default_rig_name()
+    run_id = f"{started:%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-{request.braking_power_w:g}W-imported"
     target = request.out / run_id
     if target.exists():
         raise ValueError(f"{target} exists already: this test was imported before (remove it to import again)")
@@ -142,7 +144,7 @@ def import_test(request: ImportRequest, say: Callable[[str], None] = lambda _: N
                  for kind, paths in (("plc", [plc.files[0]]), ("thermocouples", tc.files if tc else []),
                                      ("camera", cam.files if cam else [])) for path in paths]
     meta = RunMeta(
-        id=run_id, source="imported", operator=request.operator, notes=request.notes, wheel=request.wheel,
+        id=run_id, source="imported", rig=rig, operator=request.operator, notes=request.notes, wheel=request.wheel,
         setpoints={"speed_kmh": round(phases.held_speed_kmh, 2),
                    "axle_force_n": None if phases.held_force_n is None else round(phases.held_force_n, 1),
                    "braking_power_w": request.braking_power_w, "free_roll_power_w": losses["free_roll_power_w"],

@@ -24,6 +24,7 @@ from rig_daq.live import Broadcaster
 from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
 from rig_daq.schema import RunMeta
+from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .checks import run_checks
@@ -48,18 +49,22 @@ class AlpineTest:
 
     def __init__(self, io: RigIO, request: TestRequest, data_dir: str | Path, *,
                  broadcaster: Broadcaster | None = None, progress: Callable[[dict], None] | None = None,
-                 run_id: str | None = None, meta: dict[str, Any] | None = None, hooks: Iterable[Hook] = ()) -> None:
-        """``hooks`` are called with the test every simulated second (fault drills)."""
+                 run_id: str | None = None, meta: dict[str, Any] | None = None, hooks: Iterable[Hook] = (),
+                 store: str | Path | None = None) -> None:
+        """``hooks`` are called with the test every simulated second (fault drills); ``store``: the lab's
+        store the finished run is published to (its Parquet twins are made in any case)."""
+        self.store = None if store is None else Path(store)
         self.io, self.clock, self.config = io, io.clock, io.config
         self.protocol = io.config.protocol
         self.request, self.limits = validate(request, self.protocol)   # RequestError: nothing created
         self.broadcaster = broadcaster or Broadcaster()
         self.progress = progress
         self.hooks = list(hooks)
-        run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{request.wheel}-{request.braking_power_w:g}W"
+        rig = io.config.rig.resolved
+        run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-{request.braking_power_w:g}W"
         r = self.request
         self.folder = RunFolder.create(data_dir, RunMeta(
-            id=run_id, operator=r.operator, notes=r.notes, wheel=r.wheel,
+            id=run_id, rig=rig, operator=r.operator, notes=r.notes, wheel=r.wheel,
             setpoints={"speed_kmh": self.protocol.speed_kmh, "axle_force_n": self.protocol.axle_force_n,
                        "braking_power_w": r.braking_power_w, "free_roll_power_w": None,
                        "driving_power_setpoint_w": None},
@@ -119,6 +124,7 @@ class AlpineTest:
                                                "heartbeat watchdog releases the brake and drops the load")
         self._enter(Phase.DONE if outcome == "completed" else Phase.ABORTED)
         meta = self.folder.finish(outcome, reason, at)
+        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises: says so in events
         self.broadcaster.publish("end", meta)
         return meta
 

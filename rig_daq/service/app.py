@@ -22,6 +22,8 @@ from rig_daq.config import ProtocolConfig
 from rig_daq.live import END
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
+from rig_daq.store import StoreError
+from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
 from rig_daq.thermal import all_wheels
 
 from .limits import BodyLimit
@@ -32,6 +34,15 @@ MAX_POINTS = 20000
 STREAM_BATCH = 1000    # items a write
 STREAM_POLL_S = 0.05   # a subscriber reads the log this often: latency bound, no thread per client
 BEARER = HTTPBearer(auto_error=False)
+
+
+CATALOG_MAX_ROWS = 100_000      # rows a catalog answer holds at most (``truncated`` says when more matched)
+CATALOG_TIMEOUT_S = 30.0        # a catalog query is stopped past this
+
+
+class SqlRequest(BaseModel):
+    sql: str = Field(max_length=20_000, description="one SELECT over runs, plc, thermocouples, loadcell, thermal, "
+                                                    "events")
 
 
 def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
@@ -223,6 +234,37 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         """What the thermal model expects of a test before it is started (the start form asks as it is
         filled in). A model estimate, not a safety function."""
         return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
+
+    @app.get("/catalog/runs", dependencies=auth, responses={422: {"description": "a bad filter"},
+                                                           503: {"description": "the store cannot be read"}})
+    def catalog_runs(rig: str | None = None, wheel: str | None = None, braking_power_w: float | None = None,
+                     outcome: str | None = None, source: str | None = None, since: str | None = None,
+                     until: str | None = None, limit: int = 1000) -> dict[str, Any]:
+        """Every stored run (this rig's data folder and the lab's store), newest first, filtered."""
+        try:
+            where, params = catalog_filters(rig=rig, wheel=wheel, braking_power_w=braking_power_w, outcome=outcome,
+                                            source=source, since=since, until=until)
+        except QueryError as exc:
+            raise HTTPException(422, str(exc)) from None
+        sql = f"SELECT * EXCLUDE (folder) FROM runs {where} ORDER BY started_utc DESC NULLS LAST"
+        return _catalog(sql, params, max(1, min(limit, CATALOG_MAX_ROWS)))
+
+    @app.post("/catalog/sql", dependencies=auth, responses={400: {"description": "not one SELECT, or refused"},
+                                                            503: {"description": "the store cannot be read"}})
+    def catalog_sql(body: SqlRequest) -> dict[str, Any]:
+        """One read-only SELECT over the views runs, plc, thermocouples, loadcell, thermal and events.
+        Only the stores are readable; at most CATALOG_MAX_ROWS rows and CATALOG_TIMEOUT_S seconds."""
+        return _catalog(body.sql, [], CATALOG_MAX_ROWS)
+
+    def _catalog(sql: str, params: list[Any], max_rows: int) -> dict[str, Any]:
+        try:
+            with Catalog(manager.catalog_roots()) as catalog:
+                result = catalog.query(sql, params, max_rows=max_rows, timeout_s=CATALOG_TIMEOUT_S)
+        except QueryError as exc:
+            raise HTTPException(400, str(exc)) from None
+        except StoreError as exc:
+            raise HTTPException(503, str(exc)) from None
+        return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated}
 
     @app.get("/protocol", dependencies=auth)
     async def protocol() -> dict[str, Any]:

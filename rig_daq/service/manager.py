@@ -17,6 +17,7 @@ from rig_daq.protocol.phases import SET_UP_S
 from rig_daq.rig import make_rig
 from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
 from rig_daq.schema import units
+from rig_daq.store import note_in_events, settle, sync
 
 # the readings /rig shows, each with its unit from the run folder's schema
 READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
@@ -39,7 +40,13 @@ class RunManager:
         self.sim = sim
         self.speed = speed
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
+        self.store = Path(config.store.root) if config.store.root else None
         self.interrupted = recover_interrupted(self.data_dir)
+        for run in self.interrupted:
+            settle(self.data_dir / run["id"], None, note_in_events(self.data_dir / run["id"]))
+        self.sync_problems: list[str] = []
+        self._sync_lock = threading.Lock()
+        threading.Thread(target=self.sync_store, name="store-sync", daemon=True).start()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self.test: AlpineTest | None = None
@@ -71,11 +78,13 @@ class RunManager:
             with self.rig.open(request, drills) as session:
                 self.broadcaster.reset()
                 test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
-                                  progress=self._remember, meta=session.meta, hooks=session.hooks)
+                                  progress=self._remember, meta=session.meta, hooks=session.hooks,
+                                  store=self.store)
                 self.test = test
                 box["meta"] = dict(test.folder.meta)
                 ready.set()
                 test.run()
+            self.sync_store()   # what an earlier outage left unpublished goes now too
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
             if not ready.is_set():
@@ -83,6 +92,20 @@ class RunManager:
                 ready.set()
             else:
                 traceback.print_exc()
+
+    def sync_store(self) -> None:
+        """Publish every finished run the store lacks (at start and after each run); problems kept for /health."""
+        if self.store is None:
+            return
+        with self._sync_lock:
+            try:
+                _, self.sync_problems = sync(self.data_dir, self.store)
+            except OSError as exc:
+                self.sync_problems = [f"the store {self.store}: {exc}"]
+
+    def catalog_roots(self) -> list[Path]:
+        """What the catalog reads: the data folder, and the lab's store when there is one."""
+        return [self.data_dir] + ([self.store] if self.store is not None and self.store.is_dir() else [])
 
     def _remember(self, status: dict[str, Any]) -> None:
         now = time.monotonic()

@@ -1,0 +1,178 @@
+"""SQL over every stored run, through DuckDB: a `runs` view (one row per run, `run.parquet`) and one
+view per stream (`plc`, `thermocouples`, `loadcell`, `thermal`, `events`), each with `rig` and
+`run_id`, over one or more stores or data folders.
+
+The connection is locked down before any query of a user's: only the stores' folders are
+readable (DuckDB's `allowed_directories`, then `enable_external_access = false`), extensions
+neither install nor load, the configuration is locked, and a query must be one SELECT. A stream
+row counts only when its run's row is in place (a semi join), and no hidden (half-copied) folder
+is read, so a reader never sees a run with some streams missing.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, date, datetime
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import pyarrow as pa
+
+from rig_daq.schema import FILES
+
+from .twins import _ARROW, RUN_ROW, RUN_SCHEMA, StoreError, twin_name
+
+STREAMS = {name.removesuffix(".csv"): name for name in FILES}
+_HIDDEN = r"/\.[^/]*\.partial/"
+_LAYOUTS = ("*/{file}", "rig=*/*/{file}")   # a rig PC's data folder; the lab's store by rig
+
+
+class QueryError(ValueError):
+    """A query refused or failed: the message says why (DuckDB's own words where it has them)."""
+
+
+@dataclass(frozen=True)
+class Result:
+    columns: list[str]
+    rows: list[list[Any]]
+    truncated: bool
+
+
+def _globs(roots: Sequence[Path], file: str) -> list[str]:
+    return [str(root / layout.format(file=file)) for root in roots for layout in _LAYOUTS
+            if any(root.glob(layout.format(file=file)))]
+
+
+def _empty(file: str) -> pa.Table:
+    if file == RUN_ROW:
+        return RUN_SCHEMA.empty_table()
+    columns = FILES[file.removesuffix(".parquet") + ".csv"].columns
+    return pa.schema([("rig", pa.string()), ("run_id", pa.string()),
+                      *((c.name, _ARROW[c.dtype]) for c in columns)]).empty_table()
+
+
+def _sql_list(items: list[str]) -> str:
+    return "[" + ", ".join("'" + i.replace("'", "''") + "'" for i in items) + "]"
+
+
+class Catalog:
+    """Read-only views over the stores ``roots``; ``query`` runs one SELECT of a user's."""
+
+    def __init__(self, roots: Sequence[str | Path]) -> None:
+        self.roots = [Path(r).resolve() for r in roots]
+        for root in self.roots:
+            if not root.is_dir():
+                raise StoreError(f"the store {root} does not exist or is not a folder")
+        self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
+        try:
+            self.con.execute("SET allowed_directories = ?", [[f"{r}/" for r in self.roots]])
+            self._view("runs", RUN_ROW, None)
+            for view, csv in STREAMS.items():
+                self._view(view, twin_name(csv), "runs")
+            self.con.execute("SET enable_external_access = false")
+            self.con.execute("SET lock_configuration = true")
+        except duckdb.Error as exc:
+            self.con.close()
+            raise StoreError(self._explain(exc)) from None
+
+    def _view(self, view: str, file: str, runs: str | None) -> None:
+        globs = _globs(self.roots, file)
+        if not globs:
+            self.con.register(f"_empty_{view}", _empty(file))
+            self.con.execute(f"CREATE VIEW {view} AS SELECT * FROM _empty_{view}")
+            return
+        source = (f"read_parquet({_sql_list(globs)}, union_by_name = true, filename = true, "
+                  "hive_partitioning = false)")
+        where = f"WHERE NOT regexp_matches(filename, '{_HIDDEN}')"
+        if runs is None:   # the run's folder, for the analysis and the files
+            self.con.execute(f"CREATE VIEW {view} AS SELECT * EXCLUDE (filename), "
+                             f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source} {where}")
+        else:
+            self.con.execute(f"CREATE VIEW {view} AS SELECT s.* EXCLUDE (filename) FROM {source} s {where} "
+                             f"AND (s.rig, s.run_id) IN (SELECT rig, run_id FROM {runs})")
+
+    def _explain(self, exc: Exception) -> str:
+        text = str(exc)
+        if ".parquet" in text:
+            roots = " ".join(str(r) for r in self.roots)
+            return f"{text}\nA stored Parquet file is damaged: make the twins anew with `rig-daq store rebuild {roots}`"
+        return text
+
+    def query(self, sql: str, params: Sequence[Any] | None = None, max_rows: int | None = None,
+              timeout_s: float | None = None) -> Result:
+        """One SELECT; QueryError for anything else, for DuckDB's refusals and past ``timeout_s``."""
+        try:
+            statements = self.con.extract_statements(sql)
+        except duckdb.Error as exc:
+            raise QueryError(str(exc)) from None
+        if len(statements) != 1:
+            raise QueryError(f"one statement at a time, got {len(statements)}")
+        kind = statements[0].type
+        if kind != duckdb.StatementType.SELECT:
+            raise QueryError(f"only SELECT queries are allowed here (got {kind.name}); the store is read-only")
+        box: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                cursor = self.con.execute(sql, params or [])
+                columns = [d[0] for d in cursor.description]
+                rows = cursor.fetchmany(max_rows + 1) if max_rows is not None else cursor.fetchall()
+                box["result"] = (columns, rows)
+            except duckdb.Error as exc:
+                box["error"] = exc
+
+        worker = threading.Thread(target=work, name="catalog-query", daemon=True)
+        worker.start()
+        worker.join(timeout_s)
+        if worker.is_alive():
+            self.con.interrupt()
+            worker.join(5.0)
+            raise QueryError(f"the query ran past {timeout_s:g} s and was stopped")
+        if "error" in box:
+            raise QueryError(self._explain(box["error"]))
+        columns, rows = box["result"]
+        truncated = max_rows is not None and len(rows) > max_rows
+        rows = rows[:max_rows] if truncated else rows
+        return Result(columns, [[_plain(v) for v in row] for row in rows], truncated)
+
+    def close(self) -> None:
+        self.con.close()
+
+    def __enter__(self) -> Catalog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _plain(value: Any) -> Any:
+    """A cell as JSON carries it: times in ISO 8601, NaN as null."""
+    if isinstance(value, datetime | date):
+        return value.isoformat()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def catalog_filters(**given: Any) -> tuple[str, list[Any]]:
+    """A WHERE clause on the runs view from named filters (None: not filtered), with its parameters:
+    rig, wheel, braking_power_w, outcome, source, since and until (ISO times on started_utc)."""
+    clauses, params = [], []
+    for key in ("rig", "wheel", "braking_power_w", "outcome", "source"):
+        if given.get(key) is not None:
+            clauses.append(f"{key} = ?")
+            params.append(given[key])
+    for key, op in (("since", ">="), ("until", "<")):
+        if given.get(key) is not None:
+            try:
+                moment = datetime.fromisoformat(str(given[key]).replace("Z", "+00:00"))
+            except ValueError:
+                raise QueryError(f"{key} must be an ISO time such as 2026-01-31 or 2026-01-31T08:00Z, "
+                                 f"got {given[key]!r}") from None
+            clauses.append(f"started_utc {op} ?")
+            params.append(moment if moment.tzinfo else moment.replace(tzinfo=UTC))
+    return ("WHERE " + " AND ".join(clauses)) if clauses else "", params

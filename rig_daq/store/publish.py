@@ -1,0 +1,177 @@
+"""A store is a folder of run folders by rig: `STORE/rig=<name>/<run id>/`. A finished run is
+published by copying it under a hidden name beside its place and renaming it into place, so a
+reader never sees half a run and several rigs can publish at once without a lock server (a rename
+is atomic on one file system; the loser of a race finds the run there and compares). Publishing
+the same run twice is a no-op; a different run under the same id is refused, naming both checksums.
+
+A rig PC's data folder (`DIR/<run id>/`) is a store too, for queries. A store that cannot be
+reached never fails a test: `settle` records "not published: …" and `sync` publishes later.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, CsvLog, read_run, read_table
+from rig_daq.schema import FILES
+
+from .twins import RUN_ROW, StoreError, checksum, twin_name, write_twins
+
+_LEFT_OUT = (LOCK, RESERVE)
+
+
+@dataclass(frozen=True)
+class Published:
+    run_id: str
+    rig: str
+    path: Path
+    copied: bool          # False: it was there already (the same run)
+
+
+def rig_folder(root: Path, rig: str) -> Path:
+    return Path(root) / f"rig={rig}"
+
+
+def _stored_checksum(folder: Path) -> str | None:
+    try:
+        return str(pq.read_table(folder / RUN_ROW, columns=["checksum"]).column("checksum")[0].as_py())
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _twins_current(folder: Path) -> bool:
+    row = folder / RUN_ROW
+    if not row.exists():
+        return False
+    newest_csv = max((folder / n).stat().st_mtime_ns for n in FILES if (folder / n).exists())
+    return row.stat().st_mtime_ns >= newest_csv and all((folder / twin_name(n)).exists() for n in FILES)
+
+
+def ensure_twins(folder: Path) -> None:
+    """The run's Parquet twins, made now unless they are newer than its CSVs."""
+    if not _twins_current(folder):
+        write_twins(folder)
+
+
+def publish(folder: Path, root: Path) -> Published:
+    """Copy a finished run into the store ``root``; StoreError for a different run under its id,
+    OSError when the store cannot be written (nothing half-published is left in sight)."""
+    folder, root = Path(folder), Path(root)
+    ensure_twins(folder)
+    meta = read_run(folder) or {}
+    rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
+    if not root.is_dir():
+        raise FileNotFoundError(f"the store {root} does not exist (or its share is not mounted)")
+    place = rig_folder(root, rig)
+    target = place / run_id
+    mine = checksum(folder)
+    if target.exists():
+        return _already(target, folder, mine, rig, run_id)
+    place.mkdir(exist_ok=True)
+    hidden = place / f".{run_id}.{uuid.uuid4().hex[:8]}.partial"
+    try:
+        shutil.copytree(folder, hidden, ignore=lambda _, names: [n for n in names if n in _LEFT_OUT or
+                                                                 n == RUN_ROW])
+        shutil.copy2(folder / RUN_ROW, hidden / RUN_ROW)   # the run row last: a run is in once it is there
+        try:
+            os.rename(hidden, target)
+        except OSError:
+            if target.exists():   # another publisher won the race
+                return _already(target, folder, mine, rig, run_id)
+            raise
+    finally:
+        if hidden.exists():
+            shutil.rmtree(hidden, ignore_errors=True)
+    return Published(run_id, rig, target, True)
+
+
+def _already(target: Path, folder: Path, mine: str, rig: str, run_id: str) -> Published:
+    theirs = _stored_checksum(target)
+    if theirs != mine:
+        raise StoreError(f"the store already holds a different run {run_id} of rig {rig} at {target} (its "
+                         f"checksum {theirs}, this one's {mine}); not published")
+    return Published(run_id, rig, target, False)
+
+
+def finished_runs(data_dir: Path) -> list[Path]:
+    """The run folders of a data folder or a store that have ended (not running)."""
+    data_dir = Path(data_dir)
+    folders = [p for p in data_dir.glob("*/") if not p.name.startswith(".") and not p.name.startswith("rig=")]
+    folders += [p for p in data_dir.glob("rig=*/*/") if not p.name.startswith(".")]
+    return sorted(p for p in folders if (read_run(p) or {}).get("outcome") not in (None, "running"))
+
+
+def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | None = None) -> str | None:
+    """What every finished run goes through: its twins, then (with a store) its publication. Never
+    raises: a failure is returned in words ("not published: …") and told to ``note(kind, message)``."""
+    try:
+        write_twins(folder)
+    except (StoreError, OSError) as exc:
+        message = f"no Parquet twins: {exc}"
+        if note is not None:
+            note("warning", message)
+        return message
+    if root is None:
+        return None
+    try:
+        publish(folder, root)
+    except (StoreError, OSError) as exc:
+        message = f"not published: {exc}; `rig-daq store sync` publishes it when the store is back"
+        if note is not None:
+            note("warning", message)
+        return message
+    return None   # published: the store's copy is the record of it (a note now would make the two differ)
+
+
+def note_in_events(folder: Path) -> Callable[[str, str], None]:
+    """A ``note`` that appends to a finished run's events.csv, at its last event's time, and makes
+    the twins anew so they stay equal to the CSVs."""
+    def note(kind: str, message: str) -> None:
+        path = folder / "events.csv"
+        last = read_table(folder, "events.csv", ("t_s", "utc")).tail(1)
+        t_s, utc = (float(last["t_s"].iloc[0]), str(last["utc"].iloc[0])) if len(last) else (0.0, "")
+        log = CsvLog(path, COLUMNS["events.csv"])
+        try:
+            log.write_row(t_s, utc, {"kind": kind, "message": message})
+        finally:
+            log.close()
+        if (folder / RUN_ROW).exists():
+            write_twins(folder)
+    return note
+
+
+def sync(data_dir: Path, root: Path, say: Callable[[str], None] | None = None) -> tuple[list[Published], list[str]]:
+    """Publish every finished run of ``data_dir`` the store lacks; the published, and the problems in words."""
+    done, problems = [], []
+    for folder in finished_runs(data_dir):
+        try:
+            result = publish(folder, root)
+        except (StoreError, OSError) as exc:
+            problems.append(f"{folder.name}: {exc}")
+            continue
+        if result.copied:
+            done.append(result)
+            if say is not None:
+                say(f"published {result.run_id} to {result.path}")
+    return done, problems
+
+
+def rebuild(data_dir: Path, say: Callable[[str], None] | None = None) -> tuple[int, list[str]]:
+    """Every finished run's twins made anew; how many, and the problems in words."""
+    count, problems = 0, []
+    for folder in finished_runs(data_dir):
+        try:
+            write_twins(folder)
+            count += 1
+            if say is not None:
+                say(f"rebuilt {folder}")
+        except (StoreError, OSError) as exc:
+            problems.append(str(exc))
+    return count, problems
