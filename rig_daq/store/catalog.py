@@ -1,6 +1,6 @@
 """SQL over every stored run, through DuckDB: a `runs` view (one row per run, `run.parquet`) and one
 view per stream (`plc`, `thermocouples`, `loadcell`, `thermal`, `events`), each with `rig` and
-`run_id`, over one or more stores or data folders.
+`run_id`, over one or more stores or data folders (a run found in two of them is shown once).
 
 The connection is locked down before any query of a user's: only the stores' folders are
 readable (DuckDB's `allowed_directories`, then `enable_external_access = false`), extensions
@@ -88,12 +88,13 @@ class Catalog:
         source = (f"read_parquet({_sql_list(globs)}, union_by_name = true, filename = true, "
                   "hive_partitioning = false)")
         where = f"WHERE NOT regexp_matches(filename, '{_HIDDEN}')"
-        if runs is None:   # the run's folder, for the analysis and the files
+        if runs is None:   # one row a run (a run both in a rig's data folder and in the store: once)
             self.con.execute(f"CREATE VIEW {view} AS SELECT * EXCLUDE (filename), "
-                             f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source} {where}")
-        else:
+                             f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source} {where} "
+                             "QUALIFY row_number() OVER (PARTITION BY rig, run_id ORDER BY folder) = 1")
+        else:              # the rows of the folders the runs view shows, and only of those
             self.con.execute(f"CREATE VIEW {view} AS SELECT s.* EXCLUDE (filename) FROM {source} s {where} "
-                             f"AND (s.rig, s.run_id) IN (SELECT rig, run_id FROM {runs})")
+                             f"AND regexp_replace(filename, '/[^/]+$', '') IN (SELECT folder FROM {runs})")
 
     def _explain(self, exc: Exception) -> str:
         text = str(exc)

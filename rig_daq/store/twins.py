@@ -152,6 +152,7 @@ RUN_SCHEMA = pa.schema([
     ("braking_power_end_w", pa.float64()), ("braking_power_drift_w", pa.float64()),
     ("predicted_limit", pa.string()), ("predicted_limit_in_s", pa.float64()), ("prediction_error_s", pa.float64()),
     ("schema_version", pa.int64()), ("checksum", pa.string()),
+    *((f"rows_{name.removesuffix('.csv')}", pa.int64()) for name in FILES),   # each stream's rows: a reader checks
 ])
 _DRIFT_WINDOW_S = 300.0   # the braking power's first and last five minutes (the CLI's summary shows the same)
 
@@ -209,4 +210,5 @@ def run_row(meta: dict[str, Any], frames: dict[str, pd.DataFrame], digest: str) 
         "braking_power_end_w": end, "braking_power_drift_w": None if start is None else end - start,
         "predicted_limit": prediction.get("limit"), "predicted_limit_in_s": predicted_in,
         "prediction_error_s": error, "schema_version": int(meta.get("schema_version") or 1), "checksum": digest,
+        **{f"rows_{name.removesuffix('.csv')}": len(frame) for name, frame in frames.items()},
     }

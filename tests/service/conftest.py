@@ -16,8 +16,8 @@ TOKEN = "test-token-0123456789"
 
 
 class LiveServer:
-    def __init__(self, data_dir, speed):
-        self.manager = RunManager(RigConfig(), data_dir, sim=True, speed=speed)
+    def __init__(self, data_dir, speed, config=None):
+        self.manager = RunManager(config or RigConfig(), data_dir, sim=True, speed=speed)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         config = uvicorn.Config(create_app(self.manager, TOKEN), host="127.0.0.1", port=self.port,
