@@ -14,6 +14,7 @@ import numpy as np
 
 from plc_sim.plant import Plant, PlantInputs, constants, reference_wheels
 from plc_sim.sensors import THERMOCOUPLES, Thermocouples
+from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
 from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_spec
@@ -42,7 +43,8 @@ def synthesize_run(data_dir: str | Path, wheel: str, braking_power_w: float, *, 
     folder = RunFolder.create(data_dir, RunMeta(
         id=run_id, source="synthetic", rig=rig, wheel=wheel, operator="synthetic", clock="synthetic",
         ambient_c=ambient_c,
-        setpoints={"braking_power_w": braking_power_w}, durations_h={"free_roll": free_roll_h, "braking": braking_h}))
+        setpoints={"braking_power_w": braking_power_w}, durations_h={"free_roll": free_roll_h, "braking": braking_h},
+        limits={"brake_c": PROTOCOL_BRAKE_LIMIT_C, "tyre_c": PROTOCOL_TYRE_LIMIT_C, "raised": False, "override": None}))
     ratio = drift_ratio(wheel)
     t, total = 0.0, (free_roll_h + braking_h) * 3600
     next_image = 0.0

@@ -1,17 +1,19 @@
 """SQL over every stored run, through DuckDB: a `runs` view (one row per run, `run.parquet`) and one
 view per stream (`plc`, `thermocouples`, `loadcell`, `thermal`, `events`), each with `rig` and
-`run_id`, over one or more stores or data folders (a run found in two of them is shown once).
+`run_id`, over one or more stores or data folders (a run found in two of them is shown once), as
+they stand when the catalog is opened.
 
 The connection is locked down before any query of a user's: only the stores' folders are
 readable (DuckDB's `allowed_directories`, then `enable_external_access = false`), extensions
 neither install nor load, the configuration is locked, and a query must be one SELECT. A stream
 row counts only when its run's row is in place (a semi join), and no hidden (half-copied) folder
-is read, so a reader never sees a run with some streams missing.
+is read (the files are listed, not globbed), so a reader never sees a run with some streams missing.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,7 +29,6 @@ from rig_daq.schema import FILES
 from .twins import _ARROW, RUN_ROW, RUN_SCHEMA, StoreError, twin_name
 
 STREAMS = {name.removesuffix(".csv"): name for name in FILES}
-_HIDDEN = r"/\.[^/]*\.partial/"
 _LAYOUTS = ("*/{file}", "rig=*/*/{file}")   # a rig PC's data folder; the lab's store by rig
 
 
@@ -42,9 +43,15 @@ class Result:
     truncated: bool
 
 
-def _globs(roots: Sequence[Path], file: str) -> list[str]:
-    return [str(root / layout.format(file=file)) for root in roots for layout in _LAYOUTS
-            if any(root.glob(layout.format(file=file)))]
+def run_folders(roots: Sequence[Path]) -> list[Path]:
+    """Every stored run's folder: one with its run row in place, and not hidden (a copy in progress)."""
+    folders = []
+    for root in roots:
+        for layout in _LAYOUTS:
+            for row in root.glob(layout.format(file=RUN_ROW)):
+                if not any(part.startswith(".") for part in row.relative_to(root).parts):
+                    folders.append(row.parent)
+    return sorted(folders)
 
 
 def _empty(file: str) -> pa.Table:
@@ -68,33 +75,44 @@ class Catalog:
             if not root.is_dir():
                 raise StoreError(f"the store {root} does not exist or is not a folder")
         self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
+        self._made: set[str] = set()
+        self._folders = run_folders(self.roots)   # the runs as they stand now: a later one needs a new Catalog
         try:
             self.con.execute("SET allowed_directories = ?", [[f"{r}/" for r in self.roots]])
-            self._view("runs", RUN_ROW, None)
-            for view, csv in STREAMS.items():
-                self._view(view, twin_name(csv), "runs")
             self.con.execute("SET enable_external_access = false")
             self.con.execute("SET lock_configuration = true")
+            self._views("runs")
         except duckdb.Error as exc:
             self.con.close()
             raise StoreError(self._explain(exc)) from None
 
+    def _views(self, sql: str) -> None:
+        """The views ``sql`` names, made when first named: each reads the footers of all its files
+        (union_by_name), so a query of the runs' figures does not pay for every stream's."""
+        for view, csv in STREAMS.items():
+            if view not in self._made and re.search(rf"\b{view}\b", sql, re.IGNORECASE):
+                self._view(view, twin_name(csv), "runs")
+                self._made.add(view)
+        if "runs" not in self._made:
+            self._view("runs", RUN_ROW, None)
+            self._made.add("runs")
+
     def _view(self, view: str, file: str, runs: str | None) -> None:
-        globs = _globs(self.roots, file)
-        if not globs:
+        # the files listed, not globbed: a glob would open a copy still being made under its hidden name
+        files = [str(folder / file) for folder in self._folders if (folder / file).exists()]
+        if not files:
             self.con.register(f"_empty_{view}", _empty(file))
             self.con.execute(f"CREATE VIEW {view} AS SELECT * FROM _empty_{view}")
             return
-        source = (f"read_parquet({_sql_list(globs)}, union_by_name = true, filename = true, "
-                  "hive_partitioning = false)")
-        where = f"WHERE NOT regexp_matches(filename, '{_HIDDEN}')"
+        source = f"read_parquet({_sql_list(files)}, union_by_name = true, filename = true, hive_partitioning = false)"
         if runs is None:   # one row a run (a run both in a rig's data folder and in the store: once)
+            once = " QUALIFY row_number() OVER (PARTITION BY rig, run_id ORDER BY folder) = 1" \
+                if len(self.roots) > 1 else ""   # within one store a run's id is its folder's name: unique
             self.con.execute(f"CREATE VIEW {view} AS SELECT * EXCLUDE (filename), "
-                             f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source} {where} "
-                             "QUALIFY row_number() OVER (PARTITION BY rig, run_id ORDER BY folder) = 1")
+                             f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source}{once}")
         else:              # the rows of the folders the runs view shows, and only of those
-            self.con.execute(f"CREATE VIEW {view} AS SELECT s.* EXCLUDE (filename) FROM {source} s {where} "
-                             f"AND regexp_replace(filename, '/[^/]+$', '') IN (SELECT folder FROM {runs})")
+            self.con.execute(f"CREATE VIEW {view} AS SELECT s.* EXCLUDE (filename) FROM {source} s "
+                             f"WHERE regexp_replace(filename, '/[^/]+$', '') IN (SELECT folder FROM {runs})")
 
     def _explain(self, exc: Exception) -> str:
         text = str(exc)
@@ -115,6 +133,10 @@ class Catalog:
         kind = statements[0].type
         if kind != duckdb.StatementType.SELECT:
             raise QueryError(f"only SELECT queries are allowed here (got {kind.name}); the store is read-only")
+        try:
+            self._views(sql)
+        except duckdb.Error as exc:
+            raise StoreError(self._explain(exc)) from None
         box: dict[str, Any] = {}
 
         def work() -> None:

@@ -148,6 +148,7 @@ RUN_SCHEMA = pa.schema([
     ("shoe_max_c", pa.float64()), ("beam_max_c", pa.float64()), ("rim_max_c", pa.float64()),
     ("tyre_avg_max_c", pa.float64()), ("tyre_max_max_c", pa.float64()),
     ("brake_on_t_s", pa.float64()), ("limit_tripped", pa.string()), ("limit_trip_after_brake_on_s", pa.float64()),
+    ("brake_limit_reached_after_brake_on_s", pa.float64()), ("tyre_limit_reached_after_brake_on_s", pa.float64()),
     ("free_roll_power_w", pa.float64()), ("braking_power_start_w", pa.float64()),
     ("braking_power_end_w", pa.float64()), ("braking_power_drift_w", pa.float64()),
     ("predicted_limit", pa.string()), ("predicted_limit_in_s", pa.float64()), ("prediction_error_s", pa.float64()),
@@ -168,6 +169,14 @@ def _timestamp(text: str | None) -> pd.Timestamp | None:
 
 def _finite(value: Any) -> float | None:
     return None if value is None or not isinstance(value, int | float) or not math.isfinite(value) else float(value)
+
+
+def _reached(frame: pd.DataFrame, column: str, limit: float | None, brake_on: float | None) -> float | None:
+    """Seconds from brake-on to the first sample past ``limit`` (an imported run's old rig never stopped there)."""
+    if limit is None or brake_on is None or column not in frame:
+        return None
+    past = frame.loc[(frame["t_s"] >= brake_on) & (frame[column] > limit), "t_s"]
+    return None if past.empty else float(past.iloc[0]) - brake_on
 
 
 def run_row(meta: dict[str, Any], frames: dict[str, pd.DataFrame], digest: str) -> dict[str, Any]:
@@ -206,6 +215,9 @@ def run_row(meta: dict[str, Any], frames: dict[str, pd.DataFrame], digest: str) 
         "shoe_max_c": _max(tcs, "shoe_c"), "beam_max_c": _max(tcs, "beam_c"), "rim_max_c": _max(thermal, "rim_c"),
         "tyre_avg_max_c": _max(thermal, "tyre_avg_c"), "tyre_max_max_c": _max(thermal, "tyre_max_c"),
         "brake_on_t_s": brake_on, "limit_tripped": tripped, "limit_trip_after_brake_on_s": trip_after,
+        "brake_limit_reached_after_brake_on_s": _reached(tcs, "shoe_c", _finite(limits.get("brake_c")), brake_on),
+        "tyre_limit_reached_after_brake_on_s": _reached(thermal, "tyre_avg_c", _finite(limits.get("tyre_c")),
+                                                        brake_on),
         "free_roll_power_w": _finite(setpoints.get("free_roll_power_w")), "braking_power_start_w": start,
         "braking_power_end_w": end, "braking_power_drift_w": None if start is None else end - start,
         "predicted_limit": prediction.get("limit"), "predicted_limit_in_s": predicted_in,
