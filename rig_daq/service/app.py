@@ -121,7 +121,8 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
     # Cheap reads are async: answered on the event loop, without a hop through the thread pool.
     @app.get("/health")
     async def health() -> dict[str, Any]:
-        return {"status": "ok", "version": __version__}
+        store = None if manager.store is None else {"not_published": len(manager.sync_problems)}   # no paths: no token
+        return {"status": "ok", "version": __version__, "store": store}
 
     @app.get("/rig", dependencies=auth)
     async def rig() -> dict[str, Any]:

@@ -6,6 +6,7 @@ checksums; a store that is not there never fails a test, and `rig-daq store sync
 import json
 import os
 import shutil
+import subprocess
 
 import pandas as pd
 import pytest
@@ -71,11 +72,20 @@ def test_a_store_out_of_reach_never_fails_a_test_and_sync_publishes_later(tmp_pa
     assert events["message"].str.startswith("not published:").sum() == 1
     assert not share.exists()
     share.mkdir()
-    os.chmod(share, 0o500)                   # mounted read-only: still not published, still said
-    if os.geteuid() != 0:                    # root writes anyway: the read-only case needs an unprivileged user
+    readonly = ["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(share)] if os.geteuid() == 0 else None
+    if readonly is None:
+        os.chmod(share, 0o500)               # the share mounted read-only (as root: a read-only tmpfs)
+    else:
+        subprocess.run(readonly, check=True, capture_output=True)
+    try:
         out = rig_daq("store", "sync", tmp_path / "data", "--store", share)
-        assert out.returncode == 1 and "not published" in out.stderr
-    os.chmod(share, 0o700)
+        assert out.returncode == 1 and "not published" in out.stderr and run.name in out.stderr
+        assert not any(share.iterdir())
+    finally:
+        if readonly is None:
+            os.chmod(share, 0o700)
+        else:
+            subprocess.run(["umount", str(share)], check=True)
     out = rig_daq("store", "sync", tmp_path / "data", "--store", share)
     assert out.returncode == 0, out.stderr
     assert "1 runs published" in out.stdout and (share / "rig=rig-C" / run.name / "run.parquet").exists()
