@@ -10,6 +10,7 @@ reached never fails a test: `settle` records "not published: …" and `sync` pub
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import uuid
@@ -25,6 +26,7 @@ from rig_daq.schema import FILES
 from .twins import RUN_ROW, StoreError, checksum, twin_name, write_twins
 
 _LEFT_OUT = (LOCK, RESERVE)
+LOG = logging.getLogger("rig_daq.store")
 
 
 @dataclass(frozen=True)
@@ -110,13 +112,15 @@ def finished_runs(data_dir: Path) -> list[Path]:
 
 def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | None = None) -> str | None:
     """What every finished run goes through: its twins, then (with a store) its publication. Never
-    raises: a failure is returned in words ("not published: …") and told to ``note(kind, message)``."""
+    raises: a failure is returned in words. A store out of reach is also told to ``note(kind,
+    message)`` (events.csv); twins that cannot be made (a full disk) only to the log, since writing
+    more to that disk could cost the run's own records."""
     try:
         write_twins(folder)
-    except (StoreError, OSError) as exc:
-        message = f"no Parquet twins: {exc}"
-        if note is not None:
-            note("warning", message)
+    except (StoreError, OSError) as exc:   # derived files only: the run's record is whole without them
+        message = (f"no Parquet twins for {folder.name} ({exc}); not published; `rig-daq store rebuild "
+                   f"{folder.parent}` makes them when there is room")
+        LOG.warning(message)
         return message
     if root is None:
         return None

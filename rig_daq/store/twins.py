@@ -118,18 +118,23 @@ def write_twins(folder: Path) -> dict[str, Any]:
         raise StoreError(f"{folder}: {', '.join(missing)} missing; a run folder has every one of "
                          f"{', '.join(FILES)}")
     rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
+    (folder / RUN_ROW).unlink(missing_ok=True)   # out of the catalog until every twin is made anew
     frames = {}
-    for name in FILES:
-        try:
-            frame = read_table(folder, name)
-        except (ValueError, pd.errors.ParserError) as exc:
-            raise StoreError(f"{folder / name}: unreadable ({exc})") from None
-        path = folder / twin_name(name)
-        _write(_arrow(frame, name, rig, run_id, meta), path)
-        _same(frame, pq.read_table(path).to_pandas(), name, path)
-        frames[name] = frame
-    row = run_row(meta, frames, checksum(folder))
-    _write(pa.Table.from_pylist([row], schema=RUN_SCHEMA), folder / RUN_ROW)
+    try:
+        for name in FILES:
+            try:
+                frame = read_table(folder, name)
+            except (ValueError, pd.errors.ParserError) as exc:
+                raise StoreError(f"{folder / name}: unreadable ({exc})") from None
+            path = folder / twin_name(name)
+            _write(_arrow(frame, name, rig, run_id, meta), path)
+            _same(frame, pq.read_table(path).to_pandas(), name, path)
+            frames[name] = frame
+        row = run_row(meta, frames, checksum(folder))
+        _write(pa.Table.from_pylist([row], schema=RUN_SCHEMA), folder / RUN_ROW)
+    except BaseException:
+        remove_twins(folder)   # no twin is left that was not checked, and no run row without its twins
+        raise
     return row
 
 
