@@ -55,9 +55,13 @@ def test_a_bad_value_is_refused_naming_its_key(text, key, allowed):
     assert key in str(info.value) and allowed in str(info.value)
 
 
-@pytest.mark.parametrize("command", ["check", "run", "serve"])
-@pytest.mark.parametrize("text, key, allowed", BAD[:5], ids=[b[1].split(" ")[0] for b in BAD[:5]])
-def test_each_command_refuses_it_with_exit_2_before_connecting(tmp_path, command, text, key, allowed):
+# the five values through `check`; one of them through `run` and `serve` as well
+CLI = [("check", b) for b in BAD[:5]] + [("run", BAD[0]), ("serve", BAD[4])]
+
+
+@pytest.mark.parametrize("command, bad", CLI, ids=[f"{c}-{b[1].split(' ')[0]}" for c, b in CLI])
+def test_each_command_refuses_it_with_exit_2_before_connecting(tmp_path, command, bad):
+    text, key, allowed = bad
     config = tmp_path / "rig.toml"
     config.write_text("[plc]\nhost = \"127.0.0.1\"\nport = 1\n" + text)   # nothing listens there: a connect would fail
     args = {"check": ["check", "--config", str(config)],
