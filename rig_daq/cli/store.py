@@ -66,7 +66,7 @@ def _emit(args: argparse.Namespace, columns: list[str], rows: list[list]) -> Non
     if args.json:
         emit_json([dict(zip(columns, row, strict=True)) for row in rows])
     elif rows:
-        print(table(rows, header=columns))
+        print(table([["—" if v is None else v for v in row] for row in rows], header=columns))
     else:
         print("(no rows)")
 
