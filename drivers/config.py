@@ -64,10 +64,6 @@ def positive(default: float, unit: str, high: float | None = None) -> Any:
     return setting(default, 0.0, high, unit, low_open=True)
 
 
-def allowed(cls: type, name: str) -> Allowed | None:
-    return next((f.metadata.get("allowed") for f in dataclasses.fields(cls) if f.name == name), None)
-
-
 def check_value(key: str, value: Any, rule: Allowed | None) -> None:
     """ConfigError naming ``key`` (as [section].key), the value and what is allowed."""
     if rule is None or value is None or rule.admits(value):
@@ -117,6 +113,11 @@ class PlcConfig:
     reconnect_backoff: float = setting(2.0, 1.0, 10.0)
 
 
+LOADCELL_REGISTER_TYPES = ("holding", "input")
+LOADCELL_DATA_TYPES = ("float32", "int32", "uint32", "int16", "uint16")   # pymodbus DATATYPE names, lower case
+LOADCELL_WORD_ORDERS = ("big", "little")
+
+
 @dataclass(frozen=True)
 class LoadCellConfig:
     """SIWAREX WP231 process value over Modbus TCP; the register map is the site's."""
@@ -125,9 +126,9 @@ class LoadCellConfig:
     port: int = setting(502, 1, 65535)
     device_id: int = setting(1, 0, 247)                 # Modbus unit identifiers
     register: int = setting(100, 0, 65535)
-    register_type: str = setting("holding", choices=("holding", "input"))
-    data_type: str = setting("float32", choices=("float32", "int32", "uint32", "int16", "uint16"))
-    word_order: str = setting("big", choices=("big", "little"))
+    register_type: str = setting("holding", choices=LOADCELL_REGISTER_TYPES)
+    data_type: str = setting("float32", choices=LOADCELL_DATA_TYPES)
+    word_order: str = setting("big", choices=LOADCELL_WORD_ORDERS)
     scale: float = setting(9.80665, 0.0, unit="N per register unit", low_open=True)   # the WP231 reports kg
     timeout_s: float = positive(1.0, "s", 10.0)
 

@@ -127,6 +127,10 @@ class StoreConfig:
 
     root: str = ""                           # "" : none (the data folder is still queryable as a store)
 
+    @property
+    def path(self) -> Path | None:
+        return Path(self.root) if self.root else None
+
 
 @dataclass(frozen=True)
 class RigConfig(WireConfig):
@@ -143,6 +147,11 @@ def with_rig(config: RigConfig, name: str | None) -> RigConfig:
     if name is None:
         return config
     return dataclasses.replace(config, rig=RigSection(check_rig_name(name, "--rig")))
+
+
+def with_store(config: RigConfig, root: Path | None) -> RigConfig:
+    """``config`` publishing to ``root`` (--store); unchanged for None."""
+    return config if root is None else dataclasses.replace(config, store=StoreConfig(str(root)))
 
 
 def parse_config(raw: dict[str, Any]) -> RigConfig:

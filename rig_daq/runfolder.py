@@ -118,14 +118,20 @@ class CsvLog:
                 self._fd = -1
 
 
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
+def replace_atomically(path: Path, write: Callable[[Path], None]) -> None:
+    """``write`` a file under a temporary name beside ``path``, then rename it into place: a reader
+    sees the old file or the new one, never part of one; nothing is left when ``write`` fails."""
+    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        write(tmp)
         os.replace(tmp, path)
-    except OSError:
+    except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    replace_atomically(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
 
 
 def utc_iso(moment: datetime) -> str:

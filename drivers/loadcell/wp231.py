@@ -15,12 +15,12 @@ from pymodbus.client import ModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from drivers.clock import REAL_CLOCK, Clock
-from drivers.config import LoadCellConfig
+from drivers.config import LOADCELL_DATA_TYPES, LOADCELL_REGISTER_TYPES, LoadCellConfig
 from drivers.link import Link
 
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)  # it logs each refused connect as an error
 
-_TYPES = {t: ModbusTcpClient.DATATYPE[t.upper()] for t in ("float32", "int32", "uint32", "int16", "uint16")}
+_TYPES = {t: ModbusTcpClient.DATATYPE[t.upper()] for t in LOADCELL_DATA_TYPES}
 
 
 def _datatype(config: LoadCellConfig) -> ModbusTcpClient.DATATYPE:
@@ -62,7 +62,7 @@ class LoadCell:
     def __init__(self, config: LoadCellConfig | None = None, clock: Clock = REAL_CLOCK) -> None:
         self.config = config or LoadCellConfig()
         _datatype(self.config)
-        if self.config.register_type not in ("holding", "input"):
+        if self.config.register_type not in LOADCELL_REGISTER_TYPES:
             raise ValueError(f"loadcell.register_type must be holding or input, got {self.config.register_type!r}")
         self.clock = clock
         self.link = Link()

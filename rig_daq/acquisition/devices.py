@@ -71,6 +71,11 @@ class Gaps:
         return tuple(out)
 
 
+def since_start(link: Link, t0: float) -> float | None:
+    """When the device last answered, as test time (None: never)."""
+    return None if link.answered_at is None else link.answered_at - t0
+
+
 class Thermocouples(_Described):
     """The J-type chain, with rig-daq's health checks (stale, frozen, jump) on each channel."""
 
@@ -122,10 +127,6 @@ class Plc(_Described):
         self.measurement: dict[str, Any] | None = None
         self.gaps = Gaps("PLC link")
 
-    def answered_t(self) -> float | None:
-        at = self.plc.link.answered_at
-        return None if at is None else at - self.t0
-
     def read(self, t: float) -> tuple[Record, ...]:
         plc = self.plc
         try:
@@ -133,9 +134,9 @@ class Plc(_Described):
             m = plc.read_measurements()
         except PlcUnavailable as exc:
             self.measurement = None
-            return (Record(None, {"answered_t": self.answered_t()}, self.gaps.events(plc.link, str(exc))),)
+            return (Record(None, {"answered_t": since_start(plc.link, self.t0)}, self.gaps.events(plc.link, str(exc))),)
         self.measurement = m
-        m["answered_t"] = self.answered_t()   # for the PLC monitor; the CSV keeps its own columns only
+        m["answered_t"] = since_start(plc.link, self.t0)   # for the PLC monitor; the CSV keeps its columns only
         return (Record(m, m, self.gaps.events(plc.link)),)
 
 
@@ -151,10 +152,9 @@ class LoadCellDevice(_Described):
 
     def read(self, t: float) -> tuple[Record, ...]:
         sample = self.cell.read()
-        at = self.cell.link.answered_at
-        return (Record({"axle_force_n": sample.force_n, "ok": sample.ok},
-                       {"answered_t": None if at is None else at - self.t0},
-                       self.gaps.events(self.cell.link, sample.error)),)
+        link = self.cell.link
+        return (Record({"axle_force_n": sample.force_n, "ok": sample.ok}, {"answered_t": since_start(link, self.t0)},
+                       self.gaps.events(link, sample.error)),)
 
 
 class Camera(_Described):

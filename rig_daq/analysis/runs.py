@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from rig_daq.runfolder import read_run, read_table
+from rig_daq.store.twins import fresh_twin
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
@@ -42,8 +43,8 @@ def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.nd
 def _read(folder: Path, name: str, columns: tuple[str, ...]) -> pd.DataFrame:
     """A stream of a run: its Parquet twin when there is one as new as the CSV (a store's runs
     always have one), else the CSV."""
-    twin, csv = folder / (name.removesuffix(".csv") + ".parquet"), folder / name
-    if twin.exists() and (not csv.exists() or twin.stat().st_mtime_ns >= csv.stat().st_mtime_ns):
+    twin = fresh_twin(folder, name)
+    if twin is not None:
         try:
             return pd.read_parquet(twin, columns=list(columns))
         except (OSError, ValueError) as exc:

@@ -16,7 +16,7 @@ from rig_daq.analysis.campaign import (
     summarise_campaign,
     weights_campaign,
 )
-from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq
+from rig_daq.analysis.fit import FitResult, Problem, Weights, default_weights, fit_anneal, fit_lsq
 from rig_daq.analysis.report import summarise, write_report
 from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_run, power_average
 
@@ -47,6 +47,13 @@ def register(commands: argparse._SubParsersAction) -> None:
                         "cluster of this machine's cores, started and stopped here")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_analyze, prog=p.prog)
+
+
+def _best(campaign: list[FitResult], started: float) -> FitResult:
+    """A campaign's best solution, carrying the campaign's time and every solution's RMSE."""
+    result = min(campaign, key=lambda r: r.rmse_pct)
+    result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+    return result
 
 
 def _stored(stores: list[Path], where: str | None) -> list[Path]:
@@ -104,8 +111,7 @@ def _analyze(args: argparse.Namespace) -> int:
         except AnalysisError as exc:
             raise ValueError(str(exc)) from None
         print(f"the runs were read from the store by the worker at {worker}", file=sys.stderr)
-        result = min(campaign, key=lambda r: r.rmse_pct)
-        result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+        result = _best(campaign, started)
         searched, runs, wheels = False, args.runs, problem.wheels
     else:
         runs = []
@@ -133,8 +139,7 @@ def _analyze(args: argparse.Namespace) -> int:
         elif distributed:
             started = time.perf_counter()
             campaign = anneal_campaign(problem, seeds, scheduler=args.scheduler, progress=progress_bar("solutions"))
-            result = min(campaign, key=lambda r: r.rmse_pct)
-            result.fit_s, result.solutions = time.perf_counter() - started, [r.rmse_pct for r in campaign]
+            result = _best(campaign, started)
         else:
             result = fit_anneal(problem, seed=args.seed)
     summary = summarise(problem, result, searched)

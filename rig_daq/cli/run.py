@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from drivers.s7 import PlcError
-from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig
+from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig, with_store
 from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
 from rig_daq.rig import fault_help, make_rig
 from rig_daq.runfolder import active_run, read_table, recover_interrupted
@@ -95,8 +95,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError("--ambient and --dof describe the simulator: use them with --sim")
     if args.fault and not args.sim:
         raise ValueError("--fault drills the simulator: use it with --sim")
-    config = with_rig(RigConfig() if args.sim else load_config(args.config), args.rig)   # exit 2 before connecting
-    store = args.store or (Path(config.store.root) if config.store.root else None)
+    config = with_store(with_rig(RigConfig() if args.sim else load_config(args.config), args.rig), args.store)
+    store = config.store.path   # a bad value above: exit 2 before anything connects
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
                           args.brake_limit, args.tyre_limit, args.override_limits)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient) if args.sim \

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import secrets
 import sys
 from pathlib import Path
 
-from rig_daq.config import RigConfig, StoreConfig, load_config, with_rig
+from rig_daq.config import RigConfig, load_config, with_rig, with_store
 from rig_daq.prediction import estimate_words
 
 from .output import emit_json, table
@@ -61,9 +60,7 @@ def _serve(args: argparse.Namespace) -> int:
     from rig_daq.service.app import create_app
     from rig_daq.service.manager import RunManager
 
-    config = with_rig(load_config(args.config) if args.config else RigConfig(), args.rig)
-    if args.store is not None:
-        config = dataclasses.replace(config, store=StoreConfig(str(args.store)))
+    config = with_store(with_rig(load_config(args.config) if args.config else RigConfig(), args.rig), args.store)
     if not args.sim and args.config is None:
         raise ValueError("give --config rig.toml for the lab rig, or --sim for the simulator")
     if args.speed <= 0:

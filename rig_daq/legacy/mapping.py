@@ -76,8 +76,6 @@ def parse_map(raw: dict[str, Any]) -> LegacyMap:
     except (zoneinfo.ZoneInfoNotFoundError, ValueError):
         raise ConfigError(f"[clock].timezone {legacy.clock.timezone!r} is not a known time zone "
                           "(e.g. \"Africa/Johannesburg\", \"UTC\")") from None
-    if legacy.camera.interval_s <= 0:
-        raise ConfigError("[camera].interval_s must be positive")
     return legacy
 
 

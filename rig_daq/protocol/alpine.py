@@ -20,6 +20,7 @@ from typing import Any
 from drivers.s7 import PlcError
 from rig_daq import __version__
 from rig_daq.acquisition import Acquisition, RigIO, devices
+from rig_daq.config import ProtocolConfig
 from rig_daq.live import Broadcaster
 from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
@@ -37,7 +38,7 @@ PREDICT_EVERY_S = 60.0   # the model's estimate of the limits, recomputed this o
 Hook = Callable[["AlpineTest"], None]
 
 
-def safe_stop_steps(p: Any) -> tuple[tuple[str, Callable[[dict], bool], float], ...]:
+def safe_stop_steps(p: ProtocolConfig) -> tuple[tuple[str, Callable[[dict], bool], float], ...]:
     """The safe stop's steps: what is done, how it is confirmed on DB12, how long that may take (s)."""
     return (("brake released", lambda m: m["braking_pressure_bar"] < p.released_pressure_bar, p.release_timeout_s),
             ("wheel stopped", lambda m: m["speed_kmh"] < p.stopped_speed_kmh, p.stop_timeout_s),
@@ -124,7 +125,7 @@ class AlpineTest:
                                                "heartbeat watchdog releases the brake and drops the load")
         self._enter(Phase.DONE if outcome == "completed" else Phase.ABORTED)
         meta = self.folder.finish(outcome, reason, at)
-        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises: says so in events
+        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises (store.publish)
         self.broadcaster.publish("end", meta)
         return meta
 

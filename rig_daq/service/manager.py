@@ -40,7 +40,7 @@ class RunManager:
         self.sim = sim
         self.speed = speed
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
-        self.store = Path(config.store.root) if config.store.root else None
+        self.store = config.store.path
         self.interrupted = recover_interrupted(self.data_dir)
         for run in self.interrupted:
             settle(self.data_dir / run["id"], None, note_in_events(self.data_dir / run["id"]))

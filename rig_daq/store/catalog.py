@@ -6,8 +6,9 @@ they stand when the catalog is opened.
 The connection is locked down before any query of a user's: only the stores' folders are
 readable (DuckDB's `allowed_directories`, then `enable_external_access = false`), extensions
 neither install nor load, the configuration is locked, and a query must be one SELECT. A stream
-row counts only when its run's row is in place (a semi join), and no hidden (half-copied) folder
-is read (the files are listed, not globbed), so a reader never sees a run with some streams missing.
+row counts only when its run's row is in place (the folders the runs view shows), and no hidden
+(half-copied) folder is read (the files are listed, not globbed), so a reader never sees a run
+with some streams missing.
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ import pyarrow as pa
 
 from rig_daq.schema import FILES
 
+from .publish import run_folders
 from .twins import _ARROW, RUN_ROW, RUN_SCHEMA, StoreError, twin_name
 
 STREAMS = {name.removesuffix(".csv"): name for name in FILES}
-_LAYOUTS = ("*/{file}", "rig=*/*/{file}")   # a rig PC's data folder; the lab's store by rig
 
 
 class QueryError(ValueError):
@@ -41,17 +42,6 @@ class Result:
     columns: list[str]
     rows: list[list[Any]]
     truncated: bool
-
-
-def run_folders(roots: Sequence[Path]) -> list[Path]:
-    """Every stored run's folder: one with its run row in place, and not hidden (a copy in progress)."""
-    folders = []
-    for root in roots:
-        for layout in _LAYOUTS:
-            for row in root.glob(layout.format(file=RUN_ROW)):
-                if not any(part.startswith(".") for part in row.relative_to(root).parts):
-                    folders.append(row.parent)
-    return sorted(folders)
 
 
 def _empty(file: str) -> pa.Table:
@@ -76,7 +66,8 @@ class Catalog:
                 raise StoreError(f"the store {root} does not exist or is not a folder")
         self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
         self._made: set[str] = set()
-        self._folders = run_folders(self.roots)   # the runs as they stand now: a later one needs a new Catalog
+        # the runs with their run row in place as they stand now (a later one needs a new Catalog)
+        self._folders = [f for root in self.roots for f in run_folders(root, RUN_ROW)]
         try:
             self.con.execute("SET allowed_directories = ?", [[f"{r}/" for r in self.roots]])
             self.con.execute("SET enable_external_access = false")

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, CsvLog, read_run, read_table
+from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, RUN_JSON, CsvLog, read_run, read_table
 from rig_daq.schema import FILES
 
-from .twins import RUN_ROW, StoreError, checksum, twin_name, write_twins
+from .twins import RUN_ROW, StoreError, checksum, fresh_twin, write_twins
 
 _LEFT_OUT = (LOCK, RESERVE)
 LOG = logging.getLogger("rig_daq.store")
@@ -48,17 +48,9 @@ def _stored_checksum(folder: Path) -> str | None:
         return None
 
 
-def _twins_current(folder: Path) -> bool:
-    row = folder / RUN_ROW
-    if not row.exists():
-        return False
-    newest_csv = max((folder / n).stat().st_mtime_ns for n in FILES if (folder / n).exists())
-    return row.stat().st_mtime_ns >= newest_csv and all((folder / twin_name(n)).exists() for n in FILES)
-
-
 def ensure_twins(folder: Path) -> None:
-    """The run's Parquet twins, made now unless they are newer than its CSVs."""
-    if not _twins_current(folder):
+    """The run's Parquet twins, made now unless the run row and every twin are as new as the CSVs."""
+    if not (folder / RUN_ROW).exists() or any(fresh_twin(folder, name) is None for name in FILES):
         write_twins(folder)
 
 
@@ -102,12 +94,20 @@ def _already(target: Path, folder: Path, mine: str, rig: str, run_id: str) -> Pu
     return Published(run_id, rig, target, False)
 
 
+LAYOUTS = ("*", "rig=*/*")   # a rig PC's data folder (DIR/<run id>); the lab's store (STORE/rig=<name>/<run id>)
+
+
+def run_folders(root: Path, holding: str) -> list[Path]:
+    """The folders of either layout below ``root`` that hold the file ``holding``, hidden ones (a copy
+    in progress) left out."""
+    root = Path(root)
+    found = (p.parent for layout in LAYOUTS for p in root.glob(f"{layout}/{holding}"))
+    return sorted(f for f in found if not any(part.startswith(".") for part in f.relative_to(root).parts))
+
+
 def finished_runs(data_dir: Path) -> list[Path]:
     """The run folders of a data folder or a store that have ended (not running)."""
-    data_dir = Path(data_dir)
-    folders = [p for p in data_dir.glob("*/") if not p.name.startswith(".") and not p.name.startswith("rig=")]
-    folders += [p for p in data_dir.glob("rig=*/*/") if not p.name.startswith(".")]
-    return sorted(p for p in folders if (read_run(p) or {}).get("outcome") not in (None, "running"))
+    return [p for p in run_folders(data_dir, RUN_JSON) if (read_run(p) or {}).get("outcome") not in (None, "running")]
 
 
 def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | None = None) -> str | None:
@@ -128,8 +128,12 @@ def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | N
         publish(folder, root)
     except (StoreError, OSError) as exc:
         message = f"not published: {exc}; `rig-daq store sync` publishes it when the store is back"
+        LOG.warning(message)
         if note is not None:
-            note("warning", message)
+            try:
+                note("warning", message)
+            except (StoreError, OSError) as noted:   # the run's own files are whole: the log says it
+                LOG.warning(f"{folder.name}: could not add that to events.csv ({noted})")
         return message
     return None   # published: the store's copy is the record of it (a note now would make the two differ)
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +17,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rig_daq.runfolder import RUN_JSON, read_run, read_table
+from rig_daq.runfolder import RUN_JSON, read_run, read_table, replace_atomically
 from rig_daq.schema import FILES, Column
 
 RUN_ROW = "run.parquet"
@@ -83,13 +82,16 @@ def _same(csv: pd.DataFrame, back: pd.DataFrame, name: str, path: Path) -> None:
 
 
 def _write(table: pa.Table, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        pq.write_table(table, tmp, compression="zstd", row_group_size=1_000_000)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    replace_atomically(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", row_group_size=1_000_000))
+
+
+def fresh_twin(folder: Path, csv: str) -> Path | None:
+    """The twin of ``csv`` when it is as new as the CSV (or the CSV is gone, as in a store that keeps
+    Parquet only); None when it must be made anew."""
+    twin, source = folder / twin_name(csv), folder / csv
+    if not twin.exists():
+        return None
+    return twin if not source.exists() or twin.stat().st_mtime_ns >= source.stat().st_mtime_ns else None
 
 
 def checksum(folder: Path) -> str:

@@ -121,6 +121,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     page.wait_for_selector("#prediction:has-text('not a safety function')", timeout=30_000)
     assert "braking" in page.text_content("#events")
     assert "Limits in force" in page.text_content("#readings")
+    assert "brake 300 °C · tyre 80 °C" in page.text_content("#readings")        # units from the run folder's schema
     shot = tmp_path / "dashboard-braking.png"
     page.screenshot(path=shot, full_page=True)
     print(f"screenshot of the dashboard during braking: {shot}")
