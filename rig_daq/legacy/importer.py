@@ -82,9 +82,15 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+OUTSIDE_PLC_LOG_S = 86400.0   # a source reaching further than a day beyond the PLC log holds another test
+
+
 def _check_overlap(source: Source, offset: float, plc: Source) -> None:
+    """The source lies over the PLC log: not beside it, nor reaching a day past it (a log that holds
+    another day's segment as well; aligning over such a span would take memory by the year)."""
     low, high = float(source.clock_s[0] - offset), float(source.clock_s[-1] - offset)
-    if high < plc.clock_s[0] or low > plc.clock_s[-1]:
+    start, end = float(plc.clock_s[0]), float(plc.clock_s[-1])
+    if high < start or low > end or low < start - OUTSIDE_PLC_LOG_S or high > end + OUTSIDE_PLC_LOG_S:
         when = lambda s: datetime.fromtimestamp(s, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")  # noqa: E731
         raise LegacyFileError(source.files[0], f"its {source.kind} ({when(low)} … {when(high)}) do not overlap the PLC "
                                                f"log ({when(plc.clock_s[0])} … {when(plc.clock_s[-1])}): another "

@@ -67,7 +67,7 @@ def publish(folder: Path, root: Path) -> Published:
     target = place / run_id
     mine = checksum(folder)
     if target.exists():
-        return _already(target, folder, mine, rig, run_id)
+        return _already(target, mine, rig, run_id)
     place.mkdir(exist_ok=True)
     hidden = place / f".{run_id}.{uuid.uuid4().hex[:8]}.partial"
     try:
@@ -78,7 +78,7 @@ def publish(folder: Path, root: Path) -> Published:
             os.rename(hidden, target)
         except OSError:
             if target.exists():   # another publisher won the race
-                return _already(target, folder, mine, rig, run_id)
+                return _already(target, mine, rig, run_id)
             raise
     finally:
         if hidden.exists():
@@ -86,7 +86,7 @@ def publish(folder: Path, root: Path) -> Published:
     return Published(run_id, rig, target, True)
 
 
-def _already(target: Path, folder: Path, mine: str, rig: str, run_id: str) -> Published:
+def _already(target: Path, mine: str, rig: str, run_id: str) -> Published:
     theirs = _stored_checksum(target)
     if theirs != mine:
         raise StoreError(f"the store already holds a different run {run_id} of rig {rig} at {target} (its "

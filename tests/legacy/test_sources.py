@@ -73,3 +73,23 @@ def test_plc_log_alone_imports_with_a_warning(sim_runs: dict, sim_map: Path, tmp
     assert plc["braking_power_w"].notna().sum() > 3000   # losses held at the free-roll mean without a tyre reading
     analysis = run_cli("analyze", folder, folder, "--out", tmp_path / "fit")
     assert analysis.returncode == 2 and "beam_c" in analysis.stderr
+
+
+def test_a_log_that_also_holds_another_days_segment_is_refused_before_any_alignment():
+    """A thermocouple log whose segments span 2001 and the test's day (its first segment's date
+    wrong) lies partly over the PLC log; aligning over 25 years of seconds would take the machine's
+    memory, so the overlap check refuses it, naming the file, before anything is aligned."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from rig_daq.legacy.importer import _check_overlap
+    from rig_daq.legacy.sources import LegacyFileError, Source
+
+    day = 1_797_000_000.0                      # a day in 2026, as seconds since 1970
+    plc = Source("plc", [Path("plc_gui.csv")], day + np.arange(0.0, 7200.0), {})
+    both = Source("thermocouples", [Path("thermocouples.lvm")],
+                  np.concatenate([978_307_200.0 + np.arange(0.0, 600.0), day + np.arange(600.0, 7200.0)]), {})
+    with pytest.raises(LegacyFileError, match="thermocouples.lvm.*do not overlap the PLC log.*--offset"):
+        _check_overlap(both, 0.0, plc)
+    _check_overlap(Source("thermocouples", [Path("ok.lvm")], day + 3.0 + np.arange(0.0, 7200.0), {}), 0.0, plc)
