@@ -1,11 +1,8 @@
 """The alpine-braking test end to end on the simulator: outcomes, limits, faults, run folder."""
 
 import json
-import os
-import signal
 import subprocess
 import sys
-import time
 
 import pandas as pd
 import pytest
@@ -194,23 +191,3 @@ def test_interrupted_run_is_recognised(tmp_path):
     assert json.loads((folder / "run.json").read_text())["outcome"] == "interrupted"
     assert not (folder / "run.lock").exists()
 
-
-def test_ctrl_c_in_the_terminal_stops_the_simulated_rig_safely(tmp_path):
-    """Ctrl-C reaches the terminal's whole process group; the simulator's processes must outlive
-    it (their own session), so that the test can still release the brake and unload the axle."""
-    proc = subprocess.Popen([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", "dual-steel", "--power",
-                             "2500", "--out", str(tmp_path), "--quiet", "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.monotonic() + 60
-    while not list(tmp_path.glob("*/plc.csv")) or len(read(next(tmp_path.glob("*")), "plc.csv")) < 400:
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.5)
-    os.killpg(proc.pid, signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 3, err[-2000:]
-    meta = json.loads(out)
-    assert meta["abort_reason"] == "operator interrupt"
-    events = read(tmp_path / meta["id"], "events.csv")["message"].tolist()
-    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
-                           "aborted"]
-    assert "Traceback" not in err

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from drivers.s7 import PlcError
@@ -49,6 +52,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--ambient", type=float, metavar="C", help="simulated ambient (°C, --sim only; default 25)")
     p.add_argument("--dof", type=int, choices=(4, 5), default=4, help="simulated plant model (--sim only)")
     p.add_argument("--seed", type=int, default=0, help="simulator noise seed (--sim only)")
+    p.add_argument("--speed", type=float, metavar="X", help="--sim only: simulated time at most X times real time "
+                                                             "(default: as fast as the machine goes)")
     p.add_argument("--operator", default="", help="who runs the test")
     p.add_argument("--notes", default="", help="free text kept in run.json")
     p.add_argument("--brake-limit", type=float, metavar="C",
@@ -90,16 +95,47 @@ def _summary(meta: dict, folder: Path) -> None:
     print(table(rows))
 
 
+SIGNALS = {signal.SIGINT: "operator interrupt", signal.SIGTERM: "terminated (SIGTERM)"}
+
+
+@contextmanager
+def signals_abort(abort: Callable[[str], None]) -> Iterator[None]:
+    """Ctrl-C and SIGTERM ask the test to stop safely, as the REST abort does, instead of raising
+    KeyboardInterrupt wherever the main thread happens to be: landing inside python-snap7's or
+    pymodbus's exchange it leaves the socket out of step, and the safe stop's first write then
+    fails (125 of 400 such interrupts in one trial, design notes). A second signal is answered
+    with a line saying the safe stop goes on."""
+    asked: list[str] = []
+
+    def handler(signum: int, _frame: object) -> None:
+        if asked:
+            print("rig-daq run: the safe stop is in progress; wait for it (if this process is killed, the PLC's "
+                  "heartbeat watchdog releases the brake and drops the load)", file=sys.stderr, flush=True)
+            return
+        asked.append(SIGNALS[signum])
+        abort(SIGNALS[signum])
+
+    before = {s: signal.signal(s, handler) for s in SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+
+
 def _run(args: argparse.Namespace) -> int:
-    if not args.sim and (args.ambient is not None or args.dof != 4):
-        raise ValueError("--ambient and --dof describe the simulator: use them with --sim")
+    if not args.sim and (args.ambient is not None or args.dof != 4 or args.speed is not None):
+        raise ValueError("--ambient, --dof and --speed describe the simulator: use them with --sim")
+    if args.speed is not None and not 0 < args.speed <= 1e6:
+        raise ValueError(f"--speed {args.speed:g}: must be > 0 (times real time) and at most 1e6")
     if args.fault and not args.sim:
         raise ValueError("--fault drills the simulator: use it with --sim")
     config = with_store(with_rig(RigConfig() if args.sim else load_config(args.config), args.rig), args.store)
     store = config.store.path   # a bad value above: exit 2 before anything connects
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
                           args.brake_limit, args.tyre_limit, args.override_limits)
-    rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient) if args.sim \
+    rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient,
+                   speed=args.speed) if args.sim \
         else make_rig("lab", config, config_path=str(args.config))
     try:
         filled, _ = validate(request, config.protocol)
@@ -118,8 +154,10 @@ def _run(args: argparse.Namespace) -> int:
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet)
     try:
         with rig.open(filled, drills) as session:
-            result = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
-                                hooks=session.hooks, store=store).run()
+            test = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
+                              hooks=session.hooks, store=store)
+            with signals_abort(test.abort):
+                result = test.run()
     except PlcError as exc:
         progress.close()
         print(f"{args.prog}: error: {exc}", file=sys.stderr)

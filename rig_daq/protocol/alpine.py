@@ -298,14 +298,11 @@ class AlpineTest:
         acts = (self._release_brake, lambda: plc.write_commands(drive_on=False),
                 lambda: plc.write_commands(load_on=False))
         for act, (what, done, timeout) in zip(acts, self.safe_stop, strict=True):
-            try:
-                act()
-            except PlcError as exc:
-                self.folder.event(self.t, "fault", f"safe stop could not reach the PLC ({exc}); its heartbeat "
-                                                   "watchdog releases the brake and drops the load")
+            end = self.t + timeout
+            if not self._act(act, what, end):
                 return
             # DB12's scan counter unchanged as long as the monitor allows: the PLC program is not running
-            end, scans = self.t + timeout, deque(maxlen=int(math.ceil(self.protocol.plc_frozen_s)) + 1)
+            scans = deque(maxlen=int(math.ceil(self.protocol.plc_frozen_s)) + 1)
             while self.t < end:
                 self._second()
                 m = self.plc_measurement
@@ -320,6 +317,25 @@ class AlpineTest:
                     return
             else:
                 self.folder.event(self.t, "fault", f"safe stop: {what} not confirmed within {timeout:g} s")
+
+    def _act(self, act: Callable[[], None], what: str, end: float) -> bool:
+        """Write a safe-stop command, again each second while the PLC refuses it (a link that drops
+        once and comes back), until ``end``; whether it was written."""
+        failed = None
+        while True:
+            try:
+                act()
+                return True
+            except PlcError as exc:
+                if failed is None:
+                    self.folder.event(self.t, "fault", f"safe stop: {what}: the PLC did not take the command ({exc}); "
+                                                       "trying again each second")
+                failed = exc
+            if self.t >= end:
+                self.folder.event(self.t, "fault", f"safe stop could not reach the PLC ({failed}); its heartbeat "
+                                                   "watchdog releases the brake and drops the load")
+                return False
+            self._second()
 
     def free_roll_losses_w(self) -> float | None:
         """Free-roll power now: the end-of-free-roll mean, moved along the losses' measured

@@ -98,3 +98,28 @@ def test_silent_sources_trip_on_a_clock_that_did_not_start_at_zero(tmp_path, fau
         meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.05, 0.1), tmp_path, hooks=[inject]).run()
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith(reason), meta["abort_reason"]
     assert meta["abort_t_s"] < 0.05 * 3600 + 60 + 75
+
+
+def test_the_safe_stop_writes_again_when_the_plc_link_drops_and_comes_back(tmp_path):
+    """The S7 link drops as the operator aborts and is back 3 s later: the safe stop's first write
+    fails, is tried again each second, and the rig still ends with all three confirmations."""
+    def drop(test):
+        sim = test.io.simulator
+        if test.phase.value == "braking" and test.t - test.phase_started >= 30 and drop.at is None:
+            drop.at = test.t
+            sim.drop_s7()
+            test.abort("operator")
+        elif drop.at is not None and not drop.back and test.t >= drop.at + 3:
+            drop.back = True
+            sim.restore_s7()
+    drop.at, drop.back = None, False
+    with simulated_rig(wheel="dual-steel") as io:
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.1, 0.1), tmp_path, hooks=[drop]).run()
+        plant = io.simulator.plant
+        assert plant.pressure_bar < 0.1 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500.0
+    assert meta["abort_reason"] == "operator" and drop.back
+    events = pd.read_csv(tmp_path / meta["id"] / "events.csv")["message"].tolist()
+    stop = events[events.index("stopping"):]
+    assert stop[1].startswith("safe stop: brake released: the PLC did not take the command"), stop
+    assert stop[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                         "aborted"]
