@@ -223,7 +223,9 @@ def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
         elif isinstance(current, bool | str | dict):
             if not isinstance(value, type(current)):
                 raise ConfigError(f"{key} must be a {type(current).__name__}, got {value!r}")
-            values[name] = value
+            # a table's keys are each optional: merged over the defaults, and "" takes a default key out
+            values[name] = {k: v for k, v in {**current, **value}.items() if v != ""} \
+                if isinstance(current, dict) else value
         elif isinstance(current, int | float):
             values[name] = _number(key, value, type(current))
         else:

@@ -87,7 +87,8 @@ def test_exif_original_time_written_by_pillow(tmp_path: Path) -> None:
 
 def test_plc_gui_semicolon_decimal_comma_through_the_map(tmp_path: Path) -> None:
     legacy = parse_map({"plc": {"time_column": "Zeit", "time_format": "%Y-%m-%d %H:%M:%S", "decimal": ",",
-                                "columns": {"speed_kmh": "v", "driving_power_w": "P"}},
+                                "columns": {"speed_kmh": "v", "driving_power_w": "P", "axle_force_n": "",
+                                            "motor_torque_nm": "", "braking_pressure_bar": ""}},
                         "clock": {"timezone": "Africa/Johannesburg"}})
     rows = [f"2018-03-12 10:15:{30 + i:02d};20,{i};1390,5" for i in range(20)] + \
            [f"2018-03-12 10:{16 + i // 60:02d}:{i % 60:02d};20,0;3890,25" for i in range(60)]
@@ -99,11 +100,20 @@ def test_plc_gui_semicolon_decimal_comma_through_the_map(tmp_path: Path) -> None
     assert source.values["driving_power_w"][-1] == pytest.approx(3890.25)
 
 
+def test_one_column_named_keeps_the_other_defaults() -> None:
+    """Every key of legacy.toml is optional, in [plc.columns] too: a table merges over the defaults."""
+    columns = parse_map({"plc": {"columns": {"speed_kmh": "Geschwindigkeit"}}}).plc.columns
+    assert columns == {**load_map(None).plc.columns, "speed_kmh": "Geschwindigkeit"}
+    assert "motor_torque_nm" not in parse_map({"plc": {"columns": {"motor_torque_nm": ""}}}).plc.columns
+    channels = parse_map({"thermocouples": {"channels": {"bolt": "AI3"}}}).thermocouples.channels
+    assert channels == {"beam": "Temperature_0", "shoe": "Temperature_1", "bolt": "AI3"}
+
+
 def test_map_defaults_and_bad_keys(tmp_path: Path) -> None:
     assert load_map(None).plc.columns["driving_power_w"] == "Power"
     example = Path(__file__).parents[2] / "deploy" / "legacy.example.toml"
     assert load_map(example).thermocouples.channels["shoe"] == "Temperature_1"
-    for text, message in (("[plc]\ncolumns = { speed_kmh = 'S' }\n", "driving_power_w"),
+    for text, message in (("[plc]\ncolumns = { driving_power_w = '' }\n", "driving_power_w"),
                           ("[clock]\ntimezone = 'Mars/Olympus'\n", "not a known time zone"),
                           ("[plc]\ncolumns = { speed_kmh = 'S', driving_power_w = 'P', rpm = 'R' }\n", "rpm"),
                           ("[plcs]\n", "unknown section")):

@@ -382,7 +382,8 @@ function askExpected() {
   clearTimeout(expectedTimer);
   expectedTimer = setTimeout(async () => {
     const form = $("#start-form"), power = form.braking_power_w.value;
-    if (power === "") { $("#expected").textContent = ""; return; }
+    const watts = Number(power);   // outside the rig's range the start refuses it by field: no estimate to ask for
+    if (power === "" || !(watts > 0 && watts <= protocol.max_braking_power_w)) { $("#expected").textContent = ""; return; }
     const query = new URLSearchParams({ wheel: form.wheel.value, braking_power_w: power });
     if (form.braking_h.value !== "") query.set("braking_h", form.braking_h.value);
     try {
