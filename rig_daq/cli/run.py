@@ -11,8 +11,8 @@ from pathlib import Path
 
 from drivers.s7 import PlcError
 from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig, with_store
-from rig_daq.protocol import AlpineTest, RequestError, TestRequest, validate
-from rig_daq.rig import fault_help, make_rig
+from rig_daq.protocol import AlpineTest, RequestError, TestRequest
+from rig_daq.rig import checked, fault_help, make_rig
 from rig_daq.runfolder import active_run, read_table, recover_interrupted
 from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import all_wheels
@@ -138,8 +138,7 @@ def _run(args: argparse.Namespace) -> int:
                    speed=args.speed) if args.sim \
         else make_rig("lab", config, config_path=str(args.config))
     try:
-        filled, _ = validate(request, config.protocol)
-        drills = rig.faults(args.fault, filled)
+        filled, _, drills = checked(rig, request, args.fault, config.protocol)
     except RequestError as exc:
         raise ValueError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)

@@ -48,6 +48,9 @@ def register(commands: argparse._SubParsersAction) -> None:
             c.add_argument("--braking-h", type=float)
             c.add_argument("--operator", default="")
             c.add_argument("--notes", default="")
+            c.add_argument("--fault", action="append", default=[], metavar="KIND@WHEN",
+                           help="a fault drill, when the server runs the simulator (repeatable; "
+                                "`rig-daq run --help` lists them)")
         if name in ("abort", "watch"):
             c.add_argument("run_id", nargs="?", help="default: the running test")
         if name in ("start", "status"):
@@ -119,7 +122,7 @@ def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | 
 
 def _start(args: argparse.Namespace) -> int:
     body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
-            "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes}
+            "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes, "faults": args.fault}
     created = _call(args, "POST", "/runs", json=body)
     if args.json:
         emit_json(created)

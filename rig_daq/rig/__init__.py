@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from rig_daq.acquisition import RigIO
-from rig_daq.config import RigConfig
-from rig_daq.protocol.request import TestRequest
+from rig_daq.config import ProtocolConfig, RigConfig
+from rig_daq.protocol.request import Limits, RequestError, TestRequest, validate
 
 RIGS = {"lab": ("rig_daq.rig.lab", "LabRig"), "sim": ("rig_daq.rig.simulated", "SimRig")}
 
@@ -48,6 +48,27 @@ def make_rig(kind: str, config: RigConfig, **options: Any) -> Rig:
         raise ValueError(f"unknown rig {kind!r}; choose from {', '.join(RIGS)}")
     module, name = RIGS[kind]
     return getattr(importlib.import_module(module), name)(config, **options)
+
+
+def checked(rig: Rig, request: TestRequest, faults: Sequence[str],
+            protocol: ProtocolConfig) -> tuple[TestRequest, Limits, list[Any]]:
+    """The request filled in, its limits and its drills; one RequestError naming every problem by
+    field, the request's and the drills' together. Drills are timed against the request's phases,
+    or the protocol's when those are wrong too."""
+    fields: dict[str, str] = {}
+    try:
+        filled, limits = validate(request, protocol)
+    except RequestError as exc:
+        fields.update(exc.fields)
+        filled, limits = TestRequest(request.wheel, 1.0, protocol.free_roll_h, protocol.braking_h), None
+    try:
+        drills = rig.faults(list(faults), filled)
+    except RequestError as exc:
+        fields.update(exc.fields)
+    if fields:
+        raise RequestError("; ".join(fields.values()), fields)
+    assert limits is not None
+    return filled, limits, drills
 
 
 def fault_help() -> str:

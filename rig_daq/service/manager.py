@@ -14,7 +14,7 @@ from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
 from rig_daq.protocol import AlpineTest, TestRequest, validate
 from rig_daq.protocol.phases import SET_UP_S
-from rig_daq.rig import make_rig
+from rig_daq.rig import checked, make_rig
 from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
 from rig_daq.schema import units
 from rig_daq.store import note_in_events, settle, sync
@@ -29,7 +29,25 @@ class Busy(RuntimeError):
     """A test is already running."""
 
 
+class _Start:
+    """One start's hand-over between the request and the test thread: the run, or why not."""
+
+    def __init__(self) -> None:
+        self.ready, self.lock = threading.Event(), threading.Lock()
+        self.meta: dict[str, Any] | None = None
+        self.error: Exception | None = None
+        self.cancelled = False
+
+    def cancel(self) -> bool:
+        """Give up waiting; False when the test began meanwhile (its run is then the answer)."""
+        with self.lock:
+            if self.meta is None and self.error is None:
+                self.cancelled = True
+            return self.cancelled
+
+
 class RunManager:
+    start_timeout_s = 60.0   # a start waits this long for the rig to open
     def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None,
                  config_path: str | None = None) -> None:
         self.config = config
@@ -56,42 +74,51 @@ class RunManager:
 
     # -- runs ---------------------------------------------------------------------------------
     def start(self, request: TestRequest, faults: list[str] | None = None) -> dict[str, Any]:
-        """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise.
+        """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise. A rig
+        that does not open within ``start_timeout_s`` is a TimeoutError, and nothing starts later.
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
-        filled, _ = validate(request, self.config.protocol)
-        drills = self.rig.faults(faults or [], filled)
+        _, _, drills = checked(self.rig, request, faults or [], self.config.protocol)
         with self._lock:
             if self.active:
-                raise Busy(f"run {self.test.folder.meta['id']} is in progress; one test at a time")
-            ready = threading.Event()
-            box: dict[str, Any] = {}
-            self._thread = threading.Thread(target=self._run, args=(request, drills, ready, box),
+                test = self.test
+                raise Busy(f"run {test.folder.meta['id']} is in progress; one test at a time" if test is not None
+                           else "the rig is still busy with the start before (opening or closing)")
+            start = _Start()
+            self.test = None
+            self._thread = threading.Thread(target=self._run, args=(request, drills, start),
                                             name="alpine-test", daemon=True)
             self._thread.start()
-            ready.wait(timeout=60)
-        if "error" in box:
-            raise box["error"]
-        return box["meta"]
+        if not start.ready.wait(timeout=self.start_timeout_s) and start.cancel():
+            raise TimeoutError(f"the rig did not open within {self.start_timeout_s:g} s; nothing was started")
+        if start.error is not None:
+            raise start.error
+        assert start.meta is not None
+        return start.meta
 
-    def _run(self, request: TestRequest, drills: list[Any], ready: threading.Event, box: dict[str, Any]) -> None:
+    def _run(self, request: TestRequest, drills: list[Any], start: _Start) -> None:
         try:
             with self.rig.open(request, drills) as session:
-                self.broadcaster.reset()
-                test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
-                                  progress=self._remember, meta=session.meta, hooks=session.hooks,
-                                  store=self.store)
-                self.test = test
-                box["meta"] = dict(test.folder.meta)
-                ready.set()
+                with start.lock:   # the caller gave up waiting: close the rig, start nothing
+                    if start.cancelled:
+                        return
+                    self.broadcaster.reset()
+                    test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
+                                      progress=self._remember, meta=session.meta, hooks=session.hooks,
+                                      store=self.store)
+                    self.test = test
+                    start.meta = dict(test.folder.meta)
+                start.ready.set()
                 test.run()
             self.sync_store()   # what an earlier outage left unpublished goes now too
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
-            if not ready.is_set():
-                box["error"] = exc
-                ready.set()
-            else:
+            with start.lock:
+                began = start.meta is not None
+                if not began:
+                    start.error = exc
+            if began:
                 traceback.print_exc()
+            start.ready.set()
 
     def sync_store(self) -> None:
         """Publish every finished run the store lacks (at start and after each run); problems kept for /health."""

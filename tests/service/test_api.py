@@ -150,6 +150,14 @@ def test_cli_client_start_status_watch_abort(live):
     assert "aborted" in cli("abort", run_id).stdout
     assert "no test is running" in cli("abort").stderr
     assert cli("start", "--wheel", "dual-steel", "--power", "9000").returncode == 2
+    drill = cli("start", "--wheel", "dual-steel", "--power", "2500", "--free-roll-h", "0.1", "--braking-h", "0.1",
+                "--fault", "drive-fault@braking+1m", "--json")
+    assert drill.returncode == 0, drill.stderr
+    drilled = json.loads(drill.stdout)
+    live.manager.wait(120)
+    meta = json.loads(cli("status", "--json").stdout)["runs"]
+    [run] = [r for r in meta if r["id"] == drilled["id"]]
+    assert run["drills"] == ["drive-fault@braking+1m"] and run["abort_reason"].startswith("drive fault")
     no_token = subprocess.run([sys.executable, "-m", "rig_daq", "status"], capture_output=True, text=True,
                               env={k: v for k, v in env.items() if k != "RIG_DAQ_TOKEN"}, timeout=60)
     assert no_token.returncode == 2 and "RIG_DAQ_TOKEN" in no_token.stderr
@@ -176,6 +184,29 @@ def test_bad_fault_drills_are_422_and_start_nothing(api, live, faults, words):
     response = api.post("/runs", json={**SHORT, "faults": faults})
     assert response.status_code == 422 and words in response.json()["detail"]
     assert api.get("/runs").json() == []
+
+
+def test_every_problem_of_a_start_is_named_by_its_field(api):
+    response = api.post("/runs", json={**SHORT, "braking_power_w": 9999, "free_roll_h": -1,
+                                       "faults": ["melt-down@5m"]})
+    assert response.status_code == 422
+    fields = response.json()["fields"]
+    assert set(fields) == {"braking_power_w", "free_roll_h", "faults"}, fields
+    assert "unknown fault 'melt-down'" in fields["faults"] and "4000 W" in fields["braking_power_w"]
+    assert api.get("/runs").json() == []
+
+
+def test_a_rig_slower_to_open_than_the_start_waits_leaves_nothing_running(api, live):
+    """The simulator takes about a second to open; a start that waits less answers 503 and the
+    test never begins (before: HTTP 500 from a KeyError while the test started anyway)."""
+    live.manager.start_timeout_s = 0.01
+    response = api.post("/runs", json=SHORT)
+    assert response.status_code == 503 and "nothing was started" in response.json()["detail"], response.text
+    live.manager.wait(60)                                  # the test thread closes the rig and ends
+    assert live.manager.test is None and api.get("/runs").json() == []
+    assert not any(live.manager.data_dir.iterdir())
+    live.manager.start_timeout_s = 60.0
+    assert api.post("/runs", json=SHORT).status_code == 201   # the rig is free again
 
 
 def test_drills_need_the_simulator_and_descriptions_read_the_protocol(tmp_path, api):
