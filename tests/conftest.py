@@ -1,8 +1,43 @@
-"""Shared fixtures: free loopback ports and the simulator's servers."""
+"""Shared fixtures: free loopback ports, the simulator's servers, small disks; the skip policy."""
+
+import os
+import subprocess
+import uuid
 
 import pytest
 
 from plc_sim.harness import free_port
+
+
+def unavailable(what: str) -> None:
+    """One skip policy: a test that needs what this machine lacks skips here, and fails under CI
+    (CI=true), where .ci/run provides everything the tests need."""
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{what}: under CI (CI=true) nothing skips, and .ci/run provides it")
+    pytest.skip(what)
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """Yields ``mount(size_mb, inodes=None)``: a tmpfs of that size at a fresh folder (root only)."""
+    mounted = []
+
+    def mount(size_mb: float, inodes: int | None = None):
+        if os.geteuid() != 0:
+            unavailable("mounting a small tmpfs needs root (CI runs as root)")
+        path = tmp_path / f"disk-{uuid.uuid4().hex[:6]}"
+        path.mkdir()
+        options = f"size={int(size_mb * 1024)}k" + (f",nr_inodes={inodes}" if inodes else "")
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            unavailable(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+        mounted.append(path)
+        return path
+
+    yield mount
+    for path in mounted:
+        subprocess.run(["umount", "-l", str(path)], check=False)
 
 
 @pytest.fixture

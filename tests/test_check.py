@@ -222,17 +222,8 @@ def test_camera_misconfigured(config, tmp_path, simulator):
     assert not old.ok and "600 s old" in old.detail and "not exporting now" in old.next_step
 
 
-def test_data_folder_too_small(config, tmp_path):
-    if os.geteuid() != 0:
-        pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(disk)]).returncode != 0:
-        pytest.skip("cannot mount a tmpfs here")
-    try:
-        finding = check_data_folder(config(), disk)
-    finally:
-        subprocess.run(["umount", "-l", str(disk)])
+def test_data_folder_too_small(config, small_disk):
+    finding = check_data_folder(config(), small_disk(4.0))
     assert not finding.ok and "an 8 h test writes about" in finding.detail and "bigger disk" in finding.next_step
 
 

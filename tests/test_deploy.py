@@ -1,16 +1,14 @@
 """deploy/: the systemd unit is checked by systemd itself (`systemd-analyze verify`), its
 hardening is there, and the example configs load."""
 
-import os
 import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from rig_daq.config import load_config
+from tests.conftest import unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT = ROOT / "deploy" / "linux" / "rig-daq.service"
@@ -19,9 +17,7 @@ UNIT = ROOT / "deploy" / "linux" / "rig-daq.service"
 def systemd_analyze():
     tool = shutil.which("systemd-analyze")
     if tool is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("systemd-analyze is missing: .ci/run installs Debian's systemd package")
-        pytest.skip("systemd-analyze is not installed (Debian package systemd)")
+        unavailable("systemd-analyze is not installed (Debian package systemd)")
     return tool
 
 

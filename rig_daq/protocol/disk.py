@@ -14,12 +14,13 @@ RESERVE_MARGIN_BYTES = 64 * 1024
 def write_rate_bytes_per_s(folder: RunFolder, elapsed_s: float, image: Path | None,
                            image_interval_s: float) -> float:
     """Bytes a second at the rates seen so far: each CSV's bytes per row × its rows a second, and
-    one camera image per interval (nothing when the image is a hard link to the export)."""
+    one camera image per interval at this one's size. A hard link to the export is counted too:
+    the folder's copy is what stays once the camera's folder is cleared, and `du` counts it."""
     rate = 0.0
     for log in folder.logs.values():
         if log.rows:
             rate += log.bytes_per_row() * log.rows / max(elapsed_s, 1e-9)
-    if image is not None and image.exists() and image.stat().st_nlink == 1:
+    if image is not None and image.exists():
         rate += image.stat().st_size / image_interval_s
     return rate
 

@@ -11,6 +11,7 @@ from drivers.camera.watcher import ExportWatcher
 from drivers.loadcell import LoadCell
 from drivers.s7 import PlcUnavailable
 from drivers.thermocouples import ChannelHealth, HealthLimits, TcStatus
+from tests.conftest import unavailable
 
 from .conftest import run, spin_up, start_braking
 
@@ -214,7 +215,8 @@ def listening_addresses(port):
     return found
 
 
-@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads Linux's /proc/net/tcp")
 def test_the_simulators_servers_listen_on_loopback_only(rig):
+    if not os.path.exists("/proc/net/tcp"):
+        unavailable("reads Linux's /proc/net/tcp")
     assert listening_addresses(rig.config.plc.port) == {"127.0.0.1"}            # S7 (snap7 alone binds 0.0.0.0)
     assert listening_addresses(rig.config.loadcell.port) == {"127.0.0.1"}       # Modbus

@@ -1,4 +1,4 @@
-"""The data disk, for real: a small tmpfs (needs root, as CI has; skipped elsewhere). Too little
+"""The data disk, for real: a small tmpfs (tests/conftest.py: needs root, as CI has). Too little
 room refuses the start; a disk that fills mid-run stops the test safely with that reason, the
 space held back takes the final records, and what was written stays readable."""
 
@@ -6,8 +6,6 @@ import errno
 import json
 import os
 import re
-import subprocess
-import uuid
 
 import pandas as pd
 import pytest
@@ -15,29 +13,6 @@ import pytest
 from rig_daq.protocol import AlpineTest, TestRequest
 from rig_daq.rig.simulated import simulated_rig
 from rig_daq.runfolder import COLUMNS
-
-
-@pytest.fixture
-def small_disk(tmp_path):
-    """A tmpfs of a few MB mounted at a fresh folder; yields a function that mounts one of a size."""
-    mounted = []
-
-    def mount(size_mb: float, inodes: int | None = None):
-        if os.geteuid() != 0:
-            pytest.skip("mounting a small tmpfs needs root (CI runs as root)")
-        path = tmp_path / f"disk-{uuid.uuid4().hex[:6]}"
-        path.mkdir()
-        options = f"size={int(size_mb * 1024)}k" + (f",nr_inodes={inodes}" if inodes else "")
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
-                              capture_output=True, text=True)
-        if done.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-        mounted.append(path)
-        return path
-
-    yield mount
-    for path in mounted:
-        subprocess.run(["umount", "-l", str(path)], check=False)
 
 
 def fill(folder, leave_bytes=0):
@@ -166,3 +141,17 @@ def test_a_row_log_on_a_full_disk_keeps_whole_rows_and_catches_up(small_disk):
     log.close()
     frame = pd.read_csv(disk / "thermocouples.csv")
     assert len(frame) == 3000 and frame["t_s"].diff().round(3).eq(0.1).iloc[1:].all()   # nothing lost
+
+
+def test_the_start_counts_everything_the_test_writes(tmp_path):
+    """events.csv's estimate covers the whole folder, camera images included (they were left out:
+    "about 27.0 MB" for a folder of 65 MB)."""
+    meta, folder = run_on(tmp_path, free_roll_h=0.1, braking_h=0.1)
+    assert meta["outcome"] == "completed"
+    events = pd.read_csv(folder / "events.csv")["message"]
+    [said] = [m for m in events if m.startswith("data disk:")]
+    estimate_mb = float(re.search(r"the test writes about ([\d.]+) MB", said).group(1))
+    written = sum(f.stat().st_size for f in folder.rglob("*") if f.is_file())
+    images = sum(f.stat().st_size for f in (folder / "camera").iterdir())
+    assert images > 0.3 * written                                        # the images are much of it
+    assert written / 1e6 <= estimate_mb <= 2.0 * written / 1e6, (estimate_mb, written / 1e6)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import free_port
+from tests.conftest import free_port, unavailable
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
@@ -25,9 +25,7 @@ def _need_browser() -> None:
         missing = "Playwright for Python (pip install -e '.[dev]')"
     if missing is None:
         return
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"the browser tests need {missing}; .ci/run installs it")
-    pytest.skip(f"no browser here: the dashboard tests need {missing}")
+    unavailable(f"the browser tests need {missing}")
 
 
 @pytest.fixture
