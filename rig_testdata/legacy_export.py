@@ -112,7 +112,8 @@ def write_tdms(run: Path, path: Path, offset_s: float, segment_s: float = 3600.0
                 for name, column in TC_CHANNELS.items()])
 
 
-def _exif_segment(moment: datetime) -> bytes:
+def exif_segment(moment: datetime) -> bytes:
+    """A JPEG APP1 segment with a FLIR T640's EXIF: make, model, DateTimeOriginal and its milliseconds."""
     exif = Image.Exif()
     exif[0x010F] = "FLIR Systems AB"
     exif[0x0110] = "FLIR T640"
@@ -139,7 +140,7 @@ def write_camera_jpegs(run: Path, folder: Path, offset_s: float, zone: ZoneInfo)
     thermal = pd.read_csv(run / "thermal.csv")
     for name, clock in zip(thermal["file"], capture_utc(run) + offset_s, strict=True):
         data = (run / name).read_bytes()
-        (folder / Path(name).name).write_bytes(data[:2] + _exif_segment(_local(clock, zone)) + data[2:])
+        (folder / Path(name).name).write_bytes(data[:2] + exif_segment(_local(clock, zone)) + data[2:])
 
 
 def write_tools_csv(run: Path, folder: Path, header: bool = True, decimals: int = 3) -> None:

@@ -2,7 +2,9 @@
 
 A file counts as complete when a JPEG ends with its end-of-image marker, or when any file's
 size and modification time are unchanged since the previous poll (FLIR Tools writes in place).
-A malformed file becomes an Export with its error, and the watcher goes on.
+A malformed file becomes an Export with its error, and the watcher goes on. From `begin(epoch)`
+on, an export taken more than one interval before that moment (capture.py: EXIF, else mtime) is
+another test's: left in the folder, listed in ``before_start``, not returned.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 from drivers.clock import REAL_CLOCK, Clock
 from drivers.config import CameraConfig
 
+from .capture import captured_epoch
 from .flir import CameraFileError, Thermogram, read_export
 
 
@@ -49,6 +52,21 @@ class ExportWatcher:
         self.last_readable_at: float | None = None   # the last one that could be read
         self.errors = 0
         self._listed_mtime_ns: int | None = None
+        self.since_epoch: float | None = None
+        self.before_start: list[Path] = []           # exports left alone: taken before the test began
+
+    def begin(self, epoch: float) -> None:
+        """From now on, exports taken more than an interval before ``epoch`` (s since 1970) are not this test's."""
+        self.since_epoch = epoch
+        self._listed_mtime_ns = None   # list the folder again
+
+    def _before_start(self, path: Path) -> bool:
+        if self.since_epoch is None:
+            return False
+        try:
+            return captured_epoch(path) < self.since_epoch - self.config.interval_s
+        except OSError:
+            return False
 
     def silent_for_s(self) -> float:
         """Seconds since the last readable export (since the watcher started, before the first):
@@ -89,6 +107,9 @@ class ExportWatcher:
                 continue
             self._done.add(path.name)
             self._pending.pop(path.name, None)
+            if self._before_start(path):
+                self.before_start.append(path)
+                continue
             now = self.clock.now()
             self.last_export_at = now
             try:

@@ -8,6 +8,7 @@ the export to keep. The loop (`loop.py`) does the rest, the same for every devic
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
@@ -167,10 +168,25 @@ class Camera(_Described):
     def __init__(self, watcher: ExportWatcher, geometry: TyreGeometry, t0: float) -> None:
         self.watcher, self.geometry, self.t0 = watcher, geometry, t0
         self.latest: dict[str, Any] | None = None   # the last row: file and statistics
+        watcher.begin(time.time())   # the camera's folder holds the last test's exports: not this one's
+        self._told = 0
+
+    def _left_alone(self) -> tuple[tuple[str, str], ...]:
+        """One event naming the exports from before the test (more, if more turn up later)."""
+        old = self.watcher.before_start
+        if len(old) == self._told:
+            return ()
+        new, self._told = old[self._told:], len(old)
+        names = ", ".join(p.name for p in new) if len(new) <= 3 else f"{new[0].name} … {new[-1].name}"
+        return (("info", f"camera: {len(new)} export{'s' if len(new) > 1 else ''} in {self.watcher.directory} "
+                         f"taken before this test ({names}) left there, not taken in"),)
 
     def read(self, t: float) -> tuple[Record, ...]:
         records = []
-        for export in self.watcher.poll():
+        exports = self.watcher.poll()
+        if told := self._left_alone():
+            records.append(Record(None, None, told))
+        for export in exports:
             if not export.ok:
                 records.append(Record(None, None, (("fault", f"camera export skipped: {export.error}"),)))
                 continue

@@ -6,12 +6,11 @@ A CSV export carries no capture time, so its frames are placed one camera interv
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
 
+from drivers.camera.capture import CaptureTimeError, exif_original
 from drivers.camera.flir import read_flir_jpeg
 from drivers.camera.flir_tools import read_tools_csv
 from drivers.camera.regions import TyreGeometry, tyre_statistics
@@ -20,29 +19,17 @@ from .mapping import LegacyMap
 from .sources import LegacyFileError, Source, local_epoch
 
 JPEG, CSV = (".jpg", ".jpeg"), (".csv",)
-_EXIF_IFD, _DATE_ORIGINAL, _SUBSEC_ORIGINAL, _OFFSET_ORIGINAL = 0x8769, 0x9003, 0x9291, 0x9011
 
 
 def exif_time(path: Path, legacy: LegacyMap) -> float:
-    """Seconds since 1970 of an image's EXIF DateTimeOriginal (+ SubSecTimeOriginal, OffsetTimeOriginal)."""
+    """Seconds since 1970 of an image's EXIF DateTimeOriginal, a time without offset read in the map's zone."""
     try:
-        with Image.open(path) as image:
-            exif = image.getexif().get_ifd(_EXIF_IFD)
-    except (OSError, UnidentifiedImageError) as exc:
-        raise LegacyFileError(path, f"not a readable JPEG ({exc}): truncated, or not an image") from None
-    stamp = exif.get(_DATE_ORIGINAL)
-    if not stamp:
+        moment = exif_original(path)
+    except CaptureTimeError as exc:
+        raise LegacyFileError(path, str(exc)) from None
+    if moment is None:
         raise LegacyFileError(path, "has no EXIF DateTimeOriginal: the capture time is unknown (was it saved "
                                     "without its metadata?)")
-    text = str(stamp).strip("\x00 ")
-    offset = str(exif.get(_OFFSET_ORIGINAL, "")).strip("\x00 ")
-    try:
-        moment = datetime.strptime(text + (offset if offset else ""), "%Y:%m:%d %H:%M:%S" + ("%z" if offset else ""))
-    except ValueError:
-        raise LegacyFileError(path, f"EXIF DateTimeOriginal {text!r} is not YYYY:MM:DD HH:MM:SS") from None
-    subsec = str(exif.get(_SUBSEC_ORIGINAL, "")).strip("\x00 ")
-    if subsec.isdigit():
-        moment += timedelta(seconds=float(f"0.{subsec}"))
     return local_epoch(moment, legacy.zone)
 
 

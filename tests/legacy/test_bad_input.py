@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from rig_testdata.legacy_export import export_run
-from tests.protocol.test_disk import small_disk  # noqa: F401  (fixture: a real small disk)
 
 from .conftest import import_args, run_cli
 
