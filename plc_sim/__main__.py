@@ -3,7 +3,10 @@
 The S7 server, the Modbus server and the camera export folder are reachable from other
 processes (point `rig-daq` at them with a rig.toml); CAN frames go to the python-can bus named
 by --can-interface/--can-channel (the default virtual bus only reaches this process; with
-`--can-interface socketcand --can-channel PORT` they are served over loopback TCP).
+`--can-interface socketcand --can-channel PORT` they are served over loopback TCP). At
+`--speed N` the plant runs N times faster than real time while a service pointed at it keeps
+real time: its phases take their real length, the temperatures move N times faster, and the
+PLC's heartbeat watchdog counts real seconds, as beside a real rig.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"plc_sim: error: {exc}", file=sys.stderr)
         return 1
+    rig.plc.watchdog_scale = args.speed   # the heartbeat comes on the service's real clock
     clock = ScaledClock(rig, args.speed).start()
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())

@@ -46,6 +46,9 @@ class SoftPlc:
         self._parameters_raw = b""
         self.commands: dict = {}
         self.parameters: dict = {}
+        # simulated seconds per second of the service's clock: run alone at ×N (python -m plc_sim --speed N)
+        # beside a service on real time, the watchdog counts the service's seconds, as a PLC beside a rig does
+        self.watchdog_scale = 1.0
         self._last_heartbeat: int | None = None
         self._heartbeat_at = 0.0
         self._reset_was = False
@@ -79,7 +82,7 @@ class SoftPlc:
         if not self.faults.heartbeat_lost and beat != self._last_heartbeat:
             self._last_heartbeat, self._heartbeat_at = beat, self.t_s
         active = cmd["drive_on"] or cmd["load_on"] or cmd["brake_loop_on"]
-        timeout = self.parameters["watchdog_timeout_s"]
+        timeout = self.parameters["watchdog_timeout_s"] * self.watchdog_scale
         if active and timeout > 0 and self.t_s - self._heartbeat_at > timeout and not self.safe_state:
             self.safe_state = self.alarm_watchdog = True
         if cmd["reset"] and not self._reset_was and self.t_s - self._heartbeat_at <= timeout:

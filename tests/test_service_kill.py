@@ -1,5 +1,5 @@
 """Killing the service mid-run: its files stay readable, the next start marks the run interrupted,
-and the PLC (the standalone simulator, another process) releases the brake on its watchdog."""
+and the PLC (the standalone simulator at ×60, another process) releases the brake on its watchdog."""
 
 import json
 import os
@@ -26,6 +26,12 @@ def wait_for(predicate, timeout, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def braking_rows(folder):
+    """plc.csv's whole rows in the braking phase (the file grows a whole row at a time)."""
+    lines = (folder / "plc.csv").read_text().splitlines() if (folder / "plc.csv").exists() else []
+    return sum(",braking," in line for line in lines[1:])
+
+
 def rig_toml(path, s7, modbus, can_port, export_dir):
     standalone_rig_toml(path, s7, modbus, can_port, export_dir, plc="reconnect_attempts = 2\nreconnect_delay_s = 0.1",
                         tail="[protocol]\nsettle_s = 1.0\nfree_roll_average_min = 0.1\n")
@@ -37,7 +43,7 @@ def test_kill_mid_braking(tmp_path):
     rig_toml(config, s7, modbus, can_port, export)
     sim = subprocess.Popen([sys.executable, "-m", "plc_sim", "--s7-port", str(s7), "--modbus-port", str(modbus),
                             "--export-dir", str(export), "--camera-size", "160x120", "--can-interface",
-                            "socketcand", "--can-channel", str(can_port), "--speed", "1"],
+                            "socketcand", "--can-channel", str(can_port), "--speed", "60"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     service = None
     try:
@@ -50,7 +56,9 @@ def test_kill_mid_braking(tmp_path):
         wait_for(lambda: json.loads(run_json.read_text()).get("phase") == "braking" or service.poll() is not None,
                  120, "the braking phase")
         assert service.poll() is None, service.communicate()[1][-2000:]
-        time.sleep(5)
+        # at ×60 beside a service on real time (README's demo): the PLC's watchdog did not trip on the way
+        wait_for(lambda: braking_rows(run_json.parent) >= 3 or service.poll() is not None, 60, "3 s of braking")
+        assert service.poll() is None, service.communicate()[1][-2000:]
         service.send_signal(signal.SIGKILL)
         service.wait(timeout=10)
         folder = run_json.parent
