@@ -145,6 +145,8 @@ OTHER_FILES = {
     "camera/": "the camera exports the run ingested (hard links where the disk allows)",
     "run.lock": "the pid of the process running the test; gone when the run ends",
     "run.reserve": "disk space held back for a safe stop's records; given up when the disk fills or the run ends",
+    "run.log": "what the libraries under the drivers logged during the run (python-snap7, pymodbus, python-can), "
+               "UTC wall time; only when they said something",
 }
 
 

@@ -41,3 +41,28 @@ def test_a_log_gets_plain_lines(tmp_path):
     lines = [line for line in out.stderr.splitlines() if "h left" in line]
     assert [line.split()[0] for line in lines] == ["checks", "loading", "spin-up", "free-roll", "braking", "stopping"]
     assert int(lines[-1].split()[1]) >= 95                                      # stopping: at the end
+
+
+def test_a_plc_outage_is_one_line_and_the_libraries_talk_to_run_log(tmp_path):
+    """python-snap7's reconnection warnings went to the terminal between the progress lines; the
+    braking line read "braking 4 W" before the power was held."""
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", "dual-steel", "--power", "2500",
+                          "--out", str(tmp_path), *SHORT, "--fault", "plc-drop@braking+1m"],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 3, out.stderr[-2000:]
+    assert "Reconnection attempt" not in out.stderr and "snap7" not in out.stderr
+    [folder] = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert "Reconnection attempt" in (folder / "run.log").read_text()
+    lost = [line for line in out.stderr.splitlines() if "PLC link lost" in line]
+    assert len(lost) == 1 and re.match(r"\d+:\d\d:\d\d  gap: PLC link lost", lost[0]), out.stderr[-3000:]
+    braking = next(line for line in out.stderr.splitlines() if line.split()[:1] == ["braking"])
+    assert "braking ramping to 2500 W" in braking, braking
+    summary = out.stdout
+    assert re.search(r"free-roll power\s+\d+\.\d W", summary) and "  W" not in summary, summary
+
+
+def test_an_unknown_value_reads_as_a_dash_without_its_unit():
+    from rig_daq.cli.output import quantity
+    from rig_daq.cli.progress import readings
+    assert quantity(None, unit="W") == "—" and quantity(1514.63, unit="W") == "1514.6 W"
+    assert "speed — " in readings({"speed_kmh": None}) and "— km/h" not in readings({})

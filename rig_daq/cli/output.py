@@ -9,6 +9,11 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 
+def quantity(value: float | None, digits: int = 1, unit: str = "") -> str:
+    """``1514.6 W``, or ``—`` (no unit) when the value is unknown."""
+    return "—" if value is None else f"{value:.{digits}f}{' ' + unit if unit else ''}"
+
+
 def fmt(value: Any) -> str:
     """A cell: floats with two decimals (small ones with three significant digits)."""
     if value is None:

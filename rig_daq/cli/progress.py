@@ -16,16 +16,20 @@ from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, T
 from rig_daq.prediction import estimate_words
 from rig_daq.protocol.phases import SET_UP_S
 
+from .output import quantity
+
 LINE_EVERY_S = 900.0
 
 
-def _f(value: float | None, digits: int = 1) -> str:
-    return "—" if value is None else f"{value:.{digits}f}"
+HELD_PCT = 5.0   # the braking power counts as held once within this much of its setpoint
 
 
-def readings(s: dict[str, Any]) -> str:
-    text = (f"shoe {_f(s.get('shoe_c'))} °C  tyre {_f(s.get('tyre_avg_c'))} °C  speed {_f(s.get('speed_kmh'))} "
-            f"km/h  load {_f(s.get('axle_force_n'), 0)} N  braking {_f(s.get('braking_power_w'), 0)} W")
+def readings(s: dict[str, Any], braking: str | None = None) -> str:
+    """One line of readings; ``braking`` stands for the braking power until it is held."""
+    power = braking or quantity(s.get("braking_power_w"), 0, "W")
+    text = (f"shoe {quantity(s.get('shoe_c'), 1, '°C')}  tyre {quantity(s.get('tyre_avg_c'), 1, '°C')}  "
+            f"speed {quantity(s.get('speed_kmh'), 1, 'km/h')}  load {quantity(s.get('axle_force_n'), 0, 'N')}  "
+            f"braking {power}")
     if s.get("prediction"):
         text += f"  model: {estimate_words(s['prediction'])}"
     return text
@@ -36,8 +40,11 @@ class TestProgress:
 
     __test__ = False   # not a pytest test class
 
-    def __init__(self, free_roll_h: float, braking_h: float, quiet: bool = False, stream: Any = None) -> None:
+    def __init__(self, free_roll_h: float, braking_h: float, quiet: bool = False, stream: Any = None,
+                 braking_power_w: float | None = None) -> None:
         self.total_s = SET_UP_S + (free_roll_h + braking_h) * 3600
+        self.braking_power_w = braking_power_w
+        self._held = False
         self.quiet = quiet
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty()
@@ -57,18 +64,40 @@ class TestProgress:
         left = max(self.total_s - t_s, 0.0)
         return f"{t_s / 3600:.2f} h done, {left / 3600:.2f} h left"
 
+    def _braking(self, s: dict[str, Any]) -> str | None:
+        """"ramping to 2500 W" from brake-on until the power is first held; the measured value after."""
+        setpoint, power = self.braking_power_w, s.get("braking_power_w")
+        if s.get("phase") != "braking" or setpoint is None or self._held:
+            return None
+        if power is not None and abs(power - setpoint) <= HELD_PCT / 100 * setpoint:
+            self._held = True
+            return None
+        return f"ramping to {setpoint:g} W"
+
     def __call__(self, s: dict[str, Any]) -> None:
         if self.quiet:
             return
         t, phase = s.get("t_s") or 0.0, s.get("phase", "")
+        line = readings(s, self._braking(s))
         if self._bar is not None:
             self._bar.update(self._task, completed=min(t, self.total_s), phase=phase, times=self.times(t),
-                             readings=readings(s))
+                             readings=line)
         elif phase != self._phase or t - self._line_t >= LINE_EVERY_S:
             share = min(t / self.total_s, 1.0) * 100
-            print(f"{phase:>9s}  {share:3.0f} %  {self.times(t)}  {readings(s)}", file=self.stream, flush=True)
+            print(f"{phase:>9s}  {share:3.0f} %  {self.times(t)}  {line}", file=self.stream, flush=True)
             self._line_t = t
         self._phase = phase
+
+    def event(self, t_s: float, kind: str, message: str) -> None:
+        """An event of the run as one line above the bar (phase changes are the bar's own)."""
+        if self.quiet or kind == "phase":
+            return
+        h, rest = divmod(int(t_s), 3600)
+        text = f"{h}:{rest // 60:02d}:{rest % 60:02d}  {kind}: {message}"
+        if self._bar is not None:
+            self._bar.console.print(text, markup=False, highlight=False)
+        else:
+            print(text, file=self.stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

@@ -17,7 +17,7 @@ from rig_daq.runfolder import active_run, read_table, recover_interrupted
 from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import all_wheels
 
-from .output import emit_json, table
+from .output import emit_json, quantity, table
 from .progress import TestProgress
 
 EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
@@ -72,10 +72,6 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_run, prog=p.prog)
 
 
-def _f(value: float | None, digits: int = 1) -> str:
-    return "  —  " if value is None else f"{value:.{digits}f}"
-
-
 def _summary(meta: dict, folder: Path) -> None:
     plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w"))
     tcs = read_table(folder, "thermocouples.csv", ("t_s", "shoe_c"))
@@ -84,7 +80,7 @@ def _summary(meta: dict, folder: Path) -> None:
     minute = 60
     rows = [("outcome", meta["outcome"]), ("reason", meta["abort_reason"] or "—"),
             ("run folder", str(folder)), ("test time", f"{plc['t_s'].iloc[-1] / 3600:.2f} h" if len(plc) else "—"),
-            ("free-roll power", _f(meta["setpoints"]["free_roll_power_w"]) + " W")]
+            ("free-roll power", quantity(meta["setpoints"]["free_roll_power_w"], unit="W"))]
     if len(braking) > 2 * minute:
         rows += [("braking power, first 5 min", f"{braking.iloc[:5 * minute].mean():.0f} W"),
                  ("braking power, last 5 min", f"{braking.iloc[-5 * minute:].mean():.0f} W")]
@@ -150,11 +146,12 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{args.prog}: error: run {busy['id']} is in progress (pid {busy['pid']}); one test at a time",
               file=sys.stderr)
         return EXIT_ERROR
-    progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet)
+    progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
     try:
         with rig.open(filled, drills) as session:
             test = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
                               hooks=session.hooks, store=store)
+            test.tell = progress.event
             with signals_abort(test.abort):
                 result = test.run()
     except PlcError as exc:

@@ -24,6 +24,7 @@ from rig_daq.config import ProtocolConfig
 from rig_daq.live import Broadcaster
 from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
+from rig_daq.runlog import library_log
 from rig_daq.schema import RunMeta
 from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import DEFAULT_AMBIENT_C
@@ -60,6 +61,7 @@ class AlpineTest:
         self.request, self.limits = validate(request, self.protocol)   # RequestError: nothing created
         self.broadcaster = broadcaster or Broadcaster()
         self.progress = progress
+        self.tell: Callable[[float, str, str], None] | None = None   # each event as it is written (the terminal)
         self.hooks = list(hooks)
         rig = io.config.rig.resolved
         run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-{request.braking_power_w:g}W"
@@ -104,6 +106,13 @@ class AlpineTest:
 
     # -- the sequence -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
+        with library_log(self.folder.path):   # the libraries' own warnings: run.log, not the terminal
+            meta = self._run()
+        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises (store.publish)
+        self.broadcaster.publish("end", meta)
+        return meta
+
+    def _run(self) -> dict[str, Any]:
         outcome, reason, at = "completed", None, None
         try:
             self._sequence()
@@ -124,14 +133,13 @@ class AlpineTest:
             self.folder.event(self.t, "fault", f"safe stop interrupted ({type(exc).__name__}: {exc}); the PLC's "
                                                "heartbeat watchdog releases the brake and drops the load")
         self._enter(Phase.DONE if outcome == "completed" else Phase.ABORTED)
-        meta = self.folder.finish(outcome, reason, at)
-        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises (store.publish)
-        self.broadcaster.publish("end", meta)
-        return meta
+        return self.folder.finish(outcome, reason, at)
 
     def _tell_event(self, t_s: float, kind: str, message: str) -> None:
         if kind != "phase":   # phase changes have their own item
             self.broadcaster.publish("event", {"t_s": round(t_s, 3), "kind": kind, "message": message})
+        if self.tell is not None:
+            self.tell(t_s, kind, message)
 
     def abort(self, reason: str = "operator") -> None:
         """Ask a running test to stop safely (from another thread); acted on within a second."""
