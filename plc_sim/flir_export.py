@@ -102,5 +102,8 @@ def write_flir_jpeg(path: str | Path, celsius: np.ndarray, radiometry: Radiometr
     fd, tmp = tempfile.mkstemp(prefix=".part-", suffix=path.suffix, dir=path.parent)
     with os.fdopen(fd, "wb") as handle:
         handle.write(data)
+    mask = os.umask(0o022)   # mkstemp makes 0600: an export gets a new file's usual permissions
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
     os.replace(tmp, path)
     return path

@@ -14,6 +14,7 @@ import math
 import operator
 import os
 import shutil
+import stat
 import time
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
@@ -118,6 +119,14 @@ class CsvLog:
                 self._fd = -1
 
 
+def file_mode() -> int:
+    """The permissions of every file in a run folder: what this process's umask gives a new file
+    (0644 under umask 022; 0640 under the systemd unit's UMask=0027, for the rig-daq group)."""
+    mask = os.umask(0o022)   # reading the umask means setting it: put it straight back
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def replace_atomically(path: Path, write: Callable[[Path], None]) -> None:
     """``write`` a file under a temporary name beside ``path``, then rename it into place: a reader
     sees the old file or the new one, never part of one; nothing is left when ``write`` fails."""
@@ -220,17 +229,22 @@ class RunFolder:
             what()   # the reserve made room for it
 
     def ingest_image(self, source: Path) -> str:
-        """Keep a copy of a camera export in the run folder (hard link when the disk allows); its
-        name in the folder, or "" when the disk had no room for it."""
+        """Keep a copy of a camera export in the run folder (hard link when the disk allows and the
+        export's permissions are the folder's: `file_mode`); its name in the folder, or "" when
+        the disk had no room for it."""
         target = self.path / "camera" / source.name
+        mode = file_mode()
 
         def keep() -> None:
             try:
+                if stat.S_IMODE(source.stat().st_mode) != mode:
+                    raise PermissionError("the export's permissions are not the run folder's")
                 os.link(source, target)
             except FileExistsError:
                 pass
             except OSError:
                 shutil.copy2(source, target)
+                os.chmod(target, mode)
 
         try:
             self._guarded(keep, essential=False)

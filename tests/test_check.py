@@ -77,9 +77,13 @@ def test_all_devices_pass_against_the_standalone_simulator(simulator, tmp_path):
     assert set(can["frames_per_s"]) == {"0x002", "0x003"} and min(can["frames_per_s"].values()) > 3
     assert can["shoe"]["connector"] == "TR" and 15 < can["shoe"]["temperature_c"] < 35
     assert png.stat().st_size > 1000 and by["camera"]["values"]["annotated"] == str(png)
-    human = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1",
-                            "--annotated", str(png)], capture_output=True, text=True, timeout=120)
+    elsewhere = tmp_path / "elsewhere"                      # the technician's shell is somewhere else
+    elsewhere.mkdir()
+    human = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1"],
+                           capture_output=True, text=True, timeout=120, cwd=elsewhere)
     assert human.returncode == 0 and human.stdout.count("✓") == 5 and "✗" not in human.stdout
+    beside = toml.parent / "camera-check.png"                # drawn beside rig.toml, and the line says so
+    assert beside.stat().st_size > 1000 and str(beside) in human.stdout and not any(elsewhere.iterdir())
 
 
 def test_a_missing_device_fails_the_check_with_exit_1(simulator, tmp_path):

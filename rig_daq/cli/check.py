@@ -21,8 +21,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--data-dir", type=Path, metavar="DIR", help="where runs go (default: [service] data_dir)")
     p.add_argument("--seconds", type=float, default=3.0, metavar="S", help="how long to listen to CAN and the "
                                                                            "heartbeat echo (default 3)")
-    p.add_argument("--annotated", type=Path, default=Path("camera-check.png"), metavar="FILE.png",
-                   help="where to draw L1/A1/A2 on the newest export (default camera-check.png)")
+    p.add_argument("--annotated", type=Path, metavar="FILE.png",
+                   help="where to draw L1/A1/A2 on the newest export (default camera-check.png beside rig.toml)")
     p.add_argument("--json", action="store_true", help='{"devices": [{"name", "ok", "address", "detail", …}]}')
     p.set_defaults(handler=_check, prog=p.prog)
 
@@ -32,7 +32,8 @@ def _check(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds must be > 0, got {args.seconds:g}")
     config = load_config(args.config)
     data_dir = args.data_dir or Path(config.service.data_dir)
-    findings = run_checks(config, data_dir, args.seconds, args.annotated)
+    annotated = args.annotated or args.config.resolve().parent / "camera-check.png"
+    findings = run_checks(config, data_dir, args.seconds, annotated)
     if args.json:
         emit_json({"devices": [f.as_dict() for f in findings]})
     else:
