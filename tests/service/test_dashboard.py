@@ -7,7 +7,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -158,5 +157,4 @@ def test_a_token_that_changes_under_the_page_gets_a_clear_message(served, browse
     page.fill("#token", link.split("#token=")[1])                   # pasting the right one logs in again
     page.click("#login-form button")
     page.wait_for_selector("#login", state="hidden")
-    time.sleep(0.5)
-    assert page.is_visible("#runs-view")
+    page.wait_for_selector("#runs-view", state="visible")          # back where the user was going

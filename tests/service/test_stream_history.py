@@ -27,6 +27,18 @@ def stream_events(api, run_id, query=""):
     return events
 
 
+def wait_running(api, run_id, t_s, timeout_s=60.0):
+    """Until the run is at least ``t_s`` into its test time; it must still be running then."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        meta = api.get(f"/runs/{run_id}").json()
+        assert meta["outcome"] == "running", f"the run ended before {t_s} s of test time"
+        if (meta.get("progress") or {}).get("t_s", 0.0) >= t_s:
+            return
+        time.sleep(0.01)   # a poll of the run's state
+    raise AssertionError(f"the run did not reach {t_s} s of test time within {timeout_s} s")
+
+
 def rows(api, run_id, name):
     return list(csv.DictReader(io.StringIO(api.get(f"/runs/{run_id}/files/{name}").text)))
 
@@ -35,14 +47,15 @@ def test_every_subscriber_ends_with_every_sample_however_late_it_joins(api, live
     run_id = api.post("/runs", json=LONGER).json()["id"]
     results = {}
 
-    def subscribe(name, delay_s, query=""):
-        time.sleep(delay_s)
+    def subscribe(name, query=""):
         results[name] = stream_events(api, run_id, query)
 
-    threads = [threading.Thread(target=subscribe, args=("early", 0.0)),
-               threading.Thread(target=subscribe, args=("late", 2.0)),
-               threading.Thread(target=subscribe, args=("dashboard", 2.0, "?points=20000"))]
-    for t in threads:
+    early = threading.Thread(target=subscribe, args=("early",))
+    early.start()
+    wait_running(api, run_id, 600.0)                                   # into the free roll
+    threads = [early, threading.Thread(target=subscribe, args=("late",)),
+               threading.Thread(target=subscribe, args=("dashboard", "?points=20000"))]
+    for t in threads[1:]:
         t.start()
     for t in threads:
         t.join(240)
@@ -64,7 +77,7 @@ def test_every_subscriber_ends_with_every_sample_however_late_it_joins(api, live
 
 def test_the_history_is_thinned_to_the_points_asked_and_keeps_the_newest_row(api, live):
     run_id = api.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
-    time.sleep(3.0)
+    wait_running(api, run_id, 1800.0)
     with api.stream("GET", f"/runs/{run_id}/stream?points=50", timeout=60) as response:
         lines = response.iter_lines()
         assert next(lines) == "event: run"
@@ -143,7 +156,7 @@ def test_events_are_streamed_as_they_are_logged(api, live):
 
 def test_since_now_gives_only_new_items(api, live):
     run_id = api.post("/runs", json=LONGER).json()["id"]
-    time.sleep(1.5)
+    wait_running(api, run_id, 300.0)
     events = stream_events(api, run_id, "?since=now")
     live.manager.wait(60)
     plc = [d["t_s"] for k, d in events if k == "plc"]
