@@ -109,8 +109,8 @@ def test_bad_input_is_refused_and_nothing_written(folders, tmp_path):
                                str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     not_a_run = tmp_path / "photos"
     not_a_run.mkdir()
-    r = analyze(not_a_run, *folders)
-    assert r.returncode == 2 and "not a run folder" in r.stderr
+    r = analyze(not_a_run)
+    assert r.returncode == 2 and "no run can be fitted" in r.stderr and "not a run folder" in r.stderr
     r = analyze(folders[0].parent)
     assert r.returncode == 2 and "run folders: pass them" in r.stderr
     one_wheel = [f for f in folders if "dual-steel" in f.name]
@@ -145,3 +145,30 @@ def test_fast_annealing_gives_the_reference_answer_for_a_seed(problem, seed):
     short = dict(t0_sim=1.0, decay=2e-2)                    # ~1,000 moves: the reference takes seconds
     fast, plain = anneal_once(problem, seed=seed, **short), anneal_once(problem, seed=seed, fast=False, **short)
     assert np.array_equal(fast.u, plain.u) and fast.rmse_pct == pytest.approx(plain.rmse_pct, rel=1e-10)
+
+
+def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_path):
+    """`rig-daq analyze runs/*` with a drill run among them (braking 60 s) and runs of 0.5 h beside
+    the 4 h ones: the drill run is left out with its reason, and the 4 h curves are not cut to 0.5 h."""
+    data = tmp_path / "more"
+    drill = synthesize_run(data, "dual-steel", 2500, seed=90, free_roll_h=0.5, braking_h=60 / 3600)
+    half = [synthesize_run(data, w, 3000, seed=91 + i, free_roll_h=0.5, braking_h=0.5)
+            for i, w in enumerate(("dual-steel", "single-steel"))]
+    four = [f for f in folders if (json.loads((f / "run.json").read_text())["wheel"], json.loads(
+        (f / "run.json").read_text())["setpoints"]["braking_power_w"]) in (("dual-steel", 2000), ("single-steel", 2000))]
+    assert len(four) == 2
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, [drill, *half, *four]), "--out",
+                          str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    [left] = summary["skipped"]
+    assert left["run"] == str(drill) and "the braking phase lasts only" in left["reason"]
+    assert f"left out: {drill}" in out.stderr
+    lengths = summary["braking_h"]
+    assert lengths["dual-steel, 4 h"] == pytest.approx(4.0, abs=0.01), lengths
+    assert lengths["dual-steel, 0.5 h"] == pytest.approx(0.5, abs=0.01), lengths
+    assert summary["max_tyre"]["dual-steel, 4 h"]["on_bound"] == []          # τ1 was on 50,000 s when cut
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Runs left out" in report and drill.name in report
+    assert "## RMSE per braking power" in report and "| dual-steel, 4 h | " in report
+    assert "## CFRP what-if" in report and "dual-cfrp: not built, needs a fit of dual-aluminium" in report

@@ -138,9 +138,10 @@ def _load_stored(runs: StoredRuns) -> tuple[Problem, str]:
     """On a worker: the problem from the store's files, and where it was made."""
     from distributed import get_worker
 
-    from .runs import load_run, power_average
+    from .runs import load_runs, power_average
 
-    problem = Problem(power_average([load_run(f) for f in runs.folders]), runs.dof, runs.weights)
+    loaded, skipped = load_runs(list(runs.folders))
+    problem = Problem(power_average(loaded), runs.dof, runs.weights, skipped=tuple(skipped))
     return problem, get_worker().address
 
 

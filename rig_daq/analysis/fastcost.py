@@ -111,11 +111,12 @@ class FastCost:
         self.wheels = list(problem.wheels)
         self._index, self._const, self._data = [], [], []
         position = {name: k for k, name in enumerate(problem.names)}
-        for w in self.wheels:
+        for key in self.wheels:   # the curves: several of one wheel when its runs differ in length
+            w = problem.wheels[key].wheel
             base = problem.base[w]
             index = np.array([position.get(s, position.get(f"{w}:{s}", -1)) for s in slots])
             const = np.array([0.0 if i >= 0 else float(getattr(base, s)) for s, i in zip(slots, index, strict=True)])
-            data, target = problem.wheels[w], problem.targets[w]
+            data, target = problem.wheels[key], problem.targets[key]
             h = np.diff(data.t_s)
             if h.size == 0 or h.max() - h.min() > 1e-9 * h[0]:
                 raise ValueError(f"{w}: the fast cost needs a uniform time grid")
@@ -125,8 +126,10 @@ class FastCost:
                                np.ascontiguousarray(target, dtype=float)))
         self.count = sum(len(COMPONENTS) * (d[2].size - 1) for d in self._data)
         shared, per = len(problem.shared), len(problem.per_wheel)
-        # which wheels a move of parameter k touches: all for a shared one, else its own
-        self.touches = [list(range(len(self.wheels))) if k < shared else [(k - shared) // per]
+        # which curves a move of parameter k touches: all for a shared one, else its wheel's
+        of_wheel = [problem.wheels[key].wheel for key in self.wheels]
+        self.touches = [list(range(len(self.wheels))) if k < shared else
+                        [c for c, w in enumerate(of_wheel) if w == problem.wheel_names[(k - shared) // per]]
                         for k in range(len(problem.names))]
         self.sse = np.zeros(len(self.wheels))
 

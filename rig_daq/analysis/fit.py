@@ -48,19 +48,23 @@ def default_weights() -> Weights:
 class Problem:
     """The fit's unknowns and its residuals for a set of power-averaged wheels."""
 
-    def __init__(self, wheels: dict[str, WheelData], dof: int = 4, weights: Weights | None = None) -> None:
-        if len(wheels) < 2:
-            raise ValueError(f"a joint fit needs at least two wheels, got {', '.join(wheels) or 'none'}")
-        self.wheels, self.dof = wheels, dof
+    def __init__(self, wheels: dict[str, WheelData], dof: int = 4, weights: Weights | None = None,
+                 skipped: tuple[dict[str, str], ...] = ()) -> None:
+        """``wheels``: the power-averaged curves (runs.power_average), several per wheel when its runs
+        differ in length; the parameters are per wheel. ``skipped``: the runs left out, and why."""
+        self.wheel_names = list(dict.fromkeys(d.wheel for d in wheels.values()))
+        if len(self.wheel_names) < 2:
+            raise ValueError(f"a joint fit needs at least two wheels, got {', '.join(self.wheel_names) or 'none'}")
+        self.wheels, self.dof, self.skipped = wheels, dof, tuple(skipped)
         self.weights = weights or default_weights()
         self.shared, self.per_wheel = (SHARED_4, PER_WHEEL_4) if dof == 4 else (SHARED_5, PER_WHEEL_5)
         bounds = fit_bounds()
         if dof == 5:
             bounds["C_s"] = bounds["C_s_five_dof"]
-        self.names = [*self.shared, *(f"{w}:{k}" for w in wheels for k in self.per_wheel)]
+        self.names = [*self.shared, *(f"{w}:{k}" for w in self.wheel_names for k in self.per_wheel)]
         self.low = np.array([bounds[n.split(":")[-1]][0] for n in self.names])
         self.high = np.array([bounds[n.split(":")[-1]][1] for n in self.names])
-        self.base = {w: wheel_parameters(w, dof=dof) for w in wheels}      # C_b, C_r, C_t stay as derived
+        self.base = {w: wheel_parameters(w, dof=dof) for w in self.wheel_names}   # C_b, C_r, C_t stay as derived
         self.targets = {w: self.weights.averages(d.measured) for w, d in wheels.items()}
 
     def unscale(self, u: np.ndarray) -> np.ndarray:
@@ -73,7 +77,7 @@ class Problem:
         x = dict(zip(self.names, self.unscale(u), strict=True))
         shared = {k: x[k] for k in self.shared}
         out = {}
-        for w in self.wheels:
+        for w in self.wheel_names:
             own = {k: x[f"{w}:{k}"] for k in self.per_wheel}
             if self.dof == 5:
                 own["U_va"] = 0.0
@@ -90,10 +94,10 @@ class Problem:
         return T[:, [model.states.index(c) for c in COMPONENTS]].T
 
     def residuals(self, u: np.ndarray) -> np.ndarray:
-        out = []
-        for w, params in self.parameters(u).items():
-            data, target = self.wheels[w], self.targets[w]
-            model = self.simulate(params, data.t_s, data.power_w, target[:, 0], data.ambient_c)
+        out, params = [], self.parameters(u)
+        for key, data in self.wheels.items():
+            target = self.targets[key]
+            model = self.simulate(params[data.wheel], data.t_s, data.power_w, target[:, 0], data.ambient_c)
             out.append((100.0 * (target[:, 1:] - model[:, 1:]) / target[:, 1:]).ravel())
         return np.concatenate(out)
 
@@ -192,7 +196,14 @@ def wheel_errors(problem: Problem, params: dict[str, ThermalParameters]) -> dict
     out = {}
     for w, data in problem.wheels.items():
         target = problem.targets[w]
-        model = problem.simulate(params[w], data.t_s, data.power_w, target[:, 0], data.ambient_c)
+        model = problem.simulate(params[data.wheel], data.t_s, data.power_w, target[:, 0], data.ambient_c)
         e = 100.0 * (target[:, 1:] - model[:, 1:]) / target[:, 1:]
         out[w] = {c: float(np.sqrt(np.mean(e[i] ** 2))) for i, c in enumerate(COMPONENTS)}
     return out
+
+
+def on_bounds(problem: Problem, u: np.ndarray, tolerance: float = 1e-3) -> list[str]:
+    """The fitted parameters that ended on a bound of their range (the fit wanted beyond it)."""
+    return [f"{name} = {x:.6g} is on its {'lower' if v < 0.5 else 'upper'} bound"
+            for name, v, x in zip(problem.names, np.clip(u, 0, 1), problem.unscale(u), strict=True)
+            if v <= tolerance or v >= 1 - tolerance]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +16,11 @@ from rig_daq.thermal.cfrp import rim_variant
 from rig_daq.thermal.max_tyre import MaxTyreModel
 from rig_daq.thermal.parameters import derivation, derived_wheels
 
-from .fit import FitResult, Problem, run_errors, wheel_errors
+from .fit import FitResult, Problem, on_bounds, run_errors, wheel_errors
 from .runs import COMPONENTS
 
 STEADY_POWER_W = 2500.0
+MAX_TYRE_LOW, MAX_TYRE_HIGH = (10.0, 10.0, 1.0), (50000.0, 50000.0, 1000.0)   # τ1 (s), τ2 (s), K (W/°C)
 
 
 def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> dict[str, float]:
@@ -30,7 +32,7 @@ def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> di
         tau1, tau2, k = np.exp(z)
         return MaxTyreModel(tau1, tau2, k).rise_c(t_s, power_w) - rise_c
 
-    bounds = (np.log([10.0, 10.0, 1.0]), np.log([50000.0, 50000.0, 1000.0]))
+    bounds = (np.log(MAX_TYRE_LOW), np.log(MAX_TYRE_HIGH))
     best = None
     for tau2 in (100.0, 1000.0, 3000.0):   # a few starts: τ1 = τ2 and τ1 ≫ τ2 both occur (spec §5)
         z0 = np.log([3000.0, tau2, k0])
@@ -38,21 +40,25 @@ def fit_max_tyre(t_s: np.ndarray, rise_c: np.ndarray, power_w: np.ndarray) -> di
         if best is None or result.cost < best.cost:
             best = result
     tau1, tau2, k = sorted(np.exp(best.x[:2]), reverse=True) + [float(np.exp(best.x[2]))]
+    on_bound = [name for name, v, lo, hi in zip(("tau1_s", "tau2_s", "K_w_per_c"), (tau1, tau2, k), MAX_TYRE_LOW,
+                                                MAX_TYRE_HIGH, strict=True) if v <= lo * 1.001 or v >= hi * 0.999]
     return {"tau1_s": float(tau1), "tau2_s": float(tau2), "K_w_per_c": float(k),
-            "rmse_c": float(np.sqrt(np.mean(best.fun ** 2)))}
+            "rmse_c": float(np.sqrt(np.mean(best.fun ** 2))), "on_bound": on_bound}
 
 
 def cfrp_what_if(problem: Problem, result: FitResult) -> dict[str, Any]:
     """spec §4.3 on the fitted wheels: CFRP variants whose references were all fitted (4-DoF)."""
     if problem.dof != 4:
         return {"note": "the CFRP what-if is built from the four-DoF fit only"}
-    out = {}
+    out: dict[str, Any] = {}
     any_params = next(iter(result.parameters.values()))
     shared = {k: getattr(any_params, k) for k in ("U_ba", "U_sb", "U_sa", "C_b", "C_s", "Q_friction",
                                                    "Q_hysteresis")}
     for name in derived_wheels():
         how = derivation(name)
         if not all(w in result.parameters for w in how["references"]):
+            missing = [w for w in how["references"] if w not in result.parameters]
+            out.setdefault("not_built", {})[name] = f"needs a fit of {', '.join(missing)}"
             continue
         refs = [dataclasses.replace(wheel_spec(w), fitted={k: getattr(result.parameters[w], k)
                                                            for k in ("U_sr", "U_rt", "U_ra", "U_ta")})
@@ -74,9 +80,14 @@ def summarise(problem: Problem, result: FitResult, weights_searched: bool) -> di
         s = WheelModel(params, w).steady_state(STEADY_POWER_W)
         steady[w] = {c: s["temperature_c"][c] for c in COMPONENTS}
         flows[w] = s["heat_flow_w"]
-        data = problem.wheels[w]
+    for w, data in problem.wheels.items():
         max_tyre[w] = fit_max_tyre(data.t_s, data.measured["tyre_max"] - data.measured["tyre_max"][0], data.power_w)
+    warnings = [f"fit: {text}" for text in on_bounds(problem, result.u)]
+    warnings += [f"maximum tyre of {w}: {name} = {m[name]:.6g} is on its bound" for w, m in max_tyre.items()
+                 for name in m["on_bound"]]
     return {
+        "warnings": warnings,
+        "skipped": list(problem.skipped),
         "method": result.method, "dof": problem.dof,
         "rmse_pct": {"overall": result.rmse_pct, **per_wheel},
         "rmse_pct_by_power": by_power,
@@ -86,6 +97,7 @@ def summarise(problem: Problem, result: FitResult, weights_searched: bool) -> di
         "fit_s": result.fit_s, "evaluations": result.evaluations,
         "cfrp": cfrp_what_if(problem, result), "max_tyre": max_tyre,
         "runs": {w: [r.run_id for r in d.runs] for w, d in problem.wheels.items()},
+        "braking_h": {w: round(float(d.t_s[-1]) / 3600, 3) for w, d in problem.wheels.items()},
     }
 
 
@@ -97,9 +109,9 @@ def plots(problem: Problem, result: FitResult, out: Path) -> list[Path]:
 
     colours = {"beam": "tab:blue", "shoe": "tab:red", "rim": "tab:green", "tyre": "tab:orange"}
     written = []
-    for w, params in result.parameters.items():
-        data, target = problem.wheels[w], problem.targets[w]
-        model = problem.simulate(params, data.t_s, data.power_w, target[:, 0], data.ambient_c)
+    for w, data in problem.wheels.items():
+        target = problem.targets[w]
+        model = problem.simulate(result.parameters[data.wheel], data.t_s, data.power_w, target[:, 0], data.ambient_c)
         hours = data.t_s / 3600
         fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), dpi=100, sharex=True,
                                           gridspec_kw={"height_ratios": [3, 1.3]})
@@ -117,7 +129,7 @@ def plots(problem: Problem, result: FitResult, out: Path) -> list[Path]:
         bottom.set_xlabel("time after brake-on (h)")
         bottom.grid(alpha=0.3)
         fig.tight_layout()
-        path = out / f"fit_{w}.png"
+        path = out / f"fit_{re.sub(r'[^A-Za-z0-9.-]+', '_', w).strip('_')}.png"
         fig.savefig(path)
         plt.close(fig)
         written.append(path)
@@ -150,6 +162,16 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
     for w, errors in summary["rmse_pct"].items():
         if w != "overall":
             lines.append(f"| {w} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
+    if summary["warnings"]:
+        lines += ["", "## Warnings", ""] + [f"- {w}" for w in summary["warnings"]]
+    if summary["skipped"]:
+        lines += ["", "## Runs left out", "", "| run | why |", "|---|---|"]
+        lines += [f"| {s['run']} | {s['reason']} |" for s in summary["skipped"]]
+    lines += ["", "## RMSE per braking power (%), each run simulated with its own power and start", "",
+              "| wheel | power | " + " | ".join(COMPONENTS) + " |", "|---|---" + "|---" * len(COMPONENTS) + "|"]
+    for w, powers in summary["rmse_pct_by_power"].items():
+        for power, errors in powers.items():
+            lines.append(f"| {w} | {power} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
     lines += ["", "## Fitted parameters", ""]
     keys = list(next(iter(summary["parameters"].values())))
     lines += ["| parameter | " + " | ".join(summary["parameters"]) + " |", "|---" * (len(summary["parameters"]) + 1)
@@ -160,12 +182,15 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
               "|---" * (len(COMPONENTS) + 1) + "|"]
     for w, s in summary["steady_state_2500w"].items():
         lines.append(f"| {w} | " + " | ".join(f"{s[c]:.1f}" for c in COMPONENTS) + " |")
-    if any(k != "note" for k in summary["cfrp"]):
-        lines += ["", "## CFRP what-if (spec §4.3, from this fit), steady state at 2.5 kW (°C)", ""]
-        for name, data in summary["cfrp"].items():
-            if name != "note":
-                s = data["steady_state_2500w"]
-                lines.append(f"- {name}: " + ", ".join(f"{c} {s[c]:.1f}" for c in COMPONENTS))
+    lines += ["", "## CFRP what-if (spec §4.3, from this fit), steady state at 2.5 kW (°C)", ""]
+    cfrp = summary["cfrp"]
+    if "note" in cfrp:
+        lines.append(f"Not built: {cfrp['note']}.")
+    for name, data in cfrp.items():
+        if name not in ("note", "not_built"):
+            s = data["steady_state_2500w"]
+            lines.append(f"- {name}: " + ", ".join(f"{c} {s[c]:.1f}" for c in COMPONENTS))
+    lines += [f"- {name}: not built, {why}" for name, why in cfrp.get("not_built", {}).items()]
     lines += ["", "## Maximum tyre temperature (A1), second-order fit", "",
               "| wheel | τ1 (s) | τ2 (s) | K (W/°C) | RMSE (°C) |", "|---|---|---|---|---|"]
     for w, m in summary["max_tyre"].items():

@@ -97,9 +97,25 @@ def load_run(folder: str | Path) -> BrakingRun:
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C)
 
 
+def load_runs(folders: list[str | Path]) -> tuple[list[BrakingRun], list[dict[str, str]]]:
+    """The runs that can be fitted, and each one left out with its reason (a drill run whose braking
+    lasted a minute, a run that never braked, an unreadable file); AnalysisError when none is left."""
+    runs, skipped = [], []
+    for folder in folders:
+        try:
+            runs.append(load_run(folder))
+        except AnalysisError as exc:
+            inside = list(Path(folder).glob("*/run.json")) if Path(folder).is_dir() else []
+            hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
+            skipped.append({"run": str(folder), "reason": f"{exc}{hint}"})
+    if not runs:
+        raise AnalysisError("no run can be fitted: " + "; ".join(s["reason"] for s in skipped))
+    return runs, skipped
+
+
 @dataclass(frozen=True)
 class WheelData:
-    """Power-averaged curves of one wheel (spec §4.2), and the runs behind them."""
+    """Power-averaged curves of one wheel (spec §4.2) over one braking length, and the runs behind them."""
 
     wheel: str
     t_s: np.ndarray
@@ -110,14 +126,19 @@ class WheelData:
 
 
 def power_average(runs: list[BrakingRun]) -> dict[str, WheelData]:
-    """Group by wheel; average each component and the power over the runs (linear premise)."""
-    by_wheel: dict[str, list[BrakingRun]] = {}
+    """Group by wheel and braking length; average each component and the power over a group's runs
+    (linear premise). Runs of one wheel but another length are a curve of their own, each fitted
+    over its whole length ("dual-steel, 4 h"), not cut to the shortest run."""
+    groups: dict[tuple[str, int], list[BrakingRun]] = {}
     for run in runs:
-        by_wheel.setdefault(run.wheel, []).append(run)
+        groups.setdefault((run.wheel, run.t_s.size), []).append(run)
+    lengths: dict[str, int] = {}
+    for wheel, _ in groups:
+        lengths[wheel] = lengths.get(wheel, 0) + 1
     out = {}
-    for wheel, group in sorted(by_wheel.items()):
-        n = min(r.t_s.size for r in group)
-        measured = {k: np.mean([r.measured[k][:n] for r in group], axis=0) for k in group[0].measured}
-        out[wheel] = WheelData(wheel, group[0].t_s[:n], measured, np.mean([r.power_w[:n] for r in group], axis=0),
-                               float(np.mean([r.ambient_c for r in group])), tuple(group))
+    for (wheel, n), group in sorted(groups.items()):
+        key = wheel if lengths[wheel] == 1 else f"{wheel}, {(n - 1) * GRID_S / 3600:.3g} h"
+        measured = {k: np.mean([r.measured[k] for r in group], axis=0) for k in group[0].measured}
+        out[key] = WheelData(wheel, group[0].t_s, measured, np.mean([r.power_w for r in group], axis=0),
+                             float(np.mean([r.ambient_c for r in group])), tuple(group))
     return out

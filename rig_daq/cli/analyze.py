@@ -18,7 +18,7 @@ from rig_daq.analysis.campaign import (
 )
 from rig_daq.analysis.fit import FitResult, Problem, Weights, default_weights, fit_anneal, fit_lsq
 from rig_daq.analysis.report import summarise, write_report
-from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_run, power_average
+from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_runs, power_average
 
 from .output import emit_json, table
 
@@ -114,16 +114,16 @@ def _analyze(args: argparse.Namespace) -> int:
         result = _best(campaign, started)
         searched, runs, wheels = False, args.runs, problem.wheels
     else:
-        runs = []
-        for folder in args.runs:
-            try:
-                runs.append(load_run(folder))
-            except AnalysisError as exc:
-                inside = [p for p in Path(folder).glob("*/run.json")] if Path(folder).is_dir() else []
-                hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
-                raise ValueError(f"{exc}{hint}") from None
+        try:
+            runs, skipped = load_runs(args.runs)
+        except AnalysisError as exc:
+            raise ValueError(str(exc)) from None
         wheels = power_average(runs)
-        Problem(wheels, args.dof, weights or default_weights())   # ValueError for one wheel only: nothing written
+        try:   # one wheel only: nothing written
+            Problem(wheels, args.dof, weights or default_weights())
+        except ValueError as exc:
+            left = f" ({len(skipped)} run(s) left out: {'; '.join(s['reason'] for s in skipped)})" if skipped else ""
+            raise ValueError(f"{exc}{left}") from None
         if weights is None:
             print(f"grid search of the weightings over {len(wheels)} wheels, one fit per pair on Dask…",
                   file=sys.stderr)
@@ -133,7 +133,7 @@ def _analyze(args: argparse.Namespace) -> int:
             weights, searched = Weights(wb, wr, default_weights().reference_c), True
         else:
             searched = False
-        problem = Problem(wheels, args.dof, weights)
+        problem = Problem(wheels, args.dof, weights, skipped=tuple(skipped))
         if args.method == "lsq":
             result = fit_lsq(problem)
         elif distributed:
@@ -149,10 +149,15 @@ def _analyze(args: argparse.Namespace) -> int:
         summary["store"] = {"stores": [str(d) for d in args.store], "where": args.where,
                             "runs": [str(f) for f in args.runs], "read_by_worker": worker}
     write_report(args.out, summary, problem, result, campaign)
+    for left in summary["skipped"]:
+        print(f"left out: {left['run']}: {left['reason']}", file=sys.stderr)
+    for warning in summary["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
     if args.json:
         emit_json(summary)
         return 0
-    print(f"{result.method} fit of {len(runs)} runs, {len(wheels)} wheels: overall RMSE "
+    fitted = sum(len(d.runs) for d in problem.wheels.values())
+    print(f"{result.method} fit of {fitted} runs, {len(problem.wheel_names)} wheels: overall RMSE "
           f"{result.rmse_pct:.3f} % in {result.fit_s:.2f} s")
     print(table([(w, *(e[c] for c in COMPONENTS)) for w, e in summary["rmse_pct"].items() if w != "overall"],
                 header=("RMSE %", *COMPONENTS)))
