@@ -154,8 +154,9 @@ def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_pa
     drill = synthesize_run(data, "dual-steel", 2500, seed=90, free_roll_h=0.5, braking_h=60 / 3600)
     half = [synthesize_run(data, w, 3000, seed=91 + i, free_roll_h=0.5, braking_h=0.5)
             for i, w in enumerate(("dual-steel", "single-steel"))]
-    four = [f for f in folders if (json.loads((f / "run.json").read_text())["wheel"], json.loads(
-        (f / "run.json").read_text())["setpoints"]["braking_power_w"]) in (("dual-steel", 2000), ("single-steel", 2000))]
+    metas = {f: json.loads((f / "run.json").read_text()) for f in folders}
+    four = [f for f, m in metas.items() if m["wheel"] in ("dual-steel", "single-steel")
+            and m["setpoints"]["braking_power_w"] == 2000]
     assert len(four) == 2
     out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, [drill, *half, *four]), "--out",
                           str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=300)

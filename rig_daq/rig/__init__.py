@@ -56,17 +56,20 @@ def checked(rig: Rig, request: TestRequest, faults: Sequence[str],
     field, the request's and the drills' together. Drills are timed against the request's phases,
     or the protocol's when those are wrong too."""
     fields: dict[str, str] = {}
+    messages: list[str] = []
     try:
         filled, limits = validate(request, protocol)
     except RequestError as exc:
         fields.update(exc.fields)
+        messages.append(str(exc))
         filled, limits = TestRequest(request.wheel, 1.0, protocol.free_roll_h, protocol.braking_h), None
     try:
         drills = rig.faults(list(faults), filled)
     except RequestError as exc:
         fields.update(exc.fields)
-    if fields:
-        raise RequestError("; ".join(fields.values()), fields)
+        messages.append(str(exc))
+    if messages:
+        raise RequestError("; ".join(messages), fields)
     assert limits is not None
     return filled, limits, drills
 

@@ -135,10 +135,14 @@ class RunManager:
         return [self.data_dir] + ([self.store] if self.store is not None and self.store.is_dir() else [])
 
     def _remember(self, status: dict[str, Any]) -> None:
+        """The readings as the test last had them; one it no longer knows (braking power while
+        stopping, the PLC's values during an outage) is dropped, not kept at its old value."""
         now = time.monotonic()
         for key in UNITS:
             if status.get(key) is not None:
                 self._latest[key] = (status[key], now)
+            else:
+                self._latest.pop(key, None)
 
     @property
     def active(self) -> bool:
@@ -203,9 +207,9 @@ class RunManager:
     def rig_state(self) -> dict[str, Any]:
         test = self.test
         now = time.monotonic()
-        readings = {k: {"value": v, "unit": UNITS[k], "age_s": round(now - at, 3)}
-                    for k, (v, at) in self._latest.items()}
         running = test is not None and self.active
+        readings = {k: {"value": v, "unit": UNITS[k], "age_s": round(now - at, 3)}
+                    for k, (v, at) in self._latest.items()} if running else {}   # idle: nothing is read
         p = self.config.protocol
         limits = (test.limits.brake_c, test.limits.tyre_c) if running else (p.brake_limit_c, p.tyre_limit_c)
         status = test.status() if running else None

@@ -66,7 +66,7 @@ def test_a_whole_simulated_test_over_rest(api, live):
     image = next(r for r in csv.DictReader(io.StringIO(api.get(f"/runs/{run_id}/files/thermal.csv").text)))
     assert api.get(f"/runs/{run_id}/files/{image['file']}").content[:2] == b"\xff\xd8"
     rig = api.get("/rig").json()
-    assert rig["state"] == "idle" and rig["readings"]["shoe_c"]["unit"] == "°C"
+    assert rig["state"] == "idle" and rig["readings"] == {}         # nothing is read between tests
 
 
 def test_abort_is_a_safe_stop_and_idempotent(api, live):

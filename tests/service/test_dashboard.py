@@ -158,3 +158,53 @@ def test_a_token_that_changes_under_the_page_gets_a_clear_message(served, browse
     page.click("#login-form button")
     page.wait_for_selector("#login", state="hidden")
     page.wait_for_selector("#runs-view", state="visible")          # back where the user was going
+
+
+def event_times(page, selector):
+    """The listed events' test times, as shown (newest first)."""
+    def seconds(text):
+        h, m, s = text.split()[0].split(":")
+        return int(h) * 3600 + int(m) * 60 + int(s)
+    return [seconds(t) for t in page.eval_on_selector_all(f"{selector} li", "items => items.map(i => i.textContent)")]
+
+
+def test_what_a_first_week_found_on_the_dashboard(served, browser):
+    """Issue 22's dashboard items, each as a user met it: events of a late joiner in time order, a run
+    page with every event, the token link in a tab already on a run page, no stale readings once
+    idle, the progress bar's labels within their parts, the braking line in the braking phase's
+    own hours, and one resize listener per plot however many pages are visited."""
+    import httpx
+
+    base, link = served
+    token = link.split("#token=")[1]
+    with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=30) as api:
+        run_id = api.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.1,
+                                         "braking_h": 0.3}).json()["id"]
+        page, problems = watched(browser.new_context(viewport={"width": 1300, "height": 1000}))
+        page.goto(link)
+        page.wait_for_selector("#phase:has-text('braking')", timeout=60_000)    # joined mid-run
+        page.wait_for_selector("#progress-text:has-text('of 0.30 h done')")
+        text = page.text_content("#progress-text")
+        assert text.startswith("braking: ") and "the whole test:" in text, text
+        for cell in page.query_selector_all("#phase-bar div"):                 # labels stay inside their parts
+            box, label = cell.bounding_box(), cell.query_selector("span").bounding_box()
+            assert label["x"] + label["width"] <= box["x"] + box["width"] + 0.5, cell.get_attribute("title")
+        times = event_times(page, "#events")
+        assert len(times) >= 5 and times == sorted(times, reverse=True), times
+        page.wait_for_selector("#outcome:has-text('completed')", timeout=120_000)
+        page.wait_for_selector("#progress-text:has-text('No test is running')")
+        readings = page.text_content("#readings")                              # nothing read between tests
+        assert "Braking power—" in readings and "km/h" not in readings, readings
+
+        logged = api.get(f"/runs/{run_id}/files/events.csv").text.strip().splitlines()[1:]
+        for _ in range(3):                                                      # a run page, the runs, again
+            open_run_page(page, run_id, "completed")
+            page.wait_for_function("Number(document.querySelector('#run-plot').dataset.rows) > 30")
+        assert len(event_times(page, "#run-events")) == len(logged)             # "phase: checks" too
+        assert page.text_content("#run-events li:last-child").endswith("phase: checks")
+        assert page.evaluate("window.rigStats.resizeListeners") == 2            # the live plot and the run plot
+
+        page.goto(link)                                                         # the mailed link, same tab
+        page.wait_for_selector("#live-view", state="visible")
+        assert "#token=" not in page.url and page.is_visible("#start-form")
+        assert problems == []

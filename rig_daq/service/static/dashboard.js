@@ -13,7 +13,9 @@ const READINGS = [["speed_kmh", "Speed"], ["axle_force_n", "Axle load"], ["drivi
 const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);
 
 const $ = (selector) => document.querySelector(selector);
-const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0, maxRows: MAX_ROWS };   // bench/dashboard.py
+const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0, maxRows: MAX_ROWS,   // bench/dashboard.py
+  resizeListeners: 0 };   // window listeners the plots hold (one per plot on the page, tests)
+const resizers = new Map();   // plot container → its window resize listener: a new plot there replaces the old one's
 let token = sessionStorage.getItem(TOKEN_KEY);
 let protocol = null;
 // a column's unit from the run folder's schema (GET /protocol: units), e.g. unit("shoe_c") → "°C"
@@ -140,7 +142,11 @@ class Chart {
       ],
       hooks: { draw: [(u) => this.overlay(u)] },
     }, this.data(), container);
-    window.addEventListener("resize", () => this.plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: 420 }));
+    const resize = () => this.plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: 420 });
+    if (resizers.has(container)) window.removeEventListener("resize", resizers.get(container));
+    resizers.set(container, resize);
+    window.addEventListener("resize", resize);
+    stats.resizeListeners = resizers.size;
   }
 
   range(lo, hi) {
@@ -213,10 +219,20 @@ class Chart {
   }
 }
 
+const EVENTS_SHOWN = 500;   // the newest; the run's events.csv has them all
+
 function addEvent(list, e) {
   const item = element("li", `${clock(e.t_s)}  ${e.kind}: ${e.message}`, e.kind);
   list.prepend(item);
-  while (list.children.length > 500) list.lastChild.remove();
+  while (list.children.length > EVENTS_SHOWN) list.lastChild.remove();
+}
+
+// a run's phases and other events as one list in time order (phases first at a tie: they open what follows)
+function addEvents(list, phases, events) {
+  phases.map((p) => ({ t_s: p.t_s, kind: "phase", message: p.phase, order: 0 }))
+    .concat(events.map((e) => ({ ...e, order: 1 })))
+    .sort((a, b) => a.t_s - b.t_s || a.order - b.order)
+    .forEach((e) => addEvent(list, e));
 }
 
 // -- live view --------------------------------------------------------------------------------
@@ -238,8 +254,7 @@ async function follow(runId) {
       c.trace.load(d.series);
       c.marks = d.phases.map((p) => ({ t_s: p.t_s, label: p.phase }))
         .concat(d.events.filter((e) => MARKED.has(e.kind)).map((e) => ({ t_s: e.t_s, label: e.kind, fault: true })));
-      d.phases.forEach((p) => addEvent(events, { t_s: p.t_s, kind: "phase", message: p.phase }));
-      d.events.forEach((e) => addEvent(events, e));
+      addEvents(events, d.phases, d.events);
       c.prediction = d.prediction;
     } else if (kind === "thermocouples" || kind === "thermal") {
       c.trace.hold(d);
@@ -304,6 +319,7 @@ function showProgress(rig) {
   bar.replaceChildren(...parts.map(([name, from, length]) => {
     const cell = element("div");
     cell.style.width = `${(100 * length) / total}%`;
+    cell.title = `${name}: ${hours(length)}`;   // a label too long for its part is cut, and its whole name is here
     const fill = element("i");
     fill.style.width = `${Math.min(Math.max((t - from) / length, 0), 1) * 100}%`;
     cell.append(fill, element("span", name));
@@ -311,7 +327,10 @@ function showProgress(rig) {
   }));
   const left = Math.max(total - t, 0), speed = rig.clock.simulated ? rig.clock.speed : 1;
   const eta = new Date(Date.now() + (left / speed) * 1000).toLocaleTimeString();
-  $("#progress-text").textContent = `${rig.phase}: ${hours(t)} done, ${hours(left)} left of ${hours(total)} ` +
+  const phaseLength = { "free-roll": free, braking }[rig.phase], inPhase = rig.phase_t_s || 0;
+  const phase = phaseLength === undefined ? `${rig.phase} (set-up)`
+    : `${rig.phase}: ${hours(inPhase)} of ${hours(phaseLength)} done, ${hours(Math.max(phaseLength - inPhase, 0))} left`;
+  $("#progress-text").textContent = `${phase} · the whole test: ${hours(t)} of ${hours(total)} ` +
     `(${Math.min(100, (100 * t) / total).toFixed(0)} %), ends about ${eta}`;
 }
 
@@ -458,8 +477,7 @@ async function showRun(runId) {
   chart.schedule();
   const events = $("#run-events");
   events.replaceChildren();
-  view.phases.map((p) => ({ t_s: p.t_s, kind: "phase", message: p.phase })).concat(view.events)
-    .sort((a, b) => a.t_s - b.t_s).forEach((e) => addEvent(events, e));
+  addEvents(events, view.phases, view.events);
   const top = files.filter((f) => !f.name.includes("/")), camera = files.filter((f) => f.name.includes("/"));
   const list = $("#run-files");
   list.replaceChildren(...top.map((f) => fileLink(meta.id, f)));
@@ -500,7 +518,19 @@ async function logIn(candidate) {
   return true;
 }
 
+// a link with the token (#token=…): kept for the session and taken out of the address bar; true if there was one
+function takeToken() {
+  const fragment = location.hash.match(/^#token=(.+)$/);
+  if (!fragment) return false;
+  token = decodeURIComponent(fragment[1]);
+  history.replaceState(null, "", location.pathname);
+  return true;
+}
+
 async function route() {
+  if (takeToken()) {   // the link opened in a tab already on another page: log in with it, then the live view
+    if (!(await logIn(token))) return;
+  }
   if (!token) return;
   const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/);
   $("#live-view").hidden = hash !== "" && hash !== "#";
@@ -516,11 +546,7 @@ async function route() {
 }
 
 async function main() {
-  const fragment = location.hash.match(/^#token=(.+)$/);
-  if (fragment) {   // a link with the token: kept for the session, taken out of the address bar
-    token = decodeURIComponent(fragment[1]);
-    history.replaceState(null, "", location.pathname);
-  }
+  takeToken();
   $("#login-form").addEventListener("submit", async (e) => {
     e.preventDefault();
     if (await logIn($("#token").value.trim())) route();
