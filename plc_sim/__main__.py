@@ -16,12 +16,14 @@ import dataclasses
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, WireConfig
 from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels
 
 from .clock import ScaledClock
 from .rig import SimOptions, SimulatedRig, scaled_camera
+from .rig_toml import rig_toml
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--status-every", type=float, default=10.0, metavar="S", help="real seconds between lines")
+    parser.add_argument("--rig-toml", metavar="FILE", help="write a rig.toml pointing rig-daq at this simulator "
+                                                          "(needs --can-interface socketcand)")
     args = parser.parse_args(argv)
     try:
         width, height = (int(v) for v in args.camera_size.lower().split("x"))
@@ -48,6 +52,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--camera-size must look like 640x480, got {args.camera_size!r}")
     if args.speed <= 0:
         parser.error("--speed must be > 0")
+    if args.rig_toml and args.can_interface != "socketcand":
+        parser.error("--rig-toml: another process reaches the CAN frames over socketcand only: add "
+                     "--can-interface socketcand --can-channel PORT")
+    if args.can_interface == "socketcand" and not args.can_channel.isdigit():
+        parser.error(f"--can-channel is the TCP port of socketcand, got {args.can_channel!r}")
     camera = scaled_camera(CameraConfig(export_dir=args.export_dir), width, height)
     config = WireConfig(plc=PlcConfig(host=args.bind, port=args.s7_port),
                        loadcell=LoadCellConfig(host=args.bind, port=args.modbus_port),
@@ -67,6 +76,11 @@ def main(argv: list[str] | None = None) -> int:
           f"Modbus on 127.0.0.1:{args.modbus_port}, exports in {args.export_dir}, "
           f"CAN {args.can_interface}:{args.can_channel}. Ctrl-C stops.", flush=True)
     print(f"plc_sim: camera geometry {dataclasses.asdict(camera)}", flush=True)
+    if args.rig_toml:
+        host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
+        Path(args.rig_toml).write_text(rig_toml(host, args.s7_port, args.modbus_port, int(args.can_channel), camera))
+        print(f"plc_sim: wrote {args.rig_toml}: rig-daq check --config {args.rig_toml}; rig-daq run --config "
+              f"{args.rig_toml} …", flush=True)
     try:
         while not done.wait(args.status_every):
             p = rig.plant

@@ -59,29 +59,12 @@ class StepClock:
 
 
 def standalone_rig_toml(path, s7, modbus, can_port, export_dir, plc="", can="", tail=""):
-    """A rig.toml pointing the drivers at `python -m plc_sim` (160×120 camera, socketcand CAN);
-    ``plc`` and ``can`` add lines to those sections, ``tail`` whole sections at the end."""
+    """A rig.toml pointing the drivers at `python -m plc_sim` (160×120 camera, socketcand CAN), as
+    its --rig-toml writes it; ``plc`` and ``can`` add lines to those sections, ``tail`` whole sections."""
     from drivers.config import CameraConfig
     from plc_sim.rig import scaled_camera
+    from plc_sim.rig_toml import rig_toml
 
     cam = scaled_camera(CameraConfig(export_dir=str(export_dir)), 160, 120)
-    path.write_text(f"""[plc]
-host = "127.0.0.1"
-port = {s7}
-read_timeout_s = 0.5
-{plc}
-[loadcell]
-host = "127.0.0.1"
-port = {modbus}
-[can_thermocouples]
-interface = "socketcand"
-channel = "can0"
-options = {{ host = "127.0.0.1", port = {can_port} }}
-{can}
-[camera]
-export_dir = "{export_dir}"
-line_l1 = {[list(p) for p in cam.line_l1]}
-region_a1 = {list(cam.region_a1)}
-region_a2 = {list(cam.region_a2)}
-{tail}""")
+    path.write_text(rig_toml("127.0.0.1", s7, modbus, can_port, cam, plc, can, tail))
     return path

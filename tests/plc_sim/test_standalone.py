@@ -54,6 +54,34 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
     assert "single-steel rig at 4× real time" in out and "t=" in out
 
 
+def test_the_rig_toml_it_writes_passes_rig_daqs_check(tmp_path):
+    """README's demo: `python -m plc_sim … --rig-toml rig.toml`, then `rig-daq check --config rig.toml`."""
+    toml = tmp_path / "rig.toml"
+    refused = subprocess.run([sys.executable, "-m", "plc_sim", "--rig-toml", str(toml)], capture_output=True,
+                             text=True, timeout=60)
+    assert refused.returncode == 2 and "--can-interface socketcand" in refused.stderr and not toml.exists()
+    proc = subprocess.Popen([sys.executable, "-m", "plc_sim", "--s7-port", str(free_port()), "--modbus-port",
+                             str(free_port()), "--export-dir", str(tmp_path / "camera"), "--camera-size", "160x120",
+                             "--can-interface", "socketcand", "--can-channel", str(free_port()), "--speed", "60",
+                             "--rig-toml", str(toml)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if "wrote" in line:
+                break
+        assert toml.exists(), proc.stderr.read() if proc.poll() is not None else "no rig.toml"
+        deadline = time.monotonic() + 30
+        while not list((tmp_path / "camera").glob("IR_*.jpg")):   # the first export
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        check = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1",
+                                "--data-dir", str(tmp_path / "runs")], capture_output=True, text=True, timeout=120)
+        assert check.returncode == 0, check.stdout + check.stderr
+        assert check.stdout.count("✓") == 5
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=20)
+
+
 def test_lockstep_clock_advances_exactly(sim_config):
     with make_rig(sim_config) as rig:
         clock = SimClock(rig)
