@@ -87,7 +87,16 @@ class ServiceConfig:
     data_dir: str = "runs"
     host: str = "127.0.0.1"
     port: int = setting(8000, 1, 65535)
-    token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins
+    token: str | None = None                 # RIG_DAQ_TOKEN in the environment wins: an admin
+    users_file: str | None = None            # named users (rig-daq users); default users.json beside data_dir
+    tls_cert: str | None = None              # PEM certificate (chain) and its key: HTTPS through uvicorn
+    tls_key: str | None = None
+
+    def users_path(self, data_dir: str | Path | None = None) -> Path:
+        """The users file: users_file, else users.json beside the data folder (``data_dir`` or data_dir's)."""
+        if self.users_file:
+            return Path(self.users_file)
+        return Path(data_dir if data_dir is not None else self.data_dir).resolve().parent / "users.json"
 
 
 RIG_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$")

@@ -167,6 +167,10 @@ class RunMeta:
     source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
     rig: str = _key("the rig's name ([rig] name, --rig; default the host name): its folder in the store", "")
     operator: str = _key("the person at the rig (typed at the start)", "")
+    started_by: str | None = _key("who started the test: the service's signed-in user, or the login that ran "
+                                  "`rig-daq run`", optional=True)
+    aborted_by: str | None = _key("who asked for the safe stop, when a person did (REST abort, Ctrl-C)",
+                                  optional=True)
     notes: str = _key("free text", "")
     wheel: str = _key("wheel configuration (rig-daq model params --wheel …)", "")
     setpoints: dict = _key("speed_kmh, axle_force_n, braking_power_w, free_roll_power_w (found at the end of the "

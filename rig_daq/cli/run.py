@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import getpass
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
@@ -94,6 +96,14 @@ def _summary(meta: dict, folder: Path) -> None:
 SIGNALS = {signal.SIGINT: "operator interrupt", signal.SIGTERM: "terminated (SIGTERM)"}
 
 
+def _login() -> str:
+    """Who runs `rig-daq run`: the login name (run.json's started_by)."""
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):   # no name for this uid (a container)
+        return f"uid {os.getuid()}" if hasattr(os, "getuid") else "unknown"
+
+
 @contextmanager
 def signals_abort(abort: Callable[[str], None]) -> Iterator[None]:
     """Ctrl-C and SIGTERM ask the test to stop safely, as the REST abort does, instead of raising
@@ -149,10 +159,12 @@ def _run(args: argparse.Namespace) -> int:
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
     try:
         with rig.open(filled, drills) as session:
-            test = AlpineTest(session.io, request, args.out, progress=progress, meta=session.meta,
-                              hooks=session.hooks, store=store)
+            login = _login()
+            test = AlpineTest(session.io, request, args.out, progress=progress,
+                              meta={**session.meta, "started_by": login}, hooks=session.hooks, store=store)
             test.tell = progress.event
-            with signals_abort(test.abort):
+            with signals_abort(lambda reason: test.abort(reason, by=login if reason == SIGNALS[signal.SIGINT]
+                                                            else None)):   # Ctrl-C is a person; SIGTERM may not be
                 result = test.run()
     except PlcError as exc:
         progress.close()

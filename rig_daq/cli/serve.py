@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import secrets
+import ssl
 import sys
 from pathlib import Path
 
@@ -32,6 +33,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                                                  "else the host name)")
     p.add_argument("--store", type=Path, metavar="DIR", help="the lab's store finished runs are published to "
                                                              "(default: [store] root)")
+    p.add_argument("--users", type=Path, metavar="FILE", help="named users (rig-daq users …; default: [service] "
+                                                                 "users_file, else users.json beside the data folder)")
+    p.add_argument("--tls-cert", type=Path, metavar="FILE", help="PEM certificate (chain): serve HTTPS "
+                                                                  "(default: [service] tls_cert)")
+    p.add_argument("--tls-key", type=Path, metavar="FILE", help="its PEM key (default: [service] tls_key)")
     p.set_defaults(handler=_serve, prog=p.prog)
 
     for name, helptext, handler in (("start", "start a test on a running server", _start),
@@ -40,6 +46,8 @@ def register(commands: argparse._SubParsersAction) -> None:
                                     ("watch", "live phase and temperatures of a test", _watch)):
         c = commands.add_parser(name, help=helptext, description=helptext + " (token from RIG_DAQ_TOKEN)")
         c.add_argument("--url", default=os.environ.get("RIG_DAQ_URL", DEFAULT_URL), help=f"default {DEFAULT_URL}")
+        c.add_argument("--ca", type=Path, metavar="FILE", help="the lab's CA certificate (PEM), for an https:// URL "
+                                                               "whose certificate it signed")
         c.set_defaults(handler=handler, prog=c.prog)
         if name == "start":
             c.add_argument("--wheel", required=True)
@@ -62,36 +70,58 @@ def _serve(args: argparse.Namespace) -> int:
 
     from rig_daq.service.app import create_app
     from rig_daq.service.manager import RunManager
+    from rig_daq.service.tls import check_pair, loopback
+    from rig_daq.service.users import Directory, UsersError
 
     config = with_store(with_rig(load_config(args.config) if args.config else RigConfig(), args.rig), args.store)
     if not args.sim and args.config is None:
         raise ValueError("give --config rig.toml for the lab rig, or --sim for the simulator")
     if args.speed <= 0:
         raise ValueError(f"--speed must be > 0, got {args.speed}")
-    token = os.environ.get("RIG_DAQ_TOKEN") or config.service.token
-    if not token:
+    service = config.service
+    host, port = args.host or service.host, args.port or service.port
+    data_dir = args.data_dir or Path(service.data_dir)
+    users_file = args.users or service.users_path(args.data_dir)
+    cert, key = args.tls_cert or service.tls_cert, args.tls_key or service.tls_key
+    if (cert is None) != (key is None):
+        raise ValueError("TLS needs both --tls-cert and --tls-key (or [service] tls_cert and tls_key)")
+    if cert is not None:
+        expires = check_pair(cert, key)
+        print(f"rig-daq serve: HTTPS with {cert} (valid until {expires:%Y-%m-%d})", flush=True)
+    token = os.environ.get("RIG_DAQ_TOKEN") or service.token
+    try:
+        directory = Directory(users_file, token)
+    except UsersError as exc:
+        raise ValueError(f"users file: {exc}") from None
+    if directory.empty:
         if not args.sim:
-            raise ValueError("no token: set RIG_DAQ_TOKEN or [service] token in the config (the rig is not "
-                             "served without one)")
+            raise ValueError(f"no one can sign in: add users (rig-daq users add NAME --role admin --file "
+                             f"{users_file}) or set RIG_DAQ_TOKEN / [service] token (the rig is not served without)")
         token = secrets.token_urlsafe(24)
+        directory.service_token = token
         print(f"rig-daq serve: simulator token {token}  (export RIG_DAQ_TOKEN={token})", flush=True)
-    host, port = args.host or config.service.host, args.port or config.service.port
-    data_dir = args.data_dir or Path(config.service.data_dir)
+    warnings = [] if cert is not None or loopback(host) else [
+        f"serving plain HTTP on {host}, beyond this machine: tokens cross the network readable; give --tls-cert "
+        "and --tls-key"]
+    for warning in warnings:
+        print(f"rig-daq serve: warning: {warning}", flush=True)
     manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None,
                          config_path=None if args.config is None else str(args.config))
     for run in manager.interrupted:
         print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
     rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
-    print(f"rig-daq serve: http://{host}:{port} ({rig}), runs in {data_dir}", flush=True)
-    if args.sim:   # the fragment stays in the browser: it never reaches the server or its logs
-        print(f"rig-daq serve: dashboard http://{host}:{port}/#token={token}", flush=True)
+    scheme = "https" if cert is not None else "http"
+    print(f"rig-daq serve: {scheme}://{host}:{port} ({rig}), runs in {data_dir}, users in {users_file}", flush=True)
+    if args.sim and directory.service_token:   # the fragment stays in the browser: never in the server's logs
+        print(f"rig-daq serve: dashboard {scheme}://{host}:{port}/#token={directory.service_token}", flush=True)
     else:
-        print(f"rig-daq serve: dashboard http://{host}:{port}/ (log in with the service token)", flush=True)
+        print(f"rig-daq serve: dashboard {scheme}://{host}:{port}/ (sign in with your token)", flush=True)
     # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
     sys.setswitchinterval(0.001)
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first
-    uvicorn.run(create_app(manager, token), host=host, port=port, log_level="warning",
-                timeout_graceful_shutdown=5)   # open streams must not hold the shutdown up
+    uvicorn.run(create_app(manager, directory, warnings), host=host, port=port, log_level="warning",
+                timeout_graceful_shutdown=5,   # open streams must not hold the shutdown up
+                ssl_certfile=None if cert is None else str(cert), ssl_keyfile=None if key is None else str(key))
     return 0
 
 
@@ -100,8 +130,12 @@ def _client(args: argparse.Namespace):
 
     token = os.environ.get("RIG_DAQ_TOKEN")
     if not token:
-        raise ValueError("set RIG_DAQ_TOKEN to the server's token")
-    return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=10.0)
+        raise ValueError("set RIG_DAQ_TOKEN to your token (rig-daq users add … made it, or the server's)")
+    if args.ca is not None and not args.ca.is_file():
+        raise ValueError(f"--ca {args.ca}: no such file")
+    verify = ssl.create_default_context(cafile=str(args.ca)) if args.ca is not None else True
+    return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=10.0,
+                        verify=verify)
 
 
 def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | list | None:
@@ -116,7 +150,7 @@ def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | 
         detail = response.json().get("detail", response.text) if response.headers.get("content-type", "").startswith(
             "application/json") else response.text
         print(f"{args.prog}: error: {response.status_code}: {detail}", file=sys.stderr)
-        raise SystemExit(2 if response.status_code in (401, 404, 409, 422) else 1)
+        raise SystemExit(2 if response.status_code in (401, 403, 404, 409, 422, 429) else 1)
     return response.json()
 
 

@@ -76,6 +76,8 @@ class AlpineTest:
                     "raised": self.limits.raised, "override": self.limits.override},
             software_version=__version__, phase=Phase.IDLE.value, **(meta or {})))
         self.folder.on_event = self._tell_event
+        if self.folder.meta.get("started_by"):
+            self.folder.event(0.0, "operator", f"started by {self.folder.meta['started_by']}")
         if self.limits.raised:
             self.folder.event(0.0, "info", f"limits raised above the protocol's: brake {self.limits.brake_c:g} °C, "
                                            f"tyre {self.limits.tyre_c:g} °C; reason: {self.limits.override}")
@@ -99,6 +101,7 @@ class AlpineTest:
         self._loss_slope_w_per_c = 0.0
         self._loss_reference_c: float | None = None
         self._requested_abort: str | None = None
+        self._aborted_by: str | None = None
         self.prediction: dict[str, Any] | None = None
         self._predictor: Predictor | None = None
         self._predicted_at = -math.inf
@@ -141,8 +144,11 @@ class AlpineTest:
         if self.tell is not None:
             self.tell(t_s, kind, message)
 
-    def abort(self, reason: str = "operator") -> None:
-        """Ask a running test to stop safely (from another thread); acted on within a second."""
+    def abort(self, reason: str = "operator", by: str | None = None) -> None:
+        """Ask a running test to stop safely (from another thread); acted on within a second.
+        ``by``: the person who asked (run.json's aborted_by, and an event)."""
+        if by is not None and self._requested_abort is None and not self.stopping:
+            self._aborted_by = by
         self._requested_abort = reason
 
     def _sequence(self) -> None:
@@ -272,6 +278,9 @@ class AlpineTest:
         for hook in self.hooks:
             hook(self)
         if self._requested_abort and not self.stopping:
+            if self._aborted_by is not None:
+                self.folder.save(aborted_by=self._aborted_by)
+                self.folder.event(self.t, "operator", f"safe stop asked for by {self._aborted_by}")
             raise Abort(self._requested_abort, "operator")
         if self.progress is not None:
             self.progress(self.status())

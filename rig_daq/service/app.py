@@ -6,7 +6,6 @@ No `from __future__ import annotations` here: FastAPI reads these annotations at
 import asyncio
 import json
 import math
-import secrets
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -26,8 +25,11 @@ from rig_daq.store import StoreError
 from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
 from rig_daq.thermal import all_wheels
 
+from .access import OPEN, RULES, AuditLog, SignInGuard
+from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import Busy, RunManager
+from .users import Directory, User, UsersError
 
 STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
 MAX_POINTS = 20000
@@ -67,6 +69,11 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
     return RunRequest
 
 
+class NewUser(BaseModel):
+    name: str = Field(description="1–64 letters, digits, _ . @ -")
+    role: Literal["viewer", "operator", "admin"]
+
+
 class Created(BaseModel):
     id: str
     url: str
@@ -89,8 +96,36 @@ def sse(kind: str, data: dict[str, Any]) -> str:
     return f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
 
 
-def create_app(manager: RunManager, token: str) -> FastAPI:
+def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None) -> FastAPI:
+    """``users``: who a token is (a bare string: the one service token, an admin); ``warnings``:
+    said in /health (plain HTTP beyond loopback)."""
     manager.broadcaster.encode = sse
+    directory = Directory(None, users) if isinstance(users, str) else users
+    guard, audit = SignInGuard(), AuditLog(manager.data_dir / "audit.jsonl")
+
+    async def signed_in(request: Request,
+                        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> User | None:
+        """The one check, read from access.ACCESS by the route's method and path."""
+        route = request.scope.get("route")
+        method = "GET" if request.method == "HEAD" else request.method
+        role = RULES[(method, route.path)]   # a route missing from the table fails loudly (tests/service/test_access)
+        if role == OPEN:
+            return None
+        address = request.client.host if request.client else "unknown"
+        wait = guard.blocked_for_s(address)
+        if wait > 0:
+            raise HTTPException(429, f"too many failed sign-ins from {address}: try again in {wait:.0f} s",
+                                headers={"Retry-After": str(int(wait) + 1)})
+        user = directory.who(credentials.credentials) if credentials is not None else None
+        if user is None:
+            if credentials is not None:   # a token that is no one's: a failed sign-in (none at all is not one)
+                guard.failed(address)
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
+                                headers={"WWW-Authenticate": "Bearer"})
+        request.state.user, request.state.token = user, credentials.credentials
+        if not user.may(role):
+            raise HTTPException(403, f"{user.name} is a {user.role}: {method} {route.path} needs {role} or above")
+        return user
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):  # noqa: ANN202
@@ -100,41 +135,68 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         if stopped is not None:
             print(f"rig-daq serve: run {stopped['id']} stopped safely: {stopped.get('outcome')}", flush=True)
 
-    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan,
+    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)],
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
-                              "<token>`.")
+                              "<token>`; what each role may call is README's table (rig_daq.service.access).")
     app.add_middleware(BodyLimit)
+    app.add_middleware(Audited, audit=audit)
+    app.add_middleware(SecurityHeaders)
 
     @app.exception_handler(RequestError)
     async def refused(request: Request, exc: RequestError) -> JSONResponse:
         """A request the rig cannot run: the reasons as ever, and each by its field for a form."""
         return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
-    async def authorised(credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> None:
-        if credentials is None or not secrets.compare_digest(credentials.credentials.encode(), token.encode()):
-            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
-                                headers={"WWW-Authenticate": "Bearer"})
-
-    auth = [Depends(authorised)]
     RunRequest = run_request_model(manager.config.protocol)   # noqa: N806 (a model class, built per config)
 
     # Cheap reads are async: answered on the event loop, without a hop through the thread pool.
     @app.get("/health")
     async def health() -> dict[str, Any]:
         store = None if manager.store is None else {"not_published": len(manager.sync_problems)}   # no paths: no token
-        return {"status": "ok", "version": __version__, "store": store}
+        return {"status": "ok", "version": __version__, "store": store, "warnings": list(warnings or [])}
 
-    @app.get("/rig", dependencies=auth)
+    @app.get("/whoami")
+    async def whoami(request: Request) -> dict[str, str]:
+        user = request.state.user
+        return {"name": user.name, "role": user.role}
+
+    @app.get("/users")
+    def list_users() -> list[dict[str, str]]:
+        return _users(lambda f: f.list())
+
+    @app.post("/users", status_code=201)
+    def add_user(body: NewUser) -> dict[str, str]:
+        """A new user; its token is in this answer and nowhere else."""
+        return {"name": body.name, "role": body.role, "token": _users(lambda f: f.add(body.name, body.role))}
+
+    @app.delete("/users/{name}")
+    def remove_user(name: str) -> dict[str, str]:
+        _users(lambda f: f.remove(name))
+        return {"removed": name}
+
+    @app.post("/users/{name}/token")
+    def new_token(name: str) -> dict[str, str]:
+        return {"name": name, "token": _users(lambda f: f.new_token(name))}
+
+    def _users(change: Any) -> Any:
+        if directory.file is None:
+            raise HTTPException(409, "this service has no users file: start it with --users FILE")
+        try:
+            return change(directory.file)
+        except UsersError as exc:
+            raise HTTPException(422, str(exc)) from None
+
+    @app.get("/rig")
     async def rig() -> dict[str, Any]:
         return _clean(manager.rig_state())
 
-    @app.post("/runs", status_code=201, response_model=Created, dependencies=auth,
+    @app.post("/runs", status_code=201, response_model=Created,
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
     def start(body: RunRequest, request: Request) -> Created:
         try:
             fields = body.model_dump()
             test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
-            meta = manager.start(test_request, fields["faults"])
+            meta = manager.start(test_request, fields["faults"], by=request.state.user)
         except Busy as exc:
             raise HTTPException(409, str(exc)) from None
         except OSError as exc:
@@ -142,39 +204,39 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])),
                        expected=_clean(manager.expected(test_request)))
 
-    @app.get("/runs", dependencies=auth)
+    @app.get("/runs")
     def runs() -> list[dict[str, Any]]:
         return _clean(manager.runs())
 
-    @app.get("/runs/{run_id}", dependencies=auth, responses={404: {"description": "no such run"}})
+    @app.get("/runs/{run_id}", responses={404: {"description": "no such run"}})
     def get_run(run_id: str) -> dict[str, Any]:
         meta = manager.run(run_id)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
         return _clean(meta)
 
-    @app.post("/runs/{run_id}/abort", dependencies=auth, responses={404: {"description": "no such run"}})
-    def abort(run_id: str) -> dict[str, Any]:
-        meta = manager.abort(run_id)
+    @app.post("/runs/{run_id}/abort", responses={404: {"description": "no such run"}})
+    def abort(run_id: str, request: Request) -> dict[str, Any]:
+        meta = manager.abort(run_id, by=request.state.user)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
         return _clean(meta)
 
-    @app.get("/runs/{run_id}/files/{name:path}", dependencies=auth, responses={404: {"description": "no such file"}})
+    @app.get("/runs/{run_id}/files/{name:path}", responses={404: {"description": "no such file"}})
     def download(run_id: str, name: str) -> FileResponse:
         path = manager.file(run_id, name)
         if path is None:
             raise HTTPException(404, f"no file {name!r} in run {run_id!r}")
         return FileResponse(path, filename=path.name)
 
-    @app.get("/runs/{run_id}/files", dependencies=auth, responses={404: {"description": "no such run"}})
+    @app.get("/runs/{run_id}/files", responses={404: {"description": "no such run"}})
     def files(run_id: str) -> list[dict[str, Any]]:
         listing = manager.files(run_id)
         if listing is None:
             raise HTTPException(404, f"no run {run_id!r}")
         return listing
 
-    @app.get("/runs/{run_id}/series", dependencies=auth, responses={404: {"description": "no such run"}})
+    @app.get("/runs/{run_id}/series", responses={404: {"description": "no such run"}})
     def series(run_id: str, points: Annotated[int, Query(ge=2, le=MAX_POINTS)] = 3000) -> dict[str, Any]:
         """The run's plot series from its files, one row a second thinned to at most ``points``."""
         view = manager.series(run_id, points)
@@ -182,7 +244,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
             raise HTTPException(404, f"no run {run_id!r}")
         return _clean(view)
 
-    @app.get("/runs/{run_id}/stream", dependencies=auth, responses={404: {"description": "no such run"}})
+    @app.get("/runs/{run_id}/stream", responses={404: {"description": "no such run"}})
     async def stream(run_id: str, request: Request,
                      points: Annotated[int | None, Query(ge=2, le=MAX_POINTS, description=(
                          "first a `history` event: the run so far, one row a second thinned to at most this "
@@ -210,7 +272,10 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
             if cursor is None:
                 yield sse("end", meta)
                 return
+            user, token = request.state.user, request.state.token
             while not await request.is_disconnected():
+                if not directory.still(user, token):   # removed, or given a new token: the stream ends
+                    return
                 items = cursor.take(STREAM_BATCH)
                 ended = any(text.startswith(END) for text in items)
                 if items:
@@ -230,13 +295,13 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         """The lab dashboard: the page needs no token, every data call it makes does."""
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
 
-    @app.get("/expected", dependencies=auth, responses={422: {"description": "invalid request"}})
+    @app.get("/expected", responses={422: {"description": "invalid request"}})
     def expected(wheel: str, braking_power_w: float, braking_h: float | None = None) -> Any:
         """What the thermal model expects of a test before it is started (the start form asks as it is
         filled in). A model estimate, not a safety function."""
         return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
 
-    @app.get("/catalog/runs", dependencies=auth, responses={422: {"description": "a bad filter"},
+    @app.get("/catalog/runs", responses={422: {"description": "a bad filter"},
                                                            503: {"description": "the store cannot be read"}})
     def catalog_runs(rig: str | None = None, wheel: str | None = None, braking_power_w: float | None = None,
                      outcome: str | None = None, source: str | None = None, since: str | None = None,
@@ -250,7 +315,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
         sql = f"SELECT * EXCLUDE (folder) FROM runs {where} ORDER BY started_utc DESC NULLS LAST"
         return _catalog(sql, params, max(1, min(limit, CATALOG_MAX_ROWS)))
 
-    @app.post("/catalog/sql", dependencies=auth, responses={400: {"description": "not one SELECT, or refused"},
+    @app.post("/catalog/sql", responses={400: {"description": "not one SELECT, or refused"},
                                                             503: {"description": "the store cannot be read"}})
     def catalog_sql(body: SqlRequest) -> dict[str, Any]:
         """One read-only SELECT over the views runs, plc, thermocouples, loadcell, thermal and events.
@@ -267,7 +332,7 @@ def create_app(manager: RunManager, token: str) -> FastAPI:
             raise HTTPException(503, str(exc)) from None
         return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated}
 
-    @app.get("/protocol", dependencies=auth)
+    @app.get("/protocol")
     async def protocol() -> dict[str, Any]:
         """What a start form needs: wheels, bounds and defaults, the limits, the clock, and each column's
         unit (the run folder's schema)."""

@@ -73,7 +73,7 @@ class RunManager:
         self._series: dict[tuple[str, int], dict[str, Any]] = {}   # finished runs' plot series
 
     # -- runs ---------------------------------------------------------------------------------
-    def start(self, request: TestRequest, faults: list[str] | None = None) -> dict[str, Any]:
+    def start(self, request: TestRequest, faults: list[str] | None = None, by: Any = None) -> dict[str, Any]:
         """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise. A rig
         that does not open within ``start_timeout_s`` is a TimeoutError, and nothing starts later.
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
@@ -85,7 +85,8 @@ class RunManager:
                            else "the rig is still busy with the start before (opening or closing)")
             start = _Start()
             self.test = None
-            self._thread = threading.Thread(target=self._run, args=(request, drills, start),
+            started_by = None if by is None else f"{by.name} ({by.role})"
+            self._thread = threading.Thread(target=self._run, args=(request, drills, start, started_by),
                                             name="alpine-test", daemon=True)
             self._thread.start()
         if not start.ready.wait(timeout=self.start_timeout_s) and start.cancel():
@@ -95,15 +96,16 @@ class RunManager:
         assert start.meta is not None
         return start.meta
 
-    def _run(self, request: TestRequest, drills: list[Any], start: _Start) -> None:
+    def _run(self, request: TestRequest, drills: list[Any], start: _Start, started_by: str | None = None) -> None:
         try:
             with self.rig.open(request, drills) as session:
                 with start.lock:   # the caller gave up waiting: close the rig, start nothing
                     if start.cancelled:
                         return
                     self.broadcaster.reset()
+                    meta = {**session.meta, **({"started_by": started_by} if started_by else {})}
                     test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
-                                      progress=self._remember, meta=session.meta, hooks=session.hooks,
+                                      progress=self._remember, meta=meta, hooks=session.hooks,
                                       store=self.store)
                     self.test = test
                     start.meta = dict(test.folder.meta)
@@ -148,11 +150,12 @@ class RunManager:
     def active(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def abort(self, run_id: str) -> dict[str, Any] | None:
-        """Safe stop now (reason "operator"); idempotent. None when there is no such run."""
+    def abort(self, run_id: str, by: Any = None) -> dict[str, Any] | None:
+        """Safe stop now (reason "operator"); idempotent. None when there is no such run. ``by``: the
+        signed-in user who asked."""
         test = self.test
         if test is not None and test.folder.meta["id"] == run_id and self.active:
-            test.abort("operator")
+            test.abort("operator", by=None if by is None else f"{by.name} ({by.role})")
             return {**dict(test.folder.meta), "abort_requested": True}
         return read_run(self.data_dir / run_id) if run_id and (self.data_dir / run_id).is_dir() else None
 

@@ -515,6 +515,15 @@ async function logIn(candidate) {
   $("#login").hidden = true;
   $("#logout").hidden = false;
   fillForm();
+  try {   // what this user may do: a viewer sees no start form, but may abort (a safe stop is everyone's)
+    const me = await apiJson("/whoami");
+    const operator = me.role === "operator" || me.role === "admin";
+    $("#whoami").textContent = `${me.name} (${me.role})`;
+    $("#start-form").hidden = $("#start-title").hidden = !operator;
+    $("#viewer-note").hidden = operator;
+  } catch (err) {
+    if (err instanceof AuthError) return false;
+  }
   return true;
 }
 

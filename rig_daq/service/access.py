@@ -1,0 +1,100 @@
+"""Who may call what: the one table (README prints it), the sign-in check that reads it, the
+slowing of failed sign-ins per address, and the audit log of every control and user request."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import deque
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from .users import ROLES, User
+
+OPEN = "anyone"   # no token: the page itself and /health
+# (method, path as routed, the least role that may call it, what it is). Abort is every signed-in
+# user's: a safe stop is never refused to someone watching the rig.
+ACCESS: tuple[tuple[str, str, str, str], ...] = (
+    ("GET", "/health", OPEN, "liveness, version, warnings"),
+    ("GET", "/", OPEN, "the dashboard page (its data calls need a token)"),
+    ("GET", "/whoami", "viewer", "the signed-in user and role"),
+    ("GET", "/rig", "viewer", "the rig's state and readings"),
+    ("GET", "/protocol", "viewer", "what a start form needs"),
+    ("GET", "/expected", "viewer", "the model's expectation of a test"),
+    ("GET", "/runs", "viewer", "the runs"),
+    ("GET", "/runs/{run_id}", "viewer", "one run"),
+    ("GET", "/runs/{run_id}/files", "viewer", "a run's files"),
+    ("GET", "/runs/{run_id}/files/{name:path}", "viewer", "one file of a run"),
+    ("GET", "/runs/{run_id}/series", "viewer", "a run's plot series"),
+    ("GET", "/runs/{run_id}/stream", "viewer", "a run's live stream"),
+    ("GET", "/catalog/runs", "viewer", "the stored runs"),
+    ("POST", "/catalog/sql", "viewer", "a read-only query of the store"),
+    ("POST", "/runs", "operator", "start a test (and fault drills on the simulator)"),
+    ("POST", "/runs/{run_id}/abort", "viewer", "safe stop of a test"),
+    ("GET", "/users", "admin", "the users"),
+    ("POST", "/users", "admin", "make a user (its token is shown once)"),
+    ("DELETE", "/users/{name}", "admin", "remove a user"),
+    ("POST", "/users/{name}/token", "admin", "a new token for a user (the old one dies)"),
+)
+RULES = {(method, path): role for method, path, role, _ in ACCESS}
+FAILURES_ALLOWED, FAILURE_WINDOW_S, BLOCKED_S = 10, 60.0, 60.0
+
+
+def markdown() -> str:
+    """The table as README shows it."""
+    lines = ["| endpoint | what | " + " | ".join(ROLES) + " |", "|---|---|" + "---|" * len(ROLES)]
+    for method, path, role, what in ACCESS:
+        marks = " | ".join("●" if role == OPEN or ROLES.index(r) >= ROLES.index(role) else "" for r in ROLES)
+        lines.append(f"| `{method} {path}` | {what}{' (no token)' if role == OPEN else ''} | {marks} |")
+    return "\n".join(lines)
+
+
+def allowed(user: User | None, method: str, path: str) -> bool:
+    role = RULES[(method, path)]
+    return role == OPEN or (user is not None and user.may(role))
+
+
+class SignInGuard:
+    """Failed sign-ins per address: after FAILURES_ALLOWED in FAILURE_WINDOW_S, 429 for BLOCKED_S."""
+
+    def __init__(self) -> None:
+        self._failures: dict[str, deque[float]] = {}
+        self._blocked_until: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    def blocked_for_s(self, address: str) -> float:
+        with self._lock:
+            return max(0.0, self._blocked_until.get(address, 0.0) - time.monotonic())
+
+    def failed(self, address: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            times = self._failures.setdefault(address, deque())
+            times.append(now)
+            while times and times[0] < now - FAILURE_WINDOW_S:
+                times.popleft()
+            if len(times) >= FAILURES_ALLOWED:
+                self._blocked_until[address] = now + BLOCKED_S
+                times.clear()
+
+
+class AuditLog:
+    """audit.jsonl in the data folder: a line per control or user request, appended (it survives restarts)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._lock = threading.Lock()
+
+    def write(self, user: User | None, address: str, method: str, endpoint: str, status: int, **more: Any) -> None:
+        line = {"utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z",
+                "user": user.name if user else None, "role": user.role if user else None, "address": address,
+                "endpoint": f"{method} {endpoint}", "outcome": status, **more}
+        with self._lock, self.path.open("a", encoding="utf-8") as handle:
+            handle.write(json.dumps(line) + "\n")
+
+    def lines(self) -> list[dict[str, Any]]:
+        if not self.path.exists():
+            return []
+        return [json.loads(line) for line in self.path.read_text(encoding="utf-8").splitlines() if line]

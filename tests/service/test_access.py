@@ -1,0 +1,169 @@
+"""Who may do what: named users and roles, the one table endpoint by endpoint, who did it (run.json,
+events.csv, audit.jsonl), changes without a restart, failed sign-ins slowed, and bad users files."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from rig_daq.config import RigConfig
+from rig_daq.service import access
+from rig_daq.service.app import create_app
+from rig_daq.service.users import Directory, UsersFile
+
+from .conftest import TOKEN, LiveServer
+from .test_api import SHORT
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def people(tmp_path):
+    """A users file with one user of each role; their tokens."""
+    users = UsersFile(tmp_path / "users.json")
+    return users, {role: users.add(f"{role}1", role) for role in ("viewer", "operator", "admin")}
+
+
+@pytest.fixture
+def served(tmp_path, people):
+    users, tokens = people
+    with LiveServer(tmp_path / "runs", speed=2000.0, users=Directory(users.path, TOKEN)) as server:
+        yield server, tokens
+
+
+def call(client, method, path):
+    """One call with a body each endpoint refuses before acting (nothing starts, nothing changes)."""
+    body = {"sql": "SELECT 1"} if path == "/catalog/sql" else {} if method == "POST" else None
+    return client.request(method, path, json=body)
+
+
+def test_every_route_is_in_the_table_and_readme_prints_it():
+    app = create_app(__import__("rig_daq.service.manager", fromlist=["RunManager"]).RunManager(
+        RigConfig(), Path(os.environ.get("TMPDIR", "/tmp")) / "rig-daq-access-table", sim=False), TOKEN)
+    routes = {(m, r.path) for r in app.routes if hasattr(r, "methods") and r.include_in_schema or r.path == "/"
+              for m in getattr(r, "methods", ()) if m != "HEAD"}
+    assert routes == set(access.RULES), routes ^ set(access.RULES)
+    assert access.markdown() in (ROOT / "README.md").read_text()
+
+
+def test_every_endpoint_with_every_role_and_none(served):
+    server, tokens = served
+    concrete = {"{run_id}": "no-such-run", "{name:path}": "plc.csv", "{name}": "nobody"}
+    for method, template, least, _ in access.ACCESS:
+        path = template
+        for key, value in concrete.items():
+            path = path.replace(key, value)
+        with server.client(token=None) as anonymous:
+            status = call(anonymous, method, path).status_code
+        assert status == 200 if least == access.OPEN else status == 401, (method, template, None, status)
+        for role, token in tokens.items():
+            with server.client(token=token) as client:
+                status = call(client, method, path).status_code
+            allowed = least == access.OPEN or ("viewer", "operator", "admin").index(role) >= \
+                ("viewer", "operator", "admin").index(least)
+            assert (status == 403) == (not allowed) and status != 401, (method, template, role, status)
+
+
+def test_a_viewer_cannot_start_but_may_abort_and_who_did_it_is_kept(served, tmp_path):
+    server, tokens = served
+    with server.client(token=tokens["viewer"]) as viewer, server.client(token=tokens["operator"]) as operator:
+        refused = viewer.post("/runs", json=SHORT)
+        assert refused.status_code == 403 and "needs operator" in refused.json()["detail"]
+        run_id = operator.post("/runs", json={**SHORT, "free_roll_h": 2.0, "braking_h": 2.0}).json()["id"]
+        assert viewer.post(f"/runs/{run_id}/abort").status_code == 200
+        server.manager.wait(120)
+        meta = viewer.get(f"/runs/{run_id}").json()
+        events = viewer.get(f"/runs/{run_id}/files/events.csv").text
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == "operator"
+    assert meta["started_by"] == "operator1 (operator)" and meta["aborted_by"] == "viewer1 (viewer)"
+    assert meta["operator"] == "api"                                   # the person at the rig, as typed
+    assert "started by operator1 (operator)" in events and "safe stop asked for by viewer1 (viewer)" in events
+    audit = [json.loads(line) for line in (server.manager.data_dir / "audit.jsonl").read_text().splitlines()]
+    [start] = [a for a in audit if a["endpoint"] == "POST /runs" and a["outcome"] == 201]
+    assert start["user"] == "operator1" and start["role"] == "operator" and start["address"] == "127.0.0.1"
+    assert any(a["user"] == "viewer1" and a["endpoint"] == "POST /runs" and a["outcome"] == 403 for a in audit)
+    assert any(a["user"] == "viewer1" and a["endpoint"] == "POST /runs/{run_id}/abort" and a["outcome"] == 200
+               for a in audit)
+
+
+def test_a_removed_user_is_refused_and_its_stream_closed_within_5_s(served, people):
+    server, tokens = served
+    users, _ = people
+    with server.client(token=tokens["operator"]) as operator:
+        run_id = operator.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
+    closed, flowing = {}, threading.Event()
+
+    def watch():
+        with server.client(token=tokens["viewer"]) as viewer, \
+                viewer.stream("GET", f"/runs/{run_id}/stream", params={"since": "now"}, timeout=60) as response:
+            assert response.status_code == 200
+            for _ in response.iter_lines():
+                flowing.set()
+        closed["at"] = time.monotonic()
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    assert flowing.wait(30), "the viewer's stream gave nothing"
+    users.remove("viewer1")
+    removed = time.monotonic()
+    watcher.join(10)
+    assert "at" in closed and closed["at"] - removed < 5.0, closed
+    with server.client(token=tokens["viewer"]) as gone:
+        assert gone.get("/rig").status_code == 401
+    new = users.new_token("operator1")
+    deadline = time.monotonic() + 5
+    with server.client(token=tokens["operator"]) as old:
+        while old.get("/rig").status_code != 401:
+            assert time.monotonic() < deadline, "the old token still works 5 s after a new one was made"
+            time.sleep(0.1)
+    with server.client(token=new) as fresh:
+        assert fresh.post(f"/runs/{run_id}/abort").status_code == 200
+    server.manager.wait(60)
+
+
+def test_failed_sign_ins_are_slowed_per_address(tmp_path):
+    with LiveServer(tmp_path / "runs", speed=2000.0) as server:
+        with server.client(token="wrong") as wrong:
+            answers = [wrong.get("/rig").status_code for _ in range(11)]
+        assert answers[:10] == [401] * 10 and answers[10] == 429
+        with server.client() as right:                              # the right token too, from that address
+            blocked = right.get("/rig")
+        assert blocked.status_code == 429 and int(blocked.headers["Retry-After"]) > 50
+        with server.client(token=None) as anonymous:
+            assert anonymous.get("/health").status_code == 200        # the open endpoints stay open
+
+
+def rig_daq(*args, env=None, timeout=60):
+    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=timeout,
+                          env=env or {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"})
+
+
+def test_the_users_commands_and_their_refusals(tmp_path):
+    users = tmp_path / "users.json"
+    made = rig_daq("users", "add", "t.ndlovu", "--role", "operator", "--file", str(users), "--json")
+    assert made.returncode == 0, made.stderr
+    token = json.loads(made.stdout)["token"]
+    assert len(token) >= 43 and token not in users.read_text() and oct(users.stat().st_mode)[-3:] == "600"
+    assert rig_daq("users", "add", "t.ndlovu", "--role", "viewer", "--file", str(users)).stderr.count("exists") == 1
+    bad_role = rig_daq("users", "add", "x", "--role", "boss", "--file", str(users))
+    assert bad_role.returncode == 2 and "invalid choice: 'boss'" in bad_role.stderr
+    listed = json.loads(rig_daq("users", "list", "--file", str(users), "--json").stdout)
+    assert [(u["name"], u["role"]) for u in listed] == [("t.ndlovu", "operator")]
+    again = json.loads(rig_daq("users", "token", "t.ndlovu", "--file", str(users), "--json").stdout)["token"]
+    assert again != token and Directory(users).who(token) is None and Directory(users).who(again).name == "t.ndlovu"
+    assert "no user 'nobody'" in rig_daq("users", "remove", "nobody", "--file", str(users)).stderr
+    os.chmod(users, 0o644)
+    served = rig_daq("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
+    assert served.returncode == 2 and f"{users}: others may read it" in served.stderr
+    os.chmod(users, 0o600)
+    users.write_text("{not json")
+    served = rig_daq("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
+    assert served.returncode == 2 and "not a users file rig-daq wrote" in served.stderr
+    nobody = rig_daq("serve", "--config", str(ROOT / "deploy" / "rig.example.toml"), "--users",
+                     str(tmp_path / "none.json"), "--data-dir", str(tmp_path / "runs"))
+    assert nobody.returncode == 2 and "no one can sign in" in nobody.stderr
