@@ -208,3 +208,30 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
         page.wait_for_selector("#live-view", state="visible")
         assert "#token=" not in page.url and page.is_visible("#start-form")
         assert problems == []
+
+
+def test_a_viewer_sees_no_start_form_but_may_stop_the_test(browser, tmp_path):
+    """Signed in as a viewer: the page shows who, hides the start form, and its abort works."""
+    from rig_daq.service.users import Directory, UsersFile
+    from tests.service.conftest import TOKEN, LiveServer
+
+    users = UsersFile(tmp_path / "users.json")
+    viewer, operator = users.add("watcher", "viewer"), users.add("t.ndlovu", "operator")
+    with LiveServer(tmp_path / "runs", speed=150.0, users=Directory(users.path, TOKEN)) as server:
+        page, problems = watched(browser.new_context(viewport={"width": 1300, "height": 1000}))
+        page.goto(f"{server.url}/#token={viewer}")
+        page.wait_for_selector("#whoami:has-text('watcher (viewer)')")
+        assert not page.is_visible("#start-form") and page.is_visible("#viewer-note")
+        assert page.is_visible("#abort")
+        with server.client(token=operator) as client:
+            run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.5,
+                                                "braking_h": 0.5}).json()["id"]
+        page.wait_for_selector(f"#run-id:has-text('{run_id}')")
+        page.wait_for_selector("#abort:not([disabled])")
+        page.on("dialog", lambda dialog: dialog.accept())
+        page.click("#abort")
+        page.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
+        server.manager.wait(60)
+        meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
+        assert meta["started_by"] == "t.ndlovu (operator)" and meta["aborted_by"] == "watcher (viewer)"
+        assert problems == []                      # the page works under its Content-Security-Policy
