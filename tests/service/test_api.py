@@ -121,9 +121,10 @@ def test_serve_refuses_to_start_without_a_token(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}
     config = tmp_path / "rig.toml"
     config.write_text("[plc]\nhost = '127.0.0.1'\n")
-    out = subprocess.run([sys.executable, "-m", "rig_daq", "serve", "--config", str(config)], capture_output=True,
-                         text=True, timeout=60, env=env)
-    assert out.returncode == 2 and "no token" in out.stderr
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "serve", "--config", str(config), "--data-dir",
+                          str(tmp_path / "runs")], capture_output=True, text=True, timeout=60, env=env)
+    assert out.returncode == 2 and "no one can sign in" in out.stderr and "RIG_DAQ_TOKEN" in out.stderr
+    assert str(tmp_path / "users.json") in out.stderr                 # where the users would be
 
 
 def test_cli_client_start_status_watch_abort(live):
@@ -204,7 +205,7 @@ def test_a_rig_slower_to_open_than_the_start_waits_leaves_nothing_running(api, l
     assert response.status_code == 503 and "nothing was started" in response.json()["detail"], response.text
     live.manager.wait(60)                                  # the test thread closes the rig and ends
     assert live.manager.test is None and api.get("/runs").json() == []
-    assert not any(live.manager.data_dir.iterdir())
+    assert not [p for p in live.manager.data_dir.iterdir() if p.is_dir()]   # no run folder (audit.jsonl has the 503)
     live.manager.start_timeout_s = 60.0
     assert api.post("/runs", json=SHORT).status_code == 201   # the rig is free again
 
