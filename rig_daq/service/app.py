@@ -185,6 +185,8 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             return change(directory.file)
         except UsersError as exc:
             raise HTTPException(422, str(exc)) from None
+        finally:
+            directory.changed()
 
     @app.get("/rig")
     async def rig() -> dict[str, Any]:

@@ -145,7 +145,7 @@ class Directory:
         self.service_token = service_token
         self._lock = threading.Lock()
         self._key, self._by_hash = b"", {}
-        self._seen: tuple[float, int] | None = None
+        self._seen: tuple[int, int, int] | None = None   # inode, mtime, size: a replaced file is a new inode
         self._checked = -1e9
         self._load()   # UsersError at start: the service refuses to start, naming the file
 
@@ -157,7 +157,7 @@ class Directory:
         data = self.file.read()
         self._key = bytes.fromhex(data["key"])
         self._by_hash = {u["token_hmac"]: User(u["name"], u["role"]) for u in data["users"]}
-        self._seen = (st.st_mtime, st.st_size)
+        self._seen = (st.st_ino, st.st_mtime_ns, st.st_size)
 
     def _fresh(self) -> None:
         """Read the file again if it changed (at most once a second); a file spoiled meanwhile keeps
@@ -169,7 +169,7 @@ class Directory:
             self._checked = now
             try:
                 st = self.file.path.stat()
-                seen = (st.st_mtime, st.st_size)
+                seen = (st.st_ino, st.st_mtime_ns, st.st_size)
             except FileNotFoundError:
                 seen = None
             if seen != self._seen:
@@ -177,6 +177,10 @@ class Directory:
                     self._load()
                 except (UsersError, OSError) as exc:
                     print(f"rig-daq serve: users file not re-read: {exc}", flush=True)
+
+    def changed(self) -> None:
+        """The file was changed here: read it at the next question, not a second later."""
+        self._checked = -1e9
 
     def who(self, token: str) -> User | None:
         self._fresh()

@@ -167,3 +167,22 @@ def test_the_users_commands_and_their_refusals(tmp_path):
     nobody = rig_daq("serve", "--config", str(ROOT / "deploy" / "rig.example.toml"), "--users",
                      str(tmp_path / "none.json"), "--data-dir", str(tmp_path / "runs"))
     assert nobody.returncode == 2 and "no one can sign in" in nobody.stderr
+
+
+def test_an_admin_manages_users_over_rest(served):
+    server, tokens = served
+    with server.client(token=tokens["admin"]) as admin:
+        made = admin.post("/users", json={"name": "night-shift", "role": "viewer"})
+        assert made.status_code == 201 and made.json()["role"] == "viewer"
+        assert admin.post("/users", json={"name": "night-shift", "role": "viewer"}).status_code == 422   # duplicate
+        assert admin.post("/users", json={"name": "x", "role": "boss"}).status_code == 422               # no such role
+        assert "night-shift" in [u["name"] for u in admin.get("/users").json()]
+        with server.client(token=made.json()["token"]) as night:
+            assert night.get("/whoami").json() == {"name": "night-shift", "role": "viewer"}
+            assert admin.delete("/users/night-shift").status_code == 200
+            deadline = time.monotonic() + 5
+            while night.get("/rig").status_code != 401:
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
+    audit = (server.manager.data_dir / "audit.jsonl").read_text()
+    assert '"endpoint": "POST /users", "outcome": 201' in audit and '"endpoint": "DELETE /users/{name}"' in audit

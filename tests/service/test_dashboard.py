@@ -235,3 +235,42 @@ def test_a_viewer_sees_no_start_form_but_may_stop_the_test(browser, tmp_path):
         meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
         assert meta["started_by"] == "t.ndlovu (operator)" and meta["aborted_by"] == "watcher (viewer)"
         assert problems == []                      # the page works under its Content-Security-Policy
+
+
+def test_the_dashboard_over_https(browser, tmp_path):
+    """`rig-daq serve --tls-cert/--tls-key` with a certificate of a lab CA made here (Chromium is told
+    to accept that CA's certificate, as a lab PC that trusts it does)."""
+    import ssl
+
+    import httpx
+    import trustme
+
+    ca = trustme.CA(organization_name="test lab")
+    cert = ca.issue_cert("127.0.0.1")
+    crt, key = tmp_path / "rig.crt", tmp_path / "rig.key"
+    cert.cert_chain_pems[0].write_to_path(str(crt))
+    cert.private_key_pem.write_to_path(str(key))
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}
+    server = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--port", str(port), "--data-dir",
+                               str(tmp_path / "runs"), "--tls-cert", str(crt), "--tls-key", str(key)], env=env,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        link = next(found.group(1) for line in server.stdout
+                    if (found := re.search(r"dashboard (https://\S+/#token=\S+)", line)))
+        trust = ssl.create_default_context()
+        ca.configure_trust(trust)
+        for _ in range(100):                                              # until uvicorn has bound its port
+            try:
+                httpx.get(f"https://127.0.0.1:{port}/health", verify=trust)
+                break
+            except httpx.ConnectError:
+                time.sleep(0.1)
+        page, problems = watched(browser.new_context(ignore_https_errors=True))
+        page.goto(link)
+        page.wait_for_selector("#whoami:has-text('service-token (admin)')")
+        page.wait_for_selector("#start-form select option", state="attached")
+        assert page.url.startswith("https://") and problems == []
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
