@@ -57,9 +57,10 @@ def allowed(user: User | None, method: str, path: str) -> bool:
 
 
 class SignInGuard:
-    """Failed sign-ins per address: after FAILURES_ALLOWED in FAILURE_WINDOW_S, 429 for BLOCKED_S."""
+    """Failed sign-ins per address: after ``allowed`` in FAILURE_WINDOW_S, 429 for BLOCKED_S."""
 
-    def __init__(self) -> None:
+    def __init__(self, allowed: int = FAILURES_ALLOWED) -> None:
+        self.allowed = allowed
         self._failures: dict[str, deque[float]] = {}
         self._blocked_until: dict[str, float] = {}
         self._lock = threading.Lock()
@@ -75,7 +76,7 @@ class SignInGuard:
             times.append(now)
             while times and times[0] < now - FAILURE_WINDOW_S:
                 times.popleft()
-            if len(times) >= FAILURES_ALLOWED:
+            if len(times) >= self.allowed:
                 self._blocked_until[address] = now + BLOCKED_S
                 times.clear()
 

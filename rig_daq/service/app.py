@@ -25,7 +25,7 @@ from rig_daq.store import StoreError
 from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
 from rig_daq.thermal import all_wheels
 
-from .access import OPEN, RULES, AuditLog, SignInGuard
+from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard
 from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import Busy, RunManager
@@ -96,12 +96,14 @@ def sse(kind: str, data: dict[str, Any]) -> str:
     return f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
 
 
-def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None) -> FastAPI:
+def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None,
+               failed_sign_ins: int = FAILURES_ALLOWED) -> FastAPI:
     """``users``: who a token is (a bare string: the one service token, an admin); ``warnings``:
-    said in /health (plain HTTP beyond loopback)."""
+    said in /health (plain HTTP beyond loopback); ``failed_sign_ins`` a minute from one address
+    before it gets 429."""
     manager.broadcaster.encode = sse
     directory = Directory(None, users) if isinstance(users, str) else users
-    guard, audit = SignInGuard(), AuditLog(manager.data_dir / "audit.jsonl")
+    guard, audit = SignInGuard(failed_sign_ins), AuditLog(manager.data_dir / "audit.jsonl")
 
     async def signed_in(request: Request,
                         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> User | None:

@@ -16,11 +16,11 @@ TOKEN = "test-token-0123456789"
 
 
 class LiveServer:
-    def __init__(self, data_dir, speed, config=None, users=None):
+    def __init__(self, data_dir, speed, config=None, users=None, **app):
         self.manager = RunManager(config or RigConfig(), data_dir, sim=True, speed=speed)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        config = uvicorn.Config(create_app(self.manager, users or TOKEN), host="127.0.0.1", port=self.port,
+        config = uvicorn.Config(create_app(self.manager, users or TOKEN, **app), host="127.0.0.1", port=self.port,
                                 log_level="warning", lifespan="off")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
