@@ -1,10 +1,10 @@
 """Who may do what: named users and roles, the one table endpoint by endpoint, who did it (run.json,
 events.csv, audit.jsonl), changes without a restart, failed sign-ins slowed, and bad users files."""
 
+import functools
 import json
 import os
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -138,33 +138,42 @@ def test_failed_sign_ins_are_slowed_per_address(tmp_path):
             assert anonymous.get("/health").status_code == 200        # the open endpoints stay open
 
 
-def rig_daq(*args, env=None, timeout=60):
-    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=timeout,
-                          env=env or {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"})
+def rig_daq(capsys, monkeypatch, *args):
+    """The CLI in this process (each call in a fresh process cost seconds): exit code, stdout, stderr."""
+    from rig_daq.cli.main import main
+
+    monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
+    try:
+        code = main(list(args))
+    except SystemExit as exc:   # argparse's refusals
+        code = exc.code
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, out.out, out.err)
 
 
-def test_the_users_commands_and_their_refusals(tmp_path):
+def test_the_users_commands_and_their_refusals(tmp_path, capsys, monkeypatch):
+    cli = functools.partial(rig_daq, capsys, monkeypatch)
     users = tmp_path / "users.json"
-    made = rig_daq("users", "add", "t.ndlovu", "--role", "operator", "--file", str(users), "--json")
+    made = cli("users", "add", "t.ndlovu", "--role", "operator", "--file", str(users), "--json")
     assert made.returncode == 0, made.stderr
     token = json.loads(made.stdout)["token"]
     assert len(token) >= 43 and token not in users.read_text() and oct(users.stat().st_mode)[-3:] == "600"
-    assert rig_daq("users", "add", "t.ndlovu", "--role", "viewer", "--file", str(users)).stderr.count("exists") == 1
-    bad_role = rig_daq("users", "add", "x", "--role", "boss", "--file", str(users))
+    assert cli("users", "add", "t.ndlovu", "--role", "viewer", "--file", str(users)).stderr.count("exists") == 1
+    bad_role = cli("users", "add", "x", "--role", "boss", "--file", str(users))
     assert bad_role.returncode == 2 and "invalid choice: 'boss'" in bad_role.stderr
-    listed = json.loads(rig_daq("users", "list", "--file", str(users), "--json").stdout)
+    listed = json.loads(cli("users", "list", "--file", str(users), "--json").stdout)
     assert [(u["name"], u["role"]) for u in listed] == [("t.ndlovu", "operator")]
-    again = json.loads(rig_daq("users", "token", "t.ndlovu", "--file", str(users), "--json").stdout)["token"]
+    again = json.loads(cli("users", "token", "t.ndlovu", "--file", str(users), "--json").stdout)["token"]
     assert again != token and Directory(users).who(token) is None and Directory(users).who(again).name == "t.ndlovu"
-    assert "no user 'nobody'" in rig_daq("users", "remove", "nobody", "--file", str(users)).stderr
+    assert "no user 'nobody'" in cli("users", "remove", "nobody", "--file", str(users)).stderr
     os.chmod(users, 0o644)
-    served = rig_daq("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
+    served = cli("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
     assert served.returncode == 2 and f"{users}: others may read it" in served.stderr
     os.chmod(users, 0o600)
     users.write_text("{not json")
-    served = rig_daq("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
+    served = cli("serve", "--sim", "--users", str(users), "--data-dir", str(tmp_path / "runs"))
     assert served.returncode == 2 and "not a users file rig-daq wrote" in served.stderr
-    nobody = rig_daq("serve", "--config", str(ROOT / "deploy" / "rig.example.toml"), "--users",
+    nobody = cli("serve", "--config", str(ROOT / "deploy" / "rig.example.toml"), "--users",
                      str(tmp_path / "none.json"), "--data-dir", str(tmp_path / "runs"))
     assert nobody.returncode == 2 and "no one can sign in" in nobody.stderr
 
