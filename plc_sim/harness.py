@@ -11,7 +11,7 @@ import socket
 import tempfile
 import uuid
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,28 +61,44 @@ def simulator(base: WireConfig | None = None, speed: float | None = None, proces
     base = (base or WireConfig()).wires()
     options = {**SERVICE_SIM_DEFAULTS, **options}
     process = process and os.name == "posix"
-    with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir:
-        width, height = options["camera_size"]
-        camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
-        if process:
-            can_port = free_port()
-            can = dataclasses.replace(base.can_thermocouples, interface="socketcand", channel="can0",
-                                      options={"host": "127.0.0.1", "port": can_port})
-            options.update(can_interface="socketcand", can_channel=str(can_port))
-        else:
-            channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
-            can = dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel, options={})
-            options.update(can_channel=channel)
-        wires = dataclasses.replace(
-            base,
-            plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
-                                    reconnect_attempts=2, reconnect_delay_s=0.1),
-            loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
-            can_thermocouples=can,
-            camera=camera,
-        )
-        with _simulator(wires, SimOptions(**options), speed, process) as (rig, clock):
-            yield Simulator(wires, rig, clock, process)
+    with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir, ExitStack() as stack:
+        for attempt in range(PORT_TRIES):
+            wires, sim_options = _wired(base, dict(options), export_dir, process)
+            try:
+                rig, clock = stack.enter_context(_simulator(wires, sim_options, speed, process))
+                break
+            except Exception as exc:   # OSError, snap7's S7ConnectionError, a child's RuntimeError: by the words
+                # a free port is free when asked, and another process may take it before ours binds it
+                if "Address already in use" not in str(exc) or attempt == PORT_TRIES - 1:
+                    raise
+        yield Simulator(wires, rig, clock, process)
+
+
+PORT_TRIES = 3
+
+
+def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: bool) -> tuple[WireConfig, SimOptions]:
+    """Fresh loopback ports for the servers and CAN, and the wire sections pointed at them."""
+    width, height = options["camera_size"]
+    camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
+    if process:
+        can_port = free_port()
+        can = dataclasses.replace(base.can_thermocouples, interface="socketcand", channel="can0",
+                                  options={"host": "127.0.0.1", "port": can_port})
+        options.update(can_interface="socketcand", can_channel=str(can_port))
+    else:
+        channel = f"rig-daq-{uuid.uuid4().hex[:8]}"
+        can = dataclasses.replace(base.can_thermocouples, interface="virtual", channel=channel, options={})
+        options.update(can_channel=channel)
+    wires = dataclasses.replace(
+        base,
+        plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
+                                reconnect_attempts=2, reconnect_delay_s=0.1),
+        loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
+        can_thermocouples=can,
+        camera=camera,
+    )
+    return wires, SimOptions(**options)
 
 
 @contextmanager

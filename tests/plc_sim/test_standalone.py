@@ -122,3 +122,27 @@ def test_socketcand_carries_thermocouple_frames_to_python_can(sim_config):
         assert got["shoe"].temperature_c == pytest.approx(25.0, abs=3.0)
     with pytest.raises(OSError, match="cannot open CAN bus"):
         CanThermocouples(dataclasses.replace(cfg, interface="no-such-interface"))
+
+
+@pytest.mark.parametrize("process", [False, True])   # the first port asked: the PLC's, or socketcand's
+def test_a_port_taken_between_asking_and_binding_is_asked_again(monkeypatch, process):
+    """free_port() is free when asked; another process (the suite's other worker) may bind it first.
+    The harness then starts the simulator again on fresh ports (it failed a CI run once)."""
+    import socket
+
+    from plc_sim import harness
+
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    ports = iter([taken.getsockname()[1]])
+    real = harness.free_port
+    monkeypatch.setattr(harness, "free_port", lambda: next(ports, None) or real())
+    try:
+        with harness.simulator(wheel="dual-steel", process=process) as sim:
+            used = (sim.wires.plc.port, sim.wires.loadcell.port, sim.wires.can_thermocouples.options.get("port"))
+            assert taken.getsockname()[1] not in used
+            with PlcClient(sim.wires.plc) as plc:
+                assert "speed_kmh" in plc.read_measurements()
+    finally:
+        taken.close()
