@@ -74,7 +74,10 @@ def main() -> None:
             for _ in range(3):
                 page.goto(f"{base}/#run={finished_id}")
                 page.reload()                                    # a whole page load, straight to the run
-                page.wait_for_function("window.rigStats.firstDraw !== null", timeout=30_000)
+                deadline = time.monotonic() + 30   # polled from here: the page's CSP refuses wait_for_function's eval
+                while page.evaluate("window.rigStats.firstDraw === null"):
+                    assert time.monotonic() < deadline, "the dashboard did not draw within 30 s"
+                    page.wait_for_timeout(20)
                 draws.append(page.evaluate("window.rigStats.firstDraw"))
             rows, max_rows = page.evaluate("[window.rigStats.rows, window.rigStats.maxRows]")
             print(f"first draw of the finished 8 h run: {draws[0]:.0f} ms from navigation start the first time (the "

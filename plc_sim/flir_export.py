@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import os
 import struct
-import tempfile
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -99,11 +99,9 @@ def write_flir_jpeg(path: str | Path, celsius: np.ndarray, radiometry: Radiometr
     data = encode_flir_jpeg(celsius, radiometry, raw_format)
     data = data[:int(len(data) * keep_fraction)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".part-", suffix=path.suffix, dir=path.parent)
-    with os.fdopen(fd, "wb") as handle:
+    # not mkstemp: its 0600 would make the export unlike a camera's; O_EXCL with 0666 gets the umask's
+    tmp = path.with_name(f".part-{uuid.uuid4().hex}{path.suffix}")
+    with os.fdopen(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), "wb") as handle:
         handle.write(data)
-    mask = os.umask(0o022)   # mkstemp makes 0600: an export gets a new file's usual permissions
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
     os.replace(tmp, path)
     return path

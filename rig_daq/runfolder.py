@@ -121,9 +121,14 @@ class CsvLog:
 
 def file_mode() -> int:
     """The permissions of every file in a run folder: what this process's umask gives a new file
-    (0644 under umask 022; 0640 under the systemd unit's UMask=0027, for the rig-daq group)."""
-    mask = os.umask(0o022)   # reading the umask means setting it: put it straight back
-    os.umask(mask)
+    (0644 under umask 022; 0640 under the systemd unit's UMask=0027, for the rig-daq group). Linux
+    says the umask in /proc; elsewhere reading it means setting it, for an instant, process-wide."""
+    try:
+        mask = int(next(line.split()[1] for line in Path("/proc/self/status").read_text().splitlines()
+                        if line.startswith("Umask:")), 8)
+    except (OSError, StopIteration, ValueError):
+        mask = os.umask(0o022)
+        os.umask(mask)
     return 0o666 & ~mask
 
 
@@ -236,15 +241,16 @@ class RunFolder:
         mode = file_mode()
 
         def keep() -> None:
-            try:
-                if stat.S_IMODE(source.stat().st_mode) != mode:
-                    raise PermissionError("the export's permissions are not the run folder's")
-                os.link(source, target)
-            except FileExistsError:
-                pass
-            except OSError:
-                shutil.copy2(source, target)
-                os.chmod(target, mode)
+            if stat.S_IMODE(source.stat().st_mode) == mode:
+                try:
+                    os.link(source, target)
+                    return
+                except FileExistsError:
+                    return
+                except OSError:
+                    pass   # another disk, or links not allowed: a copy
+            shutil.copy2(source, target)
+            os.chmod(target, mode)
 
         try:
             self._guarded(keep, essential=False)

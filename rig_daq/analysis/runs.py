@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,9 +133,7 @@ def power_average(runs: list[BrakingRun]) -> dict[str, WheelData]:
     groups: dict[tuple[str, int], list[BrakingRun]] = {}
     for run in runs:
         groups.setdefault((run.wheel, run.t_s.size), []).append(run)
-    lengths: dict[str, int] = {}
-    for wheel, _ in groups:
-        lengths[wheel] = lengths.get(wheel, 0) + 1
+    lengths = Counter(wheel for wheel, _ in groups)   # how many braking lengths each wheel has
     out = {}
     for (wheel, n), group in sorted(groups.items()):
         key = wheel if lengths[wheel] == 1 else f"{wheel}, {(n - 1) * GRID_S / 3600:.3g} h"

@@ -93,7 +93,8 @@ def _summary(meta: dict, folder: Path) -> None:
     print(table(rows))
 
 
-SIGNALS = {signal.SIGINT: "operator interrupt", signal.SIGTERM: "terminated (SIGTERM)"}
+# each signal's abort reason, and whether a person sent it (Ctrl-C is; systemd's SIGTERM may not be)
+SIGNALS = {signal.SIGINT: ("operator interrupt", True), signal.SIGTERM: ("terminated (SIGTERM)", False)}
 
 
 def _login() -> str:
@@ -105,21 +106,21 @@ def _login() -> str:
 
 
 @contextmanager
-def signals_abort(abort: Callable[[str], None]) -> Iterator[None]:
+def signals_abort(abort: Callable[[str, bool], None]) -> Iterator[None]:
     """Ctrl-C and SIGTERM ask the test to stop safely, as the REST abort does, instead of raising
     KeyboardInterrupt wherever the main thread happens to be: landing inside python-snap7's or
     pymodbus's exchange it leaves the socket out of step, and the safe stop's first write then
     fails (125 of 400 such interrupts in one trial, design notes). A second signal is answered
-    with a line saying the safe stop goes on."""
-    asked: list[str] = []
+    with a line saying the safe stop goes on. ``abort(reason, by_a_person)``."""
+    asked: list[int] = []
 
     def handler(signum: int, _frame: object) -> None:
         if asked:
             print("rig-daq run: the safe stop is in progress; wait for it (if this process is killed, the PLC's "
                   "heartbeat watchdog releases the brake and drops the load)", file=sys.stderr, flush=True)
             return
-        asked.append(SIGNALS[signum])
-        abort(SIGNALS[signum])
+        asked.append(signum)
+        abort(*SIGNALS[signum])
 
     before = {s: signal.signal(s, handler) for s in SIGNALS}
     try:
@@ -163,8 +164,7 @@ def _run(args: argparse.Namespace) -> int:
             test = AlpineTest(session.io, request, args.out, progress=progress,
                               meta={**session.meta, "started_by": login}, hooks=session.hooks, store=store)
             test.tell = progress.event
-            with signals_abort(lambda reason: test.abort(reason, by=login if reason == SIGNALS[signal.SIGINT]
-                                                            else None)):   # Ctrl-C is a person; SIGTERM may not be
+            with signals_abort(lambda reason, person: test.abort(reason, by=login if person else None)):
                 result = test.run()
     except PlcError as exc:
         progress.close()

@@ -6,10 +6,9 @@ import argparse
 from pathlib import Path
 
 from rig_daq.config import load_config
+from rig_daq.service.users import ROLES
 
 from .output import emit_json, table
-
-ROLES = ("viewer", "operator", "admin")
 
 
 def _file(args: argparse.Namespace) -> Path:

@@ -54,7 +54,7 @@ def checked(rig: Rig, request: TestRequest, faults: Sequence[str],
             protocol: ProtocolConfig) -> tuple[TestRequest, Limits, list[Any]]:
     """The request filled in, its limits and its drills; one RequestError naming every problem by
     field, the request's and the drills' together. Drills are timed against the request's phases,
-    or the protocol's when those are wrong too."""
+    or the protocol's for a phase length that is itself wrong."""
     fields: dict[str, str] = {}
     messages: list[str] = []
     try:
@@ -62,7 +62,9 @@ def checked(rig: Rig, request: TestRequest, faults: Sequence[str],
     except RequestError as exc:
         fields.update(exc.fields)
         messages.append(str(exc))
-        filled, limits = TestRequest(request.wheel, 1.0, protocol.free_roll_h, protocol.braking_h), None
+        lengths = {name: getattr(protocol, name) if name in exc.fields or getattr(request, name) is None
+                   else getattr(request, name) for name in ("free_roll_h", "braking_h")}
+        filled, limits = TestRequest(request.wheel, 1.0, **lengths), None
     try:
         drills = rig.faults(list(faults), filled)
     except RequestError as exc:

@@ -19,7 +19,7 @@ OPEN = "anyone"   # no token: the page itself and /health
 ACCESS: tuple[tuple[str, str, str, str], ...] = (
     ("GET", "/health", OPEN, "liveness, version, warnings"),
     ("GET", "/", OPEN, "the dashboard page (its data calls need a token)"),
-    ("GET", "/whoami", "viewer", "the signed-in user and role"),
+    ("GET", "/whoami", "viewer", "the signed-in user, their role, and whether they may start a test"),
     ("GET", "/rig", "viewer", "the rig's state and readings"),
     ("GET", "/protocol", "viewer", "what a start form needs"),
     ("GET", "/expected", "viewer", "the model's expectation of a test"),
@@ -46,12 +46,13 @@ def markdown() -> str:
     """The table as README shows it."""
     lines = ["| endpoint | what | " + " | ".join(ROLES) + " |", "|---|---|" + "---|" * len(ROLES)]
     for method, path, role, what in ACCESS:
-        marks = " | ".join("●" if role == OPEN or ROLES.index(r) >= ROLES.index(role) else "" for r in ROLES)
+        marks = " | ".join("●" if allowed(User("", r), method, path) else "" for r in ROLES)
         lines.append(f"| `{method} {path}` | {what}{' (no token)' if role == OPEN else ''} | {marks} |")
     return "\n".join(lines)
 
 
 def allowed(user: User | None, method: str, path: str) -> bool:
+    """Whether ``user`` (None: no token) may call the endpoint, by the table."""
     role = RULES[(method, path)]
     return role == OPEN or (user is not None and user.may(role))
 
@@ -94,8 +95,3 @@ class AuditLog:
                 "endpoint": f"{method} {endpoint}", "outcome": status, **more}
         with self._lock, self.path.open("a", encoding="utf-8") as handle:
             handle.write(json.dumps(line) + "\n")
-
-    def lines(self) -> list[dict[str, Any]]:
-        if not self.path.exists():
-            return []
-        return [json.loads(line) for line in self.path.read_text(encoding="utf-8").splitlines() if line]

@@ -25,11 +25,11 @@ from rig_daq.store import StoreError
 from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
 from rig_daq.thermal import all_wheels
 
-from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard
+from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard, allowed
 from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import Busy, RunManager
-from .users import Directory, User, UsersError
+from .users import ROLES, Directory, User, UsersError
 
 STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
 MAX_POINTS = 20000
@@ -71,7 +71,7 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
 
 class NewUser(BaseModel):
     name: str = Field(description="1–64 letters, digits, _ . @ -")
-    role: Literal["viewer", "operator", "admin"]
+    role: Literal[ROLES]
 
 
 class Created(BaseModel):
@@ -158,9 +158,10 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         return {"status": "ok", "version": __version__, "store": store, "warnings": list(warnings or [])}
 
     @app.get("/whoami")
-    async def whoami(request: Request) -> dict[str, str]:
+    async def whoami(request: Request) -> dict[str, Any]:
+        """The signed-in user, and whether the table lets them start a test (the page's start form)."""
         user = request.state.user
-        return {"name": user.name, "role": user.role}
+        return {"name": user.name, "role": user.role, "may_start": allowed(user, "POST", "/runs")}
 
     @app.get("/users")
     def list_users() -> list[dict[str, str]]:

@@ -19,6 +19,8 @@ from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interr
 from rig_daq.schema import units
 from rig_daq.store import note_in_events, settle, sync
 
+from .users import User
+
 # the readings /rig shows, each with its unit from the run folder's schema
 READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
             "tyre_max_c", "rim_c")
@@ -73,7 +75,7 @@ class RunManager:
         self._series: dict[tuple[str, int], dict[str, Any]] = {}   # finished runs' plot series
 
     # -- runs ---------------------------------------------------------------------------------
-    def start(self, request: TestRequest, faults: list[str] | None = None, by: Any = None) -> dict[str, Any]:
+    def start(self, request: TestRequest, faults: list[str] | None = None, by: User | None = None) -> dict[str, Any]:
         """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise. A rig
         that does not open within ``start_timeout_s`` is a TimeoutError, and nothing starts later.
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
@@ -85,7 +87,7 @@ class RunManager:
                            else "the rig is still busy with the start before (opening or closing)")
             start = _Start()
             self.test = None
-            started_by = None if by is None else f"{by.name} ({by.role})"
+            started_by = None if by is None else by.label
             self._thread = threading.Thread(target=self._run, args=(request, drills, start, started_by),
                                             name="alpine-test", daemon=True)
             self._thread.start()
@@ -150,12 +152,12 @@ class RunManager:
     def active(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def abort(self, run_id: str, by: Any = None) -> dict[str, Any] | None:
+    def abort(self, run_id: str, by: User | None = None) -> dict[str, Any] | None:
         """Safe stop now (reason "operator"); idempotent. None when there is no such run. ``by``: the
         signed-in user who asked."""
         test = self.test
         if test is not None and test.folder.meta["id"] == run_id and self.active:
-            test.abort("operator", by=None if by is None else f"{by.name} ({by.role})")
+            test.abort("operator", by=None if by is None else by.label)
             return {**dict(test.folder.meta), "abort_requested": True}
         return read_run(self.data_dir / run_id) if run_id and (self.data_dir / run_id).is_dir() else None
 

@@ -39,6 +39,11 @@ class User:
     name: str
     role: str
 
+    @property
+    def label(self) -> str:
+        """How run.json and events.csv name the user: "t.ndlovu (operator)"."""
+        return f"{self.name} ({self.role})"
+
     def may(self, role: str) -> bool:
         """Whether this user has ``role`` or a higher one."""
         return ROLES.index(self.role) >= ROLES.index(role)
@@ -196,4 +201,5 @@ class Directory:
 
     @property
     def empty(self) -> bool:
-        return not self.service_token and not self._by_hash and (self.file is None or not self.file.path.exists())
+        """No one can sign in: no service token and no user in the file."""
+        return not self.service_token and not self._by_hash

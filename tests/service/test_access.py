@@ -10,11 +10,13 @@ import time
 from pathlib import Path
 
 import pytest
+from fastapi.routing import APIRoute
 
 from rig_daq.config import RigConfig
 from rig_daq.service import access
 from rig_daq.service.app import create_app
-from rig_daq.service.users import Directory, UsersFile
+from rig_daq.service.manager import RunManager
+from rig_daq.service.users import ROLES, Directory, UsersFile
 
 from .conftest import TOKEN, LiveServer
 from .test_api import SHORT
@@ -26,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def people(tmp_path):
     """A users file with one user of each role; their tokens."""
     users = UsersFile(tmp_path / "users.json")
-    return users, {role: users.add(f"{role}1", role) for role in ("viewer", "operator", "admin")}
+    return users, {role: users.add(f"{role}1", role) for role in ROLES}
 
 
 @pytest.fixture
@@ -42,11 +44,10 @@ def call(client, method, path):
     return client.request(method, path, json=body)
 
 
-def test_every_route_is_in_the_table_and_readme_prints_it():
-    app = create_app(__import__("rig_daq.service.manager", fromlist=["RunManager"]).RunManager(
-        RigConfig(), Path(os.environ.get("TMPDIR", "/tmp")) / "rig-daq-access-table", sim=False), TOKEN)
-    routes = {(m, r.path) for r in app.routes if hasattr(r, "methods") and r.include_in_schema or r.path == "/"
-              for m in getattr(r, "methods", ()) if m != "HEAD"}
+def test_every_route_is_in_the_table_and_readme_prints_it(tmp_path):
+    app = create_app(RunManager(RigConfig(), tmp_path / "runs", sim=False), TOKEN)
+    # the app's own routes (FastAPI's /docs and /openapi.json are plain routes outside the check)
+    routes = {(m, r.path) for r in app.routes if isinstance(r, APIRoute) for m in r.methods}
     assert routes == set(access.RULES), routes ^ set(access.RULES)
     assert access.markdown() in (ROOT / "README.md").read_text()
 
@@ -64,8 +65,7 @@ def test_every_endpoint_with_every_role_and_none(served):
         for role, token in tokens.items():
             with server.client(token=token) as client:
                 status = call(client, method, path).status_code
-            allowed = least == access.OPEN or ("viewer", "operator", "admin").index(role) >= \
-                ("viewer", "operator", "admin").index(least)
+            allowed = least == access.OPEN or ROLES.index(role) >= ROLES.index(least)
             assert (status == 403) == (not allowed) and status != 401, (method, template, role, status)
 
 
@@ -187,7 +187,7 @@ def test_an_admin_manages_users_over_rest(served):
         assert admin.post("/users", json={"name": "x", "role": "boss"}).status_code == 422               # no such role
         assert "night-shift" in [u["name"] for u in admin.get("/users").json()]
         with server.client(token=made.json()["token"]) as night:
-            assert night.get("/whoami").json() == {"name": "night-shift", "role": "viewer"}
+            assert night.get("/whoami").json() == {"name": "night-shift", "role": "viewer", "may_start": False}
             assert admin.delete("/users/night-shift").status_code == 200
             deadline = time.monotonic() + 5
             while night.get("/rig").status_code != 401:

@@ -78,6 +78,15 @@ def open_run_page(page, run_id: str, outcome: str) -> str:
     return page.text_content("#run-summary")
 
 
+def until(page, expression: str, timeout_s: float = 30.0) -> None:
+    """Until ``expression`` is true in the page. Polled from here with page.evaluate: Playwright's own
+    wait_for_function compiles its predicate in the page, which the page's CSP (no 'unsafe-eval') refuses."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"not within {timeout_s:g} s: {expression}"
+        page.wait_for_timeout(50)
+
+
 def rows(page) -> int:
     return page.evaluate("window.rigStats.rows")
 
@@ -112,10 +121,10 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     page.wait_for_selector("#start-message:has-text('started')")
     assert "model expects" in page.text_content("#expected")
     run_id = page.text_content("#start-message").split()[-1]
-    page.wait_for_function("window.rigStats.rows > 5")
+    until(page, "window.rigStats.rows > 5")
     first = rows(page)
     page.wait_for_selector("#phase:has-text('braking')", timeout=60_000)
-    page.wait_for_function(f"window.rigStats.rows > {first + 30}")   # the plot's points grow
+    until(page, f"window.rigStats.rows > {first + 30}")   # the plot's points grow
     page.wait_for_selector("#prediction:has-text('not a safety function')", timeout=30_000)
     assert "braking" in page.text_content("#events")
     assert "Limits in force" in page.text_content("#readings")
@@ -127,7 +136,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     other, other_problems = watched(browser.new_context())        # a second PC: the same run, history first
     other.goto(link)
     other.wait_for_selector(f"#run-id:has-text('{run_id}')")
-    other.wait_for_function("window.rigStats.rows > 30")
+    until(other, "window.rigStats.rows > 30")
     assert other.text_content("#phase") == "braking"
 
     page.on("dialog", lambda dialog: dialog.accept())               # the abort asks to confirm
@@ -142,7 +151,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
         page.click("#run-files a[data-file='run.json']")
     saved = Path(download.value.path())
     assert json.loads(saved.read_text())["id"] == run_id
-    page.wait_for_function("Number(document.querySelector('#run-plot').dataset.rows) > 30")   # drawn from its files
+    until(page, "Number(document.querySelector('#run-plot').dataset.rows) > 30")   # drawn from its files
     assert problems == [] and other_problems == []
 
 
@@ -200,7 +209,7 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
         logged = api.get(f"/runs/{run_id}/files/events.csv").text.strip().splitlines()[1:]
         for _ in range(3):                                                      # a run page, the runs, again
             open_run_page(page, run_id, "completed")
-            page.wait_for_function("Number(document.querySelector('#run-plot').dataset.rows) > 30")
+            until(page, "Number(document.querySelector('#run-plot').dataset.rows) > 30")
         assert len(event_times(page, "#run-events")) == len(logged)             # "phase: checks" too
         assert page.text_content("#run-events li:last-child").endswith("phase: checks")
         assert page.evaluate("window.rigStats.resizeListeners") == 2            # the live plot and the run plot

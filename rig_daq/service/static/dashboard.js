@@ -517,10 +517,9 @@ async function logIn(candidate) {
   fillForm();
   try {   // what this user may do: a viewer sees no start form, but may abort (a safe stop is everyone's)
     const me = await apiJson("/whoami");
-    const operator = me.role === "operator" || me.role === "admin";
     $("#whoami").textContent = `${me.name} (${me.role})`;
-    $("#start-form").hidden = $("#start-title").hidden = !operator;
-    $("#viewer-note").hidden = operator;
+    $("#start-form").hidden = $("#start-title").hidden = !me.may_start;
+    $("#viewer-note").hidden = me.may_start;
   } catch (err) {
     if (err instanceof AuthError) return false;
   }
