@@ -21,7 +21,7 @@ SERIES = ("t_s", *THERMOCOUPLE_SERIES, *CAMERA_SERIES, *PLC_SERIES)
 NAN = math.nan
 
 
-def _stride(n: int, points: int) -> np.ndarray:
+def stride(n: int, points: int) -> np.ndarray:
     """Row indices that keep at most ``points`` of ``n`` rows, evenly, the last one included."""
     if n <= points or points <= 1:
         return np.arange(n) if points > 1 or n <= 1 else np.array([n - 1])
@@ -31,7 +31,7 @@ def _stride(n: int, points: int) -> np.ndarray:
 
 
 def _columns(table: dict[str, Any], points: int) -> dict[str, list]:
-    index = _stride(len(table["t_s"]), points)
+    index = stride(len(table["t_s"]), points)
     return {name: np.round(np.asarray(table[name], dtype=float)[index], 3).tolist() for name in SERIES}
 
 

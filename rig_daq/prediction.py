@@ -68,6 +68,18 @@ def expected(wheel: str, braking_power_w: float, braking_h: float, limits_c: dic
     return out
 
 
+def expected_curve(wheel: str, braking_power_w: float, braking_h: float, limits_c: dict[str, float],
+                   ambient_c: float = DEFAULT_AMBIENT_C) -> dict[str, list[float]] | None:
+    """The model's shoe and tyre curve from brake-on (``t_s`` since then) for a test of this wheel and
+    power, from the free-roll steady state; None for a wheel the model does not know (an old rig's)."""
+    from rig_daq.thermal import all_wheels
+
+    if wheel not in all_wheels() or not braking_power_w or braking_power_w <= 0 or not braking_h:
+        return None
+    curve = Predictor(wheel, limits_c, ambient_c).predict(None, braking_power_w, braking_h * 3600)["curve"]
+    return {"t_s": curve["t_from_now_s"], "shoe_c": curve["shoe_c"], "tyre_avg_c": curve["tyre_c"]}
+
+
 def estimate_words(prediction: dict[str, Any]) -> str:
     """One line for a terminal: "tyre limit in 1.9 h" or "no limit before the end of braking"."""
     if prediction.get("limit") is None:

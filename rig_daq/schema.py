@@ -190,6 +190,9 @@ class RunMeta:
     simulator: dict | None = _key("the simulator's options (simulated runs)", optional=True)
     drills: list | None = _key("fault drills KIND@WHEN asked for (simulated runs)", optional=True)
     drills_fired: list | None = _key("each drill fired: fault, t_s", optional=True)
+    camera: dict | None = _key("line_l1 [[x, y], [x, y]], region_a1 and region_a2 [x, y, width, height] (pixels), "
+                               "emissivity and reflected_c (null: each file's own): what thermal.csv was read with",
+                               optional=True)
     free_roll_losses: dict | None = _key("w_per_tyre_c, reference_tyre_c, samples: the losses' fit over the free "
                                          "roll", optional=True)
     prediction_at_brake_on: dict | None = _key("the model's estimate at brake-on (not a safety function)",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,15 @@ class TyreGeometry:
     def from_config(cls, config: CameraConfig) -> TyreGeometry:
         return cls(config.line_l1, config.region_a1, config.region_a2)
 
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TyreGeometry:
+        """From run.json's ``camera`` (``camera_geometry``); KeyError or ValueError when it is not one."""
+        (x0, y0), (x1, y1) = data["line_l1"]
+        a1, a2 = (tuple(int(v) for v in data[k]) for k in ("region_a1", "region_a2"))
+        if len(a1) != 4 or len(a2) != 4:
+            raise ValueError("a region is x, y, width, height")
+        return cls(((int(x0), int(y0)), (int(x1), int(y1))), a1, a2)
+
     def check(self, shape: tuple[int, int], source: str = "image") -> None:
         """ValueError naming the element that does not fit an image of ``shape`` (rows, columns)."""
         height, width = shape
@@ -46,6 +56,12 @@ class TyreGeometry:
         return (np.rint(np.linspace(y0, y1, n)).astype(int), np.rint(np.linspace(x0, x1, n)).astype(int))
 
 
+def camera_geometry(config: CameraConfig) -> dict[str, Any]:
+    """What a run records of the camera (run.json ``camera``), for its report to draw L1/A1/A2."""
+    return {"line_l1": [list(p) for p in config.line_l1], "region_a1": list(config.region_a1),
+            "region_a2": list(config.region_a2), "emissivity": config.emissivity, "reflected_c": config.reflected_c}
+
+
 def region_mean(celsius: np.ndarray, rect: Rect) -> float:
     x, y, w, h = rect
     return float(celsius[y:y + h, x:x + w].mean())
@@ -62,21 +78,14 @@ def tyre_statistics(celsius: np.ndarray, geometry: TyreGeometry, source: str = "
     }
 
 
-def annotate(celsius: np.ndarray, geometry: TyreGeometry, path: str | Path, title: str = "") -> Path:
-    """A PNG of the image with L1, A1 and A2 drawn and their values, to check the geometry."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+def draw_geometry(ax: Any, celsius: np.ndarray, geometry: TyreGeometry) -> Any:
+    """The image on the matplotlib axes ``ax`` with L1, A1 and A2 drawn and their values; the image artist."""
     import matplotlib.patheffects as effects
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
     outline = [effects.withStroke(linewidth=3, foreground="black")]
-
     stats = tyre_statistics(celsius, geometry)
-    fig, ax = plt.subplots(figsize=(8, 6.4), dpi=100)
     shown = ax.imshow(celsius, cmap="inferno")
-    fig.colorbar(shown, ax=ax, label="°C", shrink=0.8)
     (x0, y0), (x1, y1) = geometry.line_l1
     ax.plot([x0, x1], [y0, y1], color="cyan", lw=2)
     ax.annotate(f"L1 tyre {stats['tyre_avg_c']:.1f} °C", (x1, y1), color="cyan", xytext=(6, 0),
@@ -87,8 +96,21 @@ def annotate(celsius: np.ndarray, geometry: TyreGeometry, path: str | Path, titl
         ax.add_patch(Rectangle((x - 0.5, y - 0.5), w, h, fill=False, edgecolor=colour, lw=2))
         ax.annotate(f"{name} {stats[key]:.1f} °C", (x + w, y), color=colour, xytext=(6, 0),
                     textcoords="offset points", fontsize=10, fontweight="bold", va="top", path_effects=outline)
-    ax.set_title(title or "camera geometry")
     ax.set_axis_off()
+    return shown
+
+
+def annotate(celsius: np.ndarray, geometry: TyreGeometry, path: str | Path, title: str = "") -> Path:
+    """A PNG of the image with L1, A1 and A2 drawn and their values, to check the geometry."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 6.4), dpi=100)
+    shown = draw_geometry(ax, celsius, geometry)
+    fig.colorbar(shown, ax=ax, label="°C", shrink=0.8)
+    ax.set_title(title or "camera geometry")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import analyze, camera, check, legacy, model, plc, run, schema, serve, store, users
+from . import analyze, camera, check, export, legacy, model, plc, run, schema, serve, store, users
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -38,6 +38,7 @@ def build_parser() -> Parser:
     legacy.register(commands)
     schema.register(commands)
     store.register(commands)
+    export.register(commands)
     users.register(commands)
     return parser
 

@@ -17,6 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from drivers.camera.regions import camera_geometry
 from drivers.s7 import PlcError
 from rig_daq import __version__
 from rig_daq.acquisition import Acquisition, RigIO, devices
@@ -74,6 +75,7 @@ class AlpineTest:
             durations_h={"free_roll": r.free_roll_h, "braking": r.braking_h},
             limits={"brake_c": self.limits.brake_c, "tyre_c": self.limits.tyre_c,
                     "raised": self.limits.raised, "override": self.limits.override},
+            camera=camera_geometry(io.config.camera),
             software_version=__version__, phase=Phase.IDLE.value, **(meta or {})))
         self.folder.on_event = self._tell_event
         if self.folder.meta.get("started_by"):

@@ -18,14 +18,19 @@ from pydantic import BaseModel, Field
 
 from rig_daq import __version__, schema
 from rig_daq.config import ProtocolConfig
+from rig_daq.export import FORMATS
 from rig_daq.live import END
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.store import StoreError
 from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
+from rig_daq.store.compare import CHANNELS, compare
+from rig_daq.store.compare import MAX_RUNS as MAX_COMPARED
+from rig_daq.store.twins import RUN_SCHEMA
 from rig_daq.thermal import all_wheels
 
 from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard, allowed
+from .exports import made_for_download
 from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import Busy, RunManager
@@ -40,6 +45,7 @@ BEARER = HTTPBearer(auto_error=False)
 
 CATALOG_MAX_ROWS = 100_000      # rows a catalog answer holds at most (``truncated`` says when more matched)
 CATALOG_TIMEOUT_S = 30.0        # a catalog query is stopped past this
+SORTABLE = tuple(RUN_SCHEMA.names)   # the runs view's columns: what the Runs page sorts on
 
 
 class SqlRequest(BaseModel):
@@ -249,6 +255,22 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             raise HTTPException(404, f"no run {run_id!r}")
         return _clean(view)
 
+    @app.get("/runs/{run_id}/export", responses={404: {"description": "no such run"},
+                                                 409: {"description": "the run is still running"},
+                                                 422: {"description": "a file of the run folder is missing"}})
+    def export_run(run_id: str, format: Annotated[Literal[FORMATS], Query(description=(  # noqa: A002
+            "mdf4 (ASAM MDF 4.10), csv-zip (the folder as one zip) or parquet (a zip of one Parquet file a "
+            "stream)"))], images: bool = True) -> FileResponse:
+        """A finished run for another tool, as `rig-daq export` makes it."""
+        return made_for_download(manager.folder(run_id), run_id, format, images)
+
+    @app.get("/runs/{run_id}/report", responses={404: {"description": "no such run"},
+                                                 409: {"description": "the run is still running"},
+                                                 422: {"description": "a file of the run folder is missing"}})
+    def report(run_id: str) -> FileResponse:
+        """The test report (PDF) of a finished run, as `rig-daq report` makes it."""
+        return made_for_download(manager.folder(run_id), run_id, "report")
+
     @app.get("/runs/{run_id}/stream", responses={404: {"description": "no such run"}})
     async def stream(run_id: str, request: Request,
                      points: Annotated[int | None, Query(ge=2, le=MAX_POINTS, description=(
@@ -310,15 +332,45 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
                                                            503: {"description": "the store cannot be read"}})
     def catalog_runs(rig: str | None = None, wheel: str | None = None, braking_power_w: float | None = None,
                      outcome: str | None = None, source: str | None = None, since: str | None = None,
-                     until: str | None = None, limit: int = 1000) -> dict[str, Any]:
-        """Every stored run (this rig's data folder and the lab's store), newest first, filtered."""
+                     until: str | None = None, drills: bool | None = None,
+                     order_by: Annotated[Literal[SORTABLE], Query(description="the column sorted on")] = "started_utc",
+                     desc: bool = True, offset: Annotated[int, Query(ge=0)] = 0,
+                     limit: Annotated[int, Query(ge=1, le=CATALOG_MAX_ROWS)] = 1000) -> dict[str, Any]:
+        """Every stored run (this rig's data folder and the lab's store), filtered, sorted (newest first
+        by default) and paged: ``total`` is how many matched."""
         try:
             where, params = catalog_filters(rig=rig, wheel=wheel, braking_power_w=braking_power_w, outcome=outcome,
-                                            source=source, since=since, until=until)
+                                            source=source, since=since, until=until, drills=drills)
         except QueryError as exc:
             raise HTTPException(422, str(exc)) from None
-        sql = f"SELECT * EXCLUDE (folder) FROM runs {where} ORDER BY started_utc DESC NULLS LAST"
-        return _catalog(sql, params, max(1, min(limit, CATALOG_MAX_ROWS)))
+        sql = (f"SELECT * EXCLUDE (folder), count(*) OVER () AS total FROM runs {where} "
+               f"ORDER BY {order_by} {'DESC' if desc else 'ASC'} NULLS LAST, run_id LIMIT {limit} OFFSET {offset}")
+        answer = _catalog(sql, params, limit)
+        at = answer["columns"].index("total")
+        answer["total"] = answer["rows"][0][at] if answer["rows"] else _count(where, params)
+        answer["columns"].pop(at)
+        for row in answer["rows"]:
+            row.pop(at)
+        answer["offset"] = offset
+        return answer
+
+    def _count(where: str, params: list[Any]) -> int:
+        return _catalog(f"SELECT count(*) FROM runs {where}", params, 1)["rows"][0][0]
+
+    @app.get("/compare", responses={422: {"description": "a bad channel or run id"},
+                                    503: {"description": "the store cannot be read"}})
+    def compare_runs(ids: Annotated[str, Query(description=f"ID1,ID2,… (RIG/ID where two rigs share an id), at "
+                                                             f"most {MAX_COMPARED}")],
+                     channel: Annotated[Literal[tuple(CHANNELS)], Query()] = "shoe_c",
+                     points: Annotated[int, Query(ge=2, le=MAX_POINTS)] = 2000) -> dict[str, Any]:
+        """One channel of each stored run on one grid of time since brake-on, with limits, the model's
+        curve and the key figures; ``missing`` names the ids the store does not have."""
+        try:
+            return _clean(compare(manager.catalog_roots(), ids, channel, points))
+        except QueryError as exc:
+            raise HTTPException(422, str(exc)) from None
+        except StoreError as exc:
+            raise HTTPException(503, str(exc)) from None
 
     @app.post("/catalog/sql", responses={400: {"description": "not one SELECT, or refused"},
                                                             503: {"description": "the store cannot be read"}})

@@ -159,11 +159,25 @@ class RunManager:
         if test is not None and test.folder.meta["id"] == run_id and self.active:
             test.abort("operator", by=None if by is None else by.label)
             return {**dict(test.folder.meta), "abort_requested": True}
-        return read_run(self.data_dir / run_id) if run_id and (self.data_dir / run_id).is_dir() else None
+        folder = self.folder(run_id)
+        return None if folder is None else read_run(folder)
+
+    def folder(self, run_id: str) -> Path | None:
+        """The folder of run ``run_id``: in this rig's data folder, else in the lab's store
+        (STORE/rig=<name>/<id>; ``RIG/ID`` names the rig where two have the same id). None if neither has it."""
+        if not run_id or run_id.startswith(".") or any(c in run_id for c in "*?[]\\") or run_id.count("/") > 1:
+            return None
+        rig, _, name = run_id.rpartition("/")
+        if not rig and (self.data_dir / name).is_dir():
+            return self.data_dir / name
+        if self.store is None or not name or name.startswith(".") or rig.startswith("."):
+            return None
+        found = sorted(p for p in self.store.glob(f"rig={rig or '*'}/{name}") if p.is_dir())
+        return found[0] if found else None
 
     def run(self, run_id: str) -> dict[str, Any] | None:
-        folder = self.data_dir / run_id
-        if not run_id or "/" in run_id or run_id.startswith(".") or not folder.is_dir():
+        folder = self.folder(run_id)
+        if folder is None:
             return None
         meta = read_run(folder)
         if meta is None:
@@ -180,7 +194,7 @@ class RunManager:
         """A file inside the run folder, never outside it."""
         if self.run(run_id) is None:
             return None
-        folder = (self.data_dir / run_id).resolve()
+        folder = self.folder(run_id).resolve()
         path = (folder / name).resolve()
         if folder not in path.parents or not path.is_file():
             return None
@@ -190,7 +204,7 @@ class RunManager:
         """Every file of a run (camera exports included), with its size; None when there is no such run."""
         if self.run(run_id) is None:
             return None
-        folder = self.data_dir / run_id
+        folder = self.folder(run_id)
         return [{"name": p.relative_to(folder).as_posix(), "bytes": p.stat().st_size}
                 for p in sorted(folder.rglob("*")) if p.is_file() and p.name not in (LOCK, RESERVE)]
 
@@ -202,7 +216,7 @@ class RunManager:
         key = (run_id, points)
         if key in self._series:
             return self._series[key]
-        view = {"run": meta, **from_run_folder(self.data_dir / run_id, points)}
+        view = {"run": meta, **from_run_folder(self.folder(run_id), points)}
         if meta.get("outcome") != "running":
             if len(self._series) > 16:
                 self._series.clear()

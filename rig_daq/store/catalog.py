@@ -174,9 +174,10 @@ def _plain(value: Any) -> Any:
 
 def catalog_filters(**given: Any) -> tuple[str, list[Any]]:
     """A WHERE clause on the runs view from named filters (None: not filtered), with its parameters:
-    rig, wheel, braking_power_w, outcome, source, since and until (ISO times on started_utc)."""
+    rig, wheel, braking_power_w, outcome, source, drills (true: drill runs only) and since and until
+    (ISO times on started_utc)."""
     clauses, params = [], []
-    for key in ("rig", "wheel", "braking_power_w", "outcome", "source"):
+    for key in ("rig", "wheel", "braking_power_w", "outcome", "source", "drills"):
         if given.get(key) is not None:
             clauses.append(f"{key} = ?")
             params.append(given[key])

@@ -85,6 +85,12 @@ def _write(table: pa.Table, path: Path) -> None:
     replace_atomically(path, lambda tmp: pq.write_table(table, tmp, compression="zstd", row_group_size=1_000_000))
 
 
+def write_twin(frame: pd.DataFrame, name: str, rig: str, run_id: str, meta: dict[str, Any], path: Path) -> None:
+    """``frame`` (the CSV ``name`` as read) as Parquet at ``path``, read back and checked equal to it."""
+    _write(_arrow(frame, name, rig, run_id, meta), path)
+    _same(frame, pq.read_table(path).to_pandas(), name, path)
+
+
 def fresh_twin(folder: Path, csv: str) -> Path | None:
     """The twin of ``csv`` when it is as new as the CSV (or the CSV is gone, as in a store that keeps
     Parquet only); None when it must be made anew."""
@@ -128,9 +134,7 @@ def write_twins(folder: Path) -> dict[str, Any]:
                 frame = read_table(folder, name)
             except (ValueError, pd.errors.ParserError) as exc:
                 raise StoreError(f"{folder / name}: unreadable ({exc})") from None
-            path = folder / twin_name(name)
-            _write(_arrow(frame, name, rig, run_id, meta), path)
-            _same(frame, pq.read_table(path).to_pandas(), name, path)
+            write_twin(frame, name, rig, run_id, meta, folder / twin_name(name))
             frames[name] = frame
         row = run_row(meta, frames, checksum(folder))
         _write(pa.Table.from_pylist([row], schema=RUN_SCHEMA), folder / RUN_ROW)

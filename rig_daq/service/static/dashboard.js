@@ -66,6 +66,13 @@ async function readStream(path, onEvent, signal) {
 // -- formatting -------------------------------------------------------------------------------
 const fmt = (v, digits = 1) => (v === null || v === undefined || Number.isNaN(v) ? "—" : Number(v).toFixed(digits));
 const hours = (s) => `${(s / 3600).toFixed(2)} h`;
+// h:mm, as a technician reads a test's time (−0:12 before brake-on on a compare plot)
+function hmm(s) {
+  const m = Math.round(Math.abs(s) / 60);
+  return `${s < 0 && m ? "−" : ""}${Math.floor(m / 60)}:${String(m % 60).padStart(2, "0")}`;
+}
+const TIME_STEPS_S = [60, 120, 300, 600, 900, 1800, 3600, 7200, 14400];   // ticks on round minutes, whole hours
+const timeAxis = (label) => ({ label, incrs: TIME_STEPS_S, space: 90, values: (u, v) => v.map(hmm) });
 function clock(s) {
   const h = Math.floor(s / 3600), m = Math.floor((s % 3600) / 60), sec = Math.floor(s % 60);
   return `${h}:${String(m).padStart(2, "0")}:${String(sec).padStart(2, "0")}`;
@@ -110,6 +117,15 @@ class Trace {
   }
 }
 
+// one window resize listener per plot container: a new plot there replaces the old one's
+function resizeWith(container, plot) {
+  const resize = () => plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: plot.height });
+  if (resizers.has(container)) window.removeEventListener("resize", resizers.get(container));
+  resizers.set(container, resize);
+  window.addEventListener("resize", resize);
+  stats.resizeListeners = resizers.size;
+}
+
 class Chart {
   constructor(container, limits) {
     this.trace = new Trace();
@@ -125,7 +141,7 @@ class Chart {
       width: Math.max(container.clientWidth - 2, 400), height: 420,
       scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) }, W: { auto: true } },
       axes: [
-        { label: "test time (h)", values: (u, v) => v.map((x) => (x / 3600).toFixed(2)) },
+        timeAxis("test time (h:mm)"),
         { scale: "C", label: unit("shoe_c") },
         { scale: "W", side: 1, label: `braking power (${unit("braking_power_w")})`, grid: { show: false } },
       ],
@@ -142,11 +158,7 @@ class Chart {
       ],
       hooks: { draw: [(u) => this.overlay(u)] },
     }, this.data(), container);
-    const resize = () => this.plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: 420 });
-    if (resizers.has(container)) window.removeEventListener("resize", resizers.get(container));
-    resizers.set(container, resize);
-    window.addEventListener("resize", resize);
-    stats.resizeListeners = resizers.size;
+    resizeWith(container, this.plot);
   }
 
   range(lo, hi) {
@@ -427,26 +439,264 @@ async function abortRun() {
 }
 
 // -- runs and a finished run --------------------------------------------------------------------
+// the Runs page reads the catalog (every stored run of this rig and of the lab's store): filtered, sorted, paged
+const RUNS_PAGE = 50;
+const RUN_COLUMNS = [   // [catalog column, heading, cell]
+  ["run_id", "Run", (r) => runLink(r)],
+  ["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"],
+  ["braking_power_w", "Power (W)", (r) => num(r.braking_power_w, 0)],
+  ["outcome", "Outcome", (r) => outcomeCell(r)], ["reason", "Reason"],
+  ["started_utc", "Started (UTC)", (r) => (r.started_utc || "").slice(0, 16).replace("T", " ")],
+  ["shoe_max_c", "Shoe max (°C)", (r) => num(r.shoe_max_c, 1)],
+  ["tyre_avg_max_c", "Tyre avg max (°C)", (r) => num(r.tyre_avg_max_c, 1)],
+  ["limit_trip_after_brake_on_s", "Limit after brake-on (h:mm)", (r) => r.limit_trip_after_brake_on_s === null ? "—"
+    : `${r.limit_tripped} ${hmm(r.limit_trip_after_brake_on_s)}`],
+  ["free_roll_power_w", "Free-roll losses (W)", (r) => num(r.free_roll_power_w, 0)],
+  ["braking_power_drift_w", "Power drift (W)", (r) => num(r.braking_power_drift_w, 0)],
+];
+const runsState = { order: "started_utc", desc: true, offset: 0, selected: new Set(), total: 0 };
+
+function num(v, digits) {
+  const cell = element("td", fmt(v, digits), "num");
+  if (v !== null && v !== undefined) cell.dataset.value = String(v);
+  return cell;
+}
+function runLink(r) {
+  const cell = element("td"), link = element("a", r.run_id);
+  link.href = `#run=${encodeURIComponent(r.run_id)}`;
+  cell.append(link);
+  return cell;
+}
+function outcomeCell(r) {
+  const cell = element("td", r.outcome ?? "", `outcome-${r.outcome}`);
+  if (r.drills) cell.append(element("span", "drill", "badge"));
+  return cell;
+}
+const runKey = (r) => `${r.rig}/${r.run_id}`;
+
+function runsHead() {
+  const head = $("#runs thead tr");
+  if (head.children.length) return;
+  head.append(element("th", "✓"));
+  for (const [column, title] of RUN_COLUMNS) {
+    const th = element("th", title);
+    th.dataset.sort = column;
+    th.addEventListener("click", () => {
+      runsState.desc = runsState.order === column ? !runsState.desc : true;   // newest, hottest, longest first
+      runsState.order = column;
+      runsState.offset = 0;
+      showRuns();
+    });
+    head.append(th);
+  }
+}
+
+function runsQuery() {
+  const form = $("#runs-filter"), query = new URLSearchParams();
+  for (const name of ["rig", "wheel", "braking_power_w", "outcome", "source", "drills", "since", "until"]) {
+    if (form[name].value !== "") query.set(name, form[name].value);
+  }
+  if (form.until.value) {   // "to" a day includes that day
+    const next = new Date(`${form.until.value}T00:00:00Z`);
+    next.setUTCDate(next.getUTCDate() + 1);
+    query.set("until", next.toISOString().slice(0, 10));
+  }
+  query.set("order_by", runsState.order);
+  query.set("desc", String(runsState.desc));
+  query.set("offset", String(runsState.offset));
+  query.set("limit", String(RUNS_PAGE));
+  return query;
+}
+
 async function showRuns() {
-  const runs = await apiJson("/runs");
-  $("#runs tbody").replaceChildren(...runs.slice().reverse().map((r) => {
-    const row = element("tr"), link = element("a", r.id);
-    link.href = `#run=${encodeURIComponent(r.id)}`;
-    const first = element("td");
+  runsHead();
+  const wheels = $("#runs-filter").wheel;
+  if (wheels.options.length === 1 && protocol) wheels.append(...protocol.wheels.map((w) => element("option", w)));
+  $("#runs-message").textContent = "";
+  let answer;
+  try {
+    answer = await apiJson(`/catalog/runs?${runsQuery()}`);
+  } catch (err) {
+    if (!(err instanceof AuthError)) $("#runs-message").textContent = `the runs cannot be read: ${err.message}`;
+    return;
+  }
+  const rows = answer.rows.map((values) => Object.fromEntries(answer.columns.map((c, i) => [c, values[i]])));
+  runsState.total = answer.total;
+  const rig = await apiJson("/rig").catch(() => null);   // the test running now is not stored yet: shown above
+  const running = [];
+  if (rig && rig.state === "running" && runsState.offset === 0) {
+    const row = element("tr", undefined, "running"), cell = element("td"), link = element("a", rig.run_id);
+    link.href = "/#";
+    cell.append(link);
+    const note = element("td", `running now (${rig.phase}): stored when it ends`);
+    note.colSpan = RUN_COLUMNS.length - 1;
+    row.append(element("td"), cell, note);
+    running.push(row);
+  }
+  $("#runs tbody").replaceChildren(...running, ...rows.map((r) => {
+    const row = element("tr"), pick = element("input"), first = element("td");
+    pick.type = "checkbox";
+    pick.dataset.run = runKey(r);
+    pick.checked = runsState.selected.has(runKey(r));
+    pick.addEventListener("change", () => {
+      if (pick.checked) runsState.selected.add(runKey(r)); else runsState.selected.delete(runKey(r));
+      selectionChanged();
+    });
+    first.append(pick);
+    row.dataset.run = r.run_id;
+    row.append(first, ...RUN_COLUMNS.map(([column, , cell]) => {
+      const made = cell ? cell(r) : r[column] ?? "";
+      return typeof made === "string" ? element("td", made) : made;
+    }));
+    return row;
+  }));
+  for (const th of document.querySelectorAll("#runs th[data-sort]")) {
+    th.classList.toggle("sorted", th.dataset.sort === runsState.order);
+    th.classList.toggle("asc", th.dataset.sort === runsState.order && !runsState.desc);
+  }
+  const from = answer.total ? runsState.offset + 1 : 0, to = runsState.offset + rows.length;
+  $("#runs-page").textContent = `${from}–${to} of ${answer.total}`;
+  $("#runs-count").textContent = `(${answer.total} stored)`;
+  $("#runs-prev").disabled = runsState.offset === 0;
+  $("#runs-next").disabled = to >= answer.total;
+  selectionChanged();
+}
+
+function selectionChanged() {
+  const n = runsState.selected.size, button = $("#compare-selected");
+  button.disabled = n < 1 || n > 20;
+  button.textContent = n > 20 ? `Compare selected (${n}: at most 20)` : `Compare selected (${n})`;
+}
+
+// -- the compare view -----------------------------------------------------------------------------
+const PALETTE = ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
+  "#7f7f7f", "#003f5c", "#a05195", "#f95d6a", "#665191", "#2f4b7c", "#1a7f37", "#edae49", "#00798c", "#6a4c93", "#000000"];
+const CHANNEL_NAMES = { shoe_c: "shoe", beam_c: "beam", rim_c: "rim (A2)", tyre_avg_c: "tyre average (L1)",
+  tyre_max_c: "tyre maximum (A1)", braking_power_w: "braking power" };
+const FIGURE_COLUMNS = [["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"], ["braking_power_w", "Power (W)", 0],
+  ["outcome", "Outcome"], ["shoe_max_c", "Shoe max (°C)", 1], ["beam_max_c", "Beam max (°C)", 1],
+  ["rim_max_c", "Rim max (°C)", 1], ["tyre_avg_max_c", "Tyre avg max (°C)", 1], ["tyre_max_max_c", "Tyre max max (°C)", 1],
+  ["limit_trip_after_brake_on_s", "Limit after brake-on (h:mm)", "hmm"], ["free_roll_power_w", "Free-roll losses (W)", 0],
+  ["braking_power_drift_w", "Power drift (W)", 0], ["prediction_error_s", "Model error (min)", "min"]];
+const compareState = { chart: null };
+
+async function showCompare(ids) {
+  const select = $("#compare-channel");
+  if (!select.options.length) {
+    select.append(...Object.entries(CHANNEL_NAMES).map(([value, name]) => { const o = element("option", name); o.value = value; return o; }));
+    select.addEventListener("change", () => showCompare(compareIds()));
+  }
+  const started = performance.now();
+  const query = new URLSearchParams({ ids, channel: select.value, points: "2000" });
+  $("#compare-missing").textContent = "";
+  let view;
+  try {
+    view = await apiJson(`/compare?${query}`);
+  } catch (err) {
+    if (!(err instanceof AuthError)) $("#compare-missing").textContent = `cannot compare: ${err.message}`;
+    return;
+  }
+  const fetched = performance.now();
+  $("#compare-title").textContent = `Compare ${view.runs.length} run${view.runs.length === 1 ? "" : "s"}: ${CHANNEL_NAMES[view.channel]}`;
+  $("#compare-link").href = `/?compare=${encodeURIComponent(ids)}`;
+  if (view.missing.length) {
+    $("#compare-missing").textContent = `not in the store: ${view.missing.join(", ")} (a wrong id, or a run not stored yet)`;
+  }
+  drawCompare(view);
+  compareTable(view);
+  requestAnimationFrame(() => {   // drawn: bench/compare.py reads this
+    stats.compare = { runs: view.runs.length, points: view.grid_s.length, fetchMs: fetched - started,
+      drawMs: performance.now() - fetched, totalMs: performance.now() - started };
+    $("#compare-plot").dataset.drawn = String(view.runs.length);
+  });
+}
+
+function drawCompare(view) {
+  const container = $("#compare-plot"), u = view.unit;
+  container.replaceChildren();
+  const series = [{ label: "since brake-on", value: (p, v) => (v === null ? "—" : hmm(v)) }], data = [view.grid_s];
+  view.runs.forEach((r, i) => {
+    const colour = PALETTE[i % PALETTE.length];
+    series.push({ label: `${r.run_id}`, stroke: colour, width: 1.5, spanGaps: true, scale: "y" });
+    data.push(r.values);
+    if (r.model) {
+      series.push({ label: `${r.run_id} (model)`, stroke: colour, dash: [6, 4], width: 1, scale: "y" });
+      data.push(r.model);
+    }
+  });
+  const limits = [...new Set(view.runs.map((r) => r.limit).filter((v) => v !== null))];
+  const plot = new uPlot({
+    width: Math.max(container.clientWidth - 2, 400), height: 460,
+    scales: { x: { time: false }, y: { range: (p, lo, hi) => [Math.min(lo ?? 0, 0), Math.ceil(Math.max(hi ?? 0, ...limits) * 1.08 / 10) * 10] } },
+    axes: [timeAxis("time since brake-on (h:mm)"), { scale: "y", label: `${CHANNEL_NAMES[view.channel]} (${u})` }],
+    series,
+    hooks: { draw: [(p) => {
+      const { ctx, bbox } = p, dpr = devicePixelRatio || 1;
+      ctx.save();
+      ctx.font = `${11 * dpr}px sans-serif`;
+      ctx.strokeStyle = ctx.fillStyle = "#b42318";
+      ctx.setLineDash([2 * dpr, 3 * dpr]);
+      for (const value of limits) {
+        const y = p.valToPos(value, "y", true);
+        ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
+        const label = `limit ${value} ${u}`;
+        ctx.fillText(label, bbox.left + bbox.width - ctx.measureText(label).width - 4 * dpr, y - 3 * dpr);
+      }
+      ctx.restore();
+    }] },
+  }, data, container);
+  compareState.chart = plot;
+  resizeWith(container, plot);
+}
+
+function compareTable(view) {
+  const head = element("tr");
+  head.append(element("th", "Run"), ...FIGURE_COLUMNS.map(([, title]) => element("th", title)));
+  $("#compare-table thead").replaceChildren(head);
+  $("#compare-table tbody").replaceChildren(...view.runs.map((r, i) => {
+    const row = element("tr"), first = element("td"), link = element("a", r.run_id);
+    link.href = `#run=${encodeURIComponent(r.run_id)}`;
+    link.style.color = PALETTE[i % PALETTE.length];
     first.append(link);
-    row.append(first, element("td", r.wheel ?? ""), element("td", r.setpoints ? `${r.setpoints.braking_power_w} W` : ""),
-      element("td", r.outcome ?? "", `outcome-${r.outcome}`), element("td", r.abort_reason ?? ""), element("td", r.started_utc ?? ""));
+    row.dataset.run = r.run_id;
+    row.append(first, ...FIGURE_COLUMNS.map(([column, , digits]) => {
+      const v = r[column];
+      let cell;
+      if (digits === "hmm") cell = element("td", v === null ? "—" : `${r.limit_tripped} ${hmm(v)}`, "num");
+      else if (digits === "min") cell = element("td", v === null ? "—" : (v / 60).toFixed(1), "num");
+      else if (digits !== undefined) cell = element("td", fmt(v, digits), "num");
+      else cell = element("td", v ?? "", column === "outcome" ? `outcome-${v}` : "");
+      cell.dataset.column = column;
+      if (v !== null && v !== undefined) cell.dataset.value = String(v);
+      return cell;
+    }));
     return row;
   }));
 }
 
-async function download(runId, name) {
-  const response = await api(`/runs/${encodeURIComponent(runId)}/files/${name}`);
+async function download(runId, name, path) {
+  const response = await api(path || `/runs/${encodeURIComponent(runId)}/files/${name}`);
+  if (!response.ok) {
+    const body = await response.json().catch(() => ({}));
+    throw new Error(body.detail || response.statusText);
+  }
   const link = element("a");
   link.href = URL.createObjectURL(await response.blob());
-  link.download = name.split("/").pop();
+  link.download = (response.headers.get("content-disposition") || "").match(/filename="?([^";]+)"?/)?.[1] || name.split("/").pop();
   link.click();
   setTimeout(() => URL.revokeObjectURL(link.href), 30000);
+}
+
+async function exportRun(runId, kind) {
+  const message = $("#export-message"), id = encodeURIComponent(runId);
+  message.textContent = `making ${kind}…`;
+  const path = kind === "report" ? `/runs/${id}/report` : `/runs/${id}/export?format=${kind}`;
+  try {
+    await download(runId, `${runId}.${kind}`, path);
+    message.textContent = `${kind}: downloaded`;
+  } catch (err) {
+    if (!(err instanceof AuthError)) message.textContent = `${kind} failed: ${err.message}`;
+  }
 }
 
 function fileLink(runId, file) {
@@ -478,6 +728,8 @@ async function showRun(runId) {
   const events = $("#run-events");
   events.replaceChildren();
   addEvents(events, view.phases, view.events);
+  $("#run-exports").hidden = meta.outcome === "running";   // exports and reports read finished runs
+  $("#run-exports").dataset.run = meta.id;
   const top = files.filter((f) => !f.name.includes("/")), camera = files.filter((f) => f.name.includes("/"));
   const list = $("#run-files");
   list.replaceChildren(...top.map((f) => fileLink(meta.id, f)));
@@ -497,7 +749,7 @@ function showLogin(message) {
   sessionStorage.removeItem(TOKEN_KEY);
   if (live.controller) live.controller.abort();
   live.runId = null;
-  for (const id of ["#live-view", "#runs-view", "#run-view"]) $(id).hidden = true;
+  for (const id of VIEWS) $(id).hidden = true;
   $("#logout").hidden = true;
   $("#login").hidden = false;
   $("#login-message").textContent = message || "";
@@ -531,22 +783,25 @@ function takeToken() {
   const fragment = location.hash.match(/^#token=(.+)$/);
   if (!fragment) return false;
   token = decodeURIComponent(fragment[1]);
-  history.replaceState(null, "", location.pathname);
+  history.replaceState(null, "", location.pathname + location.search);   // a compare link keeps its runs
   return true;
 }
 
+const VIEWS = ["#live-view", "#runs-view", "#run-view", "#compare-view"];
+const compareIds = () => new URLSearchParams(location.search).get("compare");
+
 async function route() {
-  if (takeToken()) {   // the link opened in a tab already on another page: log in with it, then the live view
+  if (takeToken()) {   // the link opened in a tab already on another page: log in with it, then its view
     if (!(await logIn(token))) return;
   }
   if (!token) return;
   const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/);
-  $("#live-view").hidden = hash !== "" && hash !== "#";
-  $("#runs-view").hidden = hash !== "#runs";
-  $("#run-view").hidden = !runMatch;
+  const view = hash === "#runs" ? "#runs-view" : runMatch ? "#run-view" : compareIds() ? "#compare-view" : "#live-view";
+  for (const id of VIEWS) $(id).hidden = id !== view;
   try {
-    if (hash === "#runs") await showRuns();
-    else if (runMatch) await showRun(decodeURIComponent(runMatch[1]));
+    if (view === "#runs-view") await showRuns();
+    else if (view === "#run-view") await showRun(decodeURIComponent(runMatch[1]));
+    else if (view === "#compare-view") await showCompare(compareIds());
     else await pollRig();
   } catch (err) {
     if (!(err instanceof AuthError)) $("#connection").textContent = err.message;
@@ -563,6 +818,15 @@ async function main() {
   $("#start-form").addEventListener("submit", start);
   for (const name of ["wheel", "braking_power_w", "braking_h"]) $("#start-form")[name].addEventListener("input", askExpected);
   $("#abort").addEventListener("click", abortRun);
+  $("#runs-filter").addEventListener("submit", (e) => { e.preventDefault(); runsState.offset = 0; showRuns(); });
+  $("#runs-prev").addEventListener("click", () => { runsState.offset = Math.max(0, runsState.offset - RUNS_PAGE); showRuns(); });
+  $("#runs-next").addEventListener("click", () => { runsState.offset += RUNS_PAGE; showRuns(); });
+  $("#compare-selected").addEventListener("click", () => {
+    location.href = `/?compare=${encodeURIComponent([...runsState.selected].join(","))}`;
+  });
+  for (const button of document.querySelectorAll("#run-exports button")) {
+    button.addEventListener("click", () => exportRun($("#run-exports").dataset.run, button.dataset.export));
+  }
   window.addEventListener("hashchange", route);
   setInterval(() => { if (token && !$("#live-view").hidden) pollRig(); }, 1000);
   if (!token) { showLogin(); return; }

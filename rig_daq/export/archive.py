@@ -1,0 +1,58 @@
+"""The run folder as one zip archive (its images optional), and as Parquet: one file per stream,
+the store's twins (rig_daq.store.twins), checked equal to the CSVs as they are written."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from rig_daq.runfolder import LOCK, RESERVE, RUN_JSON, read_table
+from rig_daq.schema import FILES
+from rig_daq.store.twins import twin_name, write_twin
+
+from .common import write_into_place
+
+CAMERA = "camera"
+
+
+def archived(folder: Path, images: bool = True) -> list[Path]:
+    """The record's files: the CSVs, run.json, run.log and (``images``) the camera exports; not the
+    lock, the reserve, hidden files in the making or the derived Parquet twins."""
+    derived = {twin_name(n) for n in FILES} | {"run.parquet"}
+    files = []
+    for path in sorted(folder.rglob("*")):
+        relative = path.relative_to(folder)
+        if not path.is_file() or any(part.startswith(".") for part in relative.parts):
+            continue
+        if path.name in (LOCK, RESERVE) or (relative.parts[0] == CAMERA and not images) or str(relative) in derived:
+            continue
+        files.append(path)
+    return files
+
+
+def write_csv_zip(folder: Path, meta: dict[str, Any], out: Path, images: bool = True, **_: Any) -> Path:
+    """A zip whose one top folder is the run's id, deflated (camera JPEGs stored: they do not shrink)."""
+    top = meta.get("id") or folder.name
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as archive:
+            for path in archived(folder, images):
+                relative = path.relative_to(folder)
+                kind = zipfile.ZIP_STORED if path.suffix.lower() in (".jpg", ".jpeg", ".png") else zipfile.ZIP_DEFLATED
+                archive.write(path, f"{top}/{relative.as_posix()}", compress_type=kind)
+
+    return write_into_place(out, write)
+
+
+def write_parquet(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
+    """A folder ``out`` of plc.parquet, thermocouples.parquet, … and run.json, each read back equal to its CSV."""
+    rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
+
+    def write(tmp: Path) -> None:
+        tmp.mkdir()
+        for name in FILES:
+            write_twin(read_table(folder, name), name, rig, run_id, meta, tmp / twin_name(name))
+        (tmp / RUN_JSON).write_bytes((folder / RUN_JSON).read_bytes())
+
+    return write_into_place(out, write)

@@ -1,0 +1,51 @@
+"""A run's export or report made for one download: written to a temporary folder, answered as a
+file, and removed when the answer has gone out."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+from fastapi import HTTPException
+from fastapi.responses import FileResponse
+from starlette.background import BackgroundTask
+
+from rig_daq.export import ExportError, export
+from rig_daq.runfolder import read_run
+
+MEDIA = {"mdf4": ("application/octet-stream", ".mf4"), "csv-zip": ("application/zip", ".zip"),
+         "parquet": ("application/zip", "-parquet.zip"), "report": ("application/pdf", "-report.pdf")}
+
+
+def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool = True) -> FileResponse:
+    """404 for no such run, 409 for one still running, 422 for a folder that is not whole."""
+    if folder is None:
+        raise HTTPException(404, f"no run {run_id!r}")
+    if (read_run(folder) or {}).get("outcome") == "running":
+        raise HTTPException(409, f"run {run_id} is still running; exports and reports read finished runs")
+    media, suffix = MEDIA[fmt]
+    work = Path(tempfile.mkdtemp(prefix="rig-daq-export-"))
+    name = folder.name + suffix
+    try:
+        if fmt == "report":
+            from rig_daq.export.report import write_report
+
+            path = write_report(folder, work / name)
+        elif fmt == "parquet":   # a folder of files: one zip over HTTP
+            parts = export(folder, fmt, work / folder.name)
+            path = work / name
+            with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as archive:   # zstd inside: stored, not deflated
+                for part in sorted(parts.iterdir()):
+                    archive.write(part, f"{folder.name}/{part.name}")
+        else:
+            path = export(folder, fmt, work / name, images=images)
+    except ExportError as exc:
+        shutil.rmtree(work, ignore_errors=True)
+        raise HTTPException(409 if "still running" in str(exc) else 422, str(exc)) from None
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return FileResponse(path, media_type=media, filename=name,
+                        background=BackgroundTask(shutil.rmtree, work, ignore_errors=True))
