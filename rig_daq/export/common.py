@@ -3,6 +3,7 @@ write-then-rename that leaves nothing half-written."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 from collections.abc import Callable
@@ -50,7 +51,8 @@ def write_into_place(out: Path, write: Callable[[Path], Any]) -> Path:
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)
         else:
-            tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):   # no folder to make it in: nothing was made either
+                tmp.unlink(missing_ok=True)
         if isinstance(exc, OSError) and not isinstance(exc, ExportError):
             raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}; nothing was written") from exc
         raise

@@ -61,12 +61,13 @@ def write_mdf4(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
                                   comment=_comment(column), **extra))
         if signals and len(t):
             mdf.append(signals, acq_name=name.removesuffix(".csv"), comment=f"{name}: {described.description}")
+    # the comment first: MDF4 keeps author, subject and project in the header comment's XML
+    mdf.header.comment = f"rig-daq run {meta.get('id')}: {meta.get('outcome')}" + \
+        (f" ({meta['abort_reason']})" if meta.get("abort_reason") else "")
     for key, value in header_fields(meta).items():
         setattr(mdf.header, key, value)
     if meta.get("started_utc"):
         mdf.header.start_time = datetime.fromisoformat(meta["started_utc"].replace("Z", "+00:00"))
-    mdf.header.comment = f"rig-daq run {meta.get('id')}: {meta.get('outcome')}" + \
-        (f" ({meta['abort_reason']})" if meta.get("abort_reason") else "")
     for attached, mime in ((RUN_JSON, "application/json"), ("events.csv", "text/csv")):
         mdf.attach((folder / attached).read_bytes(), file_name=attached, embedded=True, compression=True, mime=mime)
 

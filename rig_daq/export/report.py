@@ -10,6 +10,7 @@ extracted and searched): one library for the plots and the document, no layout e
 from __future__ import annotations
 
 import hashlib
+import io
 from pathlib import Path
 from typing import Any
 
@@ -52,8 +53,8 @@ def _f(value: Any, unit: str = "", digits: int = 1) -> str:
 def _duration(seconds: float | None) -> str:
     if seconds is None or not np.isfinite(seconds):
         return "—"
-    m = int(round(seconds / 60))
-    return f"{m // 60}:{m % 60:02d} h:mm"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
 def phases(events: pd.DataFrame, end_t_s: float) -> list[tuple[str, float, float]]:
@@ -87,7 +88,7 @@ def identity_lines(meta: dict[str, Any], row: dict[str, Any], spans: list[tuple[
              "Limits", f"  brake (shoe)    {_f(lim.get('brake_c'), '°C')}",
              f"  tyre (L1 avg)   {_f(lim.get('tyre_c'), '°C')}"
              + (f"   RAISED: {lim.get('override')}" if lim.get("raised") else ""),
-             "", "Phases (test time h:mm, length)"]
+             "", "Phases (test time h:mm:ss, length)"]
     lines += [f"  {name:<12} from {_duration(t)}  for {_duration(length)}" for name, t, length in spans]
     lines += ["", "Key figures",
               f"  maxima          shoe {_f(row['shoe_max_c'], '°C')} · beam {_f(row['beam_max_c'], '°C')} · "
@@ -229,7 +230,10 @@ def write_report(folder: str | Path, out: str | Path) -> Path:
     files = [(p.relative_to(folder).as_posix(), p.stat().st_size, sha256(p)) for p in archived(folder)]
 
     def write(tmp: Path) -> None:
-        with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(tmp, metadata={
+        # made in memory (a few hundred kB), then written in one go: a full disk is one clean OSError,
+        # not a PDF writer failing half-way through its own close
+        made = io.BytesIO()
+        with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(made, metadata={
                 "Title": f"rig-daq test report {meta.get('id')}", "Author": meta.get("operator") or "",
                 "Subject": f"{meta.get('wheel')} at {(meta.get('setpoints') or {}).get('braking_power_w')} W",
                 "Keywords": f"{meta.get('rig')} {meta.get('outcome')}", "Creator": f"rig-daq {__version__}"}) as pdf:
@@ -237,10 +241,11 @@ def write_report(folder: str | Path, out: str | Path) -> Path:
             _plot_page(pdf, meta, frames, row)
             camera = _camera_page(pdf, folder, meta, frames["thermal.csv"])
             lines = [f"{_duration(r.t_s)}  {r.kind:<8} {r.message}" for r in events.itertuples()]
-            _text_pages(pdf, f"Events ({len(events)}, test time h:mm)", lines)
+            _text_pages(pdf, f"Events ({len(events)}, test time h:mm:ss)", lines)
             listing = [f"camera: {camera}", f"data checksum (the catalog's): {row['checksum']}", "",
                        "sha256 of every file                                              bytes  file"]
             listing += [f"{digest}  {size:>10}  {name}" for name, size, digest in files]
             _text_pages(pdf, f"Files of run {meta.get('id')} ({len(files)})", listing)
+        tmp.write_bytes(made.getvalue())
 
     return write_into_place(Path(out), write)

@@ -1,0 +1,34 @@
+"""Finished runs to export and report: a completed and an aborted `rig-daq run --sim` (seconds each),
+and a run folder written by hand whose values the tests know."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.store.conftest import rig_daq, sim_run
+
+RECORD_SUFFIXES = (".parquet",)   # derived files: not the record, not exported
+
+
+@pytest.fixture(scope="session")
+def completed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return sim_run(tmp_path_factory.mktemp("completed"), "lab-a", "--operator", "T. Ndlovu")
+
+
+@pytest.fixture(scope="session")
+def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Stopped by a brake limit lowered to 40 °C (reason given), a minute or so into braking."""
+    folder = sim_run(tmp_path_factory.mktemp("aborted"), "lab-a", "--brake-limit", 40, braking_h=0.2)
+    assert json.loads((folder / "run.json").read_text())["outcome"] == "aborted"
+    return folder
+
+
+def record_files(folder: Path) -> list[Path]:
+    """Every file of the run's record, as the test sees the folder (not its derived Parquet twins)."""
+    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix not in RECORD_SUFFIXES)
+
+
+__all__ = ["record_files", "rig_daq"]
