@@ -72,7 +72,13 @@ function hmm(s) {
   return `${s < 0 && m ? "−" : ""}${Math.floor(m / 60)}:${String(m % 60).padStart(2, "0")}`;
 }
 const TIME_STEPS_S = [60, 120, 300, 600, 900, 1800, 3600, 7200, 14400];   // ticks on round minutes, whole hours
-const timeAxis = (label) => ({ label, incrs: TIME_STEPS_S, space: 90, values: (u, v) => v.map(hmm) });
+// beyond 2 h a tick on every whole hour (or every 2nd, 4th); shorter runs on round minutes
+const timeSteps = (u, axis, min, max) => (max - min > 7200 ? TIME_STEPS_S.filter((s) => s >= 3600) : TIME_STEPS_S);
+const timeAxis = (label) => ({ label, incrs: timeSteps, space: 60, values: (u, v) => {
+  const labels = v.map(hmm);
+  if (u.root.parentElement) u.root.parentElement.dataset.ticks = labels.join(" ");   // what the axis shows (tests)
+  return labels;
+} });
 function clock(s) {
   const h = Math.floor(s / 3600), m = Math.floor((s % 3600) / 60), sec = Math.floor(s % 60);
   return `${h}:${String(m).padStart(2, "0")}:${String(sec).padStart(2, "0")}`;
