@@ -71,9 +71,9 @@ def watched(context):
 def open_run_page(page, run_id: str, outcome: str) -> str:
     """From the runs list (which must show ``outcome``) to the run's page; its summary text."""
     page.click("text=Runs")
-    page.wait_for_selector(f"#runs td:has-text('{run_id}')")
+    page.wait_for_selector(f"#runs tr[data-run='{run_id}']")
     assert outcome in page.text_content("#runs tbody")
-    page.click(f"#runs a:has-text('{run_id}')")
+    page.click(f"#runs tr[data-run='{run_id}'] a")   # its stored row (not the one of a test still ending)
     page.wait_for_selector("#run-files a[data-file='run.json']")
     return page.text_content("#run-summary")
 

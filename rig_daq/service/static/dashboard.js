@@ -530,7 +530,7 @@ async function showRuns() {
   runsState.total = answer.total;
   const rig = await apiJson("/rig").catch(() => null);   // the test running now is not stored yet: shown above
   const running = [];
-  if (rig && rig.state === "running" && runsState.offset === 0) {
+  if (rig && rig.state === "running" && runsState.offset === 0 && !rows.some((r) => r.run_id === rig.run_id)) {
     const row = element("tr", undefined, "running"), cell = element("td"), link = element("a", rig.run_id);
     link.href = "/#";
     cell.append(link);
