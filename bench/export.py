@@ -17,7 +17,7 @@ from pathlib import Path
 
 from _timing import machine
 
-from rig_daq.export import export
+from rig_daq.export.formats import export
 from rig_daq.export.report import write_report
 from rig_daq.runfolder import read_table
 from rig_daq.schema import FILES

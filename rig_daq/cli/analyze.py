@@ -6,21 +6,12 @@ import argparse
 import sys
 import time
 from pathlib import Path
-
-from rig_daq.analysis.campaign import (
-    StoredRuns,
-    anneal_campaign,
-    anneal_stored,
-    grid_problems,
-    progress_bar,
-    summarise_campaign,
-    weights_campaign,
-)
-from rig_daq.analysis.fit import FitResult, Problem, Weights, default_weights, fit_anneal, fit_lsq
-from rig_daq.analysis.report import summarise, write_report
-from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_runs, power_average
+from typing import TYPE_CHECKING
 
 from .output import emit_json, table
+
+if TYPE_CHECKING:   # the fit's modules (scipy, numba) are imported when `analyze` runs, not by every command
+    from rig_daq.analysis.fit import FitResult, Weights
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -72,6 +63,8 @@ def _stored(stores: list[Path], where: str | None) -> list[Path]:
 
 
 def _weights(text: str) -> Weights | None:
+    from rig_daq.analysis.fit import Weights, default_weights
+
     if text == "given":
         return default_weights()
     if text == "search":
@@ -86,6 +79,19 @@ def _weights(text: str) -> Weights | None:
 
 
 def _analyze(args: argparse.Namespace) -> int:
+    from rig_daq.analysis.campaign import (
+        StoredRuns,
+        anneal_campaign,
+        anneal_stored,
+        grid_problems,
+        progress_bar,
+        summarise_campaign,
+        weights_campaign,
+    )
+    from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq
+    from rig_daq.analysis.report import summarise, write_report
+    from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_runs, power_average
+
     weights = _weights(args.weights)
     if args.solutions < 1:
         raise ValueError(f"--solutions must be at least 1, got {args.solutions}")

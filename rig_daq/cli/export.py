@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from rig_daq.export import FORMATS
+from rig_daq.export import FORMAT_NAMES
 
 SUFFIX = {"mdf4": ".mf4", "csv-zip": ".zip", "parquet": ""}
 
@@ -17,7 +17,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "descriptions from the schema, run.json and events.csv attached. csv-zip: "
                                         "the run folder as one archive. parquet: a folder of one file per stream.")
     e.add_argument("run_dir", type=Path, metavar="RUN_DIR")
-    e.add_argument("--format", required=True, choices=FORMATS)
+    e.add_argument("--format", required=True, choices=FORMAT_NAMES)
     e.add_argument("--out", type=Path, metavar="PATH",
                    help="the file (a folder for parquet); default: the run's id beside RUN_DIR, with .mf4 or .zip")
     e.add_argument("--no-images", action="store_true", help="csv-zip: leave the camera exports out")
@@ -33,7 +33,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from rig_daq.export import export
+    from rig_daq.export.formats import export
 
     out = args.out or args.run_dir.resolve().with_name(args.run_dir.resolve().name + "-export" + SUFFIX[args.format])
     started = time.perf_counter()

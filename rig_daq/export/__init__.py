@@ -1,6 +1,4 @@
 """What a lab hands on, derived from a finished run folder: MDF4 for the automotive tools, the
 folder as one archive, Parquet, and the signed test report (PDF). The CSVs stay the record."""
 
-from .common import FORMATS, ExportError, export, finished_run
-
-__all__ = ["FORMATS", "ExportError", "export", "finished_run"]
+FORMAT_NAMES = ("mdf4", "csv-zip", "parquet")   # formats.FORMATS, named here for the CLI without importing them

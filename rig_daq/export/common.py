@@ -1,5 +1,5 @@
-"""One export entry point, the finished-run check every export and the report make, and the
-write-then-rename that leaves nothing half-written."""
+"""The finished-run check every export and the report make, and the write-then-rename that leaves
+nothing half-written."""
 
 from __future__ import annotations
 
@@ -57,24 +57,3 @@ def write_into_place(out: Path, write: Callable[[Path], Any]) -> Path:
             raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}; nothing was written") from exc
         raise
     return out
-
-
-def _formats() -> dict[str, tuple[str, Callable[..., Path]]]:
-    from .archive import write_csv_zip, write_parquet
-    from .mdf4 import write_mdf4
-
-    return {"mdf4": ("ASAM MDF 4.10 (.mf4): one channel group per stream", write_mdf4),
-            "csv-zip": ("the run folder as one zip archive", write_csv_zip),
-            "parquet": ("a folder of one Parquet file per stream", write_parquet)}
-
-
-FORMATS = ("mdf4", "csv-zip", "parquet")
-
-
-def export(folder: str | Path, fmt: str, out: str | Path, **options: Any) -> Path:
-    """``folder`` (a finished run) written to ``out`` as ``fmt``; ExportError for a bad run or format."""
-    formats = _formats()
-    if fmt not in formats:
-        raise ExportError(f"unknown format {fmt!r}: one of {', '.join(formats)}")
-    meta = finished_run(folder)
-    return formats[fmt][1](Path(folder), meta, Path(out), **options)

@@ -18,7 +18,7 @@ from pydantic import BaseModel, Field
 
 from rig_daq import __version__, schema
 from rig_daq.config import ProtocolConfig
-from rig_daq.export import FORMATS
+from rig_daq.export import FORMAT_NAMES
 from rig_daq.live import END
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
@@ -258,7 +258,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     @app.get("/runs/{run_id}/export", responses={404: {"description": "no such run"},
                                                  409: {"description": "the run is still running"},
                                                  422: {"description": "a file of the run folder is missing"}})
-    def export_run(run_id: str, format: Annotated[Literal[FORMATS], Query(description=(  # noqa: A002
+    def export_run(run_id: str, format: Annotated[Literal[FORMAT_NAMES], Query(description=(  # noqa: A002
             "mdf4 (ASAM MDF 4.10), csv-zip (the folder as one zip) or parquet (a zip of one Parquet file a "
             "stream)"))], images: bool = True) -> FileResponse:
         """A finished run for another tool, as `rig-daq export` makes it."""

@@ -12,7 +12,8 @@ from fastapi import HTTPException
 from fastapi.responses import FileResponse
 from starlette.background import BackgroundTask
 
-from rig_daq.export import ExportError, export
+from rig_daq.export.common import ExportError
+from rig_daq.export.formats import export
 from rig_daq.runfolder import read_run
 
 MEDIA = {"mdf4": ("application/octet-stream", ".mf4"), "csv-zip": ("application/zip", ".zip"),

@@ -26,6 +26,23 @@ def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+@pytest.fixture
+def cli(capsys):
+    """`rig-daq ARGS…` in this process (its exit code, stdout, stderr): the command's own paths
+    and messages, without two seconds of interpreter start a call."""
+    from rig_daq.cli.main import main
+
+    def call(*args: object) -> tuple[int, str, str]:
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:   # argparse's usage errors
+            code = int(exc.code)
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return call
+
+
 def record_files(folder: Path) -> list[Path]:
     """Every file of the run's record, as the test sees the folder (not its derived Parquet twins)."""
     return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix not in RECORD_SUFFIXES)

@@ -21,23 +21,23 @@ from rig_daq.store.twins import twin_name
 from .conftest import record_files, rig_daq
 
 
-def test_csv_zip_holds_the_folder_byte_for_byte(completed, tmp_path):
-    assert rig_daq("export", completed, "--format", "csv-zip", "--out", tmp_path / "a.zip").returncode == 0
+def test_csv_zip_holds_the_folder_byte_for_byte(completed, tmp_path, cli):
+    assert cli("export", completed, "--format", "csv-zip", "--out", tmp_path / "a.zip")[0] == 0
     expected = {f"{completed.name}/{p.relative_to(completed).as_posix()}": p.read_bytes()
                 for p in record_files(completed)}
     with zipfile.ZipFile(tmp_path / "a.zip") as archive:
         assert archive.testzip() is None
         assert {n: archive.read(n) for n in archive.namelist()} == expected
     assert any("/camera/" in name for name in expected)
-    bare = rig_daq("export", completed, "--format", "csv-zip", "--no-images", "--out", tmp_path / "b.zip")
-    assert bare.returncode == 0, bare.stderr
+    code, _, err = cli("export", completed, "--format", "csv-zip", "--no-images", "--out", tmp_path / "b.zip")
+    assert code == 0, err
     with zipfile.ZipFile(tmp_path / "b.zip") as archive:
         assert sorted(archive.namelist()) == sorted(n for n in expected if "/camera/" not in n)
 
 
-def test_parquet_reads_back_equal_to_the_csvs(completed, tmp_path):
-    done = rig_daq("export", completed, "--format", "parquet", "--out", tmp_path / "pq")
-    assert done.returncode == 0, done.stderr
+def test_parquet_reads_back_equal_to_the_csvs(completed, tmp_path, cli):
+    code, _, err = cli("export", completed, "--format", "parquet", "--out", tmp_path / "pq")
+    assert code == 0, err
     for name, described in FILES.items():
         table = pq.read_table(tmp_path / "pq" / twin_name(name))
         back, csv = table.to_pandas(), read_table(completed, name)
@@ -58,11 +58,11 @@ def _text(pdf: Path) -> str:
 
 
 @pytest.mark.parametrize("which", ["completed", "aborted"])
-def test_the_report_holds_the_identity_and_every_checksum(which, request, tmp_path):
+def test_the_report_holds_the_identity_and_every_checksum(which, request, tmp_path, cli):
     folder = request.getfixturevalue(which)
     meta = json.loads((folder / "run.json").read_text())
-    done = rig_daq("report", folder, "--out", tmp_path / "report.pdf")
-    assert done.returncode == 0, done.stderr
+    code, out, err = cli("report", folder, "--out", tmp_path / "report.pdf")
+    assert code == 0 and f"report: {tmp_path / 'report.pdf'}" in out, err
     text = _text(tmp_path / "report.pdf")
     for words in (meta["id"], f"OUTCOME          {meta['outcome']}", meta["wheel"], meta["rig"],
                   "Prediction at brake-on", "The camera's last image: camera/", "with L1/A1/A2"):
@@ -74,8 +74,8 @@ def test_the_report_holds_the_identity_and_every_checksum(which, request, tmp_pa
     assert PdfReader(tmp_path / "report.pdf").metadata.title.endswith(meta["id"])
 
 
-def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path):
-    unknown = rig_daq("export", completed, "--format", "xls", "--out", tmp_path / "x")
+def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path, cli):
+    unknown = rig_daq("export", completed, "--format", "xls", "--out", tmp_path / "x")   # as a shell runs it
     assert unknown.returncode == 2 and "invalid choice: 'xls'" in unknown.stderr
 
     broken = tmp_path / "broken"
@@ -83,29 +83,28 @@ def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path):
     (broken / "loadcell.csv").unlink()
     for command in (["export", broken, "--format", "mdf4", "--out", tmp_path / "b.mf4"],
                     ["report", broken, "--out", tmp_path / "b.pdf"]):
-        done = rig_daq(*command)
-        assert done.returncode == 2 and f"{broken / 'loadcell.csv'} is missing" in done.stderr, done.stderr
+        code, _, err = cli(*command)
+        assert code == 2 and f"{broken / 'loadcell.csv'} is missing" in err, err
 
     running = tmp_path / "running"
     shutil.copytree(completed, running)
     meta = json.loads((running / "run.json").read_text())
     (running / "run.json").write_text(json.dumps({**meta, "outcome": "running", "ended_utc": None}))
-    done = rig_daq("export", running, "--format", "csv-zip", "--out", tmp_path / "r.zip")
-    assert done.returncode == 2 and "is still running; exports and reports read finished runs" in done.stderr
+    code, _, err = cli("export", running, "--format", "csv-zip", "--out", tmp_path / "r.zip")
+    assert code == 2 and "is still running; exports and reports read finished runs" in err
 
     blocked = tmp_path / "a-file"
     blocked.write_text("not a folder")
-    done = rig_daq("export", completed, "--format", "mdf4", "--out", blocked / "x.mf4")
-    assert done.returncode == 1 and f"cannot write {blocked / 'x.mf4'}" in done.stderr
+    code, _, err = cli("export", completed, "--format", "mdf4", "--out", blocked / "x.mf4")
+    assert code == 1 and f"cannot write {blocked / 'x.mf4'}" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "broken", "running"]   # nothing made
 
 
-def test_a_full_disk_leaves_no_half_written_export(completed, small_disk):
+def test_a_full_disk_leaves_no_half_written_export(completed, small_disk, cli):
     disk = small_disk(0.04)   # 40 kB: each of these is larger
     for command in (["export", completed, "--format", "csv-zip", "--out", disk / "run.zip"],
                     ["export", completed, "--format", "parquet", "--out", disk / "pq"],
                     ["report", completed, "--out", disk / "report.pdf"]):
-        done = rig_daq(*command)
-        assert done.returncode == 1 and "No space left on device" in done.stderr and "nothing was written" in \
-            done.stderr, done.stderr
+        code, _, err = cli(*command)
+        assert code == 1 and "No space left on device" in err and "nothing was written" in err, err
         assert list(disk.iterdir()) == [], list(disk.iterdir())

@@ -94,11 +94,11 @@ def _equal(csv: pd.Series, samples: np.ndarray, dtype: str) -> bool:
 
 
 @pytest.mark.parametrize("which", ["completed", "aborted"])
-def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path):
+def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path, cli):
     folder = request.getfixturevalue(which)
     out = tmp_path / "run.mf4"
-    done = rig_daq("export", folder, "--format", "mdf4", "--out", out)
-    assert done.returncode == 0, done.stderr
+    code, _, err = cli("export", folder, "--format", "mdf4", "--out", out)
+    assert code == 0, err
     meta = json.loads((folder / "run.json").read_text())
     checked = 0
     with MDF(out) as mdf:

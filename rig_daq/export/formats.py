@@ -1,0 +1,27 @@
+"""The export formats and the one entry point to them (`rig-daq export`, REST)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from . import FORMAT_NAMES
+from .archive import write_csv_zip, write_parquet
+from .common import ExportError, finished_run
+from .mdf4 import write_mdf4
+
+FORMATS: dict[str, tuple[str, Callable[..., Path]]] = {
+    "mdf4": ("ASAM MDF 4.10 (.mf4): one channel group per stream", write_mdf4),
+    "csv-zip": ("the run folder as one zip archive", write_csv_zip),
+    "parquet": ("a folder of one Parquet file per stream", write_parquet),
+}
+assert tuple(FORMATS) == FORMAT_NAMES
+
+
+def export(folder: str | Path, fmt: str, out: str | Path, **options: Any) -> Path:
+    """``folder`` (a finished run) written to ``out`` as ``fmt``; ExportError for a bad run or format."""
+    if fmt not in FORMATS:
+        raise ExportError(f"unknown format {fmt!r}: one of {', '.join(FORMATS)}")
+    meta = finished_run(folder)
+    return FORMATS[fmt][1](Path(folder), meta, Path(out), **options)
