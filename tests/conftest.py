@@ -1,12 +1,31 @@
 """Shared fixtures: free loopback ports, the simulator's servers, small disks; the skip policy."""
 
+import contextlib
+import fcntl
 import os
+import shutil
 import subprocess
 import uuid
 
 import pytest
 
 from plc_sim.harness import free_port
+
+
+@contextlib.contextmanager
+def made_once(tmp_path_factory: pytest.TempPathFactory, name: str):
+    """A folder every xdist worker of this session shares: yields (folder, whether it is still to be
+    made); the first worker makes it under the lock while the others wait, then all read it. Tests
+    must only read it."""
+    root = tmp_path_factory.getbasetemp().parent   # the session's, above each worker's own
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        folder, done = root / name, root / f"{name}.done"
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)   # a worker that died half-way
+            folder.mkdir()
+        yield folder, not done.exists()
+        done.touch()
 
 
 def unavailable(what: str) -> None:

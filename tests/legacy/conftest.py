@@ -3,7 +3,6 @@ and helpers to run `rig-daq import`."""
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +12,7 @@ import pytest
 from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
 from plc_sim.rig import scaled_camera
+from tests.conftest import made_once
 
 WHEELS = ("dual-steel", "single-steel")
 POWER_W = 2500
@@ -25,15 +25,13 @@ def run_cli(*args: object) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="session")
 def sim_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """One simulated test per wheel: {wheel: run folder}."""
-    data = tmp_path_factory.mktemp("original")
-    runs = {}
-    for wheel in WHEELS:
-        done = run_cli("run", "--sim", "--wheel", wheel, "--power", POWER_W, "--out", data, "--free-roll-h", 1,
-                       "--braking-h", 1, "--json", "--quiet")
-        assert done.returncode == 0, done.stderr
-        runs[wheel] = data / json.loads(done.stdout)["id"]
-    return runs
+    """One simulated test per wheel: {wheel: run folder}, made once for every worker (read only)."""
+    with made_once(tmp_path_factory, "legacy-original") as (data, to_make):
+        for wheel in WHEELS if to_make else ():
+            done = run_cli("run", "--sim", "--wheel", wheel, "--power", POWER_W, "--out", data / wheel,
+                           "--free-roll-h", 1, "--braking-h", 1, "--json", "--quiet")
+            assert done.returncode == 0, done.stderr
+    return {wheel: next(p for p in (data / wheel).iterdir() if (p / "run.json").is_file()) for wheel in WHEELS}
 
 
 @pytest.fixture(scope="session")
