@@ -8,7 +8,7 @@ from pathlib import Path
 
 from rig_daq.export import FORMAT_NAMES
 
-SUFFIX = {"mdf4": ".mf4", "csv-zip": ".zip", "parquet": ""}
+SUFFIX = {"mdf4": ".mf4", "csv-zip": ".zip", "parquet": "-parquet"}
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -19,7 +19,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     e.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     e.add_argument("--format", required=True, choices=FORMAT_NAMES)
     e.add_argument("--out", type=Path, metavar="PATH",
-                   help="the file (a folder for parquet); default: the run's id beside RUN_DIR, with .mf4 or .zip")
+                   help="the file (a folder for parquet); default: in the current folder, the run's id with "
+                        ".mf4, .zip or -parquet")
     e.add_argument("--no-images", action="store_true", help="csv-zip: leave the camera exports out")
     e.set_defaults(handler=_export, prog=e.prog)
 
@@ -28,14 +29,14 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "file, setpoints and limits, outcome, phases, plots, events, the camera's "
                                         "last image and the prediction at brake-on against what happened.")
     r.add_argument("run_dir", type=Path, metavar="RUN_DIR")
-    r.add_argument("--out", type=Path, metavar="FILE.pdf", help="default: RUN_DIR/../<run id>-report.pdf")
+    r.add_argument("--out", type=Path, metavar="FILE.pdf", help="default: <run id>-report.pdf in the current folder")
     r.set_defaults(handler=_report, prog=r.prog)
 
 
 def _export(args: argparse.Namespace) -> int:
     from rig_daq.export.formats import export
 
-    out = args.out or args.run_dir.resolve().with_name(args.run_dir.resolve().name + "-export" + SUFFIX[args.format])
+    out = args.out or Path(args.run_dir.resolve().name + SUFFIX[args.format])   # not in the data folder: no run there
     started = time.perf_counter()
     path = export(args.run_dir, args.format, out, images=not args.no_images)
     size = path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir())
@@ -46,7 +47,7 @@ def _export(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from rig_daq.export.report import write_report
 
-    out = args.out or args.run_dir.resolve().with_name(args.run_dir.resolve().name + "-report.pdf")
+    out = args.out or Path(args.run_dir.resolve().name + "-report.pdf")
     started = time.perf_counter()
     path = write_report(args.run_dir, out)
     print(f"report: {path} ({path.stat().st_size / 1e3:.0f} kB, {time.perf_counter() - started:.1f} s)")

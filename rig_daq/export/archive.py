@@ -7,7 +7,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from rig_daq.runfolder import LOCK, RESERVE, RUN_JSON, read_table
+from rig_daq.runfolder import LOCK, RESERVE, read_table
 from rig_daq.schema import FILES
 from rig_daq.store.twins import twin_name, write_twin
 
@@ -46,13 +46,14 @@ def write_csv_zip(folder: Path, meta: dict[str, Any], out: Path, images: bool = 
 
 
 def write_parquet(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
-    """A folder ``out`` of plc.parquet, thermocouples.parquet, … and run.json, each read back equal to its CSV."""
+    """A folder ``out`` of plc.parquet, thermocouples.parquet, …, each read back equal to its CSV, run.json's
+    key fields in each file's metadata. No run.json beside them: the folder is not a run folder, and
+    nothing that lists runs takes it for one."""
     rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
 
     def write(tmp: Path) -> None:
         tmp.mkdir()
         for name in FILES:
             write_twin(read_table(folder, name), name, rig, run_id, meta, tmp / twin_name(name))
-        (tmp / RUN_JSON).write_bytes((folder / RUN_JSON).read_bytes())
 
     return write_into_place(out, write)

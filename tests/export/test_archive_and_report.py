@@ -50,7 +50,8 @@ def test_parquet_reads_back_equal_to_the_csvs(completed, tmp_path, cli):
             else:
                 assert a.astype(int).tolist() == b.astype(int).tolist(), column.name
             assert table.schema.field(column.name).metadata[b"unit"].decode() == column.unit
-    assert json.loads((tmp_path / "pq" / "run.json").read_text())["id"] == completed.name
+    identity = json.loads(pq.read_schema(tmp_path / "pq" / "plc.parquet").metadata[b"rig_daq.run"])
+    assert identity["id"] == completed.name and not (tmp_path / "pq" / "run.json").exists()   # not a run folder
 
 
 def _text(pdf: Path) -> str:
@@ -108,3 +109,16 @@ def test_a_full_disk_leaves_no_half_written_export(completed, small_disk, cli):
         code, _, err = cli(*command)
         assert code == 1 and "No space left on device" in err and "nothing was written" in err, err
         assert list(disk.iterdir()) == [], list(disk.iterdir())
+
+
+def test_without_out_the_export_goes_to_the_current_folder_not_among_the_runs(completed, tmp_path, cli,
+                                                                               monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    before = sorted(completed.parent.iterdir())
+    for command in (["export", completed, "--format", "mdf4"], ["export", completed, "--format", "parquet"],
+                    ["report", completed]):
+        code, out, err = cli(*command)
+        assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f"{completed.name}{suffix}" for suffix in (".mf4", "-parquet", "-report.pdf"))
+    assert sorted(completed.parent.iterdir()) == before
