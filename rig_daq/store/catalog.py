@@ -28,6 +28,7 @@ import pyarrow as pa
 from rig_daq.schema import FILES
 
 from .publish import run_folders
+from .run_rows import run_rows
 from .twins import _ARROW, RUN_ROW, RUN_SCHEMA, StoreError, twin_name
 
 STREAMS = {name.removesuffix(".csv"): name for name in FILES}
@@ -91,17 +92,21 @@ class Catalog:
     def _view(self, view: str, file: str, runs: str | None) -> None:
         # the files listed, not globbed: a glob would open a copy still being made under its hidden name
         files = [str(folder / file) for folder in self._folders if (folder / file).exists()]
+        if runs is None and files:   # the runs' rows: held between queries, only new or changed files read
+            self.con.register("_run_rows", run_rows(tuple(map(str, self.roots)), files))
+            source = "_run_rows"
         if not files:
             self.con.register(f"_empty_{view}", _empty(file))
             self.con.execute(f"CREATE VIEW {view} AS SELECT * FROM _empty_{view}")
             return
-        source = f"read_parquet({_sql_list(files)}, union_by_name = true, filename = true, hive_partitioning = false)"
         if runs is None:   # one row a run (a run both in a rig's data folder and in the store: once)
             once = " QUALIFY row_number() OVER (PARTITION BY rig, run_id ORDER BY folder) = 1" \
                 if len(self.roots) > 1 else ""   # within one store a run's id is its folder's name: unique
             self.con.execute(f"CREATE VIEW {view} AS SELECT * EXCLUDE (filename), "
                              f"regexp_replace(filename, '/{RUN_ROW}$', '') AS folder FROM {source}{once}")
         else:              # the rows of the folders the runs view shows, and only of those
+            source = f"read_parquet({_sql_list(files)}, union_by_name = true, filename = true, " \
+                     "hive_partitioning = false)"
             self.con.execute(f"CREATE VIEW {view} AS SELECT s.* EXCLUDE (filename) FROM {source} s "
                              f"WHERE regexp_replace(filename, '/[^/]+$', '') IN (SELECT folder FROM {runs})")
 
