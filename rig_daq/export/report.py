@@ -35,11 +35,8 @@ MONO = {"family": "monospace", "size": 7.5}
 
 
 def sha256(path: Path) -> str:
-    digest = hashlib.sha256()
     with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
 def _f(value: Any, unit: str = "", digits: int = 1) -> str:

@@ -75,11 +75,8 @@ def parse_offsets(items: list[str]) -> dict[str, float]:
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
     with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
 OUTSIDE_PLC_LOG_S = 86400.0   # a source reaching further than a day beyond the PLC log holds another test
