@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from datetime import date, timedelta
 from pathlib import Path
 
 from rig_daq.store import settle
@@ -69,6 +70,15 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
         page.wait_for_selector("#runs-page:has-text('1–2 of 2')")
         assert page.text_content("#runs tbody").count("drill") == 2
         page.select_option("#runs-filter select[name=drills]", "")
+        today = _sql(data, "SELECT CAST(min(started_utc) AS DATE) AS day FROM runs")[0]["day"]
+        page.fill("#runs-filter input[name=since]", today)            # a date range: from today, then to yesterday
+        page.click("#runs-filter button[type=submit]")
+        page.wait_for_selector("#runs-page:has-text('1–50 of 54')")
+        page.fill("#runs-filter input[name=since]", "")
+        page.fill("#runs-filter input[name=until]", str(date.fromisoformat(today) - timedelta(days=1)))
+        page.click("#runs-filter button[type=submit]")
+        page.wait_for_selector("#runs-page:has-text('0–0 of 0')")
+        page.fill("#runs-filter input[name=until]", today)             # "to" a day includes that day
         page.click("#runs-filter button[type=submit]")
         page.wait_for_selector("#runs-page:has-text('1–50 of 54')")
 
