@@ -34,6 +34,16 @@ def wait_for_health(client: Any, tries: int = 200) -> None:
     raise RuntimeError("rig-daq serve did not answer within 20 s")
 
 
+def until(page: Any, expression: str, timeout_s: float = 60.0) -> None:
+    """Until ``expression`` is true in the Playwright ``page``, polled from here: the dashboard's CSP
+    refuses the eval that Playwright's own wait_for_function needs."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"not within {timeout_s:g} s: {expression}")
+        page.wait_for_timeout(10)
+
+
 def machine() -> str:
     """The CPU model and core count (benchmark figures differ about 2× between machines of one kind)."""
     try:

@@ -15,11 +15,10 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import httpx
-from _timing import machine, wait_for_health
+from _timing import machine, until, wait_for_health
 from export import simulated_run
 
 from plc_sim.harness import free_port
@@ -44,13 +43,6 @@ def clones(run: Path, data: Path, n: int) -> list[str]:
         write_twins(folder)
         ids.append(run_id)
     return ids
-
-
-def until(page, expression: str, timeout_s: float = 60.0) -> None:   # noqa: ANN001
-    deadline = time.monotonic() + timeout_s   # polled from here: the page's CSP refuses wait_for_function's eval
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"not within {timeout_s:g} s: {expression}"
-        page.wait_for_timeout(10)
 
 
 def main() -> None:

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import httpx
-from _timing import machine, wait_for_health
+from _timing import machine, until, wait_for_health
 
 from plc_sim.harness import free_port
 
@@ -74,10 +74,7 @@ def main() -> None:
             for _ in range(3):
                 page.goto(f"{base}/#run={finished_id}")
                 page.reload()                                    # a whole page load, straight to the run
-                deadline = time.monotonic() + 30   # polled from here: the page's CSP refuses wait_for_function's eval
-                while page.evaluate("window.rigStats.firstDraw === null"):
-                    assert time.monotonic() < deadline, "the dashboard did not draw within 30 s"
-                    page.wait_for_timeout(20)
+                until(page, "window.rigStats.firstDraw !== null", 30)
                 draws.append(page.evaluate("window.rigStats.firstDraw"))
             rows, max_rows = page.evaluate("[window.rigStats.rows, window.rigStats.maxRows]")
             print(f"first draw of the finished 8 h run: {draws[0]:.0f} ms from navigation start the first time (the "

@@ -9,6 +9,7 @@ A lock file holds the service's pid while a run is live: a folder whose run.json
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import operator
@@ -132,15 +133,22 @@ def file_mode() -> int:
     return 0o666 & ~mask
 
 
-def replace_atomically(path: Path, write: Callable[[Path], None]) -> None:
-    """``write`` a file under a temporary name beside ``path``, then rename it into place: a reader
-    sees the old file or the new one, never part of one; nothing is left when ``write`` fails."""
-    tmp = path.with_name(f".{path.name}.tmp")
+def replace_atomically(path: Path, write: Callable[[Path], object]) -> None:
+    """``write`` a file (or a folder) under a hidden name beside ``path``, then rename it into place: a
+    reader sees the old one or the new one, never part of one; nothing is left when ``write`` fails.
+    The hidden name keeps ``path``'s suffix, for writers that go by it."""
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
     try:
         write(tmp)
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
         os.replace(tmp, path)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):   # no folder to make it in: nothing was made either
+                tmp.unlink(missing_ok=True)
         raise
 
 

@@ -15,6 +15,7 @@ from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, T
 
 from rig_daq.prediction import estimate_words
 from rig_daq.protocol.phases import SET_UP_S
+from rig_daq.timeaxis import hmmss
 
 from .output import quantity
 
@@ -92,8 +93,7 @@ class TestProgress:
         """An event of the run as one line above the bar (phase changes are the bar's own)."""
         if self.quiet or kind == "phase":
             return
-        h, rest = divmod(int(t_s), 3600)
-        text = f"{h}:{rest // 60:02d}:{rest % 60:02d}  {kind}: {message}"
+        text = f"{hmmss(t_s)}  {kind}: {message}"
         if self._bar is not None:
             self._bar.console.print(text, markup=False, highlight=False)
         else:

@@ -3,14 +3,11 @@ nothing half-written."""
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rig_daq.runfolder import RUN_JSON, read_run
+from rig_daq.runfolder import RUN_JSON, read_run, replace_atomically
 from rig_daq.schema import FILES
 
 
@@ -37,23 +34,11 @@ def finished_run(folder: str | Path) -> dict[str, Any]:
 
 
 def write_into_place(out: Path, write: Callable[[Path], Any]) -> Path:
-    """``write`` a file or a folder under a hidden name beside ``out``, then rename it to ``out``: a
-    failed write (disk full, no permission) leaves nothing behind, and an older ``out`` is replaced
-    only by a whole new one."""
+    """``write`` ``out`` whole or not at all (runfolder.replace_atomically); a failure to write says
+    which path and that nothing was written."""
     out = Path(out)
-    tmp = out.with_name(f".{out.name}.partial{out.suffix}")
     try:
-        write(tmp)
-        if out.is_dir() and not out.is_symlink():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException as exc:
-        if tmp.is_dir():
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            with contextlib.suppress(OSError):   # no folder to make it in: nothing was made either
-                tmp.unlink(missing_ok=True)
-        if isinstance(exc, OSError) and not isinstance(exc, ExportError):
-            raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}; nothing was written") from exc
-        raise
+        replace_atomically(out, write)
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}; nothing was written") from exc
     return out

@@ -11,11 +11,7 @@ from .archive import write_csv_zip, write_parquet
 from .common import ExportError, finished_run
 from .mdf4 import write_mdf4
 
-FORMATS: dict[str, tuple[str, Callable[..., Path]]] = {
-    "mdf4": ("ASAM MDF 4.10 (.mf4): one channel group per stream", write_mdf4),
-    "csv-zip": ("the run folder as one zip archive", write_csv_zip),
-    "parquet": ("a folder of one Parquet file per stream", write_parquet),
-}
+FORMATS: dict[str, Callable[..., Path]] = {"mdf4": write_mdf4, "csv-zip": write_csv_zip, "parquet": write_parquet}
 assert tuple(FORMATS) == FORMAT_NAMES
 
 
@@ -24,4 +20,4 @@ def export(folder: str | Path, fmt: str, out: str | Path, **options: Any) -> Pat
     if fmt not in FORMATS:
         raise ExportError(f"unknown format {fmt!r}: one of {', '.join(FORMATS)}")
     meta = finished_run(folder)
-    return FORMATS[fmt][1](Path(folder), meta, Path(out), **options)
+    return FORMATS[fmt](Path(folder), meta, Path(out), **options)

@@ -18,15 +18,17 @@ import numpy as np
 import pandas as pd
 
 from rig_daq import __version__
+from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
 from rig_daq.live_history import stride
 from rig_daq.prediction import expected_curve
 from rig_daq.runfolder import read_table
 from rig_daq.schema import FILES
 from rig_daq.store.twins import checksum, run_row
+from rig_daq.thermal import DEFAULT_AMBIENT_C
+from rig_daq.timeaxis import hmmss, hour_axis
 
 from .archive import archived
 from .common import finished_run, write_into_place
-from .timeaxis import hour_axis
 
 A4 = (8.27, 11.69)
 LINES_PER_PAGE = 72
@@ -48,10 +50,7 @@ def _f(value: Any, unit: str = "", digits: int = 1) -> str:
 
 
 def _duration(seconds: float | None) -> str:
-    if seconds is None or not np.isfinite(seconds):
-        return "—"
-    s = int(round(seconds))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+    return "—" if seconds is None or not np.isfinite(seconds) else hmmss(seconds)
 
 
 def phases(events: pd.DataFrame, end_t_s: float) -> list[tuple[str, float, float]]:
@@ -150,8 +149,9 @@ def _plot_page(pdf: Any, meta: dict[str, Any], frames: dict[str, pd.DataFrame], 
     brake_on = row["brake_on_t_s"]
     power = (meta.get("setpoints") or {}).get("braking_power_w")
     curve = expected_curve(meta.get("wheel") or "", power or 0, (meta.get("durations_h") or {}).get("braking") or 0,
-                           {"shoe": limits.get("brake_c", 300.0), "tyre": limits.get("tyre_c", 80.0)},
-                           meta.get("ambient_c") or 20.0) if brake_on is not None else None
+                           {"shoe": limits.get("brake_c", PROTOCOL_BRAKE_LIMIT_C),
+                            "tyre": limits.get("tyre_c", PROTOCOL_TYRE_LIMIT_C)},
+                           meta.get("ambient_c") or DEFAULT_AMBIENT_C) if brake_on is not None else None
     if curve is not None:
         t = np.asarray(curve["t_s"]) + brake_on
         top.plot(t, curve["shoe_c"], color="#d1495b", ls="--", lw=1, label="shoe (model)")

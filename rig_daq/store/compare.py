@@ -13,9 +13,11 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
 from rig_daq.prediction import expected_curve
 from rig_daq.runfolder import read_run, read_table
 from rig_daq.schema import FILES
+from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .catalog import Catalog, QueryError
 from .twins import fresh_twin
@@ -88,8 +90,9 @@ def _model(row: dict[str, Any], meta: dict[str, Any], channel: str) -> tuple[np.
     if channel == "braking_power_w":   # what the test held: the setpoint over the braking time
         return np.array([0.0, braking_h * 3600]), np.array([power, power], dtype=float)
     curve = expected_curve(row.get("wheel") or "", power, braking_h,
-                           {"shoe": row.get("brake_limit_c") or 300.0, "tyre": row.get("tyre_limit_c") or 80.0},
-                           meta.get("ambient_c") or 20.0)
+                           {"shoe": row.get("brake_limit_c") or PROTOCOL_BRAKE_LIMIT_C,
+                            "tyre": row.get("tyre_limit_c") or PROTOCOL_TYRE_LIMIT_C},
+                           meta.get("ambient_c") or DEFAULT_AMBIENT_C)
     return None if curve is None else (np.asarray(curve["t_s"]), np.asarray(curve[channel]))
 
 

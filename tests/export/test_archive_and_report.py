@@ -9,7 +9,6 @@ import shutil
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from pypdf import PdfReader
@@ -18,7 +17,7 @@ from rig_daq.runfolder import read_table
 from rig_daq.schema import FILES
 from rig_daq.store.twins import twin_name
 
-from .conftest import record_files, rig_daq
+from .conftest import record_files, rig_daq, same_values
 
 
 def test_csv_zip_holds_the_folder_byte_for_byte(completed, tmp_path, cli):
@@ -42,13 +41,7 @@ def test_parquet_reads_back_equal_to_the_csvs(completed, tmp_path, cli):
         table = pq.read_table(tmp_path / "pq" / twin_name(name))
         back, csv = table.to_pandas(), read_table(completed, name)
         for column in described.columns:
-            a, b = csv[column.name], back[column.name]
-            if column.dtype == "float64":
-                assert np.array_equal(a.to_numpy(dtype=float), b.to_numpy(dtype=float), equal_nan=True), column.name
-            elif column.dtype == "string":
-                assert a.fillna("").astype(str).tolist() == b.fillna("").astype(str).tolist(), column.name
-            else:
-                assert a.astype(int).tolist() == b.astype(int).tolist(), column.name
+            assert same_values(csv[column.name], back[column.name], column.dtype), column.name
             assert table.schema.field(column.name).metadata[b"unit"].decode() == column.unit
     identity = json.loads(pq.read_schema(tmp_path / "pq" / "plc.parquet").metadata[b"rig_daq.run"])
     assert identity["id"] == completed.name and not (tmp_path / "pq" / "run.json").exists()   # not a run folder

@@ -9,14 +9,13 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 from asammdf import MDF
 
 from rig_daq.runfolder import read_table
 from rig_daq.schema import FILES
 
-from .conftest import rig_daq
+from .conftest import rig_daq, same_values
 
 NOT_CHANNELS = ("t_s", "utc")
 
@@ -85,14 +84,6 @@ def test_a_hand_written_folder_reads_back_as_written(tmp_path):
     assert b"##DZ" in (tmp_path / "hand.mf4").read_bytes()                       # compressed data blocks
 
 
-def _equal(csv: pd.Series, samples: np.ndarray, dtype: str) -> bool:
-    if dtype == "float64":
-        return np.array_equal(csv.to_numpy(dtype=float), samples.astype(float), equal_nan=True)
-    if dtype == "string":
-        return [("" if v != v else str(v)) for v in csv] == [s.decode() for s in samples]
-    return csv.astype(int).tolist() == samples.astype(int).tolist()
-
-
 @pytest.mark.parametrize("which", ["completed", "aborted"])
 def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path, cli):
     folder = request.getfixturevalue(which)
@@ -114,7 +105,7 @@ def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path, 
                     continue
                 signal = mdf.get(column.name, group=group, raw=False)
                 assert np.array_equal(signal.timestamps, frame["t_s"].to_numpy(dtype=float)), (name, column.name)
-                assert _equal(frame[column.name], signal.samples, column.dtype), (name, column.name)
+                assert same_values(frame[column.name], signal.samples, column.dtype), (name, column.name)
                 assert signal.unit == column.unit and column.description in signal.comment
                 checked += len(frame)
         assert mdf.header.author == (meta["operator"] or meta["started_by"]) and mdf.header.project == meta["rig"]

@@ -450,15 +450,15 @@ const RUNS_PAGE = 50;
 const RUN_COLUMNS = [   // [catalog column, heading, cell]
   ["run_id", "Run", (r) => runLink(r)],
   ["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"],
-  ["braking_power_w", "Power (W)", (r) => num(r.braking_power_w, 0)],
+  ["braking_power_w", ["Power", "braking_power_w"], (r) => num(r.braking_power_w, 0)],
   ["outcome", "Outcome", (r) => outcomeCell(r)], ["reason", "Reason"],
   ["started_utc", "Started (UTC)", (r) => (r.started_utc || "").slice(0, 16).replace("T", " ")],
-  ["shoe_max_c", "Shoe max (°C)", (r) => num(r.shoe_max_c, 1)],
-  ["tyre_avg_max_c", "Tyre avg max (°C)", (r) => num(r.tyre_avg_max_c, 1)],
+  ["shoe_max_c", ["Shoe max", "shoe_c"], (r) => num(r.shoe_max_c, 1)],
+  ["tyre_avg_max_c", ["Tyre avg max", "tyre_avg_c"], (r) => num(r.tyre_avg_max_c, 1)],
   ["limit_trip_after_brake_on_s", "Limit after brake-on (h:mm)", (r) => r.limit_trip_after_brake_on_s === null ? "—"
     : `${r.limit_tripped} ${hmm(r.limit_trip_after_brake_on_s)}`],
-  ["free_roll_power_w", "Free-roll losses (W)", (r) => num(r.free_roll_power_w, 0)],
-  ["braking_power_drift_w", "Power drift (W)", (r) => num(r.braking_power_drift_w, 0)],
+  ["free_roll_power_w", ["Free-roll losses", "free_roll_power_w"], (r) => num(r.free_roll_power_w, 0)],
+  ["braking_power_drift_w", ["Power drift", "braking_power_w"], (r) => num(r.braking_power_drift_w, 0)],
 ];
 const runsState = { order: "started_utc", desc: true, offset: 0, selected: new Set(), total: 0 };
 
@@ -485,7 +485,7 @@ function runsHead() {
   if (head.children.length) return;
   head.append(element("th", "✓"));
   for (const [column, title] of RUN_COLUMNS) {
-    const th = element("th", title);
+    const th = element("th", heading(title));
     th.dataset.sort = column;
     th.addEventListener("click", () => {
       runsState.desc = runsState.order === column ? !runsState.desc : true;   // newest, hottest, longest first
@@ -579,11 +579,15 @@ const PALETTE = ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b
   "#7f7f7f", "#003f5c", "#a05195", "#f95d6a", "#665191", "#2f4b7c", "#1a7f37", "#edae49", "#00798c", "#6a4c93", "#000000"];
 const CHANNEL_NAMES = { shoe_c: "shoe", beam_c: "beam", rim_c: "rim (A2)", tyre_avg_c: "tyre average (L1)",
   tyre_max_c: "tyre maximum (A1)", braking_power_w: "braking power" };
-const FIGURE_COLUMNS = [["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"], ["braking_power_w", "Power (W)", 0],
-  ["outcome", "Outcome"], ["shoe_max_c", "Shoe max (°C)", 1], ["beam_max_c", "Beam max (°C)", 1],
-  ["rim_max_c", "Rim max (°C)", 1], ["tyre_avg_max_c", "Tyre avg max (°C)", 1], ["tyre_max_max_c", "Tyre max max (°C)", 1],
-  ["limit_trip_after_brake_on_s", "Limit after brake-on (h:mm)", "hmm"], ["free_roll_power_w", "Free-roll losses (W)", 0],
-  ["braking_power_drift_w", "Power drift (W)", 0], ["prediction_error_s", "Model error (min)", "min"]];
+const FIGURE_COLUMNS = [["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"],
+  ["braking_power_w", ["Power", "braking_power_w"], 0], ["outcome", "Outcome"], ["shoe_max_c", ["Shoe max", "shoe_c"], 1],
+  ["beam_max_c", ["Beam max", "beam_c"], 1], ["rim_max_c", ["Rim max", "rim_c"], 1],
+  ["tyre_avg_max_c", ["Tyre avg max", "tyre_avg_c"], 1], ["tyre_max_max_c", ["Tyre max max", "tyre_max_c"], 1],
+  ["limit_trip_after_brake_on_s", "Limit after brake-on (h:mm)", "hmm"],
+  ["free_roll_power_w", ["Free-roll losses", "free_roll_power_w"], 0],
+  ["braking_power_drift_w", ["Power drift", "braking_power_w"], 0], ["prediction_error_s", "Model error (min)", "min"]];
+// a heading: plain text, or [words, the run-folder column whose unit (the schema's) it is in]
+const heading = (title) => (Array.isArray(title) ? `${title[0]} (${unit(title[1])})` : title);
 const compareState = { chart: null };
 
 async function showCompare(ids) {
@@ -657,7 +661,7 @@ function drawCompare(view) {
 
 function compareTable(view) {
   const head = element("tr");
-  head.append(element("th", "Run"), ...FIGURE_COLUMNS.map(([, title]) => element("th", title)));
+  head.append(element("th", "Run"), ...FIGURE_COLUMNS.map(([, title]) => element("th", heading(title))));
   $("#compare-table thead").replaceChildren(head);
   $("#compare-table tbody").replaceChildren(...view.runs.map((r, i) => {
     const row = element("tr"), first = element("td"), link = element("a", r.run_id);
