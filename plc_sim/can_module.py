@@ -31,6 +31,10 @@ class CanModuleSender:
         return [can.Message(arbitration_id=f.frame_id, data=f.encode(coded, cold_junction_c), is_extended_id=False,
                             timestamp=timestamp) for f in self._frames]
 
-    def send(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float, timestamp: float = 0.0) -> None:
-        for msg in self.frames(readings, cold_junction_c, timestamp):
+    def send(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float,
+             timestamp: float = 0.0) -> list[can.Message]:
+        """Sends the frames; returns them."""
+        msgs = self.frames(readings, cold_junction_c, timestamp)
+        for msg in msgs:
             self.bus.send(msg)
+        return msgs

@@ -50,22 +50,25 @@ class Simulator:
 
 @contextmanager
 def simulator(base: WireConfig | None = None, speed: float | None = None, process: bool = False,
-              **options: Any) -> Iterator[Simulator]:
+              realtime: bool = False, **options: Any) -> Iterator[Simulator]:
     """The simulator on loopback, and ``base``'s wire sections pointed at it.
 
     ``options`` are plc_sim.rig.SimOptions fields (wheel, dof, ambient_c, seed, …); ``speed`` None
     runs lockstep flat out, otherwise at most ×speed real time. ``process`` runs the simulator in
     processes of its own (plc_sim.process; POSIX only, elsewhere it stays in-process), CAN then
-    over loopback socketcand.
+    over loopback socketcand. ``realtime`` (with ``process``): the simulator keeps the pace of the
+    wall clock, ×``speed`` (default ×1), and the clock given is its plc_sim.pace.PacedClock.
     """
     base = (base or WireConfig()).wires()
     options = {**SERVICE_SIM_DEFAULTS, **options}
     process = process and os.name == "posix"
+    if realtime and not process:
+        raise ValueError("the real-time simulator runs in processes of its own (process=True, POSIX)")
     with tempfile.TemporaryDirectory(prefix="rig-daq-sim-") as export_dir, ExitStack() as stack:
         for attempt in range(PORT_TRIES):
             wires, sim_options = _wired(base, dict(options), export_dir, process)
             try:
-                rig, clock = stack.enter_context(_simulator(wires, sim_options, speed, process))
+                rig, clock = stack.enter_context(_simulator(wires, sim_options, speed, process, realtime))
                 break
             except Exception as exc:   # OSError, snap7's S7ConnectionError, a child's RuntimeError: by the words
                 # a free port is free when asked, and another process may take it before ours binds it
@@ -80,7 +83,9 @@ PORT_TRIES = 3
 def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: bool) -> tuple[WireConfig, SimOptions]:
     """Fresh loopback ports for the servers and CAN, and the wire sections pointed at them."""
     width, height = options["camera_size"]
-    camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir), width, height)
+    interval = options.get("camera_interval_s") or CameraConfig().interval_s
+    camera = scaled_camera(dataclasses.replace(CameraConfig(), export_dir=export_dir, interval_s=interval),
+                           width, height)
     if process:
         can_port = free_port()
         can = dataclasses.replace(base.can_thermocouples, interface="socketcand", channel="can0",
@@ -102,12 +107,14 @@ def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: 
 
 
 @contextmanager
-def _simulator(config: WireConfig, options: Any, speed: float | None, process: bool) -> Iterator[tuple[Any, Clock]]:
+def _simulator(config: WireConfig, options: Any, speed: float | None, process: bool,
+               realtime: bool = False) -> Iterator[tuple[Any, Clock]]:
     if process:
+        from .pace import PacedClock
         from .process import ProcessSimClock, RemoteRig
 
-        with RemoteRig(config, options) as remote:
-            yield remote, ProcessSimClock(remote, speed)
+        with RemoteRig(config, options, realtime=(speed or 1.0) if realtime else None) as remote:
+            yield remote, PacedClock(remote.pace) if realtime else ProcessSimClock(remote, speed)
         return
     from .clock import PacedSimClock, SimClock
     from .rig import SimulatedRig

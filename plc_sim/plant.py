@@ -145,6 +145,10 @@ class Plant:
     def temperature(self, body: str) -> float:
         return float(self.temperatures_c[self._index[body]])
 
+    def heat(self, body: str, by_c: float) -> None:
+        """Raise one body's temperature at once (a fault drill: a hot tyre)."""
+        self.temperatures_c[self._index[body]] += by_c
+
     @property
     def max_tyre_c(self) -> float:
         """Region A1: the tyre average until the brakes first act, then base + spec §5 rise."""

@@ -4,6 +4,7 @@ heartbeat watchdog, steps the plant and writes DB12 — the same map the real S7
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,7 @@ class SoftPlc:
         # simulated seconds per second of the service's clock: run alone at ×N (python -m plc_sim --speed N)
         # beside a service on real time, the watchdog counts the service's seconds, as a PLC beside a rig does
         self.watchdog_scale = 1.0
+        self.watchdog_clock: Callable[[], float] | None = None   # real seconds instead (the real-time simulator)
         self._last_heartbeat: int | None = None
         self._heartbeat_at = 0.0
         self._reset_was = False
@@ -79,13 +81,14 @@ class SoftPlc:
 
     def _watchdog(self) -> None:
         cmd, beat = self.commands, self.commands["heartbeat"]
+        now = self.t_s if self.watchdog_clock is None else self.watchdog_clock()
         if not self.faults.heartbeat_lost and beat != self._last_heartbeat:
-            self._last_heartbeat, self._heartbeat_at = beat, self.t_s
+            self._last_heartbeat, self._heartbeat_at = beat, now
         active = cmd["drive_on"] or cmd["load_on"] or cmd["brake_loop_on"]
-        timeout = self.parameters["watchdog_timeout_s"] * self.watchdog_scale
-        if active and timeout > 0 and self.t_s - self._heartbeat_at > timeout and not self.safe_state:
+        timeout = self.parameters["watchdog_timeout_s"] * (self.watchdog_scale if self.watchdog_clock is None else 1.0)
+        if active and timeout > 0 and now - self._heartbeat_at > timeout and not self.safe_state:
             self.safe_state = self.alarm_watchdog = True
-        if cmd["reset"] and not self._reset_was and self.t_s - self._heartbeat_at <= timeout:
+        if cmd["reset"] and not self._reset_was and now - self._heartbeat_at <= timeout:
             self.safe_state = self.alarm_watchdog = self.alarm_overload = False  # acknowledged, heartbeat alive
         self._reset_was = cmd["reset"]
 

@@ -7,11 +7,16 @@ wait ~0.5 ms per request for the GIL. Two times in shared memory keep them in st
 loop runs at most `lead_s` ahead of the service's clock, whose `sleep` waits for the scan loop.
 Reads stay exact: CAN frames carry simulated time, and DB12 shows no scan past the next whole
 `sync_s` of the service's clock. Writes reach the PLC up to the lead late, as over a network.
+
+With ``realtime`` the scan loop instead keeps the pace of plc_sim.pace (×1: each scan when the
+wall clock says so, as on the rig), and the service's clock is a `PacedClock` on the same
+anchor; the pace can change mid-run (bench/reaction.py brakes at ×1 after a fast start).
 """
 
 from __future__ import annotations
 
 import ctypes
+import gc
 import math
 import os
 import tempfile
@@ -25,13 +30,15 @@ from drivers.config import WireConfig
 
 from . import servers
 from .child import Child, SimulatorGone, answer, connection_from_argv
+from .pace import Pace
 from .plant import constants
 from .rig import SimOptions, SimulatedRig
 from .shared import SharedMemory
 
 SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "jump_thermocouple", "stop_camera",
                        "corrupt_camera", "saturate_ppr", "stop_heartbeat", "leak_hydraulics", "drive_fault",
-                       "stop_plc", "press_estop", "spike_load"})
+                       "stop_plc", "press_estop", "spike_load", "heat_tyre", "wire_log",
+                       "rest"})
 PR_SET_TIMERSLACK = 29
 __all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
 
@@ -66,8 +73,19 @@ def _cpus(pin: bool) -> tuple[int | None, int | None]:
     return (cpus[0], cpus[-1]) if len(cpus) >= 2 else (None, None)
 
 
+def _paced_step(rig: SimulatedRig, pace: Pace) -> None:
+    """One scan once the paced clock has reached its end, else a short wait (≤ 2 ms, so that
+    requests and a change of pace are seen at once)."""
+    end = rig.t_s + rig.scan_s
+    wait = pace.mono_at(end) - time.monotonic()
+    if wait <= 0:
+        rig.advance(rig.scan_s)
+    else:
+        time.sleep(min(wait, 0.002))
+
+
 def _scan_loop(conn: Connection, memory_path: Path) -> None:
-    config, options, lead_s, sync_s, cpu = conn.recv()
+    config, options, lead_s, sync_s, cpu, realtime = conn.recv()
     _pin(cpu)
     _precise_waits()
     memory = SharedMemory(memory_path)
@@ -78,6 +96,9 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
     conn.send(("ok", rig.scan_s))
+    gc.freeze()   # what was made so far lives to the end: a full collection no longer walks it (65 ms, ×30)
+    if realtime:   # the watchdog counts real seconds, as a PLC does: at ×50 a service a few ms late is no fault
+        rig.plc.watchdog_clock = time.monotonic
     running = False
     try:
         while True:
@@ -93,6 +114,13 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
                     conn.send(("ok", running) if running else ("error", "no CAN client connected to the simulator"))
                 else:
                     answer(conn, rig, SIM_CALLS, request, args)
+                continue
+            if realtime:
+                if running:
+                    _paced_step(rig, memory.pace)
+                    times[1] = rig.t_s
+                else:
+                    time.sleep(1e-3)
                 continue
             service_t = times[0]
             rig.plc.publish(_sync_point(service_t, sync_s))
@@ -111,9 +139,11 @@ class RemoteRig:
     """The parent's handle on the simulator processes: start, fault injection, state, stop."""
 
     def __init__(self, config: WireConfig, options: SimOptions, lead_s: float = 0.8, sync_s: float = 1.0,
-                 pin_cpus: bool = True) -> None:
+                 pin_cpus: bool = True, realtime: float | None = None) -> None:
         """``pin_cpus``: put the calling thread (the one that runs the test) and the servers on
-        one CPU and the scan loop on another (Linux, two CPUs or more); undone by close()."""
+        one CPU and the scan loop on another (Linux, two CPUs or more); undone by close().
+        ``realtime``: keep that pace (× real time, changeable through ``pace``) instead of the
+        service's clock."""
         if options.can_interface != "socketcand":
             raise ValueError("the simulator processes serve CAN over socketcand (can_interface='socketcand')")
         watchdog_s = constants()["plc_defaults"]["watchdog_timeout_s"]
@@ -128,6 +158,10 @@ class RemoteRig:
         self._memory_path = Path(name)
         self._memory = SharedMemory.create(self._memory_path)
         self.times = self._memory.clocks   # [service clock, scan loop clock]
+        self.pace = self._memory.pace
+        self.realtime = realtime is not None
+        if realtime is not None:
+            self.pace.set(realtime, sim_s=0.0)
         self._servers: Child | None = None
         self._sim: Child | None = None
         service_cpu, scan_cpu = _cpus(pin_cpus)
@@ -135,7 +169,8 @@ class RemoteRig:
         try:
             self._servers = Child("plc_sim.servers", self._memory_path, (config, service_cpu),
                                   "simulator's S7/Modbus servers")
-            self._sim = Child("plc_sim.process", self._memory_path, (config, self.options, lead_s, sync_s, scan_cpu),
+            self._sim = Child("plc_sim.process", self._memory_path, (config, self.options, lead_s, sync_s, scan_cpu,
+                                                                    self.realtime),
                               "simulator's scan loop")
             _pin(service_cpu)
         except BaseException:
@@ -160,6 +195,8 @@ class RemoteRig:
     def run(self, client_timeout_s: float = 5.0) -> None:
         """Let simulated time pass once the service's CAN reader is connected."""
         assert self._sim is not None
+        if self.realtime:   # simulated time starts now, not when the processes were spawned
+            self.pace.set(self.pace.factor, sim_s=self.times[1])
         self._sim.conn.send(("run", (client_timeout_s,)))
         self._sim.reply("waiting for the CAN client", client_timeout_s + 5.0)
 

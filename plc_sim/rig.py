@@ -23,6 +23,7 @@ from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
 from .servers import Servers
 from .shared import SharedMemory
 from .socketcand import SocketcandServer
+from .wire_log import WireLog
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class SimOptions:
     can_channel: str = "rig"
     can_high_resolution: bool = True
     can_sim_timestamps: bool = False          # stamp frames with simulated time (a reader on the sim's clock)
+    camera_interval_s: float | None = None    # default: plant.toml [sensors] camera_interval_s (spec §1: 30 s)
 
 
 def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -102,7 +104,8 @@ class SimulatedRig:
         self._next_loadcell_s = 0.0
         self.lock = threading.RLock()
         s = constants()["sensors"]
-        self.camera_interval_s = s["camera_interval_s"]
+        self.camera_interval_s = opts.camera_interval_s or s["camera_interval_s"]
+        self.wire = WireLog()
         self.camera_noise_c = s["camera_noise_c"]
         self.loadcell_noise_n = s["loadcell_noise_n"]
         self.channels = dict(config.can_thermocouples.channels)
@@ -114,9 +117,12 @@ class SimulatedRig:
             end = self.t_s + dt_s
             while self.t_s < end - 1e-9:
                 step = min(self.scan_s, end - self.t_s)
-                self.plc.scan(step)
+                plc = self.plc
+                plc.scan(step)
                 self.t_s += step
                 self._scans += 1
+                self.wire.bits(self.t_s, {"alarm_overload": plc.alarm_overload, "alarm_watchdog": plc.alarm_watchdog,
+                                          "alarm_drive_fault": plc.faults.drive_fault, "safe_state": plc.safe_state})
                 self._send_thermocouples()
                 if self.t_s >= self._next_loadcell_s - 1e-9:
                     self.loadcell.set_force_n(self.plant.axle_force_n + self.rng.standard_normal()
@@ -138,8 +144,9 @@ class SimulatedRig:
                 frames[channel] = (0.0, "open_circuit")
             else:
                 frames[channel] = (frozen.get(name, readings[name]) + offset.get(name, 0.0), "ok")
-        self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
-                             timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
+        sent = self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
+                                    timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
+        self.wire.frame(self.t_s, [(m.arbitration_id, bytes(m.data)) for m in sent])
 
     def camera_targets(self) -> dict[str, float]:
         return {"tyre_avg_c": self.plant.temperature("tyre"), "tyre_max_c": self.plant.max_tyre_c,
@@ -157,6 +164,7 @@ class SimulatedRig:
                                raw_format=self.options.camera_raw_format,
                                keep_fraction=0.5 if self.faults.camera_corrupt else 1.0)
         self.last_export = (path, self.t_s, targets)
+        self.wire.export(self.t_s, path.name, targets)
 
     def snapshot(self) -> dict[str, float | bool]:
         """The plant's and PLC's state now, as plain values (for another process)."""
@@ -198,6 +206,21 @@ class SimulatedRig:
         offset = dict(self.faults.thermocouple_offset_c or {})
         offset[name] = offset.get(name, 0.0) + by_c
         self.faults.thermocouple_offset_c = offset
+
+    def heat_tyre(self, by_c: float) -> None:
+        """A hot tyre (a dragging brake, a soft tyre): its temperature steps up by ``by_c``."""
+        self.plant.heat("tyre", by_c)
+
+    def rest(self) -> None:
+        """Between two tests: every fault given taken back and the rig cooled to ambient, at rest."""
+        self.faults = RigFaults()
+        self.plc.faults = type(self.plc.faults)()
+        opts = self.options
+        self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
+
+    def wire_log(self, since_mono_s: float = 0.0) -> dict[str, list]:
+        """The frames, exports and alarm edges since a monotonic time (plc_sim.wire_log)."""
+        return self.wire.since(since_mono_s)
 
     def stop_camera(self) -> None:
         self.faults.camera_stopped = True

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import logging
+import time
 
 import snap7
 from snap7 import SrvArea
 from snap7.datatypes import S7Area
 
-from drivers.s7.dbmap import BLOCKS, DataBlock
+from drivers.s7.dbmap import BLOCKS, COMMANDS, DataBlock
 
 from .shared import PlcMemory
+from .wire_log import CommandLog
 
 logging.getLogger("snap7.server").setLevel(logging.ERROR)  # it logs every unknown-area request
 
@@ -43,6 +45,7 @@ class S7Server:
         self.memory = memory if memory is not None else PlcMemory(blocks)
         self._server: snap7.Server | None = None
         self.frozen = False
+        self.commands = CommandLog()   # each write to DB11 as it lands (bench/reaction.py)
 
     def start(self) -> S7Server:
         server = (snap7.Server if self.put_get else _PutGetOff)(log=False)
@@ -50,9 +53,17 @@ class S7Server:
             server.register_area(SrvArea.DB, number, bytearray(len(area)))
             server.memory_areas[(S7Area.DB, number)] = area
             server.area_locks[(S7Area.DB, number)] = self.memory.lock
+        server.set_events_callback(self._event)
         server.start_to(self.host, self.port)
         self._server = server
         return self
+
+    def _event(self, event: snap7.SrvEvent) -> None:
+        """python-snap7 calls this from the request's thread after a write, before the answer."""
+        if event.EvtCode == snap7.server.EVC_DATA_WRITE and event.EvtParam2 == COMMANDS.number:
+            stamp = time.monotonic()
+            with self.memory.lock.held():
+                self.commands.writes.append((stamp, bytes(self.memory.areas[COMMANDS.number])))
 
     def stop(self) -> None:
         if self._server is not None:

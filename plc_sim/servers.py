@@ -17,7 +17,8 @@ from .modbus_server import LoadCellServer
 from .s7_server import S7Server
 from .shared import SharedMemory
 
-CALLS = frozenset({"drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_offline", "loadcell_online"})
+CALLS = frozenset({"command_log", "drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_offline",
+                   "loadcell_online"})
 
 
 class Servers:
@@ -33,6 +34,10 @@ class Servers:
         except Exception:
             self.s7.stop()
             raise
+
+    def command_log(self, since_mono_s: float = 0.0) -> list[tuple[float, bytes]]:
+        """The S7 writes to DB11 since a monotonic time (plc_sim.wire_log)."""
+        return self.s7.commands.since(since_mono_s)
 
     def drop_s7(self) -> None:
         """The PLC's Ethernet link goes down (the server stops answering connections)."""

@@ -20,6 +20,9 @@ from typing import Any
 
 from drivers.s7.dbmap import BLOCKS, DataBlock
 
+from .pace import SLOTS as PACE_SLOTS
+from .pace import Pace
+
 try:
     import fcntl  # POSIX: the simulator's processes exist there only (plc_sim.process)
 except ImportError:   # Windows: the in-process simulator needs no file lock
@@ -77,13 +80,14 @@ class AreaLock:
 
 
 def _layout(blocks: tuple[DataBlock, ...]) -> tuple[dict[int, tuple[int, int]], int, int]:
-    """DB offsets and sizes, then the offset of three doubles (force, service clock, scan clock), total."""
+    """DB offsets and sizes, then the offset of the doubles (force, service clock, scan clock, the
+    real-time pace's anchor: plc_sim.pace), total."""
     offsets, at = {}, 0
     for block in blocks:
         offsets[block.number] = (at, block.size)
         at += block.size
     doubles_at = (at + 7) // 8 * 8
-    return offsets, doubles_at, doubles_at + 3 * _DOUBLE.size
+    return offsets, doubles_at, doubles_at + (3 + PACE_SLOTS) * _DOUBLE.size
 
 
 class PlcMemory:
@@ -125,7 +129,9 @@ class SharedMemory(PlcMemory):
         self.areas = {n: view[at:at + length] for n, (at, length) in offsets.items()}
         self._force = view[doubles_at:doubles_at + _DOUBLE.size]
         # [service clock, scan loop clock], s: 8 aligned bytes each, so a store is never torn
-        self.clocks = view[doubles_at + _DOUBLE.size:size].cast("d")
+        clocks_at = doubles_at + _DOUBLE.size
+        self.clocks = view[clocks_at:clocks_at + 2 * _DOUBLE.size].cast("d")
+        self.pace = Pace(view[clocks_at + 2 * _DOUBLE.size:size].cast("d"))
         self.lock = AreaLock(self._fd)
 
     @classmethod
@@ -143,7 +149,7 @@ class SharedMemory(PlcMemory):
     def close(self) -> None:
         if self._map.closed:
             return
-        for view in (self._force, self.clocks, *self.areas.values(), self._view):
+        for view in (self._force, self.clocks, self.pace.cells, *self.areas.values(), self._view):
             view.release()
         self._map.close()
         os.close(self._fd)

@@ -22,7 +22,8 @@ from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcSample, TcStat
 from rig_daq.runfolder import MB, RunFolder, free_bytes
 from rig_daq.schema import FILES, Column
 
-POLL_HZ = 1.0   # the camera folder and the data disk are looked at once a second
+POLL_HZ = 1.0   # the data disk is looked at once a second
+CAMERA_POLL_HZ = 5.0   # the camera folder: a stat of the folder unless it changed (bench/reaction.py)
 
 Event = tuple[str, str]
 
@@ -163,7 +164,7 @@ class Camera(_Described):
 
     file, group, live = "thermal.csv", "camera", "thermal"
     live_keys = ("tyre_avg_c", "tyre_max_c", "rim_c")
-    rate_hz = POLL_HZ
+    rate_hz = CAMERA_POLL_HZ
 
     def __init__(self, watcher: ExportWatcher, geometry: TyreGeometry, t0: float) -> None:
         self.watcher, self.geometry, self.t0 = watcher, geometry, t0

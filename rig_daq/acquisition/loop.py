@@ -6,11 +6,14 @@ test's ``derive`` hooks have added computed columns) to its CSV and to live subs
 test's ``observe`` hooks see it, then the safety table checks it. Once a second the files are
 flushed, the data disk is checked and the ``every_second`` hooks run (drills, abort requests,
 progress). A trip raises `Abort` from the check, out of `tick`. The hooks are taken as they stand
-at the first tick.
+at the first tick. Ticks keep their deadlines (the first tick's time + n periods): on a real clock
+a tick's own work does not stretch the period; a tick a whole period late comes at once, and
+the deadlines start again from it (no burst of ticks to catch up).
 """
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -42,6 +45,7 @@ class Acquisition:
         self.ticks_done = 0
         self._schedule: list[tuple[int, Callable[[], None]]] | None = None
         self._disk: Callable[[], None] = lambda: None
+        self._due: float | None = None   # the clock time the last tick was due
 
     def device(self, file: str) -> Any:
         return next(d for d in self.devices if d.file == file)
@@ -49,7 +53,15 @@ class Acquisition:
     def tick(self) -> None:
         if self._schedule is None:
             self._schedule = self._plan()
-        self.clock.sleep(self.tick_s)
+        clock, period = self.clock, self.tick_s
+        now = clock.now()
+        due = now if self._due is None else self._due   # when the last tick was due
+        late = now - due                                # 0 on a simulated clock: work takes no time
+        if late >= period:    # a whole period late: this tick at once, and no burst to catch up
+            self._due = now
+        else:
+            clock.sleep(period - late if late > 1e-6 else period)
+            self._due = due + period
         self.ticks_done = n = self.ticks_done + 1
         self.t = self.clock.now() - self.t0
         for every, sample in self._schedule:
@@ -80,6 +92,7 @@ class Acquisition:
         A closure per device rather than one generic method: this runs 10 times a second for 8 h
         (288,000 ticks), and local names are what CPython looks up fastest."""
         self._disk = self._sampler(self.disk)
+        gc.freeze()   # what exists now (modules, drivers, config) stays: a full collection no longer walks it
         return [(self._every[d], self._sampler(d)) for d in self.devices]
 
     def _sampler(self, device: Device) -> Callable[[], None]:
