@@ -7,17 +7,23 @@ minute per annealing solution in MATLAB (target: lsq under 2 s); then one anneal
 the plain cost (Problem.rmse, the code before fastcost.py) against the fast one, same seed, same
 run: their times, the ratio (target ≥ 10×), against MATLAB (target ≥ 20×), and whether they agree;
 then the wall time of a campaign of N solutions on a local Dask cluster of this machine's cores
-(spec §4.2 ran 100), against N one-at-a-time solutions and against MATLAB's N minutes.
+(spec §4.2 ran 100), against N one-at-a-time solutions and against MATLAB's N minutes; then the
+first fit of a fresh install, each in a new process: with an empty numba cache (cold), again on
+that cache (warm, the baseline), and on a new cache built ahead by `python -m
+rig_daq.analysis.fastcost` (as the lab's service does at start-up); goal: first ≤ 2× warm.
 
-    python bench/fit.py [--seed 1] [--campaign 100]
+    python bench/fit.py [--seed 1] [--campaign 100] [--first-fit-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +35,17 @@ from rig_daq.thermal import WheelModel, wheel_parameters
 from rig_testdata.synth import synthesize_run
 
 MATLAB_ANNEAL_S = 60.0
+# one annealing solution in a process of its own: the seconds from the problem made to the answer
+FIRST_FIT = """
+import sys, time
+from pathlib import Path
+from rig_daq.analysis.fit import Problem, anneal_once
+from rig_daq.analysis.runs import load_run, power_average
+problem = Problem(power_average([load_run(p) for p in sorted(Path(sys.argv[1]).iterdir()) if p.is_dir()]))
+start = time.perf_counter()
+anneal_once(problem, seed=1)
+print(time.perf_counter() - start)
+"""
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
 
 
@@ -37,6 +54,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--restarts", type=int, default=3, help="annealing solutions (best kept)")
     parser.add_argument("--campaign", type=int, default=100, metavar="N", help="solutions in the Dask campaign")
+    parser.add_argument("--first-fit-only", action="store_true", help="only the first fit of a fresh install")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as data:
         start = time.perf_counter()
@@ -44,6 +62,9 @@ def main() -> None:
                    for i, (w, p) in enumerate((w, p) for w in WHEELS for p in (1000, 2000, 3000, 4000))]
         made = time.perf_counter() - start
         problem = Problem(power_average([load_run(f) for f in folders]))
+        first_fit(Path(data))
+    if args.first_fit_only:
+        return
     truth = {w: wheel_parameters(w) for w in WHEELS}
     x = [getattr(truth[n.split(":")[0]], n.split(":")[1]) if ":" in n else getattr(truth[WHEELS[0]], n)
          for n in problem.names]
@@ -89,6 +110,29 @@ def main() -> None:
               f"~{args.campaign * MATLAB_ANNEAL_S / 60:.0f} min; RMSE best {min(rmse):.3f} %, mean "
               f"{np.mean(rmse):.3f} %, spread {np.std(rmse):.3f} %; first solution equals the serial one: "
               f"{np.array_equal(results[0].u, fast.u)}")
+
+
+def _fit_in_process(data: Path, cache: Path, ahead: bool = False) -> tuple[float, str]:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    said = ""
+    if ahead:
+        said = subprocess.run([sys.executable, "-m", "rig_daq.analysis.fastcost"], env=env, capture_output=True,
+                              text=True, check=True).stderr.strip()
+    done = subprocess.run([sys.executable, "-c", FIRST_FIT, str(data)], env=env, capture_output=True, text=True,
+                          check=True)
+    return float(done.stdout.split()[-1]), (said or done.stderr.strip())
+
+
+def first_fit(data: Path) -> None:
+    from _timing import machine
+
+    with tempfile.TemporaryDirectory() as caches:
+        cold, said = _fit_in_process(data, Path(caches) / "a")
+        warm, _ = _fit_in_process(data, Path(caches) / "a")
+        ahead, built = _fit_in_process(data, Path(caches) / "b", ahead=True)
+    print(f"first annealing fit of a fresh install, each in a new process, {machine()}: cold (numba compiles: "
+          f"\"{said}\") {cold:.2f} s, warm (the cache built) {warm:.2f} s → {cold / warm:.2f}× warm; "
+          f"after the build ahead (\"{built}\") {ahead:.2f} s → {ahead / warm:.2f}× warm (goal ≤ 2×)")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ def test_the_unit_runs_as_its_own_user_with_the_token_from_a_file_and_a_read_onl
     assert settings["Restart"] == "on-failure" and settings["StandardOutput"] == "journal"
     assert settings["NoNewPrivileges"] == "yes" and settings["ProtectSystem"] == "strict"
     assert settings["ReadWritePaths"] == "/var/lib/rig-daq"
+    assert settings["Environment"] == "NUMBA_CACHE_DIR=/var/lib/rig-daq/numba-cache"   # writable: compiled once
     assert settings["KillSignal"] == "SIGINT"          # a running test is stopped safely (tests/test_service_kill.py)
 
 

@@ -12,11 +12,16 @@ parameter at a time, so only the wheel it belongs to (or all, for a shared one) 
 from __future__ import annotations
 
 import math
+import sys
+import time
+from collections.abc import Callable
 
-import numba
-import numpy as np
+from . import compiled  # before numba: where the compiled cost is kept  # isort: skip
 
-from .runs import COMPONENTS
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .runs import COMPONENTS  # noqa: E402
 
 # Slots of the per-wheel parameter vector given to the compiled model, by degrees of freedom.
 SLOTS = {4: ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis", "U_sr", "U_rt", "U_ra", "U_ta",
@@ -101,10 +106,30 @@ def wheel_sse(pw: np.ndarray, dof: int, ambient_c: float, h_s: float, power_w: n
     return sse
 
 
+_ready = False
+
+
+def ready(say: Callable[[str], None] | None = None) -> float:
+    """Compile (or load from compiled.CACHE_DIR) the cost, once a process; says "compiling the
+    fit, once: … s" when it had to compile. Returns the seconds it took."""
+    global _ready
+    if _ready:
+        return 0.0
+    started = time.perf_counter()
+    for dof, slots in SLOTS.items():
+        wheel_sse(np.ones(len(slots)), dof, 20.0, 30.0, np.zeros(3), np.full((3, 4), 20.0))
+    took = time.perf_counter() - started
+    _ready = True
+    if sum(wheel_sse.stats.cache_misses.values()) and say is not None:
+        say(f"compiling the fit, once: {took:.1f} s (kept in {compiled.CACHE_DIR} for the next ones)")
+    return took
+
+
 class FastCost:
     """`Problem.rmse`, evaluated per wheel and remembered, for moves of one parameter at a time."""
 
     def __init__(self, problem) -> None:  # noqa: ANN001 (fit.Problem; imported there)
+        ready(lambda line: print(line, file=sys.stderr))
         self.problem = problem
         self.dof = problem.dof
         slots = SLOTS[self.dof]
@@ -153,3 +178,11 @@ class FastCost:
         for w in self.touches[k]:
             sse[w] = self.wheel_sse(x, w)
         return math.sqrt(sse.sum() / self.count), sse
+
+
+if __name__ == "__main__":
+    # compile ahead: `python -m rig_daq.analysis.fastcost`, on the module's own copy (not __main__'s),
+    # so that numba caches it under the module's name
+    from rig_daq.analysis import fastcost
+
+    fastcost.ready(lambda line: print(line, file=sys.stderr))

@@ -7,6 +7,7 @@ import json
 import os
 import secrets
 import ssl
+import subprocess
 import sys
 from pathlib import Path
 
@@ -65,6 +66,17 @@ def register(commands: argparse._SubParsersAction) -> None:
             c.add_argument("--json", action="store_true")
 
 
+def _compile_fit_ahead() -> None:
+    """The annealing cost compiled (or found cached) in a process of its own at low priority, so
+    that the first fit after start-up does not wait ~7 s for numba (rig_daq.analysis.fastcost)."""
+    nice = (lambda: os.nice(19)) if hasattr(os, "nice") else None
+    try:
+        subprocess.Popen([sys.executable, "-m", "rig_daq.analysis.fastcost"], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, preexec_fn=nice)
+    except OSError as exc:   # the fit then compiles when first run, and says so
+        print(f"rig-daq serve: warning: could not compile the fit ahead: {exc}", flush=True)
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -116,6 +128,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"rig-daq serve: dashboard {scheme}://{host}:{port}/#token={directory.service_token}", flush=True)
     else:
         print(f"rig-daq serve: dashboard {scheme}://{host}:{port}/ (sign in with your token)", flush=True)
+    if not args.sim:   # the lab's service: its first fit is not slowed by numba (a demo's may be)
+        _compile_fit_ahead()
     # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
     sys.setswitchinterval(0.001)
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first

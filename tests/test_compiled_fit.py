@@ -1,0 +1,30 @@
+"""The compiled annealing cost is kept where it can be written, and built once: a second process
+loads it rather than compiling again (rig_daq.analysis.fastcost)."""
+
+import os
+import subprocess
+import sys
+
+
+def _ready(env: dict) -> str:
+    done = subprocess.run([sys.executable, "-m", "rig_daq.analysis.fastcost"], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return done.stderr
+
+
+def test_compiled_once_then_loaded_from_the_cache_folder(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    first = _ready(env)
+    assert "compiling the fit, once: " in first and str(tmp_path / "numba") in first
+    assert any((tmp_path / "numba").rglob("*.nbi"))       # numba's index of the cached build
+    assert _ready(env) == ""                              # the next process says nothing: nothing compiled
+
+
+def test_a_read_only_install_caches_in_the_users_cache_folder(tmp_path):
+    """Where the package's __pycache__ cannot be written (ProtectSystem=strict, a system venv)."""
+    code = ("import os, pathlib; import rig_daq.analysis.compiled as c; c.PACKAGE = pathlib.Path('/proc/1'); "
+            "os.environ.pop('NUMBA_CACHE_DIR', None); print(c.cache_dir())")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"} | {"XDG_CACHE_HOME": str(tmp_path)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == str(tmp_path / "rig-daq" / "numba"), done.stderr
