@@ -37,6 +37,11 @@ def seconds(s: float) -> str:
     return f"{s:.0f} s" if s >= 10 else f"{s:.1f} s"
 
 
+# On a real clock ten 10 Hz ticks span 1 s give or take their jitter: a hold is met that close to
+# its length, or a 1 s hold would wait an eleventh tick about half the time (bench/reaction.py)
+HOLD_TOLERANCE_S = 0.01
+
+
 class Monitor:
     """Trips when ``problem`` has named something wrong for at least ``hold_s`` of test time."""
 
@@ -58,7 +63,7 @@ class Monitor:
         if self.since is None:
             self.since = t
         held = t - self.since
-        if held >= self.hold_s - 1e-9:
+        if held >= self.hold_s - HOLD_TOLERANCE_S:
             return Trip(self.name, why + (f" (for {seconds(held)})" if self.hold_s > 0 else ""), self.kind)
         return None
 
