@@ -151,7 +151,7 @@ class RemoteRig:
             # heartbeats reach the scan loop up to a lead late: two of them can land sync + lead apart
             raise ValueError(f"need 0 < lead_s <= sync_s and lead_s + sync_s < the PLC watchdog's {watchdog_s:g} s, "
                              f"got lead_s={lead_s}, sync_s={sync_s}")
-        self.options = replace(options, can_sim_timestamps=True)
+        self.options = replace(options, can_sim_timestamps=True, wire_log=options.wire_log or realtime is not None)
         self.lead_s, self.sync_s = lead_s, sync_s
         handle, name = tempfile.mkstemp(prefix="plc-sim-", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
         os.close(handle)

@@ -40,6 +40,7 @@ class SimOptions:
     can_high_resolution: bool = True
     can_sim_timestamps: bool = False          # stamp frames with simulated time (a reader on the sim's clock)
     camera_interval_s: float | None = None    # default: plant.toml [sensors] camera_interval_s (spec §1: 30 s)
+    wire_log: bool = False                    # log the wires' traffic on the monotonic clock (plc_sim.wire_log)
 
 
 def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -105,7 +106,7 @@ class SimulatedRig:
         self.lock = threading.RLock()
         s = constants()["sensors"]
         self.camera_interval_s = opts.camera_interval_s or s["camera_interval_s"]
-        self.wire = WireLog()
+        self.wire = WireLog() if opts.wire_log else None
         self.camera_noise_c = s["camera_noise_c"]
         self.loadcell_noise_n = s["loadcell_noise_n"]
         self.channels = dict(config.can_thermocouples.channels)
@@ -117,12 +118,15 @@ class SimulatedRig:
             end = self.t_s + dt_s
             while self.t_s < end - 1e-9:
                 step = min(self.scan_s, end - self.t_s)
-                plc = self.plc
-                plc.scan(step)
+                self.plc.scan(step)
                 self.t_s += step
                 self._scans += 1
-                self.wire.bits(self.t_s, {"alarm_overload": plc.alarm_overload, "alarm_watchdog": plc.alarm_watchdog,
-                                          "alarm_drive_fault": plc.faults.drive_fault, "safe_state": plc.safe_state})
+                if self.wire is not None:
+                    plc = self.plc
+                    self.wire.bits(self.t_s, {"alarm_overload": plc.alarm_overload,
+                                              "alarm_watchdog": plc.alarm_watchdog,
+                                              "alarm_drive_fault": plc.faults.drive_fault,
+                                              "safe_state": plc.safe_state})
                 self._send_thermocouples()
                 if self.t_s >= self._next_loadcell_s - 1e-9:
                     self.loadcell.set_force_n(self.plant.axle_force_n + self.rng.standard_normal()
@@ -146,7 +150,8 @@ class SimulatedRig:
                 frames[channel] = (frozen.get(name, readings[name]) + offset.get(name, 0.0), "ok")
         sent = self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
                                     timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
-        self.wire.frame(self.t_s, [(m.arbitration_id, bytes(m.data)) for m in sent])
+        if self.wire is not None:
+            self.wire.frame(self.t_s, [(m.arbitration_id, bytes(m.data)) for m in sent])
 
     def camera_targets(self) -> dict[str, float]:
         return {"tyre_avg_c": self.plant.temperature("tyre"), "tyre_max_c": self.plant.max_tyre_c,
@@ -164,7 +169,8 @@ class SimulatedRig:
                                raw_format=self.options.camera_raw_format,
                                keep_fraction=0.5 if self.faults.camera_corrupt else 1.0)
         self.last_export = (path, self.t_s, targets)
-        self.wire.export(self.t_s, path.name, targets)
+        if self.wire is not None:
+            self.wire.export(self.t_s, path.name, targets)
 
     def snapshot(self) -> dict[str, float | bool]:
         """The plant's and PLC's state now, as plain values (for another process)."""
@@ -220,6 +226,8 @@ class SimulatedRig:
 
     def wire_log(self, since_mono_s: float = 0.0) -> dict[str, list]:
         """The frames, exports and alarm edges since a monotonic time (plc_sim.wire_log)."""
+        if self.wire is None:
+            raise RuntimeError("no wire log: start the simulator with wire_log=True (the real-time one has it)")
         return self.wire.since(since_mono_s)
 
     def stop_camera(self) -> None:
