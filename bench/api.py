@@ -103,12 +103,13 @@ def main() -> None:
         results: multiprocessing.Queue = multiprocessing.Queue()
         readers = multiprocessing.Process(target=subscribers, args=(url, run_id, specs, results))
         readers.start()
-        latencies = []
+        latencies, when = [], []
         start = time.monotonic()
         while readers.is_alive() and time.monotonic() - start < 1800:
             t0 = time.perf_counter()
             client.get("/rig").raise_for_status()
             latencies.append(time.perf_counter() - t0)
+            when.append(time.monotonic() - start)
             time.sleep(0.05)
         counts = results.get(timeout=60)
         readers.join()
@@ -124,6 +125,9 @@ def main() -> None:
     expected = round((times[-1] - times[0]) / 0.1) + 1
     plain = [c.get("thermocouples", 0) for c, d in zip(counts, dashboard, strict=True) if not d]
     pages = [c.get("history_rows", 0) + c.get("plc", 0) for c, d in zip(counts, dashboard, strict=True) if d]
+    worst = sorted(zip(latencies, when, strict=True), reverse=True)[:5]
+    print("slowest GET /rig: " + ", ".join(f"{1e3 * ms:.0f} ms at {at:.1f} s" for ms, at in worst)
+          + f" (the late streams join at {late_s:.1f} s)")
     latencies.sort()
     p50 = statistics.median(latencies) * 1e3
     p99 = latencies[int(0.99 * (len(latencies) - 1))] * 1e3

@@ -13,7 +13,6 @@ the deadlines start again from it (no burst of ticks to catch up).
 
 from __future__ import annotations
 
-import gc
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -92,7 +91,6 @@ class Acquisition:
         A closure per device rather than one generic method: this runs 10 times a second for 8 h
         (288,000 ticks), and local names are what CPython looks up fastest."""
         self._disk = self._sampler(self.disk)
-        gc.freeze()   # what exists now (modules, drivers, config) stays: a full collection no longer walks it
         return [(self._every[d], self._sampler(d)) for d in self.devices]
 
     def _sampler(self, device: Device) -> Callable[[], None]:

@@ -10,6 +10,7 @@ to free-roll, speed down, load down) and records the reason.
 
 from __future__ import annotations
 
+import gc
 import math
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -111,8 +112,15 @@ class AlpineTest:
 
     # -- the sequence -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
-        with library_log(self.folder.path):   # the libraries' own warnings: run.log, not the terminal
-            meta = self._run()
+        # what exists now (modules, drivers, the run's objects) lives to the end of the test: frozen,
+        # a full collection no longer walks it (65 ms in the simulator's scan loop: a reaction's delay)
+        gc.collect()
+        gc.freeze()
+        try:
+            with library_log(self.folder.path):   # the libraries' own warnings: run.log, not the terminal
+                meta = self._run()
+        finally:
+            gc.unfreeze()   # this test's objects collectable again once it is gone (a service runs many)
         settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises (store.publish)
         self.broadcaster.publish("end", meta)
         return meta
