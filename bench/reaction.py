@@ -190,9 +190,9 @@ def summary(trips: list[Trip], floors: dict[str, float]) -> dict[str, dict[str, 
     for path in dict.fromkeys(t.path for t in trips):
         times = [t.reaction_s for t in trips if t.path == path]
         hold = next(t.hold_s for t in trips if t.path == path)
-        out[path] = {"p50_ms": 1e3 * statistics.median(times), "p99_ms": 1e3 * _percentile(times, 99),
-                     "max_ms": 1e3 * max(times), "floor_ms": 1e3 * floors[path], "hold_ms": 1e3 * hold,
-                     "trips": len(times)}
+        ms = {"p50_ms": statistics.median(times), "p99_ms": _percentile(times, 99), "max_ms": max(times),
+              "floor_ms": floors[path], "hold_ms": hold}
+        out[path] = {**{k: round(1e3 * v, 2) for k, v in ms.items()}, "trips": len(times)}
     return out
 
 
