@@ -199,6 +199,16 @@ class RemoteRig:
             self.pace.set(self.pace.factor, sim_s=self.times[1])
         self._sim.conn.send(("run", (client_timeout_s,)))
         self._sim.reply("waiting for the CAN client", client_timeout_s + 5.0)
+        if self.realtime:   # on time before the service reads: its first read finds frames, as on a running rig
+            self._on_time(client_timeout_s)
+
+    def _on_time(self, timeout_s: float) -> None:
+        end = time.monotonic() + timeout_s
+        while self.times[1] < max(self.scan_s, self.pace.now() - 2 * self.scan_s):
+            if time.monotonic() > end or not self.alive():
+                raise SimulatorGone(f"the real-time simulator is not keeping its pace (at t={self.times[1]:.1f} s, "
+                                    f"the clock at {self.pace.now():.1f} s)")
+            time.sleep(0.001)
 
     @property
     def t_s(self) -> float:

@@ -15,10 +15,12 @@ sys.path.insert(0, str(ROOT / "bench"))
 import reaction  # noqa: E402  (bench/reaction.py: the trip it measures is the one tested here)
 
 BUDGET_S = 0.5   # the goal is p99 ≤ 150 ms; a loaded CI machine gets room, a missed release (≥ 1 s) does not
+PACE = 8.0       # up to braking. A thermocouple trips after 3 simulated s without frames (stale, then its
+#                  hold): 50 ms at the bench's ×60, too little beside another test on a busy machine; 375 ms at ×8
 
 
 def test_brake_limit_at_real_time_reaches_the_plc_within_budget(tmp_path):
-    (trip,) = reaction.trips("brake", 1, data_dir=tmp_path)
+    (trip,) = reaction.trips("brake", 1, pace=PACE, data_dir=tmp_path)
     assert trip.outcome == "aborted"
     assert trip.reason.startswith("brake temperature ")
     assert f"above the {reaction.BRAKE_LIMIT_C:g} °C limit" in trip.reason
