@@ -44,6 +44,12 @@ def until(page: Any, expression: str, timeout_s: float = 60.0) -> None:
         page.wait_for_timeout(10)
 
 
+def percentile(values: list[float], q: float) -> float:
+    """The nearest-rank ``q``-th percentile (q in 0…100): with 20 values, p99 is the largest."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))]
+
+
 def machine() -> str:
     """The CPU model and core count (benchmark figures differ about 2× between machines of one kind)."""
     try:

@@ -38,11 +38,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "bench")]
 
 import snap7  # noqa: E402
-from _timing import machine  # noqa: E402
+from _timing import machine, percentile  # noqa: E402
 
-from drivers.config import RigLimits  # noqa: E402
 from drivers.s7.dbmap import MEASUREMENTS  # noqa: E402
 from plc_sim import analyser  # noqa: E402
+from plc_sim.plc import overload_n  # noqa: E402
 from rig_daq.acquisition import RigIO  # noqa: E402
 from rig_daq.acquisition.devices import Camera, Plc, Thermocouples  # noqa: E402
 from rig_daq.config import RigConfig  # noqa: E402
@@ -70,6 +70,13 @@ class Trip:
     hold_s: float            # the monitor's hold, on top
     outcome: str
     reason: str
+
+
+def fast_when_stopping(test: AlpineTest, sim: Any, pace: float) -> bool:
+    """Once the test is stopping, the rest of the safe stop at ×``pace``; whether it is stopping."""
+    if test.stopping and sim.pace.factor != pace:
+        sim.pace.set(pace)
+    return test.stopping
 
 
 def _shoe_c(test: AlpineTest) -> float:
@@ -101,11 +108,7 @@ def _trip(io: RigIO, path: str, pace: float, data_dir: str | Path) -> Trip:
     fire = _faults(sim, config)[path]
 
     def hook(test: AlpineTest) -> None:
-        if test.stopping:
-            if sim.pace.factor != pace:
-                sim.pace.set(pace)
-            return
-        if test.phase is not Phase.BRAKING or "fired" in marks:
+        if fast_when_stopping(test, sim, pace) or test.phase is not Phase.BRAKING or "fired" in marks:
             return
         if "x1" not in marks:
             if path == "brake" and _shoe_c(test) < BRAKE_LIMIT_C - BRAKE_APPROACH_C:
@@ -134,8 +137,7 @@ def _faults(sim: Any, config: RigConfig) -> dict[str, Callable[[], None]]:
         sim.heat_tyre(config.protocol.tyre_limit_c + 5.0 - sim.snapshot()["tyre_c"])
 
     def overload() -> None:
-        limit = RigLimits().axle_force_n.high * 1.1   # plc_sim.plc: the PLC's own overload threshold
-        sim.spike_load(limit - config.protocol.axle_force_n + 2000.0)
+        sim.spike_load(overload_n(config.limits) - config.protocol.axle_force_n + 2000.0)
 
     return {"brake": lambda: None, "tyre": heat_tyre, "overload": overload, "plc-alarm": sim.drive_fault,
             "thermocouple-jump": lambda: sim.jump_thermocouple("bolt", JUMP_C)}
@@ -170,7 +172,7 @@ def s7_round_trip_s(samples: int = 200) -> float:
             client.db_read(MEASUREMENTS.number, 0, MEASUREMENTS.size)
             times.append(time.perf_counter() - start)
         client.disconnect()
-    return _percentile(times, 99)
+    return percentile(times, 99)
 
 
 def floors_s(round_trip_s: float) -> dict[str, float]:
@@ -180,17 +182,12 @@ def floors_s(round_trip_s: float) -> dict[str, float]:
             "overload": plc + round_trip_s, "plc-alarm": plc + round_trip_s}
 
 
-def _percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))]
-
-
 def summary(trips: list[Trip], floors: dict[str, float]) -> dict[str, dict[str, float]]:
     out = {}
     for path in dict.fromkeys(t.path for t in trips):
         times = [t.reaction_s for t in trips if t.path == path]
         hold = next(t.hold_s for t in trips if t.path == path)
-        ms = {"p50_ms": statistics.median(times), "p99_ms": _percentile(times, 99), "max_ms": max(times),
+        ms = {"p50_ms": statistics.median(times), "p99_ms": percentile(times, 99), "max_ms": max(times),
               "floor_ms": floors[path], "hold_ms": hold}
         out[path] = {**{k: round(1e3 * v, 2) for k, v in ms.items()}, "trips": len(times)}
     return out

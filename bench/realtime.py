@@ -24,8 +24,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "bench")]
 
-from _timing import machine  # noqa: E402
-from reaction import PACE, POWER_W, _percentile  # noqa: E402
+from _timing import machine, percentile  # noqa: E402
+from reaction import PACE, POWER_W, fast_when_stopping  # noqa: E402
 
 from plc_sim import analyser  # noqa: E402
 from rig_daq.protocol import AlpineTest, TestRequest  # noqa: E402
@@ -55,7 +55,7 @@ def bare_loop(clock, seconds: float, period: float = 0.1) -> list[float]:  # noq
 
 
 def jitter_ms(periods: list[float], nominal: float) -> float:
-    return 1e3 * _percentile([abs(p - nominal) for p in periods], 99)
+    return 1e3 * percentile([abs(p - nominal) for p in periods], 99)
 
 
 def main() -> None:
@@ -67,11 +67,7 @@ def main() -> None:
         sim, marks = io.simulator, {}
 
         def hook(test: AlpineTest) -> None:
-            if test.stopping:
-                if sim.pace.factor != PACE:
-                    sim.pace.set(PACE)
-                return
-            if test.phase is not Phase.BRAKING:
+            if fast_when_stopping(test, sim, PACE) or test.phase is not Phase.BRAKING:
                 return
             if "start" not in marks:
                 sim.pace.set(1.0)

@@ -28,6 +28,14 @@ class PlcFaults:
     estop: bool = False                    # the emergency-stop circuit is open: safe state, no alarm word
 
 
+OVERLOAD_FACTOR = 1.1   # the PLC's own axle-overload trip: this far above the rig's axle-force limit
+
+
+def overload_n(limits: RigLimits) -> float:
+    """The axle force at which the PLC sets its overload alarm and goes to its safe state."""
+    return limits.axle_force_n.high * OVERLOAD_FACTOR
+
+
 class SoftPlc:
     def __init__(self, memory: PlcMemory, plant: Plant, rng: np.random.Generator,
                  limits: RigLimits | None = None) -> None:
@@ -111,7 +119,7 @@ class SoftPlc:
         cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5)
         measured_force = plant.axle_force_n + noise[0] * self.noise["loadcell_noise_n"]
         measured_power = plant.driving_power_w + noise[1] * self.noise["power_noise_w"] if plant.drive_running else 0.0
-        if measured_force > self.limits.axle_force_n.high * 1.1:
+        if measured_force > overload_n(self.limits):
             self.alarm_overload = self.safe_state = True
         inputs = self.inputs
         inputs.drive_on = bool(cmd["drive_on"]) and not self.faults.drive_fault

@@ -18,7 +18,7 @@ from .can_module import CanModuleSender
 from .flir_export import write_flir_jpeg
 from .modbus_server import LoadCellServer
 from .plant import Plant, constants
-from .plc import SoftPlc
+from .plc import PlcFaults, SoftPlc
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
 from .servers import Servers
 from .shared import SharedMemory
@@ -220,7 +220,7 @@ class SimulatedRig:
     def rest(self) -> None:
         """Between two tests: every fault given taken back and the rig cooled to ambient, at rest."""
         self.faults = RigFaults()
-        self.plc.faults = type(self.plc.faults)()
+        self.plc.faults = PlcFaults()
         opts = self.options
         self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
 

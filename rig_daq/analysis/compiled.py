@@ -1,8 +1,8 @@
-"""Where numba keeps the compiled annealing cost, and compiling it ahead of the first fit.
+"""Where numba keeps the compiled annealing cost.
 
 numba caches next to the source (``__pycache__``); an install that is read-only there (a
 systemd unit with ``ProtectSystem=strict``, a system-wide venv) would compile in every process,
-about 7 s each. So unless ``NUMBA_CACHE_DIR`` is set (the unit sets it under the service's state
+about 9 s each. So unless ``NUMBA_CACHE_DIR`` is set (the unit sets it under the service's state
 folder), a read-only install caches in the user's cache folder instead. Must run before numba is
 imported: fastcost.py imports this first. ``python -m rig_daq.analysis.fastcost`` compiles (or
 loads) the cost once; the lab's `rig-daq serve` starts it in the background at start-up.

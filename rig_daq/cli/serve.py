@@ -68,7 +68,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 def _compile_fit_ahead() -> None:
     """The annealing cost compiled (or found cached) in a process of its own at low priority, so
-    that the first fit after start-up does not wait ~7 s for numba (rig_daq.analysis.fastcost)."""
+    that the first fit after start-up does not wait ~9 s for numba (rig_daq.analysis.fastcost)."""
     nice = (lambda: os.nice(19)) if hasattr(os, "nice") else None
     try:
         subprocess.Popen([sys.executable, "-m", "rig_daq.analysis.fastcost"], stdin=subprocess.DEVNULL,
