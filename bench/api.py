@@ -18,6 +18,7 @@ import io
 import json
 import multiprocessing
 import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -33,15 +34,22 @@ TOKEN = "bench-token"
 
 
 def subscriber(url: str, run_id: str, counts: dict, done: threading.Event, delay_s: float, query: str) -> None:
-    """Counts events by kind from the raw bytes (cheap, so the bench's own threads do not
-    skew the latency it measures); a history event's rows are counted from its JSON."""
+    """One stream read from a bare socket and counted from its bytes: 50 of these are 50 lab PCs,
+    and httpx's clients (an SSL context each, h11's parser in Python) took 100–220 % of the cores
+    as they connected, starving the service they measure. A history event's rows are counted
+    from its JSON."""
     time.sleep(delay_s)
-    headers = {"Authorization": f"Bearer {TOKEN}"}
-    tail = b""
-    with httpx.Client(base_url=url, headers=headers, timeout=None) as client, \
-            client.stream("GET", f"/runs/{run_id}/stream{query}") as response:
-        for chunk in response.iter_bytes():
-            text = tail + chunk
+    host, port = url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port))) as sock:
+        sock.sendall(f"GET /runs/{run_id}/stream{query} HTTP/1.1\r\nHost: {host}\r\nAuthorization: Bearer {TOKEN}"
+                     f"\r\nConnection: close\r\n\r\n".encode())
+        raw = Dechunked()
+        tail = b""
+        while not counts.get("end"):
+            data = sock.recv(1 << 20)
+            if not data:
+                break
+            text = tail + raw.feed(data)
             cut = text.rfind(b"\n\n") + 2 if b"\n\n" in text else 0   # whole events only
             whole, tail = text[:cut], text[cut:]
             if b"event: history\n" in whole:
@@ -51,9 +59,44 @@ def subscriber(url: str, run_id: str, counts: dict, done: threading.Event, delay
                 n = whole.count(b"event: " + kind + b"\n")
                 if n:
                     counts[kind.decode()] = counts.get(kind.decode(), 0) + n
-            if counts.get("end"):
-                break
     done.set()
+
+
+class Dechunked:
+    """An HTTP/1.1 response's body from its bytes as they come: the headers dropped, the chunked
+    transfer coding (RFC 9112 §7.1) undone."""
+
+    def __init__(self) -> None:
+        self.buffer, self.in_body, self.left = b"", False, 0
+
+    def feed(self, data: bytes) -> bytes:
+        buffer = self.buffer + data
+        if not self.in_body:
+            if b"\r\n\r\n" not in buffer:
+                self.buffer = buffer
+                return b""
+            head, buffer = buffer.split(b"\r\n\r\n", 1)
+            if not head.startswith(b"HTTP/1.1 200"):
+                raise RuntimeError(f"the stream was refused: {head.splitlines()[0]!r}")
+            self.in_body = True
+        out, at, size = [], 0, len(buffer)   # offsets into the buffer: each byte copied once
+        while at < size:
+            if self.left:   # inside a chunk: its data (its CRLF is skipped below)
+                part = buffer[at:at + self.left]
+                out.append(part)
+                at, self.left = at + len(part), self.left - len(part)
+            elif buffer.startswith(b"\r\n", at):
+                at += 2
+            else:
+                end = buffer.find(b"\r\n", at)
+                if end < 0:
+                    break
+                self.left = int(buffer[at:end].split(b";")[0], 16)
+                at = end + 2
+                if self.left == 0:   # the last chunk
+                    at = size
+        self.buffer = buffer[at:]
+        return b"".join(out)
 
 
 def subscribers(url: str, run_id: str, specs: list[tuple[float, str]], results: multiprocessing.Queue) -> None:

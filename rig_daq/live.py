@@ -1,7 +1,7 @@
 """Live samples to any number of subscribers, and the run so far to those who join late.
 
-The service keeps every item of the current run in one append-only log (``keep=True``); a
-subscriber is a cursor into it, so a slow one lags but loses nothing and never slows the rig, and
+The service keeps every item of the current run in one append-only log of encoded chunks
+(``keep=True``); a subscriber is a cursor into it, so a slow one lags but loses nothing and never slows the rig, and
 one that joins late starts from the beginning. Each item is encoded once, however many read it.
 About 70 MB for an 8 h run (318,000 items), given up when the next run starts. Without ``keep`` (the
 CLI's own test) nothing is kept and nothing is encoded.
@@ -9,26 +9,60 @@ CLI's own test) nothing is kept and nothing is encoded.
 
 from __future__ import annotations
 
+import json
+import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
 from rig_daq.live_history import History
 
-END = "event: end\n"   # the last item of a run starts so (sse's encoding)
+
+def clean(value: Any) -> Any:
+    """JSON has no NaN: readings that are NaN (an open thermocouple) go out as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [clean(v) for v in value]
+    return value
+
+
+def sse(kind: str, data: dict[str, Any]) -> str:
+    """One server-sent event."""
+    return f"event: {kind}\ndata: {json.dumps(clean(data))}\n\n"
+
+
+class Log:
+    """One run's items, encoded: chunks of bytes, each a batch of items as they were published."""
+
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.closed = False   # the end item is in: a cursor at the last chunk is done
 
 
 @dataclass
 class Cursor:
-    log: list[str]
+    log: Log
     position: int = 0
 
-    def take(self, most: int) -> list[str]:
-        """The items published since the last call (at most ``most``); [] when there is none."""
-        items = self.log[self.position:self.position + most]
-        self.position += len(items)
-        return items
+    def take(self, most_bytes: int) -> bytes:
+        """The chunks published since the last call, about ``most_bytes`` at most (at least one
+        chunk); b"" when there is none. No Python per item: a late joiner's catch-up is a few joins."""
+        chunks, start = self.log.chunks, self.position
+        end, size, i = len(chunks), 0, start
+        while i < end and size < most_bytes:
+            size += len(chunks[i])
+            i += 1
+        self.position = i
+        return b"" if i == start else chunks[start] if i == start + 1 else b"".join(chunks[start:i])
+
+    @property
+    def done(self) -> bool:
+        """Every item of the run read, its end included."""
+        return self.log.closed and self.position >= len(self.log.chunks)
 
 
 class Broadcaster:
@@ -36,14 +70,14 @@ class Broadcaster:
         self.encode = encode
         self.keep = keep
         self._lock = threading.Lock()
-        self._log: list[str] = []   # encoded items only: a (kind, text) pair would cost 56 bytes more each
+        self._log = Log()
         self.history = History()
         self.published = 0
 
     def reset(self) -> None:
         """A new run: a fresh log (streams still reading the old one finish it)."""
         with self._lock:
-            self._log, self.history = [], History()
+            self._log, self.history = Log(), History()
 
     @property
     def listening(self) -> bool:
@@ -54,17 +88,28 @@ class Broadcaster:
         if not self.keep:
             return
         text = self.encode(kind, data) if self.encode is not None else f"event: {kind}\n\n"
-        with self._lock:   # the log and the history move together (see snapshot)
-            self._log.append(text)
-            self.history.add(kind, data)
+        self.relay(text.encode(), [(kind, data)])
+
+    def relay(self, text: bytes, items: Iterable[tuple[str, dict[str, Any]]]) -> None:
+        """Items encoded together as ``text`` (in another process: rig_daq.service.worker), and each
+        for the history. The log and the history move together (see snapshot)."""
+        with self._lock:
+            log, history = self._log, self.history
+            if text:
+                log.chunks.append(text)
+            for kind, data in items:
+                self.published += 1
+                history.add(kind, data)
+                if kind == "end":
+                    log.closed = True
 
     def subscribe(self, from_start: bool = True) -> Cursor:
         """A cursor at the run's first item, or (``from_start`` False) at the next one."""
         with self._lock:
-            return Cursor(self._log, 0 if from_start else len(self._log))
+            return Cursor(self._log, 0 if from_start else len(self._log.chunks))
 
     def snapshot(self, points: int) -> tuple[Cursor, dict[str, Any]]:
         """The run so far downsampled to at most ``points`` a series, and a cursor at the first item
         it does not hold: history then live, nothing twice and nothing missed."""
         with self._lock:
-            return Cursor(self._log, len(self._log)), self.history.view(points)
+            return Cursor(self._log, len(self._log.chunks)), self.history.view(points)

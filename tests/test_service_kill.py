@@ -129,3 +129,57 @@ def _answers(client):
         return client.get("/health").status_code == 200
     except Exception:
         return False
+
+
+def test_killing_the_service_leaves_its_test_to_stop_safely(tmp_path):
+    """`kill -9` of `rig-daq serve`: its test runs in a worker process (rig_daq.service.worker), which
+    sees the service gone, stops the rig safely, closes the files and ends."""
+    import httpx
+
+    from rig_daq.service.worker import PARENT_GONE
+
+    port = free_port()
+    env = {**os.environ, "RIG_DAQ_TOKEN": "kill-token"}
+    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
+                                str(port), "--data-dir", str(tmp_path / "runs")], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    worker = None
+    try:
+        client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": "Bearer kill-token"},
+                              timeout=30)
+        wait_for(lambda: _answers(client), 30, "the service")
+        run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
+                                            "braking_h": 4}).json()["id"]
+        wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+        folder = tmp_path / "runs" / run_id
+        worker = int((folder / "run.lock").read_text())   # the run folder's owner: the worker, not the service
+        assert worker != service.pid
+        service.send_signal(signal.SIGKILL)
+        service.wait(timeout=10)
+        wait_for(lambda: json.loads((folder / "run.json").read_text())["outcome"] != "running", 120, "the safe stop")
+        wait_for(lambda: not _alive(worker), 30, "the worker to end")
+    finally:
+        if service.poll() is None:
+            service.kill()
+        if worker is not None and _alive(worker):
+            os.kill(worker, signal.SIGKILL)
+    meta = json.loads((folder / "run.json").read_text())
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == PARENT_GONE
+    events = pd.read_csv(folder / "events.csv")["message"].tolist()
+    assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
+                           "aborted"]
+    plc = pd.read_csv(folder / "plc.csv")
+    assert plc["brake_loop_active"].iloc[-1] == 0 and plc["load_active"].iloc[-1] == 0
+    assert not (folder / "run.lock").exists()
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as stat:   # a zombie (not yet reaped by init) has ended
+            return stat.read().split(") ", 1)[1][0] != "Z"
+    except FileNotFoundError:
+        return False

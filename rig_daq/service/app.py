@@ -4,8 +4,6 @@ No `from __future__ import annotations` here: FastAPI reads these annotations at
 """
 
 import asyncio
-import json
-import math
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -19,7 +17,7 @@ from pydantic import BaseModel, Field
 from rig_daq import __version__, schema
 from rig_daq.config import ProtocolConfig
 from rig_daq.export import FORMAT_NAMES
-from rig_daq.live import END
+from rig_daq.live import clean, sse
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.store import StoreError
@@ -38,7 +36,7 @@ from .users import ROLES, Directory, User, UsersError
 
 STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
 MAX_POINTS = 20000
-STREAM_BATCH = 1000    # items a write
+STREAM_CHUNK = 32_768  # bytes a write, about: a late joiner's catch-up shares each turn of the event loop
 STREAM_POLL_S = 0.05   # a subscriber reads the log this often: latency bound, no thread per client
 BEARER = HTTPBearer(auto_error=False)
 
@@ -87,27 +85,11 @@ class Created(BaseModel):
                                                               "(a model estimate, not a safety function)")
 
 
-def _clean(value: Any) -> Any:
-    """JSON has no NaN: readings that are NaN (an open thermocouple) go out as null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_clean(v) for v in value]
-    return value
-
-
-def sse(kind: str, data: dict[str, Any]) -> str:
-    return f"event: {kind}\ndata: {json.dumps(_clean(data))}\n\n"
-
-
 def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None,
                failed_sign_ins: int = FAILURES_ALLOWED) -> FastAPI:
     """``users``: who a token is (a bare string: the one service token, an admin); ``warnings``:
     said in /health (plain HTTP beyond loopback); ``failed_sign_ins`` a minute from one address
     before it gets 429."""
-    manager.broadcaster.encode = sse
     directory = Directory(None, users) if isinstance(users, str) else users
     guard, audit = SignInGuard(failed_sign_ins), AuditLog(manager.data_dir / "audit.jsonl")
 
@@ -142,6 +124,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         stopped = await asyncio.to_thread(manager.shutdown, "the service was stopped (SIGTERM or Ctrl-C)")
         if stopped is not None:
             print(f"rig-daq serve: run {stopped['id']} stopped safely: {stopped.get('outcome')}", flush=True)
+        await asyncio.to_thread(manager.close)
 
     app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)],
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
@@ -199,7 +182,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
 
     @app.get("/rig")
     async def rig() -> dict[str, Any]:
-        return _clean(manager.rig_state())
+        return clean(manager.rig_state())
 
     @app.post("/runs", status_code=201, response_model=Created,
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
@@ -213,25 +196,25 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         except OSError as exc:
             raise HTTPException(503, f"the rig cannot be reached: {exc}") from None
         return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])),
-                       expected=_clean(manager.expected(test_request)))
+                       expected=clean(manager.expected(test_request)))
 
     @app.get("/runs")
     def runs() -> list[dict[str, Any]]:
-        return _clean(manager.runs())
+        return clean(manager.runs())
 
     @app.get("/runs/{run_id}", responses={404: {"description": "no such run"}})
     def get_run(run_id: str) -> dict[str, Any]:
         meta = manager.run(run_id)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return _clean(meta)
+        return clean(meta)
 
     @app.post("/runs/{run_id}/abort", responses={404: {"description": "no such run"}})
     def abort(run_id: str, request: Request) -> dict[str, Any]:
         meta = manager.abort(run_id, by=request.state.user)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return _clean(meta)
+        return clean(meta)
 
     @app.get("/runs/{run_id}/files/{name:path}", responses={404: {"description": "no such file"}})
     def download(run_id: str, name: str) -> FileResponse:
@@ -253,7 +236,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         view = manager.series(run_id, points)
         if view is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return _clean(view)
+        return clean(view)
 
     @app.get("/runs/{run_id}/export", responses={404: {"description": "no such run"},
                                                  409: {"description": "the run is still running"},
@@ -303,14 +286,13 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             while not await request.is_disconnected():
                 if not directory.still(user, token):   # removed, or given a new token: the stream ends
                     return
-                items = cursor.take(STREAM_BATCH)
-                ended = any(text.startswith(END) for text in items)
-                if items:
-                    yield "".join(items)   # one write per batch, not per event
-                if ended:
+                chunk = cursor.take(STREAM_CHUNK)
+                if chunk:
+                    yield chunk   # whole batches of encoded items: no Python per item
+                if cursor.done:
                     return
-                # a late joiner catching up gives way between batches: the loop keeps answering others
-                await asyncio.sleep(STREAM_POLL_S if len(items) < STREAM_BATCH else 0)
+                # a late joiner catching up gives way between writes: the loop keeps answering others
+                await asyncio.sleep(STREAM_POLL_S if len(chunk) < STREAM_CHUNK else 0)
 
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
@@ -326,7 +308,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     def expected(wheel: str, braking_power_w: float, braking_h: float | None = None) -> Any:
         """What the thermal model expects of a test before it is started (the start form asks as it is
         filled in). A model estimate, not a safety function."""
-        return _clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
+        return clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
 
     @app.get("/catalog/runs", responses={422: {"description": "a bad filter"},
                                                            503: {"description": "the store cannot be read"}})
@@ -366,7 +348,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         """One channel of each stored run on one grid of time since brake-on, with limits, the model's
         curve and the key figures; ``missing`` names the ids the store does not have."""
         try:
-            return _clean(compare(manager.catalog_roots(), ids, channel, points))
+            return clean(compare(manager.catalog_roots(), ids, channel, points))
         except QueryError as exc:
             raise HTTPException(422, str(exc)) from None
         except StoreError as exc:

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import threading
 import time
-import traceback
 from pathlib import Path
 from typing import Any
 
 from rig_daq.config import RigConfig
-from rig_daq.live import Broadcaster
+from rig_daq.live import Broadcaster, sse
 from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
-from rig_daq.protocol import AlpineTest, TestRequest, validate
+from rig_daq.protocol import TestRequest, validate
 from rig_daq.protocol.phases import SET_UP_S
 from rig_daq.rig import checked, make_rig
 from rig_daq.runfolder import LOCK, RESERVE, list_runs, read_run, recover_interrupted
@@ -20,6 +19,7 @@ from rig_daq.schema import units
 from rig_daq.store import note_in_events, settle, sync
 
 from .users import User
+from .worker import RemoteTest, Worker, WorkerGone
 
 # the readings /rig shows, each with its unit from the run folder's schema
 READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
@@ -38,12 +38,12 @@ class _Start:
         self.ready, self.lock = threading.Event(), threading.Lock()
         self.meta: dict[str, Any] | None = None
         self.error: Exception | None = None
-        self.cancelled = False
+        self.cancelled = self.going = False
 
     def cancel(self) -> bool:
         """Give up waiting; False when the test began meanwhile (its run is then the answer)."""
         with self.lock:
-            if self.meta is None and self.error is None:
+            if not self.going and self.meta is None and self.error is None:
                 self.cancelled = True
             return self.cancelled
 
@@ -53,23 +53,24 @@ class RunManager:
     def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None,
                  config_path: str | None = None) -> None:
         self.config = config
-        self.rig = make_rig("sim", config, speed=speed, process=True) if sim else \
-            make_rig("lab", config, config_path=config_path)
+        # the tests run in a worker process (rig_daq.service.worker); this rig only checks requests
+        self._rig_spec = ("sim", config, {"speed": speed, "process": True}) if sim else \
+            ("lab", config, {"config_path": config_path})
+        self.rig = make_rig(*self._rig_spec[:2], **self._rig_spec[2])
+        self._worker: Worker | None = None
         self.data_dir = Path(data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.sim = sim
         self.speed = speed
-        self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
+        self.broadcaster = Broadcaster(sse, keep=True)   # every item of the run: late subscribers get it all
         self.store = config.store.path
-        self.interrupted = recover_interrupted(self.data_dir)
-        for run in self.interrupted:
-            settle(self.data_dir / run["id"], None, note_in_events(self.data_dir / run["id"]))
+        self.interrupted = self._mark_interrupted()
         self.sync_problems: list[str] = []
         self._sync_lock = threading.Lock()
         threading.Thread(target=self.sync_store, name="store-sync", daemon=True).start()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
-        self.test: AlpineTest | None = None
+        self.test: RemoteTest | None = None
         self.error: str | None = None
         self._latest: dict[str, tuple[float, float]] = {}   # reading: (value, wall time)
         self._series: dict[tuple[str, int], dict[str, Any]] = {}   # finished runs' plot series
@@ -79,7 +80,7 @@ class RunManager:
         """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise. A rig
         that does not open within ``start_timeout_s`` is a TimeoutError, and nothing starts later.
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
-        _, _, drills = checked(self.rig, request, faults or [], self.config.protocol)
+        checked(self.rig, request, faults or [], self.config.protocol)
         with self._lock:
             if self.active:
                 test = self.test
@@ -88,41 +89,86 @@ class RunManager:
             start = _Start()
             self.test = None
             started_by = None if by is None else by.label
-            self._thread = threading.Thread(target=self._run, args=(request, drills, start, started_by),
+            self._thread = threading.Thread(target=self._run, args=(request, faults or [], start, started_by),
                                             name="alpine-test", daemon=True)
             self._thread.start()
         if not start.ready.wait(timeout=self.start_timeout_s) and start.cancel():
             raise TimeoutError(f"the rig did not open within {self.start_timeout_s:g} s; nothing was started")
+        start.ready.wait()   # the rig opened in time: the test's first answer is on its way
         if start.error is not None:
             raise start.error
         assert start.meta is not None
         return start.meta
 
-    def _run(self, request: TestRequest, drills: list[Any], start: _Start, started_by: str | None = None) -> None:
+    def _worker_ready(self) -> Worker:
+        if self._worker is None or not self._worker.alive():
+            self._worker = Worker(self._rig_spec)
+        return self._worker
+
+    def _run(self, request: TestRequest, faults: list[str], start: _Start, started_by: str | None = None) -> None:
+        """Supervise one test in the worker process: hand its items to the streams, its status to /rig."""
+        began = False
         try:
-            with self.rig.open(request, drills) as session:
-                with start.lock:   # the caller gave up waiting: close the rig, start nothing
-                    if start.cancelled:
-                        return
-                    self.broadcaster.reset()
-                    meta = {**session.meta, **({"started_by": started_by} if started_by else {})}
-                    test = AlpineTest(session.io, request, self.data_dir, broadcaster=self.broadcaster,
-                                      progress=self._remember, meta=meta, hooks=session.hooks,
-                                      store=self.store)
-                    self.test = test
-                    start.meta = dict(test.folder.meta)
-                start.ready.set()
-                test.run()
+            worker = self._worker_ready()
+            worker.send(("run", request, faults, str(self.data_dir), self.store, started_by))
+            while True:
+                message = worker.receive()
+                kind = message[0]
+                if kind == "items":
+                    _, text, items, status = message
+                    self.broadcaster.relay(text, items)
+                    if status is not None:
+                        self._status(status)
+                elif kind == "opened":
+                    with start.lock:   # the caller gave up waiting: the worker closes the rig, starts nothing
+                        going = not start.cancelled
+                        start.going = going
+                    if going:
+                        self.broadcaster.reset()
+                    worker.send(("go",) if going else ("cancel",))
+                elif kind == "started":
+                    _, meta, limits, path, status = message
+                    self.test = RemoteTest(worker, meta, limits, path, status)
+                    began = True
+                    start.meta = dict(meta)
+                    start.ready.set()
+                elif kind == "done":
+                    self._status(message[1])
+                    break
+                elif kind == "cancelled":
+                    return
+                elif kind == "failed":
+                    _, exc, began = message
+                    raise exc
             self.sync_store()   # what an earlier outage left unpublished goes now too
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
+            if isinstance(exc, WorkerGone):   # its run, if any, is marked interrupted now, not at the next start
+                self.close()
+                self._mark_interrupted()
             with start.lock:
-                began = start.meta is not None
                 if not began:
                     start.error = exc
-            if began:
-                traceback.print_exc()
             start.ready.set()
+
+    def _mark_interrupted(self) -> list[dict[str, Any]]:
+        """Runs left "running" by a process that is gone: marked interrupted, and settled."""
+        runs = recover_interrupted(self.data_dir)
+        for run in runs:
+            settle(self.data_dir / run["id"], None, note_in_events(self.data_dir / run["id"]))
+        return runs
+
+    def _status(self, status: dict[str, Any]) -> None:
+        test = self.test
+        if isinstance(test, RemoteTest):
+            test._status = status
+        self._remember(status)
+
+    def close(self) -> None:
+        """End the worker process (after shutdown: a test still running there stops safely first)."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.close(timeout_s=300.0)
 
     def sync_store(self) -> None:
         """Publish every finished run the store lacks (at start and after each run); problems kept for /health."""

@@ -41,6 +41,7 @@ class LiveServer:
             self.manager.wait(120)
         self.server.should_exit = True
         self.thread.join(timeout=20)
+        self.manager.close()
 
     def client(self, token=TOKEN):
         headers = {"Authorization": f"Bearer {token}"} if token else {}

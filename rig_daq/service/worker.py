@@ -1,0 +1,252 @@
+"""The service's tests run in a process of their own: `python -m rig_daq.service.worker FD`.
+
+The web server and the acquisition no longer share a GIL. Beside a test thread, each socket write of
+the event loop waited for the GIL, so GET /rig waited behind the streams (bench/api.py). The other
+way round, an export or a catalog query could delay a tick. The worker is a fresh interpreter, kept
+for the service's life, and runs one test at a time. Every 20 ms it sends the test's items, already
+encoded, and its latest status, in one message. The service's Broadcaster keeps them for the streams.
+When the service's process is gone (killed), the worker stops the running test safely, then exits.
+"""
+
+from __future__ import annotations
+
+import pickle
+import socket
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from pathlib import Path
+from queue import Queue
+from typing import Any
+
+from rig_daq.live import sse
+from rig_daq.protocol.phases import Phase
+from rig_daq.protocol.request import Limits, TestRequest
+
+FLUSH_S = 0.02            # the test's items reach the service in batches this often (a stream polls at 50 ms)
+PARENT_GONE = "the service's process ended"
+
+
+class WorkerGone(RuntimeError):
+    """The test process ended, or did not start, while the service needed it."""
+
+
+# -- the service's end ---------------------------------------------------------------------------
+
+@dataclass
+class FolderView:
+    meta: dict[str, Any]
+    path: Path
+
+
+class RemoteTest:
+    """The service's view of the test in the worker: what its answers read, and abort."""
+
+    def __init__(self, worker: Worker, meta: dict[str, Any], limits: Limits, path: str,
+                 status: dict[str, Any]) -> None:
+        self._worker, self.limits, self._status = worker, limits, status
+        self.folder = FolderView(meta, Path(path))
+
+    def status(self) -> dict[str, Any]:
+        return dict(self._status)
+
+    @property
+    def phase(self) -> Phase:
+        return Phase(self._status["phase"])
+
+    @property
+    def prediction(self) -> dict[str, Any] | None:
+        return self._status.get("prediction")
+
+    def abort(self, reason: str = "operator", by: str | None = None) -> None:
+        """Ask the test to stop safely, as AlpineTest.abort does."""
+        self._worker.send(("abort", reason, by))
+
+
+class Worker:
+    """Start the worker, then send it commands and read what it sends."""
+
+    def __init__(self, rig: tuple[str, Any, dict[str, Any]], timeout_s: float = 60.0) -> None:
+        parent, child = socket.socketpair()
+        # a session of its own: Ctrl-C reaches the service, whose shutdown stops the test safely
+        self.process = subprocess.Popen([sys.executable, "-m", __name__, str(child.fileno())],
+                                        pass_fds=[child.fileno()], start_new_session=True)
+        child.close()
+        self.conn = Connection(parent.detach())
+        self._send_lock = threading.Lock()
+        self.send(rig)
+        if self.receive(timeout_s) != ("ready",):
+            self.close()
+            raise WorkerGone("the test process did not start")
+
+    def send(self, message: tuple) -> None:
+        with self._send_lock:
+            try:
+                self.conn.send(message)
+            except OSError as exc:
+                raise WorkerGone(f"the test process is gone ({exc})") from None
+
+    def receive(self, timeout_s: float | None = None) -> tuple:
+        try:
+            if timeout_s is not None and not self.conn.poll(timeout_s):
+                raise WorkerGone(f"the test process did not answer within {timeout_s:g} s")
+            return self.conn.recv()
+        except (EOFError, OSError):
+            raise WorkerGone("the test process ended") from None
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """End the worker (a running test is stopped safely first: it sees its parent go)."""
+        if not self.conn.closed:
+            self.conn.close()
+        try:
+            self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait(timeout=5)
+
+
+# -- the worker's end ----------------------------------------------------------------------------
+
+class Outbox:
+    """The test's broadcaster in the worker: items encoded here, sent in batches with the status."""
+
+    listening = True
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn, self.lock = conn, threading.Lock()
+        self._items: deque[tuple[str, dict[str, Any], str]] = deque()
+        self._status: dict[str, Any] | None = None
+        self.gone = False
+        threading.Thread(target=self._every_flush, name="outbox", daemon=True).start()
+
+    def publish(self, kind: str, data: dict[str, Any]) -> None:
+        self._items.append((kind, data, sse(kind, data)))
+
+    def status(self, status: dict[str, Any]) -> None:
+        self._status = status
+
+    def send(self, message: tuple) -> None:
+        """One message, after every item before it; nothing once the service is gone."""
+        with self.lock:
+            self._flush()
+            self._send(message)
+
+    def _every_flush(self) -> None:
+        while True:
+            time.sleep(FLUSH_S)
+            with self.lock:
+                self._flush()
+
+    def _flush(self) -> None:
+        items = [self._items.popleft() for _ in range(len(self._items))]
+        status, self._status = self._status, None
+        if items or status is not None:
+            text = "".join(text for _, _, text in items).encode()
+            self._send(("items", text, [(kind, data) for kind, data, _ in items], status))
+
+    def _send(self, message: tuple) -> None:
+        if self.gone:
+            return
+        try:
+            self.conn.send(message)
+        except OSError:
+            self.gone = True   # the test goes on to its safe stop: the main thread has seen the EOF
+
+
+def _sendable(exc: Exception) -> Exception:
+    """The error as the service can raise it again (an OSError stays one: the service answers 503)."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return (OSError if isinstance(exc, OSError) else RuntimeError)(f"{type(exc).__name__}: {exc}")
+
+
+class _Runner:
+    """One test in a thread of the worker, as the service's manager ran it in one of its own."""
+
+    def __init__(self, rig: Any, outbox: Outbox, request: TestRequest, faults: list[str], data_dir: str,
+                 store: Path | None, started_by: str | None) -> None:
+        self.rig, self.outbox, self.test = rig, outbox, None
+        self.stop: tuple[str, str | None] | None = None   # an abort asked before the test existed
+        self.answers: Queue[str] = Queue()
+        self.args = request, faults, data_dir, store, started_by
+        self.thread = threading.Thread(target=self._run, name="alpine-test")
+        self.thread.start()
+
+    def _run(self) -> None:
+        from rig_daq.protocol import AlpineTest
+
+        request, faults, data_dir, store, started_by = self.args
+        began = False
+        try:
+            with self.rig.open(request, self.rig.faults(faults, request)) as session:
+                self.outbox.send(("opened",))
+                if self.answers.get() != "go":   # the service gave up waiting: close the rig, start nothing
+                    self.outbox.send(("cancelled",))
+                    return
+                meta = {**session.meta, **({"started_by": started_by} if started_by else {})}
+                test = AlpineTest(session.io, request, data_dir, broadcaster=self.outbox,
+                                  progress=self.outbox.status, meta=meta, hooks=session.hooks, store=store)
+                self.test, began = test, True
+                if self.stop is not None:
+                    test.abort(*self.stop)
+                self.outbox.send(("started", dict(test.folder.meta), test.limits, str(test.folder.path),
+                                  test.status()))
+                test.run()
+                final = test.status()
+            self.outbox.send(("done", final))
+        except Exception as exc:
+            if began:
+                traceback.print_exc()
+            self.outbox.send(("failed", _sendable(exc), began))
+
+    def abort(self, reason: str, by: str | None = None) -> None:
+        self.stop = reason, by
+        if self.test is not None:
+            self.test.abort(reason, by=by)
+        else:
+            self.answers.put("cancel")
+
+
+def main() -> None:
+    from rig_daq.rig import make_rig
+
+    conn = Connection(int(sys.argv[1]))
+    kind, config, options = conn.recv()
+    rig = make_rig(kind, config, **options)
+    outbox = Outbox(conn)
+    outbox.send(("ready",))
+    runner: _Runner | None = None
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            message = ("gone",)
+        command = message[0]
+        if command == "run":
+            if runner is not None:
+                runner.thread.join()
+            runner = _Runner(rig, outbox, *message[1:])
+        elif command in ("go", "cancel") and runner is not None:
+            runner.answers.put(command)
+        elif command == "abort" and runner is not None:
+            runner.abort(message[1], message[2])
+        elif command == "gone":
+            outbox.gone = True
+            if runner is not None and runner.thread.is_alive():
+                runner.abort(PARENT_GONE)   # the rig stops safely and the files are closed before the worker ends
+                runner.thread.join()
+            return
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,60 @@
+"""The service's tests run in a worker process (rig_daq.service.worker): what the service does
+when that process dies under a test, and the items it relays."""
+
+import json
+import signal
+import time
+
+from rig_daq.live import Broadcaster, clean, sse
+
+from .test_api import SHORT
+
+
+def wait_for(predicate, timeout_s, what):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api, live):
+    run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
+    wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
+    worker = live.manager._worker.process
+    worker.send_signal(signal.SIGKILL)
+    live.manager.wait(30)
+    assert not live.manager.active
+    meta = json.loads((live.manager.data_dir / run_id / "run.json").read_text())
+    assert meta["outcome"] == "interrupted"             # marked now, not at the service's next start
+    assert not (live.manager.data_dir / run_id / "run.lock").exists()
+    rig = api.get("/rig").json()
+    assert rig["state"] == "idle" and "the test process ended" in rig["last_error"]
+    # the simulator's processes went with the worker (EOF on their connections); a new worker runs the next test
+    response = api.post("/runs", json=SHORT)
+    assert response.status_code == 201, response.text
+    live.manager.wait(120)
+    assert api.get(f"/runs/{response.json()['id']}").json()["outcome"] == "completed"
+    assert live.manager._worker.process.pid != worker.pid
+
+
+def test_relayed_items_read_as_published_ones():
+    """A batch from the worker (its items encoded together) reads, through a cursor, as the same
+    items published one by one; a cursor cut mid-batch by its byte budget loses nothing."""
+    items = [("thermocouples", {"t_s": t / 10, "shoe_c": 20 + t, "beam_c": float("nan")}) for t in range(50)]
+    items += [("plc", {"t_s": 5.0, "speed_kmh": 40.0}), ("end", {"outcome": "completed"})]
+    one_by_one, relayed = Broadcaster(sse, keep=True), Broadcaster(sse, keep=True)
+    for kind, data in items:
+        one_by_one.publish(kind, data)
+    relayed.relay("".join(sse(k, d) for k, d in items[:30]).encode(), items[:30])
+    cursor = relayed.subscribe()
+    first = cursor.take(100)                   # one whole batch at least, however small the budget
+    relayed.relay("".join(sse(k, d) for k, d in items[30:]).encode(), items[30:])
+    assert not cursor.done
+    rest = cursor.take(1 << 20)
+    assert cursor.done and cursor.take(1 << 20) == b""
+    expected = one_by_one.subscribe().take(1 << 20)
+    assert first + rest == expected and expected.count(b"event: thermocouples\n") == 50
+    assert b'"beam_c": null' in expected       # NaN goes out as JSON null
+    assert clean(relayed.history.view(10)) == clean(one_by_one.history.view(10))   # NaN == NaN as null
