@@ -110,6 +110,8 @@ def test_stopping_the_service_stops_the_test_safely(tmp_path):
         run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
                                             "braking_h": 4}).json()["id"]
         wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+        # systemd signals every process of the unit (KillMode=control-group): the test's worker too
+        os.kill(int((tmp_path / "runs" / run_id / "run.lock").read_text()), signal.SIGINT)
         service.send_signal(signal.SIGTERM)
         out, err = service.communicate(timeout=120)
     finally:

@@ -145,7 +145,9 @@ class RunManager:
             self.error = f"{type(exc).__name__}: {exc}"
             if isinstance(exc, WorkerGone):   # its run, if any, is marked interrupted now, not at the next start
                 self.close()
-                self._mark_interrupted()
+                for run in self._mark_interrupted():
+                    if began and run["id"] == self.test.folder.meta["id"]:
+                        self.broadcaster.publish("end", run)   # its open streams end, as they would have
             with start.lock:
                 if not began:
                     start.error = exc

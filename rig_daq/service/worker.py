@@ -11,6 +11,7 @@ When the service's process is gone (killed), the worker stops the running test s
 from __future__ import annotations
 
 import pickle
+import signal
 import socket
 import subprocess
 import sys
@@ -220,6 +221,10 @@ class _Runner:
 def main() -> None:
     from rig_daq.rig import make_rig
 
+    # systemd's stop signals every process of the unit: the worker's test is stopped by the service
+    # (an abort, or its connection's end), never cut short by a signal of its own
+    for stop in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(stop, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
     kind, config, options = conn.recv()
     rig = make_rig(kind, config, **options)

@@ -3,6 +3,7 @@ when that process dies under a test, and the items it relays."""
 
 import json
 import signal
+import threading
 import time
 
 from rig_daq.live import Broadcaster, clean, sse
@@ -19,12 +20,29 @@ def wait_for(predicate, timeout_s, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def read_stream(api, run_id, into):
+    """The stream's events, each appended as it comes."""
+    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
+        kind = None
+        for line in response.iter_lines():
+            if line.startswith("event: "):
+                kind = line[7:]
+            elif line.startswith("data: "):
+                into.append((kind, json.loads(line[6:])))
+
+
 def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api, live):
     run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
     wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
     worker = live.manager._worker.process
+    events = []
+    reader = threading.Thread(target=read_stream, args=(api, run_id), kwargs={"into": events}, daemon=True)
+    reader.start()
+    wait_for(lambda: len(events) > 3, 30, "the stream's live items")
     worker.send_signal(signal.SIGKILL)
     live.manager.wait(30)
+    reader.join(30)
+    assert events[-1][0] == "end" and events[-1][1]["outcome"] == "interrupted"   # the open stream ended
     assert not live.manager.active
     meta = json.loads((live.manager.data_dir / run_id / "run.json").read_text())
     assert meta["outcome"] == "interrupted"             # marked now, not at the service's next start
