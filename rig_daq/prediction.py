@@ -78,10 +78,3 @@ def expected_curve(wheel: str, braking_power_w: float, braking_h: float, limits_
         return None
     curve = Predictor(wheel, limits_c, ambient_c).predict(None, braking_power_w, braking_h * 3600)["curve"]
     return {"t_s": curve["t_from_now_s"], "shoe_c": curve["shoe_c"], "tyre_avg_c": curve["tyre_c"]}
-
-
-def estimate_words(prediction: dict[str, Any]) -> str:
-    """One line for a terminal: "tyre limit in 1.9 h" or "no limit before the end of braking"."""
-    if prediction.get("limit") is None:
-        return "no limit before the end of braking"
-    return f"{prediction['limit']} limit in {prediction['limit_in_s'] / 3600:.1f} h"

@@ -5,7 +5,8 @@ tests/test_protocol.py: single-aluminium at 4 kW within 10 %, dual-steel at 2.5 
 import numpy as np
 import pytest
 
-from rig_daq.prediction import Predictor, estimate_words, expected
+from rig_daq.cli.output import estimate_words
+from rig_daq.prediction import Predictor, expected
 from rig_daq.thermal import wheel_model
 
 LIMITS = {"shoe": 300.0, "tyre": 80.0}

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from drivers.camera import read_export
-from drivers.camera.regions import TyreGeometry, annotate, tyre_statistics
 from rig_daq.config import RigConfig, load_config
 
 from .output import emit_json, table
@@ -34,6 +32,9 @@ def _config(path: Path | None) -> RigConfig:
 
 
 def _stats(args: argparse.Namespace) -> int:
+    from drivers.camera import read_export
+    from drivers.camera.regions import TyreGeometry, tyre_statistics
+
     cam = _config(args.config).camera
     geometry = TyreGeometry.from_config(cam)
     rows = []
@@ -49,6 +50,9 @@ def _stats(args: argparse.Namespace) -> int:
 
 
 def _annotate(args: argparse.Namespace) -> int:
+    from drivers.camera import read_export
+    from drivers.camera.regions import TyreGeometry, annotate
+
     cam = _config(args.config).camera
     image = read_export(args.file, cam.emissivity, cam.reflected_c)
     out = annotate(image.celsius, TyreGeometry.from_config(cam), args.out, title=args.file.name)

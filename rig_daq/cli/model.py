@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from rig_daq.config import ProtocolConfig
-from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels, max_tyre_model, wheel_model
-from rig_daq.thermal.model import WheelModel
+from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels
 from rig_daq.thermal.parameters import rim_material
-from rig_daq.thermal.plot import plot_temperatures
+
+if TYPE_CHECKING:   # the model (scipy, pandas), numpy and matplotlib load when a command uses them
+    import numpy as np
+
+    from rig_daq.thermal.model import WheelModel
 
 from .output import emit_json, note, table
 
@@ -98,6 +100,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _model(args: argparse.Namespace) -> WheelModel:
+    from rig_daq.thermal import wheel_model
+
     m = wheel_model(args.wheel, dof=args.dof)
     initial = getattr(args, "initial", None)
     if isinstance(initial, list) and len(initial) != len(m.states):
@@ -107,6 +111,8 @@ def _model(args: argparse.Namespace) -> WheelModel:
 
 
 def _time_grid(hours: float, step_s: float) -> np.ndarray:
+    import numpy as np
+
     end = hours * 3600.0
     if step_s > end:
         raise ValueError(f"argument --step: {step_s:g} s is longer than the run ({end:g} s)")
@@ -171,6 +177,8 @@ def _simulate(args: argparse.Namespace) -> int:
         over = temps.index[temps[f"{state}_c"] >= limit]
         reached[state] = float(over[0]) if len(over) else None
     if args.plot:
+        from rig_daq.thermal.plot import plot_temperatures
+
         plot_temperatures(temps, args.plot, limits_c=limits,
                           title=f"{m.name}: {args.power:g} W braking for {args.hours:g} h, "
                                 f"ambient {args.ambient:g} °C ({m.dof}-DoF)")
@@ -186,6 +194,8 @@ def _simulate(args: argparse.Namespace) -> int:
         emit_json(summary)
         return 0
     print(f"{m.name} at {args.power:g} W braking, ambient {args.ambient:g} °C, {m.dof}-DoF")
+    import numpy as np
+
     hourly = temps[np.isclose(np.mod(temps.index, 3600.0), 0.0) | (temps.index == temps.index[-1])]
     rows = [(f"{t_s / 3600:.2f}", *row) for t_s, row in zip(hourly.index, hourly.to_numpy(), strict=True)]
     print(table(rows, header=("t (h)", *(f"{s} °C" for s in m.states))))
@@ -209,6 +219,8 @@ def _limit(args: argparse.Namespace) -> int:
 
 
 def _max_tyre(args: argparse.Namespace) -> int:
+    from rig_daq.thermal import max_tyre_model
+
     model = max_tyre_model(args.wheel)
     t = _time_grid(args.hours, args.step)
     curve = model.simulate(t, args.power, initial_c=args.initial)

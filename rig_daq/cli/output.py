@@ -54,3 +54,11 @@ def emit_json(data: Any) -> None:
 
 def note(message: str) -> None:
     print(f"note: {message}", file=sys.stderr)
+
+
+def estimate_words(prediction: dict[str, Any]) -> str:
+    """A model estimate (rig_daq.prediction) in one line for a terminal: "tyre limit in 1.9 h", or
+    "no limit before the end of braking"."""
+    if prediction.get("limit") is None:
+        return "no limit before the end of braking"
+    return f"{prediction['limit']} limit in {prediction['limit_in_s'] / 3600:.1f} h"

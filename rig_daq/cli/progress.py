@@ -13,11 +13,10 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
 
-from rig_daq.prediction import estimate_words
 from rig_daq.protocol.phases import SET_UP_S
 from rig_daq.timeaxis import hmmss
 
-from .output import quantity
+from .output import estimate_words, quantity
 
 LINE_EVERY_S = 900.0
 

@@ -11,16 +11,12 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from drivers.s7 import PlcError
 from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig, with_store
-from rig_daq.protocol import AlpineTest, RequestError, TestRequest
-from rig_daq.rig import checked, fault_help, make_rig
-from rig_daq.runfolder import active_run, read_table, recover_interrupted
-from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import all_wheels
 
 from .output import emit_json, quantity, table
-from .progress import TestProgress
+
+# The test's modules (the protocol, the drivers, pandas) load when a test runs, not for every command.
 
 EXIT_COMPLETED, EXIT_ERROR, EXIT_USAGE, EXIT_ABORTED = 0, 1, 2, 3
 
@@ -32,6 +28,8 @@ class _RunHelp(argparse.RawDescriptionHelpFormatter):
     """Lists the simulator's drills when help is asked for, not on every run (the lab path never loads them)."""
 
     def add_text(self, text: str | None) -> None:
+        from rig_daq.rig import fault_help
+
         super().add_text(f"{text}\n{fault_help()}" if text is _FAULTS else text)
 
 
@@ -75,6 +73,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _summary(meta: dict, folder: Path) -> None:
+    from rig_daq.runfolder import read_table
+
     plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w"))
     tcs = read_table(folder, "thermocouples.csv", ("t_s", "shoe_c"))
     thermal = read_table(folder, "thermal.csv", ("t_s", "tyre_avg_c"))
@@ -131,6 +131,14 @@ def signals_abort(abort: Callable[[str, bool], None]) -> Iterator[None]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from drivers.s7 import PlcError
+    from rig_daq.protocol import AlpineTest, RequestError, TestRequest
+    from rig_daq.rig import checked, make_rig
+    from rig_daq.runfolder import active_run, recover_interrupted
+    from rig_daq.store import note_in_events, settle
+
+    from .progress import TestProgress
+
     if not args.sim and (args.ambient is not None or args.dof != 4 or args.speed is not None):
         raise ValueError("--ambient, --dof and --speed describe the simulator: use them with --sim")
     if args.speed is not None and not 0 < args.speed <= 1e6:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from rig_daq import schema
-
 from .output import emit_json, table
 
 
@@ -18,6 +16,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _schema(args: argparse.Namespace) -> int:
+    from rig_daq import schema  # its column names come from the drivers (python-can): loaded when asked
+
     if args.json:
         emit_json(schema.describe())
         return 0

@@ -12,10 +12,8 @@ import sys
 from pathlib import Path
 
 from rig_daq.config import RigConfig, load_config, with_rig, with_store
-from rig_daq.prediction import estimate_words
 
-from .output import emit_json, table
-from .progress import TestProgress
+from .output import emit_json, estimate_words, table
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 
@@ -215,6 +213,8 @@ def _abort(args: argparse.Namespace) -> int:
 
 def _watch(args: argparse.Namespace) -> int:
     import httpx
+
+    from .progress import TestProgress
 
     run_id = _active_id(args)
     try:
