@@ -81,6 +81,21 @@ def test_the_product_loads_without_the_simulator():
     assert out.stdout.strip() == "[]"
 
 
+def test_the_cli_starts_without_the_heavy_libraries():
+    """`rig-daq status` answers at once: building the command line loads no numerical, plotting, bus
+    or web library (each command loads its own when it runs), and the test's path still loads the
+    thermal model before a test starts, never at its first prediction."""
+    heavy = ("scipy", "pandas", "matplotlib", "numpy", "can", "asammdf", "pyarrow", "duckdb", "numba", "dask",
+             "fastapi", "uvicorn", "httpx", "rich", "PIL")
+    code = f"import sys, rig_daq.cli.main; print(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r})))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+    code = "import sys, rig_daq.protocol; print('rig_daq.thermal.network' in sys.modules, 'scipy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.stdout.split() == ["True", "True"], out.stderr
+
+
 def test_readme_shows_the_safety_table_and_every_drill():
     from plc_sim.drills import DRILLS
     from rig_daq.config import ProtocolConfig
