@@ -96,20 +96,9 @@ def test_kill_mid_braking(tmp_path):
 def test_stopping_the_service_stops_the_test_safely(tmp_path):
     """`systemctl stop` sends SIGTERM (the unit's KillSignal is SIGINT): either way the running
     test is stopped safely and its run.json says why, before the process ends."""
-    import httpx
-
-    port = free_port()
-    env = {**os.environ, "RIG_DAQ_TOKEN": "stop-token"}
-    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
-                                str(port), "--data-dir", str(tmp_path / "runs")], env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    service = _serve(tmp_path, subprocess.PIPE)
     try:
-        client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": "Bearer stop-token"},
-                              timeout=30)
-        wait_for(lambda: _answers(client), 30, "the service")
-        run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
-                                            "braking_h": 4}).json()["id"]
-        wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+        run_id = _braking(service)
         # systemd signals every process of the unit (KillMode=control-group): the test's worker too
         os.kill(int((tmp_path / "runs" / run_id / "run.lock").read_text()), signal.SIGINT)
         service.send_signal(signal.SIGTERM)
@@ -126,6 +115,33 @@ def test_stopping_the_service_stops_the_test_safely(tmp_path):
     assert f"run {run_id} stopped safely: aborted" in out
 
 
+TOKEN = "stop-token"
+
+
+def _serve(tmp_path, stdout):
+    """`rig-daq serve --sim` at ×300, on a port of its own; its client as ``.client``."""
+    import httpx
+
+    port = free_port()
+    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
+                                str(port), "--data-dir", str(tmp_path / "runs")],
+                               env={**os.environ, "RIG_DAQ_TOKEN": TOKEN}, stdout=stdout, stderr=subprocess.PIPE,
+                               text=True)
+    service.client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {TOKEN}"},
+                                  timeout=30)
+    return service
+
+
+def _braking(service):
+    """Start a 4 h braking test and wait for its braking phase; its run id."""
+    client = service.client
+    wait_for(lambda: _answers(client), 30, "the service")
+    run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
+                                        "braking_h": 4}).json()["id"]
+    wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+    return run_id
+
+
 def _answers(client):
     try:
         return client.get("/health").status_code == 200
@@ -136,23 +152,12 @@ def _answers(client):
 def test_killing_the_service_leaves_its_test_to_stop_safely(tmp_path):
     """`kill -9` of `rig-daq serve`: its test runs in a worker process (rig_daq.service.worker), which
     sees the service gone, stops the rig safely, closes the files and ends."""
-    import httpx
-
     from rig_daq.service.worker import PARENT_GONE
 
-    port = free_port()
-    env = {**os.environ, "RIG_DAQ_TOKEN": "kill-token"}
-    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
-                                str(port), "--data-dir", str(tmp_path / "runs")], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    service = _serve(tmp_path, subprocess.DEVNULL)
     worker = None
     try:
-        client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": "Bearer kill-token"},
-                              timeout=30)
-        wait_for(lambda: _answers(client), 30, "the service")
-        run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
-                                            "braking_h": 4}).json()["id"]
-        wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+        run_id = _braking(service)
         folder = tmp_path / "runs" / run_id
         worker = int((folder / "run.lock").read_text())   # the run folder's owner: the worker, not the service
         assert worker != service.pid

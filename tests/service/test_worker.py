@@ -8,7 +8,7 @@ import time
 
 from rig_daq.live import Broadcaster, clean, sse
 
-from .test_api import SHORT
+from .test_api import SHORT, read_stream
 
 
 def wait_for(predicate, timeout_s, what):
@@ -18,17 +18,6 @@ def wait_for(predicate, timeout_s, what):
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
-
-
-def read_stream(api, run_id, into):
-    """The stream's events, each appended as it comes."""
-    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
-        kind = None
-        for line in response.iter_lines():
-            if line.startswith("event: "):
-                kind = line[7:]
-            elif line.startswith("data: "):
-                into.append((kind, json.loads(line[6:])))
 
 
 def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api, live):
