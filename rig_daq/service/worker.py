@@ -66,7 +66,10 @@ class RemoteTest:
 
     def abort(self, reason: str = "operator", by: str | None = None) -> None:
         """Ask the test to stop safely, as AlpineTest.abort does."""
-        self._worker.send(("abort", reason, by))
+        try:
+            self._worker.send(("abort", reason, by))
+        except WorkerGone:   # the worker died: its run is being marked interrupted, there is nothing to stop
+            pass
 
 
 class Worker:

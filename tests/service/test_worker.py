@@ -28,8 +28,12 @@ def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api
     reader = threading.Thread(target=read_stream, args=(api, run_id), kwargs={"into": events}, daemon=True)
     reader.start()
     wait_for(lambda: len(events) > 3, 30, "the stream's live items")
+    test = live.manager.test
     worker.send_signal(signal.SIGKILL)
+    worker.wait(10)
+    test.abort("operator")                               # too late: no error, nothing left to stop
     live.manager.wait(30)
+    test.abort("operator")
     reader.join(30)
     assert events[-1][0] == "end" and events[-1][1]["outcome"] == "interrupted"   # the open stream ended
     assert not live.manager.active
