@@ -5,9 +5,10 @@ server-sent-event streams and polls GET /rig while the test runs. A fifth of the
 dashboard's (`?points=3000`: the run so far, then live) and a fifth of all join late, a third of the
 way into the run. Prints GET /rig latency p50/p99 (target p99 < 20 ms), what each subscriber ended
 with against what the logger wrote (every one must end with every sample), and whether the logger
-lost any sample (thermocouples.csv must hold one row per 0.1 s of test time).
+lost any sample (thermocouples.csv must hold one row per 0.1 s of test time). Each p99 comes from
+about 200 answers, so a run's ratio to the idle p99 is noisy: ``--rounds 5`` prints the median.
 
-    python bench/api.py [--subscribers 50] [--speed 200] [--minutes 20]
+    python bench/api.py [--subscribers 50] [--speed 200] [--minutes 20] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import threading
 import time
 
 import httpx
-from _timing import wait_for_health
+from _timing import machine, wait_for_health
 
 from plc_sim.harness import free_port
 
@@ -116,7 +117,21 @@ def main() -> None:
     parser.add_argument("--subscribers", type=int, default=50)
     parser.add_argument("--speed", type=float, default=200.0)
     parser.add_argument("--minutes", type=float, default=20.0, help="free-roll and braking time each (simulated)")
+    parser.add_argument("--rounds", type=int, default=1, help="runs, each with its own idle baseline; more than "
+                                                              "one prints the ratios' median and range")
     args = parser.parse_args()
+    print(f"machine: {machine()}")
+    results = [one_run(args) for _ in range(args.rounds)]
+    if len(results) > 1:
+        ratios = [r["x_idle"] for r in results]
+        print(f"over {len(results)} runs: GET /rig p99 {min(r['p99_ms'] for r in results):.1f}–"
+              f"{max(r['p99_ms'] for r in results):.1f} ms, {statistics.median(ratios):.1f}× the idle p99 "
+              f"(median; {min(ratios):.1f}–{max(ratios):.1f}×); every sample delivered in every run: "
+              f"{all(r['all_delivered'] for r in results)}")
+
+
+def one_run(args: argparse.Namespace) -> dict:
+    """One service, its idle baseline, one test with the streams; its figures (printed, and returned)."""
     port = free_port()
     url = f"http://127.0.0.1:{port}"
     env = {**os.environ, "RIG_DAQ_TOKEN": TOKEN}
@@ -188,8 +203,13 @@ def main() -> None:
     print(f"stream: {len(pages)} dashboard streams ({sum(1 for i in range(n) if late[i] and dashboard[i])} late): "
           f"history rows + live PLC samples min {min(pages)}, max {max(pages)} of {plc_rows} written "
           f"({min(pages) / plc_rows:.1%}); all subscribers saw the end: {all(c.get('end') for c in counts)}")
-    print(json.dumps({"p50_ms": round(p50, 2), "p99_ms": round(p99, 2), "rows": len(rows), "expected": expected,
-                      "min_delivered": min(plain), "dashboard_min": min(pages), "plc_rows": plc_rows}))
+    figures = {"p50_ms": round(p50, 2), "p99_ms": round(p99, 2), "idle_p99_ms": round(idle_p99, 2),
+               "x_idle": round(p99 / idle_p99, 2), "rows": len(rows), "expected": expected,
+               "min_delivered": min(plain), "dashboard_min": min(pages), "plc_rows": plc_rows,
+               "all_delivered": min(plain) == len(rows) and min(pages) == plc_rows
+               and all(c.get("end") for c in counts) and len(rows) >= expected}
+    print(json.dumps(figures))
+    return figures
 
 
 if __name__ == "__main__":
