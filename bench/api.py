@@ -27,7 +27,7 @@ import threading
 import time
 
 import httpx
-from _timing import machine, wait_for_health
+from _timing import machine, percentile, wait_for_health
 
 from plc_sim.harness import free_port
 
@@ -186,13 +186,11 @@ def one_run(args: argparse.Namespace) -> dict:
     worst = sorted(zip(latencies, when, strict=True), reverse=True)[:5]
     print("slowest GET /rig: " + ", ".join(f"{1e3 * ms:.0f} ms at {at:.1f} s" for ms, at in worst)
           + f" (the late streams join at {late_s:.1f} s)")
-    latencies.sort()
     p50 = statistics.median(latencies) * 1e3
-    p99 = latencies[int(0.99 * (len(latencies) - 1))] * 1e3
+    p99 = percentile(latencies, 99) * 1e3
     print(f"run {meta['outcome']}: {times[-1] / 3600:.2f} h simulated in {wall:.1f} s "
           f"({times[-1] / wall:.0f}× real time; asked {args.speed:g}×), {args.subscribers} subscribers")
-    idle.sort()
-    idle_p99 = idle[int(0.99 * (len(idle) - 1))] * 1e3
+    idle_p99 = percentile(idle, 99) * 1e3
     print(f"GET /rig latency over {len(latencies)} requests: p50 {p50:.1f} ms, p99 {p99:.1f} ms (target p99 < 20 ms; "
           f"{p99 / idle_p99:.1f}× the idle service's p99 of {idle_p99:.1f} ms)")
     print(f"logger: {len(rows)} thermocouple rows for {expected} expected 0.1 s samples, largest gap {gaps:.3f} s "

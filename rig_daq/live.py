@@ -1,8 +1,8 @@
 """Live samples to any number of subscribers, and the run so far to those who join late.
 
 The service keeps every item of the current run in one append-only log of encoded chunks
-(``keep=True``); a subscriber is a cursor into it, so a slow one lags but loses nothing and never slows the rig, and
-one that joins late starts from the beginning. Each item is encoded once, however many read it.
+(``keep=True``); a subscriber is a cursor into it, so a slow one lags but loses nothing and never
+slows the rig, and one that joins late starts from the beginning. Each item is encoded once, however many read it.
 About 70 MB for an 8 h run (318,000 items), given up when the next run starts. Without ``keep`` (the
 CLI's own test) nothing is kept and nothing is encoded.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,13 +66,11 @@ class Cursor:
 
 
 class Broadcaster:
-    def __init__(self, encode: Callable[[str, dict[str, Any]], str] | None = None, keep: bool = False) -> None:
-        self.encode = encode
+    def __init__(self, keep: bool = False) -> None:
         self.keep = keep
         self._lock = threading.Lock()
         self._log = Log()
         self.history = History()
-        self.published = 0
 
     def reset(self) -> None:
         """A new run: a fresh log (streams still reading the old one finish it)."""
@@ -84,11 +82,8 @@ class Broadcaster:
         return self.keep
 
     def publish(self, kind: str, data: dict[str, Any]) -> None:
-        self.published += 1
-        if not self.keep:
-            return
-        text = self.encode(kind, data) if self.encode is not None else f"event: {kind}\n\n"
-        self.relay(text.encode(), [(kind, data)])
+        if self.keep:
+            self.relay(sse(kind, data).encode(), [(kind, data)])
 
     def relay(self, text: bytes, items: Iterable[tuple[str, dict[str, Any]]]) -> None:
         """Items encoded together as ``text`` (in another process: rig_daq.service.worker), and each
@@ -98,7 +93,6 @@ class Broadcaster:
             if text:
                 log.chunks.append(text)
             for kind, data in items:
-                self.published += 1
                 history.add(kind, data)
                 if kind == "end":
                     log.closed = True

@@ -128,7 +128,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"rig-daq serve: dashboard {scheme}://{host}:{port}/ (sign in with your token)", flush=True)
     if not args.sim:   # the lab's service: its first fit is not slowed by numba (a demo's may be)
         _compile_fit_ahead()
-    # The test thread is CPU-bound in simulation; a shorter GIL switch interval keeps HTTP answers quick.
+    # The test runs in a worker process; the threads here (the worker's relay, the pool answering the
+    # synchronous endpoints) hand the GIL to the event loop within 1 ms, so cheap answers stay quick.
     sys.setswitchinterval(0.001)
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first
     uvicorn.run(create_app(manager, directory, warnings), host=host, port=port, log_level="warning",

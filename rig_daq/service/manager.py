@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from rig_daq.config import RigConfig
-from rig_daq.live import Broadcaster, sse
+from rig_daq.live import Broadcaster
 from rig_daq.live_history import from_run_folder
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
@@ -62,7 +62,7 @@ class RunManager:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.sim = sim
         self.speed = speed
-        self.broadcaster = Broadcaster(sse, keep=True)   # every item of the run: late subscribers get it all
+        self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
         self.store = config.store.path
         self.interrupted = self._mark_interrupted()
         self.sync_problems: list[str] = []
@@ -161,9 +161,8 @@ class RunManager:
         return runs
 
     def _status(self, status: dict[str, Any]) -> None:
-        test = self.test
-        if isinstance(test, RemoteTest):
-            test._status = status
+        if self.test is not None:
+            self.test.update(status)
         self._remember(status)
 
     def close(self) -> None:

@@ -56,6 +56,10 @@ class RemoteTest:
     def status(self) -> dict[str, Any]:
         return dict(self._status)
 
+    def update(self, status: dict[str, Any]) -> None:
+        """The test's status as the worker last sent it."""
+        self._status = status
+
     @property
     def phase(self) -> Phase:
         return Phase(self._status["phase"])

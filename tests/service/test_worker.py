@@ -55,7 +55,7 @@ def test_relayed_items_read_as_published_ones():
     items published one by one; a cursor cut mid-batch by its byte budget loses nothing."""
     items = [("thermocouples", {"t_s": t / 10, "shoe_c": 20 + t, "beam_c": float("nan")}) for t in range(50)]
     items += [("plc", {"t_s": 5.0, "speed_kmh": 40.0}), ("end", {"outcome": "completed"})]
-    one_by_one, relayed = Broadcaster(sse, keep=True), Broadcaster(sse, keep=True)
+    one_by_one, relayed = Broadcaster(keep=True), Broadcaster(keep=True)
     for kind, data in items:
         one_by_one.publish(kind, data)
     relayed.relay("".join(sse(k, d) for k, d in items[:30]).encode(), items[:30])
