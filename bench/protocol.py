@@ -50,9 +50,10 @@ def main() -> None:
 
         test = AlpineTest(io, TestRequest(args.wheel, args.power, args.hours_each, args.hours_each), data,
                           progress=progress)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.thread_time()
         meta = test.run()
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.thread_time() - cpu_start
+        scans = io.simulator.scan_work()
         memory.append((test.t, {name: rss_mb(pid) for name, pid in pids.items()}))
         simulated = test.t
         folder = Path(data) / meta["id"]
@@ -61,7 +62,13 @@ def main() -> None:
         counts = (io.plc.requests["write"], io.plc.requests["read"], io.loadcell.requests, io.thermocouples.frames)
     print(f"outcome {meta['outcome']}  simulated {simulated / 3600:.2f} h  wall {wall:.1f} s  "
           f"→ {simulated / wall:.0f}× real time (target ≥ 960×, wall ≤ 30 s)")
-    print(f"per 0.1 s tick: {wall / test._tick_count * 1e6:.0f} µs over {test._tick_count} ticks")
+    ticks = test._tick_count
+    print(f"per 0.1 s tick: {wall / ticks * 1e6:.0f} µs over {ticks} ticks; the test's thread computed "
+          f"{cpu:.1f} s of it ({cpu / ticks * 1e6:.0f} µs a tick, system calls included) and waited "
+          f"{wall - cpu:.1f} s (for the servers' answers and the simulator)")
+    busy = scans["busy_s"]
+    print(f"the simulator's scan loop was busy {busy:.1f} s ({busy / scans['scans'] * 1e6:.0f} µs a scan over "
+          f"{scans['scans']:.0f} scans): the test cannot be faster than that")
     for name in pids:
         series = [mb[name] for _, mb in memory]
         print(f"resident memory of the {name} by simulated hour (MB): " + " ".join(f"{v:.0f}" for v in series)
@@ -74,7 +81,7 @@ def main() -> None:
     floor = wire_floor(*counts)
     print(f"bare-wire floor, same run: {counts[0]} S7 writes, {counts[1]} S7 reads, {counts[2]} Modbus reads, "
           f"{counts[3]} CAN frames through the same libraries alone: {floor:.1f} s; the test took "
-          f"{wall / floor:.2f}× that (goal ≤ 1.5×)")
+          f"{wall / floor:.2f}× that (goal ≤ 1.5×); the scan loop alone was {busy / floor:.2f}× it")
 
 
 if __name__ == "__main__":

@@ -38,8 +38,9 @@ from .shared import SharedMemory
 SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "jump_thermocouple", "stop_camera",
                        "corrupt_camera", "saturate_ppr", "stop_heartbeat", "leak_hydraulics", "drive_fault",
                        "stop_plc", "press_estop", "spike_load", "heat_tyre", "wire_log",
-                       "rest"})
+                       "rest", "scan_work"})
 PR_SET_TIMERSLACK = 29
+SCANS_PER_WRITE = 4   # scans whose CAN frames the scan loop sends in one write while ahead
 __all__ = ["ProcessSimClock", "RemoteRig", "SimulatorGone"]
 
 
@@ -84,6 +85,24 @@ def _paced_step(rig: SimulatedRig, pace: Pace) -> None:
         time.sleep(min(wait, 0.002))
 
 
+def _scans_ahead(rig: SimulatedRig, times: memoryview, lead_s: float, sync_s: float) -> None:
+    """A scan, and more while the service needs none of them yet (up to SCANS_PER_WRITE, inside the
+    lead): their CAN frames go in one TCP write before the scan loop's clock says they were sent,
+    so a read at the service's time still finds every frame stamped up to it."""
+    bus = rig.can_bus
+    bus.cork()
+    try:
+        for _ in range(SCANS_PER_WRITE):
+            rig.advance(rig.scan_s)
+            service_t = times[0]
+            if times[1] < service_t + rig.scan_s or rig.t_s >= service_t + lead_s - 1e-9:
+                break   # the service waits for this scan, or the lead is used up
+            rig.plc.publish(_sync_point(service_t, sync_s))
+    finally:
+        bus.flush()
+    times[1] = rig.t_s
+
+
 def _scan_loop(conn: Connection, memory_path: Path) -> None:
     config, options, lead_s, sync_s, cpu, realtime = conn.recv()
     _pin(cpu)
@@ -125,8 +144,7 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
             service_t = times[0]
             rig.plc.publish(_sync_point(service_t, sync_s))
             if running and rig.t_s < service_t + lead_s - 1e-9:
-                rig.advance(rig.scan_s)
-                times[1] = rig.t_s
+                _scans_ahead(rig, times, lead_s, sync_s)
             else:
                 time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
     finally:

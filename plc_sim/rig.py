@@ -4,6 +4,7 @@ exports, around the soft PLC and the plant. `advance(dt)` moves it forward in sc
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -100,6 +101,7 @@ class SimulatedRig:
         self.last_export: tuple[Path, float, dict[str, float]] | None = None
         self.t_s = 0.0
         self._scans = 0
+        self.busy_s = 0.0   # wall time spent in advance()
         self._next_camera_s = 0.0
         self._image_number = 0
         self._next_loadcell_s = 0.0
@@ -114,6 +116,17 @@ class SimulatedRig:
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, dt_s: float) -> None:
         """Run scan cycles until ``dt_s`` more seconds have passed."""
+        started = time.perf_counter()
+        try:
+            self._advance(dt_s)
+        finally:
+            self.busy_s += time.perf_counter() - started
+
+    def scan_work(self) -> dict[str, float]:
+        """Scans run so far and the wall time they took (bench/protocol.py: the simulator's share)."""
+        return {"scans": self._scans, "busy_s": self.busy_s}
+
+    def _advance(self, dt_s: float) -> None:
         with self.lock:
             end = self.t_s + dt_s
             while self.t_s < end - 1e-9:

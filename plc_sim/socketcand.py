@@ -26,6 +26,7 @@ class SocketcandServer:
         self._lock = threading.Lock()
         self._joined = threading.Condition(self._lock)
         self._closed = threading.Event()
+        self._corked: list[bytes] | None = None   # frames held by cork() until flush()
         threading.Thread(target=self._accept, name="socketcand", daemon=True).start()
 
     def _accept(self) -> None:
@@ -62,10 +63,29 @@ class SocketcandServer:
         ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
         stamp = msg.timestamp or time.time()   # the sender's stamp if it set one (a simulated clock's)
         line = f"< frame {ident} {stamp:.6f} {bytes(msg.data).hex().upper()} >".encode()
+        if self._corked is not None:
+            self._corked.append(line)
+        else:
+            self._write(line)
+
+    def cork(self) -> None:
+        """Hold the frames sent from now on until `flush`, which sends them in one write: the
+        simulator's scan loop sends a few scans' frames at once (a TCP send costs it ~5 µs, as
+        much as a scan's frames take to encode)."""
+        if self._corked is None:
+            self._corked = []
+
+    def flush(self) -> None:
+        """Send the frames held since `cork`, in order, and stop holding them."""
+        lines, self._corked = self._corked, None
+        if lines:
+            self._write(b"".join(lines))
+
+    def _write(self, data: bytes) -> None:
         with self._lock:
             for conn in list(self._clients):
                 try:
-                    conn.sendall(line)
+                    conn.sendall(data)
                 except OSError:
                     self._clients.remove(conn)
                     conn.close()

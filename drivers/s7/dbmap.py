@@ -104,6 +104,13 @@ class DataBlock:
     def _bits(self) -> tuple[Field, ...]:
         return tuple(f for f in self.fields if f.kind == "BOOL")
 
+    @cached_property
+    def _bit_bytes(self) -> tuple[tuple[int, int, tuple[tuple[str, int], ...]], ...]:
+        """Each byte holding BOOLs: (offset, mask of its mapped bits, ((name, bit), …))."""
+        offsets = sorted({f.offset for f in self._bits})
+        return tuple((at, sum(1 << f.bit for f in self._bits if f.offset == at),
+                      tuple((f.name, f.bit) for f in self._bits if f.offset == at)) for at in offsets)
+
     def decode(self, buf: bytes | bytearray) -> dict[str, Any]:
         if len(buf) < self.size:
             raise ValueError(f"DB{self.number} {self.name}: {len(buf)} bytes, the map needs {self.size}")
@@ -117,15 +124,13 @@ class DataBlock:
         """Write ``values`` into ``buf`` (a new zeroed image if None); other fields keep their bytes."""
         buf = bytearray(self.size) if buf is None else buf
         packer, fields = self._numbers
-        if all(f.name in values for f in fields):
-            bits = {f.offset: buf[f.offset] for f in self._bits}
-            packer.pack_into(buf, 0, *(float(values[f.name]) if f.kind == "REAL" else int(values[f.name])
-                                       for f in fields))
-            for offset, byte in bits.items():
-                buf[offset] = byte
-            for f in self._bits:
-                if f.name in values:
-                    f.set(buf, values[f.name])
+        if all(f.name in values for f in self.fields):   # the whole block: one struct call, bits by byte
+            bytes_ = [(at, buf[at] & ~mask & 0xFF | sum(1 << bit for name, bit in bits if values[name]))
+                      for at, mask, bits in self._bit_bytes]
+            packer.pack_into(buf, 0, *[float(values[f.name]) if f.kind == "REAL" else int(values[f.name])
+                                       for f in fields])
+            for at, byte in bytes_:
+                buf[at] = byte
             return buf
         for name, value in values.items():
             self.field(name).set(buf, value)

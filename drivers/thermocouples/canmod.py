@@ -14,7 +14,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -69,18 +69,18 @@ class FrameCodec:
             raise ValueError(f"{message.name}: FrameCodec handles unsigned little-endian 8-byte frames only")
         self.message = message
         self.frame_id = message.frame_id
-        self._signals = [(s.name, s.start, (1 << s.length) - 1, float(s.scale), float(s.offset))
-                         for s in message.signals]
+        self.signals = tuple((s.name, s.start, (1 << s.length) - 1, float(s.scale), float(s.offset))
+                             for s in message.signals)   # (name, start bit, mask, scale, offset)
 
     def decode(self, data: bytes) -> dict[str, float]:
         if len(data) != 8:
             raise ValueError(f"{self.message.name} needs 8 bytes, got {len(data)}")
         raw = int.from_bytes(data, "little")
-        return {name: ((raw >> start) & mask) * scale + offset for name, start, mask, scale, offset in self._signals}
+        return {name: ((raw >> start) & mask) * scale + offset for name, start, mask, scale, offset in self.signals}
 
     def encode(self, values: dict[str, float]) -> bytes:
         raw = 0
-        for name, start, mask, scale, offset in self._signals:
+        for name, start, mask, scale, offset in self.signals:
             count = round((values[name] - offset) / scale)
             raw |= min(max(count, 0), mask) << start
         return raw.to_bytes(8, "little")
@@ -100,18 +100,33 @@ class Frame:
     def high_resolution(self) -> bool:
         return self.name != STANDARD
 
+    @cached_property
+    def _plan(self) -> tuple[tuple[int, int, float, float], tuple[tuple[str, tuple, tuple], ...]]:
+        """The cold junction's and each connector's (start, mask, scale, offset), from the codec:
+        decode and encode run per frame on the 10 Hz path, without a dict of signal values."""
+        signal = {name: (start, mask, scale, offset) for name, start, mask, scale, offset in self.codec.signals}
+        return signal[self.cold_junction], tuple((c, signal[temp], signal[status]) for c, temp, status in
+                                                 self.connectors)
+
     def decode(self, data: bytes) -> list[tuple[str, float, int, float]]:
         """(connector, °C, module status, cold junction °C) for each connector the frame carries."""
-        values = self.codec.decode(bytes(data))
-        cj = float(values[self.cold_junction])
-        return [(c, float(values[temp]), int(values[status]), cj) for c, temp, status in self.connectors]
+        if len(data) != 8:
+            raise ValueError(f"{self.name} needs 8 bytes, got {len(data)}")
+        raw = int.from_bytes(data, "little")
+        (start, mask, scale, offset), connectors = self._plan
+        cj = ((raw >> start) & mask) * scale + offset
+        return [(c, ((raw >> ts) & tm) * tsc + to, int(((raw >> ss) & sm) * ssc + so), cj)
+                for c, (ts, tm, tsc, to), (ss, sm, ssc, so) in connectors]
 
     def encode(self, readings: Mapping[str, tuple[float, int]], cold_junction_c: float) -> bytes:
         """The payload for ``readings`` ({connector: (°C, module status)}), clipped to the signals' ranges."""
-        values = {self.cold_junction: cold_junction_c}
-        for connector, temp, status in self.connectors:
-            values[temp], values[status] = readings.get(connector, (0.0, 2))
-        return self.codec.encode(values)
+        (start, mask, scale, offset), connectors = self._plan
+        raw = min(max(round((cold_junction_c - offset) / scale), 0), mask) << start
+        for c, (ts, tm, tsc, to), (ss, sm, ssc, so) in connectors:
+            temperature, status = readings.get(c, (0.0, 2))
+            raw |= min(max(round((temperature - to) / tsc), 0), tm) << ts
+            raw |= min(max(round((status - so) / ssc), 0), sm) << ss
+        return raw.to_bytes(8, "little")
 
 
 class ModuleLayout:
@@ -177,6 +192,7 @@ class CanThermocouples:
                              f"{', '.join(CONNECTORS)} (as labelled on the CANmod.temp)")
         self.layout = module_layout(self.config)
         self.channels = tuple(self.config.channels)
+        self._channels = tuple(self.config.channels.items())
         self.clock = clock
         self._owns_bus = bus is None
         self._bus = open_bus(self.config) if bus is None else bus
@@ -194,18 +210,20 @@ class CanThermocouples:
 
     def _drain(self) -> None:
         now = self.clock.now()
-        stamped = self._stamped
-        while (msg := self._held or self._bus.recv(timeout=0)) is not None:
+        stamped, recv, frames, latest = self._stamped, self._bus.recv, self._frames, self._latest
+        timeout_s = self.config.frame_timeout_s
+        msg, self._held = self._held, None
+        while msg is not None or (msg := recv(timeout=0)) is not None:
             if stamped and msg.timestamp > now + 1e-6:
                 self._held = msg   # sent at a later simulated time: it belongs to a later read
                 return
-            self._held = None
             self.frames += 1
-            frame = self._frames.get(msg.arbitration_id)
+            frame = frames.get(msg.arbitration_id)
             if frame is None or msg.is_error_frame:
                 self.foreign_frames += 1
                 if len(self.foreign_ids) < 32:
                     self.foreign_ids.add(msg.arbitration_id)
+                msg = None
                 continue
             t = msg.timestamp if stamped else now
             try:
@@ -213,26 +231,30 @@ class CanThermocouples:
             except ValueError as exc:
                 self.bad_frames += 1
                 self.last_error = f"undecodable frame 0x{msg.arbitration_id:X} {bytes(msg.data).hex()}: {exc}"
+                msg = None
                 continue
-            high_res = frame.high_resolution
+            msg = None
+            if frame.high_resolution:
+                for connector, temp, status, cj in readings:
+                    latest[connector] = (t, temp, status, cj, True)
+                continue
             for connector, temp, status, cj in readings:
-                previous = self._latest.get(connector)
-                if not high_res and previous is not None and previous[4] and t - previous[0] < \
-                        self.config.frame_timeout_s:
+                previous = latest.get(connector)
+                if previous is not None and previous[4] and t - previous[0] < timeout_s:
                     continue  # keep the finer reading while it is fresh
-                self._latest[connector] = (t, temp, status, cj, high_res)
+                latest[connector] = (t, temp, status, cj, False)
 
     def read(self) -> dict[str, TcSample]:
         self._drain()
-        now = self.clock.now()
+        now, timeout_s, latest = self.clock.now(), self.config.frame_timeout_s, self._latest
         out = {}
-        for name, ch in self.config.channels.items():
-            latest = self._latest.get(ch)
-            if latest is None or now - latest[0] > self.config.frame_timeout_s:
-                age = "no frame yet" if latest is None else f"last frame {now - latest[0]:.1f} s ago"
+        for name, ch in self._channels:
+            reading = latest.get(ch)
+            if reading is None or now - reading[0] > timeout_s:
+                age = "no frame yet" if reading is None else f"last frame {now - reading[0]:.1f} s ago"
                 out[name] = TcSample(now, name, math.nan, TcStatus.STALE, detail=age)
                 continue
-            t, temp, status, cj, _ = latest
+            t, temp, status, cj, _ = reading
             state = MODULE_STATUS[status]
             out[name] = TcSample(t, name, temp if state is TcStatus.OK else math.nan, state, cj)
         return out
