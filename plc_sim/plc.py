@@ -116,7 +116,7 @@ class SoftPlc:
         self._watchdog()
         if self.faults.estop:
             self.safe_state = True
-        cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5)
+        cmd, par, plant, noise = self.commands, self.parameters, self.plant, self.rng.standard_normal(5).tolist()
         measured_force = plant.axle_force_n + noise[0] * self.noise["loadcell_noise_n"]
         measured_power = plant.driving_power_w + noise[1] * self.noise["power_noise_w"] if plant.drive_running else 0.0
         if measured_force > overload_n(self.limits):
@@ -155,7 +155,7 @@ class SoftPlc:
         self.scan_count += 1
         self._write_measurements(measured_force, measured_power, noise)
 
-    def _write_measurements(self, force_n: float, power_w: float, noise: np.ndarray) -> None:
+    def _write_measurements(self, force_n: float, power_w: float, noise: list[float]) -> None:
         plant, inputs, n = self.plant, self.inputs, self.noise
         running = abs(plant.speed_kmh - inputs.speed_setpoint_kmh) <= constants()["drive"]["running_band_kmh"]
         values = {

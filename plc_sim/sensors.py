@@ -34,9 +34,9 @@ class Thermocouples:
         return {"beam": hot_end, "shoe": shoe, "bolt": beam_avg + self.bolt_fraction * (shoe - beam_avg)}
 
     def read_c(self, plant: Plant) -> dict[str, float]:
-        noise = self.rng.standard_normal(3) * self.noise_c
-        true = self.true_c(plant)
-        return {name: true[name] + self.offset_c[name] + n for name, n in zip(THERMOCOUPLES, noise, strict=True)}
+        noise, scale = self.rng.standard_normal(3).tolist(), self.noise_c   # floats: cheaper sums than numpy's
+        true, offset = self.true_c(plant), self.offset_c
+        return {name: true[name] + offset[name] + n * scale for name, n in zip(THERMOCOUPLES, noise, strict=True)}
 
 
 def tyre_image(shape: tuple[int, int], geometry: TyreGeometry, targets: Mapping[str, float],

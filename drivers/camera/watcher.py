@@ -9,6 +9,7 @@ another test's: left in the folder, listed in ``before_start``, not returned.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +45,7 @@ class ExportWatcher:
                  directory: str | Path | None = None) -> None:
         self.config = config or CameraConfig()
         self.directory = Path(directory if directory is not None else self.config.export_dir)
+        self._directory = str(self.directory)
         self.clock = clock
         self._done: set[str] = set()
         self._pending: dict[str, tuple[int, int]] = {}
@@ -92,7 +94,7 @@ class ExportWatcher:
     def poll(self) -> list[Export]:
         """New complete exports since the last poll, oldest first."""
         try:
-            mtime = self.directory.stat().st_mtime_ns
+            mtime = os.stat(self._directory).st_mtime_ns   # os.stat of a str: a third of Path.stat's time
         except OSError:
             return []
         if mtime == self._listed_mtime_ns and not self._pending:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from .sample import TcSample, TcStatus
@@ -21,29 +20,34 @@ class ChannelHealth:
     """Watches one channel's OK samples; flags FROZEN or IMPLAUSIBLE ones."""
 
     def __init__(self, limits: HealthLimits | None = None) -> None:
-        self.limits = limits or HealthLimits()
+        self.limits = lim = limits or HealthLimits()
+        # the limits as plain floats: check() runs for each channel at 10 Hz
+        self._low, self._high = lim.plausible_c
+        self._rate, self._margin = lim.max_rate_c_per_s, lim.jump_margin_c
+        self._band, self._frozen_after = lim.frozen_band_c, lim.frozen_after_s
         self._anchor: tuple[float, float] | None = None   # (since, value) the channel has stayed near
         self._last: tuple[float, float] | None = None
 
     def check(self, sample: TcSample) -> TcSample:
-        if not sample.ok:
+        if sample.status is not TcStatus.OK:
             return sample
-        lim = self.limits
         t, value = sample.t_s, sample.temperature_c
-        low, high = lim.plausible_c
-        if not (math.isfinite(value) and low <= value <= high):
+        if not self._low <= value <= self._high:   # NaN fails this too
+            low, high = self._low, self._high
             return sample.flagged(TcStatus.IMPLAUSIBLE, f"{value:.1f} °C is outside [{low:g}, {high:g}] °C")
-        if self._last is not None:
-            t0, v0 = self._last
-            allowed = lim.max_rate_c_per_s * max(t - t0, 0.0) + lim.jump_margin_c
+        last = self._last
+        if last is not None:
+            t0, v0 = last
+            allowed = self._rate * (t - t0 if t > t0 else 0.0) + self._margin
             if abs(value - v0) > allowed:
                 return sample.flagged(TcStatus.IMPLAUSIBLE,
                                       f"jumped {value - v0:+.1f} °C in {t - t0:.2f} s (allowed {allowed:.1f})")
         self._last = (t, value)
         # frozen: every sample since the anchor within the band of it (O(1) per sample)
-        if self._anchor is None or abs(value - self._anchor[1]) > lim.frozen_band_c:
+        anchor = self._anchor
+        if anchor is None or abs(value - anchor[1]) > self._band:
             self._anchor = (t, value)
-        elif t - self._anchor[0] >= lim.frozen_after_s:
-            return sample.flagged(TcStatus.FROZEN, f"unchanged within {lim.frozen_band_c:g} °C for "
-                                                   f"{t - self._anchor[0]:.0f} s")
+        elif t - anchor[0] >= self._frozen_after:
+            return sample.flagged(TcStatus.FROZEN, f"unchanged within {self._band:g} °C for "
+                                                   f"{t - anchor[0]:.0f} s")
         return sample

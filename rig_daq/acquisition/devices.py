@@ -95,25 +95,27 @@ class Thermocouples(_Described):
         self._records = (Record(self._row, self._checks),)
 
     def read(self, t: float) -> tuple[Record, ...]:
-        health = self.health
-        self.readings = readings = {n: health[n].check(s) for n, s in self.source.read().items() if n in health}
+        health, source = self.health, self.source.read()
         row, checks = self._row, self._checks
-        cold_junction = None
+        self.readings = readings = {}
+        cold_junction = shoe = None
         for name, temperature, status in self._KEYS:
-            s = readings.get(name)
+            s = source.get(name)
             if s is None:
                 row[temperature], row[status], checks[name] = None, "missing", "missing"
                 continue
+            readings[name] = s = health[name].check(s)
             cold_junction = s.cold_junction_c
             row[temperature] = s.temperature_c
             if s.status is TcStatus.OK:
                 row[status], checks[name] = "ok", None
+                if name == "shoe":
+                    shoe = s.temperature_c
             else:
                 row[status] = s.status.value
                 checks[name] = s.status.value.replace("_", " ") + (f" ({s.detail})" if s.detail else "")
         row["cold_junction_c"] = cold_junction
-        shoe = readings.get("shoe")
-        checks["shoe_c"] = shoe.temperature_c if shoe is not None and shoe.status is TcStatus.OK else None
+        checks["shoe_c"] = shoe
         return self._records   # the same row and checks, refilled
 
 
@@ -171,6 +173,8 @@ class Camera(_Described):
         self.latest: dict[str, Any] | None = None   # the last row: file and statistics
         watcher.begin(time.time())   # the camera's folder holds the last test's exports: not this one's
         self._told = 0
+        self._silence: dict[str, float] = {}           # a poll with nothing new: the same record, refilled
+        self._quiet = (Record(None, self._silence),)
 
     def _left_alone(self) -> tuple[tuple[str, str], ...]:
         """One event naming the exports from before the test (more, if more turn up later)."""
@@ -183,8 +187,13 @@ class Camera(_Described):
                          f"taken before this test ({names}) left there, not taken in"),)
 
     def read(self, t: float) -> tuple[Record, ...]:
-        records = []
         exports = self.watcher.poll()
+        w = self.watcher
+        if not exports and len(w.before_start) == self._told:   # the common case: nothing new
+            readable = w.last_readable_at if w.last_readable_at is not None else w.started_at
+            self._silence["readable_t"] = readable - self.t0
+            return self._quiet
+        records = []
         if told := self._left_alone():
             records.append(Record(None, None, told))
         for export in exports:
@@ -198,7 +207,6 @@ class Camera(_Described):
                 continue
             self.latest = row = {"file": "", **stats}
             records.append(Record(row, stats, image=export.path))
-        w = self.watcher
         readable = w.last_readable_at if w.last_readable_at is not None else w.started_at
         records.append(Record(None, {"readable_t": readable - self.t0}))
         return tuple(records)
