@@ -93,6 +93,45 @@ def test_reads_at_whole_seconds_see_that_second_although_the_scan_loop_runs_ahea
         assert io.simulator.snapshot()["axle_force_n"] > 5000          # and the writes reached it
 
 
+def test_each_read_sees_the_frames_stamped_up_to_it_though_scans_are_sent_in_one_write():
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        clock, tcs = io.clock, io.thermocouples
+        before = tcs.frames
+        for tick in range(1, 201):
+            clock.sleep(0.1)
+            readings = tcs.read()
+            assert tcs.frames - before == 2 * tick            # both frames of every scan up to now, none later
+            assert [s.t_s for s in readings.values()] == pytest.approx([clock.now()] * len(readings))
+        work = io.simulator.scan_work()
+        assert work["scans"] >= 200 and work["busy_s"] > 0
+
+
+def test_socketcand_server_holds_corked_frames_until_flush():
+    import can
+
+    from plc_sim.socketcand import SocketcandServer
+
+    port = free_port()
+    server = SocketcandServer(port)
+    bus = can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
+    try:
+        assert server.wait_for_clients(1, timeout_s=5)
+        server.cork()
+        for n in range(3):
+            server.send(can.Message(arbitration_id=0x101 + n, data=bytes([n] * 8), is_extended_id=False,
+                                    timestamp=1.0 + n))
+        assert bus.recv(timeout=0.2) is None                   # held
+        server.flush()
+        got = [bus.recv(timeout=2.0) for _ in range(3)]
+        assert [(m.arbitration_id, bytes(m.data), m.timestamp) for m in got] == \
+            [(0x101 + n, bytes([n] * 8), 1.0 + n) for n in range(3)]
+        server.send(can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False, timestamp=9.0))
+        assert bus.recv(timeout=2.0).arbitration_id == 0x7FF   # not corked any more: sent at once
+    finally:
+        bus.shutdown()
+        server.shutdown()
+
+
 def run_remote(tmp_path, inject=None, free_roll_h=0.05, braking_h=0.1):
     with simulated_rig(wheel="dual-steel", process=True) as io:
         test = AlpineTest(io, TestRequest("dual-steel", 2500, free_roll_h, braking_h), tmp_path)
