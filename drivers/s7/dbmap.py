@@ -125,11 +125,11 @@ class DataBlock:
         buf = bytearray(self.size) if buf is None else buf
         packer, fields = self._numbers
         if all(f.name in values for f in self.fields):   # the whole block: one struct call, bits by byte
-            bytes_ = [(at, buf[at] & ~mask & 0xFF | sum(1 << bit for name, bit in bits if values[name]))
+            bit_bytes = [(at, buf[at] & ~mask & 0xFF | sum(1 << bit for name, bit in bits if values[name]))
                       for at, mask, bits in self._bit_bytes]
             packer.pack_into(buf, 0, *[float(values[f.name]) if f.kind == "REAL" else int(values[f.name])
                                        for f in fields])
-            for at, byte in bytes_:
+            for at, byte in bit_bytes:
                 buf[at] = byte
             return buf
         for name, value in values.items():

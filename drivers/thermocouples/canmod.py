@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache, cached_property
 from importlib import resources
@@ -71,19 +71,27 @@ class FrameCodec:
         self.frame_id = message.frame_id
         self.signals = tuple((s.name, s.start, (1 << s.length) - 1, float(s.scale), float(s.offset))
                              for s in message.signals)   # (name, start bit, mask, scale, offset)
+        self.names = tuple(name for name, *_ in self.signals)
 
-    def decode(self, data: bytes) -> dict[str, float]:
+    def unpack(self, data: bytes) -> list[float]:
+        """The signals' physical values, in ``names``' order (the 10 Hz path: no dict)."""
         if len(data) != 8:
             raise ValueError(f"{self.message.name} needs 8 bytes, got {len(data)}")
         raw = int.from_bytes(data, "little")
-        return {name: ((raw >> start) & mask) * scale + offset for name, start, mask, scale, offset in self.signals}
+        return [((raw >> start) & mask) * scale + offset for _, start, mask, scale, offset in self.signals]
 
-    def encode(self, values: dict[str, float]) -> bytes:
+    def pack(self, values: Sequence[float]) -> bytes:
+        """The payload for the signals' physical values in ``names``' order, clipped to their ranges."""
         raw = 0
-        for name, start, mask, scale, offset in self.signals:
-            count = round((values[name] - offset) / scale)
-            raw |= min(max(count, 0), mask) << start
+        for (_, start, mask, scale, offset), value in zip(self.signals, values, strict=True):
+            raw |= min(max(round((value - offset) / scale), 0), mask) << start
         return raw.to_bytes(8, "little")
+
+    def decode(self, data: bytes) -> dict[str, float]:
+        return dict(zip(self.names, self.unpack(data), strict=True))
+
+    def encode(self, values: Mapping[str, float]) -> bytes:
+        return self.pack([values[name] for name in self.names])
 
 
 @dataclass(frozen=True)
@@ -101,32 +109,27 @@ class Frame:
         return self.name != STANDARD
 
     @cached_property
-    def _plan(self) -> tuple[tuple[int, int, float, float], tuple[tuple[str, tuple, tuple], ...]]:
-        """The cold junction's and each connector's (start, mask, scale, offset), from the codec:
-        decode and encode run per frame on the 10 Hz path, without a dict of signal values."""
-        signal = {name: (start, mask, scale, offset) for name, start, mask, scale, offset in self.codec.signals}
-        return signal[self.cold_junction], tuple((c, signal[temp], signal[status]) for c, temp, status in
-                                                 self.connectors)
+    def _at(self) -> tuple[int, tuple[tuple[str, int, int], ...]]:
+        """Where the cold junction and each connector's (temperature, status) sit in the codec's
+        signal order: decode and encode run per frame on the 10 Hz path, without a dict."""
+        at = {name: i for i, name in enumerate(self.codec.names)}
+        return at[self.cold_junction], tuple((c, at[temp], at[status]) for c, temp, status in self.connectors)
 
     def decode(self, data: bytes) -> list[tuple[str, float, int, float]]:
         """(connector, °C, module status, cold junction °C) for each connector the frame carries."""
-        if len(data) != 8:
-            raise ValueError(f"{self.name} needs 8 bytes, got {len(data)}")
-        raw = int.from_bytes(data, "little")
-        (start, mask, scale, offset), connectors = self._plan
-        cj = ((raw >> start) & mask) * scale + offset
-        return [(c, ((raw >> ts) & tm) * tsc + to, int(((raw >> ss) & sm) * ssc + so), cj)
-                for c, (ts, tm, tsc, to), (ss, sm, ssc, so) in connectors]
+        values = self.codec.unpack(bytes(data))
+        cold_junction, connectors = self._at
+        cj = values[cold_junction]
+        return [(c, values[temp], int(values[status]), cj) for c, temp, status in connectors]
 
     def encode(self, readings: Mapping[str, tuple[float, int]], cold_junction_c: float) -> bytes:
         """The payload for ``readings`` ({connector: (°C, module status)}), clipped to the signals' ranges."""
-        (start, mask, scale, offset), connectors = self._plan
-        raw = min(max(round((cold_junction_c - offset) / scale), 0), mask) << start
-        for c, (ts, tm, tsc, to), (ss, sm, ssc, so) in connectors:
-            temperature, status = readings.get(c, (0.0, 2))
-            raw |= min(max(round((temperature - to) / tsc), 0), tm) << ts
-            raw |= min(max(round((status - so) / ssc), 0), sm) << ss
-        return raw.to_bytes(8, "little")
+        cold_junction, connectors = self._at
+        values = [0.0] * len(self.codec.names)
+        values[cold_junction] = cold_junction_c
+        for c, temp, status in connectors:
+            values[temp], values[status] = readings.get(c, (0.0, 2))
+        return self.codec.pack(values)
 
 
 class ModuleLayout:

@@ -189,9 +189,9 @@ class Camera(_Described):
     def read(self, t: float) -> tuple[Record, ...]:
         exports = self.watcher.poll()
         w = self.watcher
+        readable_t = (w.last_readable_at if w.last_readable_at is not None else w.started_at) - self.t0
         if not exports and len(w.before_start) == self._told:   # the common case: nothing new
-            readable = w.last_readable_at if w.last_readable_at is not None else w.started_at
-            self._silence["readable_t"] = readable - self.t0
+            self._silence["readable_t"] = readable_t
             return self._quiet
         records = []
         if told := self._left_alone():
@@ -207,8 +207,7 @@ class Camera(_Described):
                 continue
             self.latest = row = {"file": "", **stats}
             records.append(Record(row, stats, image=export.path))
-        readable = w.last_readable_at if w.last_readable_at is not None else w.started_at
-        records.append(Record(None, {"readable_t": readable - self.t0}))
+        records.append(Record(None, {"readable_t": readable_t}))
         return tuple(records)
 
 
