@@ -9,12 +9,13 @@ CLI's own test) nothing is kept and nothing is encoded.
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
+
+import orjson
 
 from rig_daq.live_history import History
 
@@ -30,9 +31,15 @@ def clean(value: Any) -> Any:
     return value
 
 
-def sse(kind: str, data: dict[str, Any]) -> str:
-    """One server-sent event."""
-    return f"event: {kind}\ndata: {json.dumps(clean(data))}\n\n"
+# NaN and ±inf go out as null, as clean() makes them for the REST answers; numpy scalars as numbers
+SSE_JSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def sse(kind: str, data: dict[str, Any]) -> bytes:
+    """One server-sent event, encoded. orjson rather than json + clean(): each of a run's items is
+    encoded once (10 Hz × the pace), and a dashboard's history (up to 10 × 20,000 numbers) on each
+    connect, on the event loop; orjson takes a fifteenth of the time (bench/api.py's note)."""
+    return b"event: " + kind.encode() + b"\ndata: " + orjson.dumps(data, option=SSE_JSON) + b"\n\n"
 
 
 class Log:
@@ -83,7 +90,7 @@ class Broadcaster:
 
     def publish(self, kind: str, data: dict[str, Any]) -> None:
         if self.keep:
-            self.relay(sse(kind, data).encode(), [(kind, data)])
+            self.relay(sse(kind, data), [(kind, data)])
 
     def relay(self, text: bytes, items: Iterable[tuple[str, dict[str, Any]]]) -> None:
         """Items encoded together as ``text`` (in another process: rig_daq.service.worker), and each

@@ -130,7 +130,7 @@ class Outbox:
 
     def __init__(self, conn: Connection) -> None:
         self.conn, self.lock = conn, threading.Lock()
-        self._items: deque[tuple[str, dict[str, Any], str]] = deque()
+        self._items: deque[tuple[str, dict[str, Any], bytes]] = deque()
         self._status: dict[str, Any] | None = None
         self.gone = False
         threading.Thread(target=self._every_flush, name="outbox", daemon=True).start()
@@ -157,7 +157,7 @@ class Outbox:
         items = [self._items.popleft() for _ in range(len(self._items))]
         status, self._status = self._status, None
         if items or status is not None:
-            text = "".join(text for _, _, text in items).encode()
+            text = b"".join(text for _, _, text in items)
             self._send(("items", text, [(kind, data) for kind, data, _ in items], status))
 
     def _send(self, message: tuple) -> None:

@@ -58,14 +58,16 @@ def test_relayed_items_read_as_published_ones():
     one_by_one, relayed = Broadcaster(keep=True), Broadcaster(keep=True)
     for kind, data in items:
         one_by_one.publish(kind, data)
-    relayed.relay("".join(sse(k, d) for k, d in items[:30]).encode(), items[:30])
+    relayed.relay(b"".join(sse(k, d) for k, d in items[:30]), items[:30])
     cursor = relayed.subscribe()
     first = cursor.take(100)                   # one whole batch at least, however small the budget
-    relayed.relay("".join(sse(k, d) for k, d in items[30:]).encode(), items[30:])
+    relayed.relay(b"".join(sse(k, d) for k, d in items[30:]), items[30:])
     assert not cursor.done
     rest = cursor.take(1 << 20)
     assert cursor.done and cursor.take(1 << 20) == b""
     expected = one_by_one.subscribe().take(1 << 20)
     assert first + rest == expected and expected.count(b"event: thermocouples\n") == 50
-    assert b'"beam_c": null' in expected       # NaN goes out as JSON null
+    sent = [json.loads(line[6:]) for line in expected.decode().splitlines() if line.startswith("data: ")]
+    assert [d.get("beam_c", "absent") for d in sent[:50]] == [None] * 50   # NaN goes out as JSON null
+    assert [d["shoe_c"] for d in sent[:50]] == [20 + t for t in range(50)]
     assert clean(relayed.history.view(10)) == clean(one_by_one.history.view(10))   # NaN == NaN as null
