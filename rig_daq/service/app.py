@@ -17,7 +17,7 @@ from pydantic import BaseModel, Field
 from rig_daq import __version__, schema
 from rig_daq.config import ProtocolConfig
 from rig_daq.export import FORMAT_NAMES
-from rig_daq.live import clean
+from rig_daq.live import clean, sse
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.store import StoreError
@@ -32,10 +32,12 @@ from .exports import made_for_download
 from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import Busy, RunManager
-from .streams import MAX_POINTS, SINCE, LiveStreams, events, opened
 from .users import ROLES, Directory, User, UsersError
 
 STATIC = Path(__file__).with_name("static")   # the dashboard: our page, and uPlot (MIT, its licence beside it)
+MAX_POINTS = 20000
+STREAM_CHUNK = 32_768  # bytes a write, about: a late joiner's catch-up shares each turn of the event loop
+STREAM_POLL_S = 0.05   # a subscriber reads the log this often: latency bound, no thread per client
 BEARER = HTTPBearer(auto_error=False)
 
 
@@ -128,7 +130,6 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
                               "<token>`; what each role may call is README's table (rig_daq.service.access).")
-    app.add_middleware(LiveStreams, manager=manager, directory=directory, guard=guard)   # innermost
     app.add_middleware(BodyLimit)
     app.add_middleware(Audited, audit=audit)
     app.add_middleware(SecurityHeaders)
@@ -258,18 +259,42 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
                      points: Annotated[int | None, Query(ge=2, le=MAX_POINTS, description=(
                          "first a `history` event: the run so far, one row a second thinned to at most this "
                          "many, then live"))] = None,
-                     since: Annotated[Literal[SINCE], Query(description=(
+                     since: Annotated[Literal["start", "now"], Query(description=(
                          "without `points`: every item from the run's start (the default), or only new ones"))]
                      = "start") -> StreamingResponse:
         """Server-sent events: run, then the test's items (plc, thermocouples, thermal, phase, event,
         prediction) and end. Read it with fetch and the Authorization header (EventSource cannot send one)."""
-        stream = opened(manager, run_id, points, since)
-        if stream is None:
+        meta = manager.run(run_id)
+        if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        user, token = request.state.user, request.state.token
-        # a client that goes ends the response (Starlette listens for it); so does a removed user
-        return StreamingResponse(events(*stream, still=lambda: directory.still(user, token)),
-                                 media_type="text/event-stream",
+        test = manager.test
+        live = meta.get("outcome") == "running" and test is not None and test.folder.meta["id"] == run_id
+        cursor, history = None, None
+        if live and points is not None:
+            cursor, history = manager.broadcaster.snapshot(points)
+        elif live:
+            cursor = manager.broadcaster.subscribe(from_start=since == "start")
+
+        async def events():
+            yield sse("run", meta)
+            if history is not None:
+                yield sse("history", history)
+            if cursor is None:
+                yield sse("end", meta)
+                return
+            user, token = request.state.user, request.state.token
+            while not await request.is_disconnected():
+                if not directory.still(user, token):   # removed, or given a new token: the stream ends
+                    return
+                chunk = cursor.take(STREAM_CHUNK)
+                if chunk:
+                    yield chunk   # whole batches of encoded items: no Python per item
+                if cursor.done:
+                    return
+                # a late joiner catching up gives way between writes: the loop keeps answering others
+                await asyncio.sleep(STREAM_POLL_S if len(chunk) < STREAM_CHUNK else 0)
+
+        return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 
     app.mount("/static", StaticFiles(directory=STATIC), name="static")

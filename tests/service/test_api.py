@@ -3,8 +3,6 @@
 import csv
 import io
 import json
-import threading
-import time
 
 import pytest
 
@@ -13,10 +11,10 @@ from .conftest import TOKEN
 SHORT = {"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.1, "braking_h": 0.1, "operator": "api"}
 
 
-def read_stream(api, run_id, until="end", limit=100000, into=None, query=""):
+def read_stream(api, run_id, until="end", limit=100000, into=None):
     """The stream's events up to ``until``; ``into``: a list each is appended to as it comes."""
     events = [] if into is None else into
-    with api.stream("GET", f"/runs/{run_id}/stream{query}", timeout=120) as response:
+    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
         assert response.status_code == 200
         assert response.headers["content-type"].startswith("text/event-stream")
         kind = None
@@ -117,28 +115,7 @@ def test_stream_of_a_finished_run_ends_at_once(api, live):
     assert [k for k, _ in events] == ["run", "end"]
 
 
-def test_a_live_stream_reads_the_same_by_the_quick_way_and_by_the_route(api, live):
-    """A live run's stream is served before FastAPI (rig_daq.service.streams.LiveStreams) unless a
-    query parameter is not one it knows: then by the route. Both give every item, once, in order."""
-    run_id = api.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
-    quick, routed = [], []
-    readers = [threading.Thread(target=read_stream, args=(api, run_id), kwargs={"into": quick}),
-               threading.Thread(target=read_stream, args=(api, run_id), kwargs={"into": routed, "query": "?by=route"})]
-    for reader in readers:
-        reader.start()
-    deadline = time.monotonic() + 60
-    while min(len(quick), len(routed)) < 50:   # both are live, far into the run's items
-        assert time.monotonic() < deadline, (len(quick), len(routed))
-        time.sleep(0.05)
-    api.post(f"/runs/{run_id}/abort").raise_for_status()
-    for reader in readers:
-        reader.join(60)
-    assert quick[0][0] == "run" and quick[-1][0] == "end" and quick[-1][1]["outcome"] == "aborted"
-    # every item, once, in order (the run event first: its progress is the test's at each connect)
-    assert len(quick) > 50 and quick[1:] == routed[1:] and routed[0][0] == "run"
-
-
-def test_the_quick_way_to_a_stream_leaves_every_refusal_to_the_route(api, live):
+def test_a_live_stream_refuses_as_every_endpoint_does(api, live):
     run_id = api.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
     assert api.get(f"/runs/{run_id}").json()["outcome"] == "running"
     with live.client(token=None) as anonymous:
@@ -149,9 +126,8 @@ def test_the_quick_way_to_a_stream_leaves_every_refusal_to_the_route(api, live):
                           ("points=many", "valid integer"), ("since=later", "'start' or 'now'")):
         response = api.get(f"/runs/{run_id}/stream?{query}")
         assert response.status_code == 422 and detail in response.text, (query, response.text)
-    assert api.get("/runs/nope/stream").status_code == 404
     with live.client(token="wrong") as intruder:   # ten failed sign-ins: the address is held off, even
-        for _ in range(10):                         # with a good token, on the quick way too
+        for _ in range(10):                         # with a good token
             assert intruder.get("/rig").status_code == 401
     response = api.get(f"/runs/{run_id}/stream")
     assert response.status_code == 429 and "too many failed sign-ins" in response.json()["detail"]
