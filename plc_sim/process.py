@@ -85,6 +85,13 @@ def _paced_step(rig: SimulatedRig, pace: Pace) -> None:
         time.sleep(min(wait, 0.002))
 
 
+def _may_scan(rig: SimulatedRig, service_t: float) -> bool:
+    """Whether the next scan may run now: any the service waits for; one ahead of it only if it
+    writes no camera export. An export is in the folder when the service's clock reaches its
+    capture time, as on the rig, never up to a lead early (the service would log it early)."""
+    return rig.t_s < service_t - 1e-9 or rig.t_s + rig.scan_s < rig.next_export_s - 1e-9
+
+
 def _scans_ahead(rig: SimulatedRig, times: memoryview, lead_s: float, sync_s: float) -> None:
     """A scan, and more while the service needs none of them yet (up to SCANS_PER_WRITE, inside the
     lead): their CAN frames go in one TCP write before the scan loop's clock says they were sent,
@@ -95,8 +102,9 @@ def _scans_ahead(rig: SimulatedRig, times: memoryview, lead_s: float, sync_s: fl
         for _ in range(SCANS_PER_WRITE):
             rig.advance(rig.scan_s)
             service_t = times[0]
-            if times[1] < service_t + rig.scan_s or rig.t_s >= service_t + lead_s - 1e-9:
-                break   # the service waits for this scan, or the lead is used up
+            if times[1] < service_t + rig.scan_s or rig.t_s >= service_t + lead_s - 1e-9 \
+                    or not _may_scan(rig, service_t):
+                break   # the service waits for this scan, the lead is used up, or an export is next
             rig.plc.publish(_sync_point(service_t, sync_s))
     finally:
         bus.flush()
@@ -143,7 +151,7 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
                 continue
             service_t = times[0]
             rig.plc.publish(_sync_point(service_t, sync_s))
-            if running and rig.t_s < service_t + lead_s - 1e-9:
+            if running and rig.t_s < service_t + lead_s - 1e-9 and _may_scan(rig, service_t):
                 _scans_ahead(rig, times, lead_s, sync_s)
             else:
                 time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained

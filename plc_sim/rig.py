@@ -3,6 +3,7 @@ exports, around the soft PLC and the plant. `advance(dt)` moves it forward in sc
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -121,6 +122,11 @@ class SimulatedRig:
             self._advance(dt_s)
         finally:
             self.busy_s += time.perf_counter() - started
+
+    @property
+    def next_export_s(self) -> float:
+        """When the scan that writes the camera's next export ends (inf once the camera is stopped)."""
+        return math.inf if self.faults.camera_stopped else self._next_camera_s
 
     def scan_work(self) -> dict[str, float]:
         """Scans run so far and the wall time they took (bench/protocol.py: the simulator's share)."""

@@ -106,6 +106,23 @@ def test_each_read_sees_the_frames_stamped_up_to_it_though_scans_are_sent_in_one
         assert work["scans"] >= 200 and work["busy_s"] > 0
 
 
+def test_a_camera_export_is_in_the_folder_when_the_service_clock_reaches_it_not_a_lead_early():
+    """The scan loop runs up to its lead ahead of the service, but not through the scan that writes
+    an export: the service never sees an image before its time (exports at 0.1 s, then every 2 s)."""
+    with simulated_rig(wheel="dual-steel", process=True, camera_interval_s=2.0) as io:
+        clock, folder, scan_loop = io.clock, io.camera.directory, io.simulator
+        leads = []
+        for _ in range(100):
+            clock.sleep(0.1)
+            deadline = time.monotonic() + 0.02   # the scan loop's time to run ahead as far as it may
+            while scan_loop.t_s < clock.now() + 0.7 and time.monotonic() < deadline:
+                time.sleep(0.0005)
+            leads.append(scan_loop.t_s - clock.now())
+            due = 1 + int((clock.now() + 1e-9) // 2.0)
+            assert len(list(folder.glob("IR_*.jpg"))) == due, (clock.now(), scan_loop.t_s)
+        assert max(leads) > 0.65 and min(leads) < 0.15   # it ran ahead, and waited before each export
+
+
 def test_socketcand_server_holds_corked_frames_until_flush():
     import can
 
