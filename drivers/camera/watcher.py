@@ -99,9 +99,11 @@ class ExportWatcher:
             return []
         if mtime == self._listed_mtime_ns and not self._pending:
             return []  # nothing created or renamed since the last listing (an 8 h run lists 960 files)
-        self._listed_mtime_ns = mtime
-        candidates = [p for p in self.directory.glob(self.config.pattern)
-                      if p.name not in self._done and not p.name.startswith(".")]
+        listed = [p for p in self.directory.glob(self.config.pattern) if p.name not in self._done]
+        candidates = [p for p in listed if not p.name.startswith(".")]
+        # a hidden file is an export being written (a temporary name, then a rename): its rename may
+        # leave the folder's mtime as it is now (timestamps are coarse, ~4 ms), so list again next poll
+        self._listed_mtime_ns = None if len(candidates) < len(listed) else mtime
         candidates.sort(key=lambda p: (p.stat().st_mtime_ns, p.name))
         out = []
         for path in candidates:

@@ -156,6 +156,23 @@ def test_watcher_waits_for_half_written_files_and_survives_bad_ones(tmp_path):
     assert [e.path.name for e in watcher.poll()] == ["IR_0007.jpg"]
 
 
+def test_watcher_finds_an_export_renamed_into_place_within_one_tick_of_the_folders_clock(tmp_path):
+    """Written under a temporary name, then renamed (plc_sim.flir_export, and many export tools): a
+    poll between the two sees the hidden file, and the rename may leave the folder's mtime as it was
+    (file system timestamps are coarse). The watcher lists again, rather than trust that mtime."""
+    clock = StepClock()
+    watcher = ExportWatcher(CameraConfig(interval_s=30.0), clock=clock, directory=tmp_path)
+    assert watcher.poll() == []
+    part = tmp_path / ".part-0001.jpg"
+    part.write_bytes(encode_flir_jpeg(scene()))
+    assert watcher.poll() == []                     # the hidden file is not an export
+    at = os.stat(tmp_path).st_mtime_ns
+    part.rename(tmp_path / "IR_0001.jpg")
+    os.utime(tmp_path, ns=(at, at))                 # the rename within the same tick of the folder's clock
+    assert [e.path.name for e in watcher.poll()] == ["IR_0001.jpg"]
+    assert watcher.poll() == []                     # once, and nothing new after it
+
+
 def test_watcher_reports_silence(tmp_path):
     clock = StepClock()
     watcher = ExportWatcher(CameraConfig(interval_s=30.0), clock=clock, directory=tmp_path)
