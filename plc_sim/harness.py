@@ -72,12 +72,14 @@ def simulator(base: WireConfig | None = None, speed: float | None = None, proces
                 break
             except Exception as exc:   # OSError, snap7's S7ConnectionError, a child's RuntimeError: by the words
                 # a free port is free when asked, and another process may take it before ours binds it
-                if "Address already in use" not in str(exc) or attempt == PORT_TRIES - 1:
+                if not any(words in str(exc) for words in PORT_TAKEN) or attempt == PORT_TRIES - 1:
                     raise
         yield Simulator(wires, rig, clock, process)
 
 
 PORT_TRIES = 3
+# how a port taken meanwhile is reported: the OS's words, and pymodbus's (its server swallows the OSError)
+PORT_TAKEN = ("Address already in use", "Could not start listen, please check address")
 
 
 def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: bool) -> tuple[WireConfig, SimOptions]:

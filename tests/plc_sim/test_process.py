@@ -123,6 +123,26 @@ def test_a_camera_export_is_in_the_folder_when_the_service_clock_reaches_it_not_
         assert max(leads) > 0.65 and min(leads) < 0.15   # it ran ahead, and waited before each export
 
 
+def test_a_port_taken_before_the_simulator_binds_it_is_tried_again_with_fresh_ports(monkeypatch):
+    """A free port is free when asked; another process may bind it first. pymodbus then says only
+    "Could not start listen": the harness knows those words too, and starts again on fresh ports."""
+    import socket
+
+    import plc_sim.harness as harness
+
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    ports = iter([free_port(), free_port(), taken.getsockname()[1]])   # CAN, S7, then the load cell's
+    monkeypatch.setattr(harness, "free_port", lambda: next(ports, None) or free_port())
+    try:
+        with simulated_rig(wheel="dual-steel", process=True) as io:
+            assert io.config.loadcell.port != taken.getsockname()[1]
+            assert io.loadcell.read().ok                 # the second start's servers answer
+    finally:
+        taken.close()
+
+
 def test_socketcand_server_holds_corked_frames_until_flush():
     import can
 
