@@ -4,7 +4,8 @@ A file counts as complete when a JPEG ends with its end-of-image marker, or when
 size and modification time are unchanged since the previous poll (FLIR Tools writes in place).
 A malformed file becomes an Export with its error, and the watcher goes on. From `begin(epoch)`
 on, an export taken more than one interval before that moment (capture.py: EXIF, else mtime) is
-another test's: left in the folder, listed in ``before_start``, not returned.
+another test's: left in the folder, listed in ``before_start``, not returned. The folder is listed
+again only when its mtime changed, or while it holds a hidden file (an export being written).
 """
 
 from __future__ import annotations
