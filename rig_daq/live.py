@@ -38,7 +38,7 @@ SSE_JSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 def sse(kind: str, data: dict[str, Any]) -> bytes:
     """One server-sent event, encoded. orjson rather than json + clean(): each of a run's items is
     encoded once (10 Hz × the pace), and a dashboard's history (up to 10 × 20,000 numbers) on each
-    connect, on the event loop; orjson takes a fifteenth of the time (bench/api.py's note)."""
+    connect, on the event loop; orjson takes a tenth of the time (bench/stream_encode.py)."""
     return b"event: " + kind.encode() + b"\ndata: " + orjson.dumps(data, option=SSE_JSON) + b"\n\n"
 
 
