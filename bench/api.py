@@ -101,6 +101,11 @@ class Dechunked:
 
 
 def subscribers(url: str, run_id: str, specs: list[tuple[float, str]], results: multiprocessing.Queue) -> None:
+    """The 50 readers, in a process of their own. They stand for lab PCs on the network, so on this
+    machine they run as a batch job (Linux's SCHED_BATCH, their share of the CPU unchanged): a
+    reader woken by its data does not preempt the service it is measuring."""
+    if hasattr(os, "sched_setscheduler"):
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))   # before its threads: they inherit it
     counts = [dict() for _ in specs]
     done = [threading.Event() for _ in specs]
     threads = [threading.Thread(target=subscriber, args=(url, run_id, counts[i], done[i], delay, query), daemon=True)
