@@ -10,6 +10,7 @@ When the service's process is gone (killed), the worker stops the running test s
 
 from __future__ import annotations
 
+import os
 import pickle
 import signal
 import socket
@@ -225,6 +226,25 @@ class _Runner:
             self.answers.put("cancel")
 
 
+def as_batch_job(kind: str, options: dict[str, Any]) -> bool:
+    """Linux: a simulated test faster than real time runs as a batch job (SCHED_BATCH), and so do the
+    simulator's processes it starts. It is CPU-bound work that need not preempt the service when it
+    wakes, so the service's answers and streams no longer wait behind it on a full machine
+    (bench/api.py). Its share of the CPU is unchanged (nice stays 0). The lab's rig, and a simulator
+    at real-time pace, keep the normal policy: there the acquisition is what must not wait.
+    Whether the policy was set."""
+    speed = options.get("speed")
+    if kind != "sim" or (speed is not None and speed <= 1.0) or not hasattr(os, "sched_setscheduler"):
+        return False
+    tasks = Path("/proc/self/task")   # every thread so far (a library's too); later ones inherit it
+    try:
+        for thread in (int(task.name) for task in tasks.iterdir()) if tasks.is_dir() else (0,):
+            os.sched_setscheduler(thread, os.SCHED_BATCH, os.sched_param(0))
+    except OSError:
+        return False
+    return True
+
+
 def main() -> None:
     from rig_daq.rig import make_rig
 
@@ -234,6 +254,7 @@ def main() -> None:
         signal.signal(stop, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
     kind, config, options = conn.recv()
+    as_batch_job(kind, options)   # before any thread or process of the worker starts
     rig = make_rig(kind, config, **options)
     outbox = Outbox(conn)
     outbox.send(("ready",))

@@ -2,11 +2,17 @@
 when that process dies under a test, and the items it relays."""
 
 import json
+import os
 import signal
 import threading
 import time
+from pathlib import Path
 
+import pytest
+
+from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster, clean, sse
+from rig_daq.service.worker import Worker, as_batch_job
 
 from .test_api import SHORT, read_stream
 
@@ -71,3 +77,39 @@ def test_relayed_items_read_as_published_ones():
     assert [d.get("beam_c", "absent") for d in sent[:50]] == [None] * 50   # NaN goes out as JSON null
     assert [d["shoe_c"] for d in sent[:50]] == [20 + t for t in range(50)]
     assert clean(relayed.history.view(10)) == clean(one_by_one.history.view(10))   # NaN == NaN as null
+
+
+def _policies(pid):
+    """The scheduling policy of every thread of ``pid`` and of the processes it started, by name."""
+    found = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        name = (task / "comm").read_text().strip()
+        found[f"{pid}/{name}"] = os.sched_getscheduler(int(task.name))
+        for child in (task / "children").read_text().split():
+            found.update(_policies(int(child)))
+    return found
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux's scheduling policies")
+def test_a_simulated_test_faster_than_real_time_runs_as_a_batch_job_and_so_does_its_simulator(api, live):
+    run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
+    wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
+    policies = _policies(live.manager._worker.process.pid)
+    api.post(f"/runs/{run_id}/abort")
+    live.manager.wait(60)
+    assert len(policies) >= 5, policies   # the worker's threads, the scan loop and the servers
+    assert set(policies.values()) == {os.SCHED_BATCH}, policies
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the service itself is not one
+    assert api.get(f"/runs/{run_id}").json()["outcome"] == "aborted"
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux's scheduling policies")
+def test_the_lab_rig_and_a_simulator_at_real_time_pace_keep_the_normal_policy():
+    assert not as_batch_job("lab", {"config_path": None})
+    assert not as_batch_job("sim", {"speed": 1.0, "process": True})
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER   # asked here, and nothing changed
+    worker = Worker(("sim", RigConfig(), {"speed": 1.0, "process": True}))
+    try:
+        assert os.sched_getscheduler(worker.process.pid) == os.SCHED_OTHER
+    finally:
+        worker.close()
