@@ -254,7 +254,7 @@ def main() -> None:
         signal.signal(stop, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
     kind, config, options = conn.recv()
-    as_batch_job(kind, options)   # before any thread or process of the worker starts
+    as_batch_job(kind, options)   # before the worker starts threads and processes of its own
     rig = make_rig(kind, config, **options)
     outbox = Outbox(conn)
     outbox.send(("ready",))
