@@ -80,11 +80,12 @@ def test_relayed_items_read_as_published_ones():
 
 
 def _policies(pid):
-    """The scheduling policy of every thread of ``pid`` and of the processes it started, by name."""
+    """The scheduling policy of every thread of ``pid`` and of the processes it started, by thread id
+    and name (threads may share a name: each is its own entry)."""
     found = {}
     for task in Path(f"/proc/{pid}/task").iterdir():
         name = (task / "comm").read_text().strip()
-        found[f"{pid}/{name}"] = os.sched_getscheduler(int(task.name))
+        found[f"{pid}/{task.name} {name}"] = os.sched_getscheduler(int(task.name))
         for child in (task / "children").read_text().split():
             found.update(_policies(int(child)))
     return found
