@@ -8,7 +8,8 @@ the command block as the PLC takes it. A trip: a short test (free roll 10 s) run
 braking, then at ×1 the limit is crossed (or the fault given), the service trips and releases
 the brake, and the rest of the safe stop runs at ×PACE again.
 
-  brake              the shoe warms past a lowered brake limit (from the thermocouple frame)
+  brake              the shoe steps to just under a lowered brake limit and the brake's own heat
+                     carries it over (from the thermocouple frame that crosses)
   tyre               the tyre is heated past the tyre limit (from the camera export's landing)
   thermocouple-jump  a loose junction steps a reading (from the frame that completes the 1 s hold)
   overload           the axle load spikes past the rig limit (from the PLC's overload alarm bit)
@@ -51,16 +52,19 @@ from rig_daq.protocol.phases import Phase  # noqa: E402
 from rig_daq.protocol.request import MIN_PHASE_S  # noqa: E402
 from rig_daq.protocol.safety import THERMOCOUPLE_FAULT_S  # noqa: E402
 from rig_daq.rig.simulated import simulated_rig  # noqa: E402
-from rig_daq.thermal import DEFAULT_AMBIENT_C  # noqa: E402
+from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_model  # noqa: E402
 
 PATHS = ("brake", "tyre", "thermocouple-jump", "overload", "plc-alarm")
 PACE = 60.0             # × real time before braking and after the release
 CAMERA_INTERVAL_S = 4.0  # the simulated camera exports this often (the lab's is set in rig.toml)
-BRAKE_LIMIT_C = DEFAULT_AMBIENT_C + 3.0   # lowered for the brake path: seconds of braking cross it
-BRAKE_APPROACH_C = 0.25  # the pace drops to ×1 this far below it (5 × the noise), seconds before it
+# The brake path's limit sits above the shoe's free-roll steady state (the model's), so no free roll
+# of any length, at any pace, reaches it: the shoe's reading at rest + that rise + this margin.
+BRAKE_MARGIN_C = 1.0
+BRAKE_STEP_BELOW_C = 0.3  # at ×1 the shoe steps to this far under the limit (6 × the noise): braking crosses it
 JUMP_C = 40.0
 SETTLE_S = 0.5           # at ×1 this long before the fault is given
 POWER_W = 4000.0
+WHEEL = "dual-steel"
 
 
 @dataclass
@@ -79,10 +83,30 @@ def fast_when_stopping(test: AlpineTest, sim: Any, pace: float) -> bool:
     return test.stopping
 
 
-def _shoe_c(test: AlpineTest) -> float:
+def _shoe_c(thermocouples: Thermocouples) -> float:
     """The shoe's reading now (-inf while it is not a good one)."""
-    sample = test.thermocouples.readings.get("shoe")
+    sample = thermocouples.readings.get("shoe")
     return sample.temperature_c if sample is not None and math.isfinite(sample.temperature_c) else -math.inf
+
+
+def free_roll_rise_c(wheel: str, ambient_c: float = DEFAULT_AMBIENT_C) -> float:
+    """How far above ambient the shoe settles in free roll (the model's steady state at no braking):
+    the most a free roll of any length warms it from cold."""
+    return wheel_model(wheel).steady_state(0.0, ambient_c)["temperature_c"]["shoe"] - ambient_c
+
+
+def brake_limit_c(io: RigIO, wheel: str) -> float:
+    """The brake path's lowered limit for a test on the rig at rest: its shoe reading (a second's
+    mean, the thermocouple's offset in it) + the free roll's rise + the margin."""
+    readings = []
+    for _ in range(10):
+        io.clock.sleep(0.1)
+        shoe = io.thermocouples.read().get("shoe")
+        if shoe is not None and math.isfinite(shoe.temperature_c):
+            readings.append(shoe.temperature_c)
+    if not readings:
+        raise RuntimeError("brake: the shoe thermocouple gives no reading at rest")
+    return statistics.fmean(readings) + free_roll_rise_c(wheel) + BRAKE_MARGIN_C
 
 
 def trips(path: str, count: int, config: RigConfig | None = None, seed: int = 0, pace: float = PACE,
@@ -103,47 +127,55 @@ def trips(path: str, count: int, config: RigConfig | None = None, seed: int = 0,
 
 
 def _trip(io: RigIO, path: str, pace: float, data_dir: str | Path) -> Trip:
+    """One test: at ×``pace`` up to braking, ×1 from brake-on, the fault given once the service is on
+    time there; nothing of the set-up depends on how long the free roll ran or on the machine's load."""
     sim, config = io.simulator, io.config
     marks: dict[str, float] = {}
-    fire = _faults(sim, config)[path]
+    seen: list[str] = []
+    brake = brake_limit_c(io, WHEEL) if path == "brake" else None
+    fire = _faults(sim, config, brake)[path]
 
     def hook(test: AlpineTest) -> None:
+        seen[:] = [test.phase.value]
         if fast_when_stopping(test, sim, pace) or test.phase is not Phase.BRAKING or "fired" in marks:
             return
         if "x1" not in marks:
-            if path == "brake" and _shoe_c(test) < BRAKE_LIMIT_C - BRAKE_APPROACH_C:
-                return
             sim.pace.set(1.0)
             marks["x1"] = time.monotonic()
         elif time.monotonic() - marks["x1"] >= SETTLE_S:   # the service on time at ×1 (a tick late at ×60)
             marks["fired"] = time.monotonic()
-            fire()
+            fire(test.thermocouples)
 
-    brake = BRAKE_LIMIT_C if path == "brake" else None
-    request = TestRequest("dual-steel", POWER_W, MIN_PHASE_S / 3600, 1.0, brake_limit_c=brake)
+    request = TestRequest(WHEEL, POWER_W, MIN_PHASE_S / 3600, 1.0, brake_limit_c=brake)
     meta = AlpineTest(io, request, data_dir, hooks=[hook]).run()
     if "fired" not in marks:
-        raise RuntimeError(f"{path}: the test ended before braking ({meta['outcome']}: {meta.get('abort_reason')})")
-    since = marks["x1"] if path == "brake" else marks["fired"]
-    crossed, hold = _crossing(path, sim, config, since)
+        raise RuntimeError(f"{path}: the test ended in its {seen[0] if seen else 'start'} phase, before the fault was "
+                           f"given ({meta['outcome']}: {meta.get('abort_reason')})")
+    since = marks["fired"]
+    crossed, hold = _crossing(path, sim, config, since, brake)
     released = analyser.brake_released(sim.call("command_log", since - 5.0), since)
     if crossed is None or released is None:
         raise RuntimeError(f"{path}: no crossing or no release on the wire ({meta.get('abort_reason')})")
     return Trip(path, released - crossed, hold, meta["outcome"], meta.get("abort_reason") or "")
 
 
-def _faults(sim: Any, config: RigConfig) -> dict[str, Callable[[], None]]:
-    def heat_tyre() -> None:
+def _faults(sim: Any, config: RigConfig, brake_limit: float | None) -> dict[str, Callable[[Thermocouples], None]]:
+    def heat_shoe(thermocouples: Thermocouples) -> None:   # a step well inside the jump check's allowance
+        assert brake_limit is not None
+        sim.heat_shoe(brake_limit - BRAKE_STEP_BELOW_C - _shoe_c(thermocouples))
+
+    def heat_tyre(_: Thermocouples) -> None:
         sim.heat_tyre(config.protocol.tyre_limit_c + 5.0 - sim.snapshot()["tyre_c"])
 
-    def overload() -> None:
+    def overload(_: Thermocouples) -> None:
         sim.spike_load(overload_n(config.limits) - config.protocol.axle_force_n + 2000.0)
 
-    return {"brake": lambda: None, "tyre": heat_tyre, "overload": overload, "plc-alarm": sim.drive_fault,
-            "thermocouple-jump": lambda: sim.jump_thermocouple("bolt", JUMP_C)}
+    return {"brake": heat_shoe, "tyre": heat_tyre, "overload": overload, "plc-alarm": lambda _: sim.drive_fault(),
+            "thermocouple-jump": lambda _: sim.jump_thermocouple("bolt", JUMP_C)}
 
 
-def _crossing(path: str, sim: Any, config: RigConfig, since: float) -> tuple[float | None, float]:
+def _crossing(path: str, sim: Any, config: RigConfig, since: float,
+              brake_limit: float | None) -> tuple[float | None, float]:
     """When the limit was crossed on the wire (the hold completed, where there is one), and the hold."""
     wire = sim.call("wire_log", since - 1.0)   # and the sample before the fault
     if path == "tyre":
@@ -153,7 +185,7 @@ def _crossing(path: str, sim: Any, config: RigConfig, since: float) -> tuple[flo
         return analyser.alarm_at(wire["alarms"], bit, since), 0.0
     samples = analyser.frame_values(wire["frames"], config.can_thermocouples)
     if path == "brake":
-        return analyser.first_above(samples, "shoe", BRAKE_LIMIT_C, since), 0.0
+        return analyser.first_above(samples, "shoe", brake_limit, since), 0.0
     jumped = analyser.first_jump(samples, "bolt", JUMP_C, since)
     if jumped is None:
         return None, THERMOCOUPLE_FAULT_S

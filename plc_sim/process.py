@@ -37,7 +37,7 @@ from .shared import SharedMemory
 
 SIM_CALLS = frozenset({"snapshot", "open_thermocouple", "freeze_thermocouple", "jump_thermocouple", "stop_camera",
                        "corrupt_camera", "saturate_ppr", "stop_heartbeat", "leak_hydraulics", "drive_fault",
-                       "stop_plc", "press_estop", "spike_load", "heat_tyre", "wire_log",
+                       "stop_plc", "press_estop", "spike_load", "heat_tyre", "heat_shoe", "wire_log",
                        "rest", "scan_work"})
 PR_SET_TIMERSLACK = 29
 SCANS_PER_WRITE = 4   # scans whose CAN frames the scan loop sends in one write while ahead

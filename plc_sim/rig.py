@@ -236,6 +236,10 @@ class SimulatedRig:
         """A hot tyre (a dragging brake, a soft tyre): its temperature steps up by ``by_c``."""
         self.plant.heat("tyre", by_c)
 
+    def heat_shoe(self, by_c: float) -> None:
+        """A hot shoe (a brake grabbing): the shoe thermocouple's body steps up by ``by_c``."""
+        self.plant.heat("shoe", by_c)
+
     def rest(self) -> None:
         """Between two tests: every fault given taken back and the rig cooled to ambient, at rest."""
         self.faults = RigFaults()

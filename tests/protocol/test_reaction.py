@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from plc_sim import analyser
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -15,25 +17,44 @@ sys.path.insert(0, str(ROOT / "bench"))
 import reaction  # noqa: E402  (bench/reaction.py: the trip it measures is the one tested here)
 
 BUDGET_S = 0.5   # the goal is p99 ≤ 150 ms; a loaded CI machine gets room, a missed release (≥ 1 s) does not
-PACE = 8.0       # up to braking. A thermocouple trips after 3 simulated s without frames (stale, then its
-#                  hold): 50 ms at the bench's ×60, too little beside another test on a busy machine; 375 ms at ×8
+PACE = 4.0       # up to braking. A thermocouple trips after 3 simulated s without frames (stale, then its
+#                  hold): 50 ms at the bench's ×60, too little beside another test on a busy machine; 750 ms at ×4
+#                  (at ×8, 1 run in 30 next to a CPU burner tripped on a stale beam before braking)
 
 
 def test_brake_limit_at_real_time_reaches_the_plc_within_budget(tmp_path):
     (trip,) = reaction.trips("brake", 1, pace=PACE, data_dir=tmp_path)
-    assert trip.outcome == "aborted"
-    assert trip.reason.startswith("brake temperature ")
-    assert f"above the {reaction.BRAKE_LIMIT_C:g} °C limit" in trip.reason
-    assert 0.0 < trip.reaction_s <= BUDGET_S, f"release {1e3 * trip.reaction_s:.0f} ms after the crossing frame"
     (run,) = [p for p in tmp_path.iterdir() if (p / "run.json").exists()]
     meta = json.loads((run / "run.json").read_text())
+    limit = meta["limits"]["brake_c"]
+    assert trip.outcome == "aborted"
+    assert trip.reason.startswith("brake temperature ")
+    assert f"above the {limit:g} °C limit" in trip.reason
+    assert 0.0 < trip.reaction_s <= BUDGET_S, f"release {1e3 * trip.reaction_s:.0f} ms after the crossing frame"
     assert meta["outcome"] == "aborted" and meta["phase"] == "aborted"
-    with (run / "thermocouples.csv").open() as handle:
-        shoe = [float(r["shoe_c"]) for r in csv.DictReader(handle) if r["shoe_c"]]
-    assert max(shoe) > reaction.BRAKE_LIMIT_C      # the crossing sample is on disk
     with (run / "plc.csv").open() as handle:
-        last = list(csv.DictReader(handle))[-1]
+        plc = list(csv.DictReader(handle))
+    brake_on = next(float(r["t_s"]) for r in plc if r["phase"] == "braking")
+    with (run / "thermocouples.csv").open() as handle:
+        shoe = [(float(r["t_s"]), float(r["shoe_c"])) for r in csv.DictReader(handle) if r["shoe_c"]]
+    assert max(v for _, v in shoe) > limit      # the crossing sample is on disk
+    # the set-up: the free roll left the shoe clear of the limit (by more than its noise), whatever its length
+    assert max(v for t, v in shoe if t < brake_on) < limit - reaction.BRAKE_MARGIN_C + 0.5
+    last = plc[-1]
     assert last["brake_loop_active"] == "0" and float(last["speed_kmh"]) < 1.0   # the rig ended safe
+
+
+def test_the_brake_paths_limit_is_above_any_free_roll():
+    """The trip's limit sits above the shoe's free-roll steady state for every wheel (the model's, from
+    cold), so a free roll of any length never reaches it: the rise is positive and a few °C."""
+    from rig_daq.thermal import all_wheels, wheel_model
+
+    for wheel in all_wheels():
+        rise = reaction.free_roll_rise_c(wheel)
+        t = np.arange(0.0, 8 * 3600.0 + 1, 60.0)
+        cold = wheel_model(wheel).simulate(t, np.zeros_like(t), initial_c=np.full(4, 25.0))["shoe_c"]
+        assert 0.0 < rise < 10.0, (wheel, rise)
+        assert cold.max() <= 25.0 + rise + 1e-6, wheel     # from cold the shoe rises to it, never past it
 
 
 def test_the_analyser_finds_the_release_on_the_wire():
