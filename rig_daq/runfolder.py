@@ -133,23 +133,49 @@ def file_mode() -> int:
     return 0o666 & ~mask
 
 
-def replace_atomically(path: Path, write: Callable[[Path], object]) -> None:
-    """``write`` a file (or a folder) under a hidden name beside ``path``, then rename it into place: a
-    reader sees the old one or the new one, never part of one; nothing is left when ``write`` fails.
-    The hidden name keeps ``path``'s suffix, for writers that go by it."""
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+OURS = ".rig-daq-written"   # the mark a folder that rig-daq writes whole carries: only such a folder is replaced
+
+
+class NotOurs(FileExistsError):
+    """Something in a writer's way that rig-daq did not write: it is left as it is."""
+
+
+def replace_atomically(path: Path, write: Callable[[Path], object], folder: bool = False) -> None:
+    """``write`` a file (``folder``: a folder, which gets the mark OURS) under a hidden name beside
+    ``path``, then rename it into place: a reader sees the old one or the new one, never part of one;
+    nothing is left when ``write`` fails. What is in the way is replaced only when it is what we write:
+    a regular file for a file, a folder with the mark for a folder; anything else (a folder of a
+    lab's, a link) raises NotOurs and is left untouched. The hidden name keeps ``path``'s suffix."""
+    path = Path(path)
+    _check_in_the_way(path, folder)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{time.monotonic_ns()}.tmp{path.suffix}")
     try:
         write(tmp)
-        if path.is_dir() and not path.is_symlink():
+        if folder:
+            (tmp / OURS).write_text("written by rig-daq: replaced whole when written again\n")
+        _check_in_the_way(path, folder)   # again, just before: nothing came in its way meanwhile
+        if folder and path.is_dir():
             shutil.rmtree(path)
         os.replace(tmp, path)
     except BaseException:
-        if tmp.is_dir():
+        if tmp.is_dir() and not tmp.is_symlink():
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             with contextlib.suppress(OSError):   # no folder to make it in: nothing was made either
                 tmp.unlink(missing_ok=True)
         raise
+
+
+def _check_in_the_way(path: Path, folder: bool) -> None:
+    if path.is_symlink():
+        raise NotOurs(f"{path} is a link: rig-daq does not replace it; nothing was written")
+    if not path.exists():
+        return
+    if folder and not (path.is_dir() and (path / OURS).is_file()):
+        what = "a folder rig-daq did not write" if path.is_dir() else "not a folder rig-daq wrote"
+        raise NotOurs(f"{path} is {what}: it is left as it is; nothing was written")
+    if not folder and not path.is_file():
+        raise NotOurs(f"{path} is a folder: rig-daq does not replace it with a file; nothing was written")
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:

@@ -18,9 +18,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "the run folder as one archive. parquet: a folder of one file per stream.")
     e.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     e.add_argument("--format", required=True, choices=FORMAT_NAMES)
-    e.add_argument("--out", type=Path, metavar="PATH",
-                   help="the file (a folder for parquet); default: in the current folder, the run's id with "
-                        ".mf4, .zip or -parquet")
+    e.add_argument("--out", type=_out_path, metavar="PATH",
+                   help="the file (a folder for parquet), whose folder must exist; an existing folder: written "
+                        "inside it; default: in the current folder; the name is the run folder's with .mf4, .zip "
+                        "or -parquet. Never inside the run folder")
+    e.add_argument("--force", action="store_true", help="replace an export of the same name that rig-daq wrote")
     e.add_argument("--no-images", action="store_true", help="csv-zip: leave the camera exports out")
     e.set_defaults(handler=_export, prog=e.prog)
 
@@ -29,14 +31,24 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "file, setpoints and limits, outcome, phases, plots, events, the camera's "
                                         "last image and the prediction at brake-on against what happened.")
     r.add_argument("run_dir", type=Path, metavar="RUN_DIR")
-    r.add_argument("--out", type=Path, metavar="FILE.pdf", help="default: <run id>-report.pdf in the current folder")
+    r.add_argument("--out", type=_out_path, metavar="FILE.pdf",
+                   help="the PDF (its folder must exist), or an existing folder to write <run>-report.pdf in; "
+                        "default: the current folder. Never inside the run folder")
+    r.add_argument("--force", action="store_true", help="replace a file of the same name")
     r.set_defaults(handler=_report, prog=r.prog)
 
 
+def _out_path(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty: name a file or an existing folder")
+    return Path(text)
+
+
 def _export(args: argparse.Namespace) -> int:
+    from rig_daq.export.common import export_target
     from rig_daq.export.formats import export
 
-    out = args.out or Path(args.run_dir.resolve().name + SUFFIX[args.format])   # not in the data folder: no run there
+    out = export_target(args.run_dir, args.out, SUFFIX[args.format], args.force)
     started = time.perf_counter()
     path = export(args.run_dir, args.format, out, images=not args.no_images)
     size = path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.iterdir())
@@ -45,9 +57,10 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from rig_daq.export.common import export_target
     from rig_daq.export.report import write_report
 
-    out = args.out or Path(args.run_dir.resolve().name + "-report.pdf")
+    out = export_target(args.run_dir, args.out, "-report.pdf", args.force)
     started = time.perf_counter()
     path = write_report(args.run_dir, out)
     print(f"report: {path} ({path.stat().st_size / 1e3:.0f} kB, {time.perf_counter() - started:.1f} s)")

@@ -3,6 +3,8 @@ the store's twins (rig_daq.store.twins), checked equal to the CSVs as they are w
 
 from __future__ import annotations
 
+import os
+import stat
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -18,22 +20,26 @@ CAMERA = "camera"
 
 def archived(folder: Path, images: bool = True) -> list[Path]:
     """The record's files: the CSVs, run.json, run.log and (``images``) the camera exports; not the
-    lock, the reserve, hidden files in the making or the derived Parquet twins."""
+    lock, the reserve, hidden files in the making or the derived Parquet twins. Regular files inside
+    the folder only: a link (to a users file, to another folder) is never followed nor taken."""
     derived = {twin_name(n) for n in FILES} | {"run.parquet"}
     files = []
-    for path in sorted(folder.rglob("*")):
-        relative = path.relative_to(folder)
-        if not path.is_file() or any(part.startswith(".") for part in relative.parts):
-            continue
-        if path.name in (LOCK, RESERVE) or (relative.parts[0] == CAMERA and not images) or str(relative) in derived:
-            continue
-        files.append(path)
-    return files
+    for top, dirs, names in os.walk(folder, followlinks=False):
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".") and not os.path.islink(os.path.join(top, d)))
+        for name in names:
+            path = Path(top, name)
+            relative = path.relative_to(folder)
+            if name.startswith(".") or not stat.S_ISREG(path.lstat().st_mode):
+                continue
+            if name in (LOCK, RESERVE) or (relative.parts[0] == CAMERA and not images) or str(relative) in derived:
+                continue
+            files.append(path)
+    return sorted(files)
 
 
 def write_csv_zip(folder: Path, meta: dict[str, Any], out: Path, images: bool = True, **_: Any) -> Path:
     """A zip whose one top folder is the run's id, deflated (camera JPEGs stored: they do not shrink)."""
-    top = meta.get("id") or folder.name
+    top = Path(folder).resolve().name   # the folder's own name: run.json's id is the user's word, not a path
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as archive:
@@ -56,4 +62,4 @@ def write_parquet(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Pa
         for name in FILES:
             write_twin(read_table(folder, name), name, rig, run_id, meta, tmp / twin_name(name))
 
-    return write_into_place(out, write)
+    return write_into_place(out, write, folder=True)

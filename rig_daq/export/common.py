@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rig_daq.runfolder import RUN_JSON, read_run, replace_atomically
+from rig_daq.runfolder import RUN_JSON, NotOurs, read_run, replace_atomically
 from rig_daq.schema import FILES
 
 
@@ -33,12 +33,35 @@ def finished_run(folder: str | Path) -> dict[str, Any]:
     return meta
 
 
-def write_into_place(out: Path, write: Callable[[Path], Any]) -> Path:
-    """``write`` ``out`` whole or not at all (runfolder.replace_atomically); a failure to write says
-    which path and that nothing was written."""
+def write_into_place(out: Path, write: Callable[[Path], Any], folder: bool = False) -> Path:
+    """``write`` ``out`` whole or not at all (runfolder.replace_atomically, which replaces nothing it
+    did not write); a failure to write says which path and that nothing was written."""
     out = Path(out)
     try:
-        replace_atomically(out, write)
+        replace_atomically(out, write, folder=folder)
+    except NotOurs as exc:
+        raise ExportError(str(exc)) from None
     except OSError as exc:
         raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}; nothing was written") from exc
     return out
+
+
+def export_target(run_dir: Path, out: Path | None, suffix: str, force: bool = False) -> Path:
+    """Where an export or report of ``run_dir`` goes, by the rules of `--out`: none, the current folder;
+    an existing folder, inside it as ``<run folder's name><suffix>``; else the path itself, whose
+    folder must exist. Refused (ExportError): a path inside the run folder, and one that exists
+    unless ``force`` (even then, only what rig-daq wrote is replaced)."""
+    run_dir = Path(run_dir).resolve()
+    name = run_dir.name + suffix
+    target = Path(name) if out is None else Path(out)
+    if target.is_dir() and not target.is_symlink():
+        target = target / name
+    if not target.parent.is_dir():
+        raise ExportError(f"{target.parent} is not a folder: make it first (nothing was written)")
+    resolved = target.parent.resolve() / target.name
+    if resolved == run_dir or run_dir in resolved.parents:
+        raise ExportError(f"{target} is inside the run folder {run_dir}: write the export elsewhere "
+                          "(the run folder holds the record only)")
+    if (target.exists() or target.is_symlink()) and not force:
+        raise ExportError(f"{target} exists: choose another --out, or --force to replace it")
+    return target

@@ -38,7 +38,7 @@ def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool =
             parts = export(folder, fmt, work / folder.name)
             path = work / name
             with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as archive:   # zstd inside: stored, not deflated
-                for part in sorted(parts.iterdir()):
+                for part in sorted(p for p in parts.iterdir() if not p.name.startswith(".")):   # not the mark
                     archive.write(part, f"{folder.name}/{part.name}")
         else:
             path = export(folder, fmt, work / name, images=images)
