@@ -135,6 +135,13 @@ class StoreConfig:
     """The lab's shared store of every rig's tests (a folder or network share); finished runs are published there."""
 
     root: str = ""                           # "" : none (the data folder is still queryable as a store)
+    # what one catalog query of the service's users may take (rig_daq.store.query_pool): the rig PC keeps the rest
+    query_memory_mb: int = setting(512, 64, 8192, "MB")     # memory, beyond the query worker's own libraries
+    query_threads: int = setting(1, 1, 8)                   # DuckDB's threads for one query
+    query_timeout_s: float = setting(30.0, 1.0, 600.0, "s")
+    query_answer_mb: float = setting(32.0, 1.0, 512.0, "MB")  # an answer's size as JSON, at most
+    query_workers: int = setting(2, 1, 8)                   # queries at once, in all (each in a process of its own)
+    queries_per_user: int = setting(1, 1, 8)                # at once, per signed-in user
 
     @property
     def path(self) -> Path | None:
@@ -160,7 +167,9 @@ def with_rig(config: RigConfig, name: str | None) -> RigConfig:
 
 def with_store(config: RigConfig, root: Path | None) -> RigConfig:
     """``config`` publishing to ``root`` (--store); unchanged for None."""
-    return config if root is None else dataclasses.replace(config, store=StoreConfig(str(root)))
+    if root is None:
+        return config
+    return dataclasses.replace(config, store=dataclasses.replace(config.store, root=str(root)))
 
 
 def parse_config(raw: dict[str, Any]) -> RigConfig:

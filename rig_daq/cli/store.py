@@ -59,6 +59,8 @@ def _query(args: argparse.Namespace, sql: str) -> tuple[list[str], list[list]]:
             result = catalog.query(sql)
         except QueryError as exc:
             raise ValueError(str(exc)) from None
+    for warning in result.warnings:
+        print(f"{args.prog}: warning: {warning}", file=sys.stderr)
     return result.columns, result.rows
 
 

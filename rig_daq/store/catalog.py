@@ -17,12 +17,13 @@ import math
 import re
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
 from pathlib import Path
 from typing import Any
 
 import duckdb
+import orjson
 import pyarrow as pa
 
 from rig_daq.schema import FILES
@@ -38,11 +39,27 @@ class QueryError(ValueError):
     """A query refused or failed: the message says why (DuckDB's own words where it has them)."""
 
 
+class AnswerTooLarge(QueryError):
+    """The answer would be larger than its bound in bytes: page it, or ask for less."""
+
+
+@dataclass(frozen=True)
+class QueryLimits:
+    """What one query may take: DuckDB's memory and threads, its spill folder (set explicitly, never
+    in the working folder or a store) and the answer's size as JSON."""
+
+    memory_mb: int | None = None
+    threads: int | None = None
+    temp_dir: str | None = None
+    answer_bytes: int | None = None
+
+
 @dataclass(frozen=True)
 class Result:
     columns: list[str]
     rows: list[list[Any]]
     truncated: bool
+    warnings: list[str] = field(default_factory=list)   # runs left out because a stored file of theirs is damaged
 
 
 def _empty(file: str) -> pa.Table:
@@ -58,25 +75,60 @@ def _sql_list(items: list[str]) -> str:
 
 
 class Catalog:
-    """Read-only views over the stores ``roots``; ``query`` runs one SELECT of a user's."""
+    """Read-only views over the stores ``roots``; ``query`` runs one SELECT of a user's. A run whose
+    stored file DuckDB cannot read is left out and named in ``damaged`` (and each answer's warnings):
+    it costs only its own run."""
 
-    def __init__(self, roots: Sequence[str | Path]) -> None:
+    def __init__(self, roots: Sequence[str | Path], limits: QueryLimits | None = None) -> None:
         self.roots = [Path(r).resolve() for r in roots]
         for root in self.roots:
             if not root.is_dir():
                 raise StoreError(f"the store {root} does not exist or is not a folder")
-        self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
-        self._made: set[str] = set()
+        self.limits = limits or QueryLimits()
+        self.damaged: dict[Path, str] = {}
         # the runs with their run row in place as they stand now (a later one needs a new Catalog)
         self._folders = [f for root in self.roots for f in run_folders(root, RUN_ROW)]
+        self._open()
+
+    def _open(self) -> None:
+        self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
+        self._made: set[str] = set()
+        limits = self.limits
+        # only the stores' data files are readable: not the audit log, the users file or anything else there
+        readable = [str(f / name) for f in self._folders for name in (RUN_ROW, *map(twin_name, FILES))
+                    if (f / name).is_file()]
         try:
-            self.con.execute("SET allowed_directories = ?", [[f"{r}/" for r in self.roots]])
+            self.con.execute("SET allowed_paths = ?", [readable])
+            self.con.execute("SET allowed_directories = ?", [[]])
+            if limits.memory_mb is not None:
+                self.con.execute(f"SET memory_limit = '{int(limits.memory_mb)}MB'")
+                self.con.execute(f"SET max_temp_directory_size = '{int(limits.memory_mb)}MB'")
+            if limits.threads is not None:
+                self.con.execute(f"SET threads = {int(limits.threads)}")
+            if limits.temp_dir is not None:
+                self.con.execute("SET temp_directory = ?", [limits.temp_dir])
             self.con.execute("SET enable_external_access = false")
             self.con.execute("SET lock_configuration = true")
             self._views("runs")
         except duckdb.Error as exc:
+            if self._leave_out(exc):
+                self.con.close()
+                self._open()
+                return
             self.con.close()
             raise StoreError(self._explain(exc)) from None
+
+    def _leave_out(self, exc: Exception) -> bool:
+        """The run whose file ``exc`` names, left out (True); False when it names none of ours."""
+        text = str(exc)
+        for folder in self._folders:
+            if f"{folder}/" in text:
+                root = next(r for r in self.roots if r in folder.parents)
+                self.damaged[folder] = (f"run {folder.name} left out: a stored Parquet file of it cannot be read "
+                                        f"(make its twins anew: rig-daq store rebuild {root})")
+                self._folders.remove(folder)
+                return True
+        return False
 
     def _views(self, sql: str) -> None:
         """The views ``sql`` names, made when first named: each reads the footers of all its files
@@ -113,13 +165,14 @@ class Catalog:
     def _explain(self, exc: Exception) -> str:
         text = str(exc)
         if ".parquet" in text:
-            roots = " ".join(str(r) for r in self.roots)
-            return f"{text}\nA stored Parquet file is damaged: make the twins anew with `rig-daq store rebuild {roots}`"
+            rebuild = "; ".join(f"`rig-daq store rebuild {r}`" for r in self.roots)
+            return f"{text}\nA stored Parquet file is damaged: make the twins anew with {rebuild}"
         return text
 
     def query(self, sql: str, params: Sequence[Any] | None = None, max_rows: int | None = None,
               timeout_s: float | None = None) -> Result:
-        """One SELECT; QueryError for anything else, for DuckDB's refusals and past ``timeout_s``."""
+        """One SELECT; QueryError for anything else, for DuckDB's refusals and past ``timeout_s``;
+        AnswerTooLarge past the limits' answer bytes. A damaged run is left out and the query tried again."""
         try:
             statements = self.con.extract_statements(sql)
         except duckdb.Error as exc:
@@ -129,17 +182,37 @@ class Catalog:
         kind = statements[0].type
         if kind != duckdb.StatementType.SELECT:
             raise QueryError(f"only SELECT queries are allowed here (got {kind.name}); the store is read-only")
-        try:
-            self._views(sql)
-        except duckdb.Error as exc:
-            raise StoreError(self._explain(exc)) from None
+        for _ in range(len(self._folders) + 1):
+            try:
+                self._views(sql)
+                return self._run(sql, params, max_rows, timeout_s)
+            except duckdb.Error as exc:
+                if not self._leave_out(exc):
+                    raise QueryError(self._explain(exc)) from None
+                self.con.close()
+                self._open()
+        raise StoreError("every stored run is damaged")
+
+    def _run(self, sql: str, params: Sequence[Any] | None, max_rows: int | None, timeout_s: float | None) -> Result:
         box: dict[str, Any] = {}
+        budget = self.limits.answer_bytes
 
         def work() -> None:
             try:
                 cursor = self.con.execute(sql, params or [])
                 columns = [d[0] for d in cursor.description]
-                rows = cursor.fetchmany(max_rows + 1) if max_rows is not None else cursor.fetchall()
+                rows: list[Any] = []
+                size = 0
+                while max_rows is None or len(rows) <= max_rows:
+                    chunk = cursor.fetchmany(1000 if max_rows is None else min(1000, max_rows + 1 - len(rows)))
+                    if not chunk:
+                        break
+                    if budget is not None:
+                        size += len(orjson.dumps([[_plain(v) for v in row] for row in chunk], default=str))
+                        if size > budget:
+                            box["too_large"] = (len(rows) + len(chunk), size)
+                            return
+                    rows += chunk
                 box["result"] = (columns, rows)
             except duckdb.Error as exc:
                 box["error"] = exc
@@ -152,11 +225,15 @@ class Catalog:
             worker.join(5.0)
             raise QueryError(f"the query ran past {timeout_s:g} s and was stopped")
         if "error" in box:
-            raise QueryError(self._explain(box["error"]))
+            raise box["error"]
+        if "too_large" in box:
+            rows, size = box["too_large"]
+            raise AnswerTooLarge(f"the answer passed {budget / 1e6:g} MB (at {rows} rows, {size / 1e6:.1f} MB): "
+                                 "ask for fewer rows or columns, or page it with LIMIT and OFFSET")
         columns, rows = box["result"]
         truncated = max_rows is not None and len(rows) > max_rows
         rows = rows[:max_rows] if truncated else rows
-        return Result(columns, [[_plain(v) for v in row] for row in rows], truncated)
+        return Result(columns, [[_plain(v) for v in row] for row in rows], truncated, list(self.damaged.values()))
 
     def close(self) -> None:
         self.con.close()

@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, RUN_JSON, CsvLog, read_run, read_table
 from rig_daq.schema import FILES
 
-from .twins import RUN_ROW, StoreError, checksum, fresh_twin, write_twins
+from .twins import RUN_ROW, StoreError, checksum, fresh_twin, twin_problems, write_twins
 
 _LEFT_OUT = (LOCK, RESERVE)
 LOG = logging.getLogger("rig_daq.store")
@@ -49,9 +49,14 @@ def _stored_checksum(folder: Path) -> str | None:
 
 
 def ensure_twins(folder: Path) -> None:
-    """The run's Parquet twins, made now unless the run row and every twin are as new as the CSVs."""
-    if not (folder / RUN_ROW).exists() or any(fresh_twin(folder, name) is None for name in FILES):
+    """The run's Parquet twins, made now unless the run row and every twin are as new as the CSVs and
+    sound (twins.twin_problems); StoreError when even the new ones are not: nothing broken is published."""
+    if not (folder / RUN_ROW).exists() or any(fresh_twin(folder, name) is None for name in FILES) \
+            or twin_problems(folder):
         write_twins(folder)
+    problems = twin_problems(folder)
+    if problems:
+        raise StoreError(f"{folder}: not published, its Parquet files are not sound: {'; '.join(problems)}")
 
 
 def publish(folder: Path, root: Path) -> Published:

@@ -100,6 +100,30 @@ def fresh_twin(folder: Path, csv: str) -> Path | None:
     return twin if not source.exists() or twin.stat().st_mtime_ns >= source.stat().st_mtime_ns else None
 
 
+def twin_problems(folder: Path) -> list[str]:
+    """What is wrong with the run's stored Parquet files, in words (none: each opens, has the columns the
+    schema describes and as many rows as the run row says its CSV had)."""
+    folder = Path(folder)
+    try:
+        (row,) = pq.read_table(folder / RUN_ROW).to_pylist()
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        return [f"{folder / RUN_ROW} cannot be read: {exc}"]
+    problems = []
+    for name, described in FILES.items():
+        path = folder / twin_name(name)
+        try:
+            parquet = pq.ParquetFile(path)
+            names, rows = parquet.schema_arrow.names, parquet.metadata.num_rows
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            problems.append(f"{path} cannot be read: {exc}")
+            continue
+        if names != ["rig", "run_id", *described.names]:
+            problems.append(f"{path} has the columns {names}, not the schema's")
+        elif rows != (expected := row.get(f"rows_{name.removesuffix('.csv')}")):
+            problems.append(f"{path} has {rows} rows, its CSV had {expected}")
+    return problems
+
+
 def checksum(folder: Path) -> str:
     """sha256 of the run's data: its CSVs' bytes in the schema's order (the same run has the same one)."""
     digest = hashlib.sha256()

@@ -11,7 +11,7 @@ import pytest
 
 from rig_daq.runfolder import read_run
 from rig_daq.schema import FILES
-from rig_daq.store import StoreError, rebuild, write_twins
+from rig_daq.store import StoreError, write_twins
 from rig_daq.store.catalog import Catalog
 
 from .conftest import rig_daq, sim_run
@@ -66,10 +66,19 @@ def test_a_damaged_twin_is_named_with_how_to_rebuild_it(tmp_path, tripped):
     shutil.copytree(tripped, copy)
     damaged = copy / "plc.parquet"
     damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
+    other = tmp_path / "data" / "other-run"      # a sound run beside it: the damaged one costs only itself
+    shutil.copytree(tripped, other)
+    (other / "run.json").write_text((other / "run.json").read_text().replace(tripped.name, "other-run"))
+    write_twins(other)
     out = rig_daq("sql", "--store", tmp_path / "data", "SELECT count(*) FROM plc")
-    assert out.returncode == 2 and str(damaged) in out.stderr and "rig-daq store rebuild" in out.stderr
-    count, problems = rebuild(tmp_path / "data")
-    assert (count, problems) == (1, [])
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == str(len(pd.read_csv(other / "plc.csv")))
+    (hint,) = [line for line in out.stderr.splitlines() if "warning:" in line]
+    assert f"run {tripped.name} left out" in hint
+    command = hint.split("rig-daq ", 2)[-1].rstrip(")").split()   # the hint's command, run as written
+    assert command[:2] == ["store", "rebuild"], hint
+    assert rig_daq(*command).returncode == 0
+    shutil.rmtree(other)
     with Catalog([tmp_path / "data"]) as catalog:
         assert catalog.query("SELECT count(*) FROM plc").rows == [[len(pd.read_csv(copy / "plc.csv"))]]
 
@@ -86,3 +95,26 @@ def test_a_run_folder_missing_a_csv_or_still_running_is_refused(tmp_path, trippe
     (copy / "run.json").write_text(json.dumps({**meta, "outcome": "running"}))
     with pytest.raises(StoreError, match="still running"):
         write_twins(copy)
+
+
+def test_sync_never_publishes_a_broken_parquet_file(tmp_path, tripped):
+    """A twin damaged after it was made (newer than its CSV, so it looks fresh) is made anew before
+    the run is published: the store only ever gets files that open with the schema's columns and rows."""
+    import shutil
+
+    from rig_daq.store.twins import twin_problems
+
+    data, store = tmp_path / "data", tmp_path / "store"
+    store.mkdir()
+    copy = data / tripped.name
+    shutil.copytree(tripped, copy)
+    damaged = copy / "thermocouples.parquet"
+    damaged.write_bytes(damaged.read_bytes()[:100])
+    assert twin_problems(copy) and "cannot be read" in twin_problems(copy)[0]
+    done = rig_daq("store", "sync", data, "--store", store)
+    assert done.returncode == 0, done.stderr
+    (published,) = [p for p in store.glob("rig=*/*") if p.is_dir()]
+    assert twin_problems(published) == []
+    with Catalog([store]) as catalog:
+        result = catalog.query("SELECT count(*) FROM thermocouples")
+        assert result.rows == [[len(pd.read_csv(copy / "thermocouples.csv"))]] and result.warnings == []
