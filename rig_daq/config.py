@@ -11,6 +11,7 @@ the reason is logged in every run; the braking power is capped at the rig's 4 kW
 from __future__ import annotations
 
 import dataclasses
+import ipaddress
 import re
 import socket
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ RIG_MAX_BRAKING_POWER_W = 4000.0
 # however good the reason, a limit is never raised past these: brake fade and rubber fatigue (spec §5)
 BRAKE_LIMIT_CEILING_C = 400.0
 TYRE_LIMIT_CEILING_C = 120.0
+MIN_TOKEN_CHARS = 16   # a service token shorter than this is guessed in hours at the sign-in's pace
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,23 @@ class ServiceConfig:
     users_file: str | None = None            # named users (rig-daq users); default users.json beside data_dir
     tls_cert: str | None = None              # PEM certificate (chain) and its key: HTTPS through uvicorn
     tls_key: str | None = None
+    # the reverse proxies in front (addresses or networks, comma-separated) whose X-Forwarded-For is
+    # believed; none by default: the socket's peer is who called (sign-in lockout, audit.jsonl)
+    trusted_proxies: str = ""
+
+    def check(self, where: str) -> None:
+        if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
+            raise ConfigError(f"[{where}].token is {len(self.token)} characters: a service token must be at least "
+                              f"{MIN_TOKEN_CHARS} (rig-daq users add makes named ones)")
+        for entry in self.proxies:
+            try:
+                ipaddress.ip_network(entry, strict=False)
+            except ValueError:
+                raise ConfigError(f"[{where}].trusted_proxies: {entry!r} is not an IP address or network") from None
+
+    @property
+    def proxies(self) -> list[str]:
+        return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
 
     def users_path(self, data_dir: str | Path | None = None) -> Path:
         """The users file: users_file, else users.json beside the data folder (``data_dir`` or data_dir's)."""
@@ -141,7 +160,7 @@ class StoreConfig:
     query_timeout_s: float = setting(30.0, 1.0, 600.0, "s")
     query_answer_mb: float = setting(32.0, 1.0, 512.0, "MB")  # an answer's size as JSON, at most
     query_workers: int = setting(2, 1, 8)                   # queries at once, in all (each in a process of its own)
-    queries_per_user: int = setting(1, 1, 8)                # at once, per signed-in user
+    queries_per_user: int = setting(2, 1, 8)                # at once, per signed-in user
 
     @property
     def path(self) -> Path | None:

@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rig_daq.config import RigConfig, load_config, with_rig, with_store
+from rig_daq.config import MIN_TOKEN_CHARS, RigConfig, load_config, with_rig, with_store
 
 from .output import emit_json, estimate_words, table
 
@@ -37,6 +37,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--tls-cert", type=Path, metavar="FILE", help="PEM certificate (chain): serve HTTPS "
                                                                   "(default: [service] tls_cert)")
     p.add_argument("--tls-key", type=Path, metavar="FILE", help="its PEM key (default: [service] tls_key)")
+    p.add_argument("--api-docs", action="store_true", help="serve the OpenAPI description and its pages (/docs, "
+                                                           "/redoc, /openapi.json; off by default)")
     p.set_defaults(handler=_serve, prog=p.prog)
 
     for name, helptext, handler in (("start", "start a test on a running server", _start),
@@ -78,6 +80,7 @@ def _compile_fit_ahead() -> None:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from rig_daq.service.access import proxy_options
     from rig_daq.service.app import create_app
     from rig_daq.service.manager import RunManager
     from rig_daq.service.tls import check_pair, loopback
@@ -99,6 +102,9 @@ def _serve(args: argparse.Namespace) -> int:
         expires = check_pair(cert, key)
         print(f"rig-daq serve: HTTPS with {cert} (valid until {expires:%Y-%m-%d})", flush=True)
     token = os.environ.get("RIG_DAQ_TOKEN") or service.token
+    if token is not None and len(token) < MIN_TOKEN_CHARS:
+        raise ValueError(f"the service token (RIG_DAQ_TOKEN or [service] token) is {len(token)} characters: it must "
+                         f"be at least {MIN_TOKEN_CHARS}")
     try:
         directory = Directory(users_file, token)
     except UsersError as exc:
@@ -132,7 +138,10 @@ def _serve(args: argparse.Namespace) -> int:
     # synchronous endpoints) hand the GIL to the event loop within 1 ms, so cheap answers stay quick.
     sys.setswitchinterval(0.001)
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first
-    uvicorn.run(create_app(manager, directory, warnings), host=host, port=port, log_level="warning",
+    app = create_app(manager, directory, warnings, api_docs=args.api_docs)
+    app.state.queries.warm()   # a query worker ready: the first Runs page does not wait for its imports
+    uvicorn.run(app, host=host, port=port,
+                log_level="warning", **proxy_options(service.proxies),
                 timeout_graceful_shutdown=5,   # open streams must not hold the shutdown up
                 ssl_certfile=None if cert is None else str(cert), ssl_keyfile=None if key is None else str(key))
     return 0

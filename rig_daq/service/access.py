@@ -98,3 +98,10 @@ class AuditLog:
                 "endpoint": f"{method} {endpoint}", "outcome": status, **more}
         with self._lock, self.path.open("a", encoding="utf-8") as handle:
             handle.write(json.dumps(line) + "\n")
+
+
+def proxy_options(trusted_proxies: list[str]) -> dict[str, Any]:
+    """uvicorn's proxy settings: X-Forwarded-For believed from the named proxies only, and from no one
+    by default (uvicorn's own default believes it from 127.0.0.1, so any local client could name any
+    address to the sign-in lockout and the audit log)."""
+    return {"proxy_headers": bool(trusted_proxies), "forwarded_allow_ips": ",".join(trusted_proxies) or ""}

@@ -1,9 +1,14 @@
-"""The REST API: start, watch, abort and download tests. OpenAPI at /docs.
+"""The REST API: start, watch, abort and download tests. OpenAPI at /docs with `serve --api-docs`.
+
+A user's heavy request never takes what the test and its abort need: abort has threads of its own,
+catalog queries run in worker processes (rig_daq.store.query_pool) and exports, reports and
+comparisons are bounded per user and in all (429 past it); the streams and /rig are async.
 
 No `from __future__ import annotations` here: FastAPI reads these annotations at run time.
 """
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -21,16 +26,18 @@ from rig_daq.live import clean, sse
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.store import StoreError
-from rig_daq.store.catalog import Catalog, QueryError, catalog_filters
+from rig_daq.store.catalog import AnswerTooLarge, QueryError, catalog_filters
 from rig_daq.store.compare import CHANNELS, compare
 from rig_daq.store.compare import MAX_RUNS as MAX_COMPARED
+from rig_daq.store.query_pool import Busy as QueriesBusy
+from rig_daq.store.query_pool import PoolLimits, QueryPool
 from rig_daq.store.twins import RUN_SCHEMA
 from rig_daq.thermal import all_wheels
 
 from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard, allowed
 from .exports import made_for_download
 from .headers import Audited, SecurityHeaders
-from .limits import BodyLimit
+from .limits import BodyLimit, Heavy
 from .manager import Busy, RunManager
 from .users import ROLES, Directory, User, UsersError
 
@@ -42,7 +49,8 @@ BEARER = HTTPBearer(auto_error=False)
 
 
 CATALOG_MAX_ROWS = 100_000      # rows a catalog answer holds at most (``truncated`` says when more matched)
-CATALOG_TIMEOUT_S = 30.0        # a catalog query is stopped past this
+CATALOG_MAX_OFFSET = 10_000_000  # the Runs page's paging: beyond any store's count of runs
+CONTROL_THREADS = 2             # abort's own: never behind a user's request in the shared pool
 SORTABLE = tuple(RUN_SCHEMA.names)   # the runs view's columns: what the Runs page sorts on
 
 
@@ -86,12 +94,19 @@ class Created(BaseModel):
 
 
 def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None,
-               failed_sign_ins: int = FAILURES_ALLOWED) -> FastAPI:
+               failed_sign_ins: int = FAILURES_ALLOWED, api_docs: bool = False) -> FastAPI:
     """``users``: who a token is (a bare string: the one service token, an admin); ``warnings``:
     said in /health (plain HTTP beyond loopback); ``failed_sign_ins`` a minute from one address
-    before it gets 429."""
+    before its wrong tokens get 429 (a right one never does); ``api_docs``: /docs, /redoc and
+    /openapi.json served (off by default: only /health and the page answer without a token)."""
     directory = Directory(None, users) if isinstance(users, str) else users
     guard, audit = SignInGuard(failed_sign_ins), AuditLog(manager.data_dir / "audit.jsonl")
+    limits = PoolLimits.from_store(manager.config.store)
+    queries = QueryPool(limits)
+    query_threads = ThreadPoolExecutor(limits.workers, thread_name_prefix="catalog")   # each waits on its worker
+    control = ThreadPoolExecutor(CONTROL_THREADS, thread_name_prefix="control")
+    heavy = Heavy(limits.workers, limits.per_user)
+    damaged: dict[str, list[str]] = {"runs": []}   # the catalog's last word on runs it left out (/health)
 
     async def signed_in(request: Request,
                         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)]) -> User | None:
@@ -102,12 +117,13 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         if role == OPEN:
             return None
         address = request.client.host if request.client else "unknown"
-        wait = guard.blocked_for_s(address)
-        if wait > 0:
-            raise HTTPException(429, f"too many failed sign-ins from {address}: try again in {wait:.0f} s",
-                                headers={"Retry-After": str(int(wait) + 1)})
+        # a right token is always taken: the lockout slows a guesser, never a user (nor their abort)
         user = directory.who(credentials.credentials) if credentials is not None else None
         if user is None:
+            wait = guard.blocked_for_s(address)
+            if wait > 0:
+                raise HTTPException(429, f"too many failed sign-ins from {address}: try again in {wait:.0f} s",
+                                    headers={"Retry-After": str(int(wait) + 1)})
             if credentials is not None:   # a token that is no one's: a failed sign-in (none at all is not one)
                 guard.failed(address)
             raise HTTPException(status.HTTP_401_UNAUTHORIZED, "missing or wrong bearer token",
@@ -125,11 +141,16 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         if stopped is not None:
             print(f"rig-daq serve: run {stopped['id']} stopped safely: {stopped.get('outcome')}", flush=True)
         await asyncio.to_thread(manager.close)
+        queries.close()
+        query_threads.shutdown(wait=False, cancel_futures=True)
+        control.shutdown(wait=False, cancel_futures=True)
 
-    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)],
+    docs = {} if api_docs else {"docs_url": None, "redoc_url": None, "openapi_url": None}
+    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)], **docs,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
                               "<token>`; what each role may call is README's table (rig_daq.service.access).")
+    app.state.queries = queries   # the query workers: closed with the app (a test's server without a lifespan too)
     app.add_middleware(BodyLimit)
     app.add_middleware(Audited, audit=audit)
     app.add_middleware(SecurityHeaders)
@@ -144,7 +165,10 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     @app.get("/health")
     async def health() -> dict[str, Any]:
         store = None if manager.store is None else {"not_published": len(manager.sync_problems)}   # no paths: no token
-        return {"status": "ok", "version": __version__, "store": store, "warnings": list(warnings or [])}
+        left_out = [f"{len(damaged['runs'])} stored runs are left out of queries: a file of theirs is damaged (the "
+                    "answers' warnings name them)"] if damaged["runs"] else []
+        said = list(warnings or []) + left_out
+        return {"status": "ok", "version": __version__, "store": store, "warnings": said}
 
     @app.get("/whoami")
     async def whoami(request: Request) -> dict[str, Any]:
@@ -210,8 +234,10 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         return clean(meta)
 
     @app.post("/runs/{run_id}/abort", responses={404: {"description": "no such run"}})
-    def abort(run_id: str, request: Request) -> dict[str, Any]:
-        meta = manager.abort(run_id, by=request.state.user)
+    async def abort(run_id: str, request: Request) -> dict[str, Any]:
+        """A safe stop, on threads of its own: never behind a query, an export or a report."""
+        meta = await asyncio.get_running_loop().run_in_executor(control, lambda: manager.abort(
+            run_id, by=request.state.user))
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
         return clean(meta)
@@ -241,18 +267,20 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     @app.get("/runs/{run_id}/export", responses={404: {"description": "no such run"},
                                                  409: {"description": "the run is still running"},
                                                  422: {"description": "a file of the run folder is missing"}})
-    def export_run(run_id: str, format: Annotated[Literal[FORMAT_NAMES], Query(description=(  # noqa: A002
+    def export_run(run_id: str, request: Request, format: Annotated[Literal[FORMAT_NAMES], Query(description=(  # noqa: A002
             "mdf4 (ASAM MDF 4.10), csv-zip (the folder as one zip) or parquet (a zip of one Parquet file a "
             "stream)"))], images: bool = True) -> FileResponse:
         """A finished run for another tool, as `rig-daq export` makes it."""
-        return made_for_download(manager.folder(run_id), run_id, format, images)
+        with heavy.enter(request.state.user.name, "export"):
+            return made_for_download(manager.folder(run_id), run_id, format, images)
 
     @app.get("/runs/{run_id}/report", responses={404: {"description": "no such run"},
                                                  409: {"description": "the run is still running"},
                                                  422: {"description": "a file of the run folder is missing"}})
-    def report(run_id: str) -> FileResponse:
+    def report(run_id: str, request: Request) -> FileResponse:
         """The test report (PDF) of a finished run, as `rig-daq report` makes it."""
-        return made_for_download(manager.folder(run_id), run_id, "report")
+        with heavy.enter(request.state.user.name, "report"):
+            return made_for_download(manager.folder(run_id), run_id, "report")
 
     @app.get("/runs/{run_id}/stream", responses={404: {"description": "no such run"}})
     async def stream(run_id: str, request: Request,
@@ -312,11 +340,12 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
 
     @app.get("/catalog/runs", responses={422: {"description": "a bad filter"},
                                                            503: {"description": "the store cannot be read"}})
-    def catalog_runs(rig: str | None = None, wheel: str | None = None, braking_power_w: float | None = None,
-                     outcome: str | None = None, source: str | None = None, since: str | None = None,
+    async def catalog_runs(request: Request, rig: str | None = None, wheel: str | None = None,
+                     braking_power_w: float | None = None, outcome: str | None = None, source: str | None = None,
+                     since: str | None = None,
                      until: str | None = None, drills: bool | None = None,
                      order_by: Annotated[Literal[SORTABLE], Query(description="the column sorted on")] = "started_utc",
-                     desc: bool = True, offset: Annotated[int, Query(ge=0)] = 0,
+                     desc: bool = True, offset: Annotated[int, Query(ge=0, le=CATALOG_MAX_OFFSET)] = 0,
                      limit: Annotated[int, Query(ge=1, le=CATALOG_MAX_ROWS)] = 1000) -> dict[str, Any]:
         """Every stored run (this rig's data folder and the lab's store), filtered, sorted (newest first
         by default) and paged: ``total`` is how many matched."""
@@ -327,28 +356,31 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             raise HTTPException(422, str(exc)) from None
         sql = (f"SELECT * EXCLUDE (folder), count(*) OVER () AS total FROM runs {where} "
                f"ORDER BY {order_by} {'DESC' if desc else 'ASC'} NULLS LAST, run_id LIMIT {limit} OFFSET {offset}")
-        answer = _catalog(sql, params, limit)
+        user = request.state.user.name
+        answer = await _catalog(user, sql, params, limit)
         at = answer["columns"].index("total")
-        answer["total"] = answer["rows"][0][at] if answer["rows"] else _count(where, params)
+        answer["total"] = answer["rows"][0][at] if answer["rows"] else await _count(user, where, params)
         answer["columns"].pop(at)
         for row in answer["rows"]:
             row.pop(at)
         answer["offset"] = offset
         return answer
 
-    def _count(where: str, params: list[Any]) -> int:
-        return _catalog(f"SELECT count(*) FROM runs {where}", params, 1)["rows"][0][0]
+    async def _count(user: str, where: str, params: list[Any]) -> int:
+        return (await _catalog(user, f"SELECT count(*) FROM runs {where}", params, 1))["rows"][0][0]
 
     @app.get("/compare", responses={422: {"description": "a bad channel or run id"},
                                     503: {"description": "the store cannot be read"}})
-    def compare_runs(ids: Annotated[str, Query(description=f"ID1,ID2,… (RIG/ID where two rigs share an id), at "
-                                                             f"most {MAX_COMPARED}")],
+    def compare_runs(request: Request,
+                     ids: Annotated[str, Query(description=f"ID1,ID2,… (RIG/ID where two rigs share an id), at "
+                                                           f"most {MAX_COMPARED}")],
                      channel: Annotated[Literal[tuple(CHANNELS)], Query()] = "shoe_c",
                      points: Annotated[int, Query(ge=2, le=MAX_POINTS)] = 2000) -> dict[str, Any]:
         """One channel of each stored run on one grid of time since brake-on, with limits, the model's
         curve and the key figures; ``missing`` names the ids the store does not have."""
         try:
-            return clean(compare(manager.catalog_roots(), ids, channel, points))
+            with heavy.enter(request.state.user.name, "comparison"):
+                return clean(compare(manager.catalog_roots(), ids, channel, points))
         except QueryError as exc:
             raise HTTPException(422, str(exc)) from None
         except StoreError as exc:
@@ -356,20 +388,34 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
 
     @app.post("/catalog/sql", responses={400: {"description": "not one SELECT, or refused"},
                                                             503: {"description": "the store cannot be read"}})
-    def catalog_sql(body: SqlRequest) -> dict[str, Any]:
+    async def catalog_sql(body: SqlRequest, request: Request) -> dict[str, Any]:
         """One read-only SELECT over the views runs, plc, thermocouples, loadcell, thermal and events.
-        Only the stores are readable; at most CATALOG_MAX_ROWS rows and CATALOG_TIMEOUT_S seconds."""
-        return _catalog(body.sql, [], CATALOG_MAX_ROWS)
+        Only the stores' data files are readable; each query in a worker process bounded by [store]
+        (memory, threads, time, the answer's size), a few at once (429 past them)."""
+        return await _catalog(request.state.user.name, body.sql, [], CATALOG_MAX_ROWS)
 
-    def _catalog(sql: str, params: list[Any], max_rows: int) -> dict[str, Any]:
+    async def _catalog(user: str, sql: str, params: list[Any], max_rows: int) -> dict[str, Any]:
+        loop = asyncio.get_running_loop()
         try:
-            with Catalog(manager.catalog_roots()) as catalog:
-                result = catalog.query(sql, params, max_rows=max_rows, timeout_s=CATALOG_TIMEOUT_S)
+            result = await loop.run_in_executor(query_threads, lambda: queries.query(
+                user, manager.catalog_roots(), sql, params, max_rows=max_rows))
+        except QueriesBusy as exc:
+            raise HTTPException(429, str(exc), headers={"Retry-After": str(exc.retry_after_s)}) from None
+        except AnswerTooLarge as exc:
+            raise HTTPException(422, _no_paths(str(exc))) from None
         except QueryError as exc:
-            raise HTTPException(400, str(exc)) from None
+            raise HTTPException(400, _no_paths(str(exc))) from None
         except StoreError as exc:
-            raise HTTPException(503, str(exc)) from None
-        return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated}
+            raise HTTPException(503, _no_paths(str(exc))) from None
+        damaged["runs"] = result.warnings
+        return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated,
+                "warnings": result.warnings}
+
+    def _no_paths(text: str) -> str:
+        """A message without the server's own folders (the stores' paths become their names)."""
+        for root in manager.catalog_roots():
+            text = text.replace(str(root.resolve()), f"<{root.name}>").replace(str(root), f"<{root.name}>")
+        return text
 
     @app.get("/protocol")
     async def protocol() -> dict[str, Any]:

@@ -25,6 +25,7 @@ from .worker import RemoteTest, Worker, WorkerGone
 READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
             "tyre_max_c", "rim_c")
 UNITS = {key: units()[key] for key in READINGS}
+MAX_NAME_BYTES = 255   # the longest file name Linux and Windows allow: a longer run id is no run
 
 
 class Busy(RuntimeError):
@@ -212,14 +213,19 @@ class RunManager:
     def folder(self, run_id: str) -> Path | None:
         """The folder of run ``run_id``: in this rig's data folder, else in the lab's store
         (STORE/rig=<name>/<id>; ``RIG/ID`` names the rig where two have the same id). None if neither has it."""
-        if not run_id or run_id.startswith(".") or any(c in run_id for c in "*?[]\\") or run_id.count("/") > 1:
+        if not run_id or run_id.startswith(".") or any(c in run_id for c in "*?[]\\\0") or run_id.count("/") > 1:
             return None
         rig, _, name = run_id.rpartition("/")
-        if not rig and (self.data_dir / name).is_dir():
-            return self.data_dir / name
-        if self.store is None or not name or name.startswith(".") or rig.startswith("."):
+        if len(name.encode("utf-8", "replace")) > MAX_NAME_BYTES or len(rig) > MAX_NAME_BYTES:
+            return None   # no file system has such a name: no such run (not the OS's "File name too long")
+        try:
+            if not rig and (self.data_dir / name).is_dir():
+                return self.data_dir / name
+            if self.store is None or not name or name.startswith(".") or rig.startswith("."):
+                return None
+            found = sorted(p for p in self.store.glob(f"rig={rig or '*'}/{name}") if p.is_dir())
+        except (OSError, ValueError):   # a name the file system refuses (a lone surrogate, …): no such run
             return None
-        found = sorted(p for p in self.store.glob(f"rig={rig or '*'}/{name}") if p.is_dir())
         return found[0] if found else None
 
     def run(self, run_id: str) -> dict[str, Any] | None:
@@ -242,8 +248,11 @@ class RunManager:
         if self.run(run_id) is None:
             return None
         folder = self.folder(run_id).resolve()
-        path = (folder / name).resolve()
-        if folder not in path.parents or not path.is_file():
+        try:
+            path = (folder / name).resolve()
+            if folder not in path.parents or not path.is_file():
+                return None
+        except (OSError, ValueError):   # too long a name, a NUL: not a file of the run
             return None
         return path
 
@@ -253,7 +262,8 @@ class RunManager:
             return None
         folder = self.folder(run_id)
         return [{"name": p.relative_to(folder).as_posix(), "bytes": p.stat().st_size}
-                for p in sorted(folder.rglob("*")) if p.is_file() and p.name not in (LOCK, RESERVE)]
+                for p in sorted(folder.rglob("*"))
+                if p.is_file() and not p.is_symlink() and p.name not in (LOCK, RESERVE)]
 
     def series(self, run_id: str, points: int) -> dict[str, Any] | None:
         """A run's plot series from its files, thinned to ``points`` (a finished run's is kept)."""

@@ -98,6 +98,7 @@ class Catalog:
         readable = [str(f / name) for f in self._folders for name in (RUN_ROW, *map(twin_name, FILES))
                     if (f / name).is_file()]
         try:
+            self.con.execute("SET enable_progress_bar = false")   # a service's stderr is its log
             self.con.execute("SET allowed_paths = ?", [readable])
             self.con.execute("SET allowed_directories = ?", [[]])
             if limits.memory_mb is not None:
@@ -217,10 +218,14 @@ class Catalog:
             except duckdb.Error as exc:
                 box["error"] = exc
 
-        worker = threading.Thread(target=work, name="catalog-query", daemon=True)
-        worker.start()
-        worker.join(timeout_s)
-        if worker.is_alive():
+        if timeout_s is None:   # bounded from outside (rig_daq.store.query_pool): no thread of its own
+            work()
+            worker = None
+        else:
+            worker = threading.Thread(target=work, name="catalog-query", daemon=True)
+            worker.start()
+            worker.join(timeout_s)
+        if worker is not None and worker.is_alive():
             self.con.interrupt()
             worker.join(5.0)
             raise QueryError(f"the query ran past {timeout_s:g} s and was stopped")

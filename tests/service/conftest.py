@@ -8,6 +8,7 @@ import pytest
 import uvicorn
 
 from rig_daq.config import RigConfig
+from rig_daq.service.access import proxy_options
 from rig_daq.service.app import create_app
 from rig_daq.service.manager import RunManager
 from tests.conftest import free_port
@@ -20,8 +21,10 @@ class LiveServer:
         self.manager = RunManager(config or RigConfig(), data_dir, sim=True, speed=speed)
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        config = uvicorn.Config(create_app(self.manager, users or TOKEN, **app), host="127.0.0.1", port=self.port,
-                                log_level="warning", lifespan="off")
+        proxies = (config or RigConfig()).service.proxies
+        self.app = create_app(self.manager, users or TOKEN, **app)
+        config = uvicorn.Config(self.app, host="127.0.0.1", port=self.port,
+                                log_level="warning", lifespan="off", **proxy_options(proxies))
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
@@ -42,6 +45,7 @@ class LiveServer:
         self.server.should_exit = True
         self.thread.join(timeout=20)
         self.manager.close()
+        self.app.state.queries.close()
 
     def client(self, token=TOKEN):
         headers = {"Authorization": f"Bearer {token}"} if token else {}

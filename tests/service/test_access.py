@@ -131,9 +131,17 @@ def test_failed_sign_ins_are_slowed_per_address(tmp_path):
         with server.client(token="wrong") as wrong:
             answers = [wrong.get("/rig").status_code for _ in range(11)]
         assert answers[:10] == [401] * 10 and answers[10] == 429
-        with server.client() as right:                              # the right token too, from that address
-            blocked = right.get("/rig")
+        with server.client(token="another-guess") as wrong:          # every wrong token from that address
+            blocked = wrong.get("/rig")
         assert blocked.status_code == 429 and int(blocked.headers["Retry-After"]) > 50
+        with server.client() as right:                              # the right one, from the same address:
+            assert right.get("/rig").status_code == 200              # a valid user is never locked out
+            run_id = right.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 4,
+                                               "braking_h": 4}).json()["id"]
+            abort = right.post(f"/runs/{run_id}/abort")              # nor their abort
+            assert abort.status_code == 200 and abort.json()["abort_requested"] is True
+            server.manager.wait(120)
+            assert right.get(f"/runs/{run_id}").json()["outcome"] == "aborted"
         with server.client(token=None) as anonymous:
             assert anonymous.get("/health").status_code == 200        # the open endpoints stay open
 

@@ -126,11 +126,13 @@ def test_a_live_stream_refuses_as_every_endpoint_does(api, live):
                           ("points=many", "valid integer"), ("since=later", "'start' or 'now'")):
         response = api.get(f"/runs/{run_id}/stream?{query}")
         assert response.status_code == 422 and detail in response.text, (query, response.text)
-    with live.client(token="wrong") as intruder:   # ten failed sign-ins: the address is held off, even
-        for _ in range(10):                         # with a good token
+    with live.client(token="wrong") as intruder:   # ten failed sign-ins: the address's wrong tokens are held
+        for _ in range(10):                         # off, as every endpoint holds them; a good token is not
             assert intruder.get("/rig").status_code == 401
-    response = api.get(f"/runs/{run_id}/stream")
-    assert response.status_code == 429 and "too many failed sign-ins" in response.json()["detail"]
+        response = intruder.get(f"/runs/{run_id}/stream")
+        assert response.status_code == 429 and "too many failed sign-ins" in response.json()["detail"]
+    with api.stream("GET", f"/runs/{run_id}/stream") as response:
+        assert response.status_code == 200
 
 
 def test_serve_refuses_to_start_without_a_token(tmp_path):
@@ -237,7 +239,10 @@ def test_drills_need_the_simulator_and_descriptions_read_the_protocol(tmp_path, 
     lab = RunManager(RigConfig(), tmp_path / "lab", sim=False)
     with pytest.raises(RequestError, match="fault drills need the simulator"):
         lab.start(TestRequest("dual-steel", 2500, 0.1, 0.1), ["plc-drop@braking+1m"])
-    schema = api.get("/openapi.json").json()["components"]["schemas"]["RunRequest"]["properties"]
+    from rig_daq.service.app import create_app
+
+    assert api.get("/openapi.json").status_code == 404 and api.get("/docs").status_code == 404   # off by default
+    schema = create_app(lab, "t" * 16, api_docs=True).openapi()["components"]["schemas"]["RunRequest"]["properties"]
     assert "the protocol's is 300" in schema["brake_limit_c"]["description"]
     assert "the protocol's is 80" in schema["tyre_limit_c"]["description"]
     assert "≤ 4000 W" in schema["braking_power_w"]["description"]

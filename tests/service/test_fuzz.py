@@ -14,7 +14,7 @@ def test_no_server_errors_on_any_operation(tmp_path):
     # real time: a run the fuzzer starts mostly sleeps instead of competing for the CPU
     # the fuzzer sends a wrong token with every case on purpose: no slowing of failed sign-ins here
     # (tests/service/test_access.py fires it)
-    with LiveServer(tmp_path / "runs", speed=1.0, failed_sign_ins=10**9) as server:
+    with LiveServer(tmp_path / "runs", speed=1.0, failed_sign_ins=10**9, api_docs=True) as server:
         schema = schemathesis.openapi.from_url(f"{server.url}/openapi.json")
         operations = [result.ok() for result in schema.get_all_operations()]
         assert len(operations) >= 7

@@ -89,13 +89,18 @@ def test_a_token_is_required(served):
 
 
 def test_a_row_cap_and_a_time_limit(served, monkeypatch):
-    client, *_ = served
+    import dataclasses
+
+    client, server, *_ = served
     import rig_daq.service.app as app
 
     monkeypatch.setattr(app, "CATALOG_MAX_ROWS", 1000)
     capped = sql(client, "SELECT range AS n FROM range(5000)").json()
+    assert "rows" in capped, capped
     assert len(capped["rows"]) == 1000 and capped["truncated"] is True
-    monkeypatch.setattr(app, "CATALOG_TIMEOUT_S", 1.0)
+    pool = server.app.state.queries   # [store] query_timeout_s, as the service was given it
+    monkeypatch.setattr(pool, "limits", dataclasses.replace(pool.limits, timeout_s=1.0))
     slow = sql(client, "SELECT sum(a.range * b.range) FROM range(200000) a, range(200000) b")
     assert slow.status_code == 400 and "past 1 s" in slow.json()["detail"]
-    assert sql(client, "SELECT 42 AS answer").json()["rows"] == [[42]]   # the service goes on
+    after = sql(client, "SELECT 42 AS answer").json()
+    assert after.get("rows") == [[42]], after   # the service goes on

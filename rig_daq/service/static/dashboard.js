@@ -26,7 +26,15 @@ class AuthError extends Error {}
 // -- the server -------------------------------------------------------------------------------
 async function api(path, options = {}) {
   const headers = { ...(options.headers || {}), Authorization: `Bearer ${token}` };
-  const response = await fetch(path, { ...options, headers });
+  let response = await fetch(path, { ...options, headers });
+  // the service's heavy reads are a few at once (429, Retry-After of seconds): asked again, a few times;
+  // a sign-in lockout's minute is not waited out here
+  for (let tries = 0; tries < 5 && response.status === 429; tries++) {
+    const wait = Number(response.headers.get("retry-after")) || 1;
+    if (wait > 5) break;
+    await new Promise((done) => setTimeout(done, wait * 1000));
+    response = await fetch(path, { ...options, headers });
+  }
   if (response.status === 401) {
     showLogin("The token was refused: it is wrong, or the service now has another one. Paste the current token.");
     throw new AuthError("401");
