@@ -27,6 +27,7 @@ RIG_MAX_BRAKING_POWER_W = 4000.0
 # however good the reason, a limit is never raised past these: brake fade and rubber fatigue (spec §5)
 BRAKE_LIMIT_CEILING_C = 400.0
 TYRE_LIMIT_CEILING_C = 120.0
+ANSWER_COPIES = 16     # a query's memory over its answer's bound (512 MB over 32 MB held; 256 MB crashed its worker)
 MIN_TOKEN_CHARS = 16   # a service token shorter than this is guessed in hours at the sign-in's pace
 
 
@@ -155,12 +156,18 @@ class StoreConfig:
 
     root: str = ""                           # "" : none (the data folder is still queryable as a store)
     # what one catalog query of the service's users may take (rig_daq.store.query_pool): the rig PC keeps the rest
-    query_memory_mb: int = setting(512, 64, 8192, "MB")     # memory, beyond the query worker's own libraries
+    query_memory_mb: int = setting(512, 256, 8192, "MB")    # memory, beyond the query worker's own libraries
     query_threads: int = setting(1, 1, 8)                   # DuckDB's threads for one query
     query_timeout_s: float = setting(30.0, 1.0, 600.0, "s")
     query_answer_mb: float = setting(32.0, 1.0, 512.0, "MB")  # an answer's size as JSON, at most
     query_workers: int = setting(2, 1, 8)                   # queries at once, in all (each in a process of its own)
     queries_per_user: int = setting(2, 1, 8)                # at once, per signed-in user
+
+    def check(self, where: str) -> None:
+        if self.query_memory_mb < ANSWER_COPIES * self.query_answer_mb:
+            raise ConfigError(f"[{where}].query_memory_mb = {self.query_memory_mb} MB: must be at least "
+                              f"{ANSWER_COPIES} × query_answer_mb ({ANSWER_COPIES * self.query_answer_mb:g} MB): an "
+                              "answer is held several times over while it is made")
 
     @property
     def path(self) -> Path | None:

@@ -1,0 +1,126 @@
+"""A signed-in user as a hostile one: a query that asks for the machine's memory, many heavy queries
+at once while an operator aborts, a forged X-Forwarded-For, a query of the data folder's other files,
+run ids and bodies that once gave 500. The rig and its abort never wait; nothing leaks a path."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import threading
+import time
+
+import pytest
+
+from rig_daq.config import RigConfig, StoreConfig
+from rig_daq.service.users import Directory, UsersFile
+
+from .conftest import TOKEN, LiveServer
+
+
+@pytest.fixture
+def hostile(tmp_path):
+    """A service with an operator and a viewer, and a small query bound (2 at once, 1 a user; 512 MB each)."""
+    users = UsersFile(tmp_path / "users.json")
+    tokens = {role: users.add(f"{role}1", role) for role in ("viewer", "operator")}
+    store = dataclasses.replace(StoreConfig(), query_workers=2, queries_per_user=1, query_timeout_s=20.0)
+    config = dataclasses.replace(RigConfig(), store=store)
+    with LiveServer(tmp_path / "runs", speed=2000.0, config=config, users=Directory(users.path, TOKEN)) as server:
+        yield server, tokens
+
+
+def test_a_query_asking_for_the_machines_memory_is_stopped_and_the_service_goes_on(hostile):
+    server, tokens = hostile
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with server.client(tokens["viewer"]) as viewer:
+        big = viewer.post("/catalog/sql", json={"sql": "SELECT repeat('x', 1000000) FROM range(100000)"})
+        assert big.status_code in (400, 422), big.text
+        assert "memory" in big.json()["detail"].lower() or "MB" in big.json()["detail"]
+        wide = viewer.post("/catalog/sql", json={"sql": "SELECT repeat('x', 500) FROM range(100000)"})
+        assert wide.status_code == 422 and "page it with LIMIT and OFFSET" in wide.json()["detail"], wide.text
+        assert viewer.post("/catalog/sql", json={"sql": "SELECT 42"}).json()["rows"] == [[42]]
+        spill = viewer.post("/catalog/sql", json={"sql": "SELECT current_setting('temp_directory')"}).json()
+        assert "rig-daq-queries-" in spill["rows"][0][0]                        # set, not .tmp/ in the cwd
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 200, f"the service grew {grown_mb:.0f} MB"               # the query's memory was elsewhere
+
+
+def test_heavy_queries_never_hold_up_an_abort(hostile):
+    server, tokens = hostile
+    heavy = "SELECT sum(a.range * b.range) FROM range(30000) a, range(30000) b"
+    with server.client(tokens["operator"]) as operator:
+        run_id = operator.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 4,
+                                              "braking_h": 4}).json()["id"]
+        statuses: list[int] = []
+
+        def flood() -> None:
+            with server.client(tokens["viewer"]) as viewer:
+                for _ in range(2):
+                    statuses.append(viewer.post("/catalog/sql", json={"sql": heavy}).status_code)
+
+        floods = [threading.Thread(target=flood) for _ in range(45)]   # as the probe: 45–50 at once
+        for t in floods:
+            t.start()
+        pool, end = server.app.state.queries, time.monotonic() + 30
+        while sum(pool._running.values()) < 1 and time.monotonic() < end:   # the flood under way
+            time.sleep(0.01)
+        assert sum(pool._running.values()) == 1   # one viewer: one query at once
+        started = time.monotonic()
+        abort = operator.post(f"/runs/{run_id}/abort")
+        abort_s = time.monotonic() - started
+        rig = operator.get("/rig")
+        for t in floods:
+            t.join()
+    assert abort.status_code == 200 and abort.json()["abort_requested"] is True
+    assert abort_s < 2.0, f"abort took {abort_s:.1f} s behind the queries"
+    assert rig.status_code == 200
+    assert 429 in statuses and set(statuses) <= {200, 400, 429}, statuses    # past the bound: refused, not queued
+    server.manager.wait(120)
+
+
+def test_a_forged_forwarded_for_is_not_believed(hostile):
+    server, _ = hostile
+    for n in range(10):   # a guesser naming a new address each time is still held off by its own
+        with server.client(token="guess") as guesser:
+            guesser.get("/rig", headers={"X-Forwarded-For": f"203.0.113.{n}"})
+    with server.client(token="guess") as guesser:
+        assert guesser.get("/rig", headers={"X-Forwarded-For": "203.0.113.99"}).status_code == 429
+    audit = server.manager.data_dir / "audit.jsonl"
+    with server.client() as admin:
+        admin.post("/runs/no-such-run/abort", headers={"X-Forwarded-For": "198.51.100.7"})
+    end = time.monotonic() + 10   # the audit line is written as the answer goes out: waited for
+    while not (audit.exists() and "/abort" in audit.read_text()) and time.monotonic() < end:
+        time.sleep(0.01)
+    lines = [json.loads(line) for line in audit.read_text().splitlines()]
+    assert lines[-1]["endpoint"].endswith("/abort") and lines[-1]["address"] == "127.0.0.1"
+
+
+def test_sql_reads_the_stores_data_files_only(hostile):
+    server, tokens = hostile
+    data = server.manager.data_dir
+    data.mkdir(parents=True, exist_ok=True)
+    (data / "audit.jsonl").write_text('{"user": "someone"}\n')
+    with server.client(tokens["viewer"]) as viewer:
+        for sql in (f"SELECT * FROM read_text('{data}/audit.jsonl')", f"SELECT * FROM glob('{data}/*')",
+                    f"SELECT * FROM read_json_auto('{data}/audit.jsonl')", "SELECT * FROM read_text('/etc/passwd')"):
+            answer = viewer.post("/catalog/sql", json={"sql": sql})
+            assert answer.status_code == 400, (sql, answer.text)
+            assert "someone" not in answer.text
+
+
+def test_inputs_that_once_gave_500(hostile):
+    server, tokens = hostile
+    with server.client(tokens["viewer"]) as viewer:
+        long = "r" * 300
+        for path in (f"/runs/{long}", f"/runs/{long}/export?format=csv-zip", f"/runs/{long}/files",
+                     f"/runs/{long}/files/plc.csv", f"/runs/{long}/series", f"/runs/x/files/{'f' * 300}"):
+            assert viewer.get(path).status_code == 404, path
+        huge = viewer.get("/catalog/runs", params={"offset": 10**19})
+        assert huge.status_code == 422 and str(server.manager.data_dir) not in huge.text
+    with server.client(tokens["operator"]) as operator:
+        surrogate = operator.post("/runs", content=b'{"wheel": "\\ud800", "braking_power_w": 2500}',
+                                  headers={"Content-Type": "application/json"})
+        assert surrogate.status_code == 422, surrogate.text
+        bad = operator.post("/catalog/sql", json={"sql": "SELECT * FROM no_such_view"})
+        assert bad.status_code == 400 and str(server.manager.data_dir) not in bad.text
