@@ -31,7 +31,7 @@ from _timing import machine, percentile, wait_for_health
 
 from plc_sim.harness import free_port
 
-TOKEN = "bench-token"
+TOKEN = "bench-token-0123456789"
 
 
 def subscriber(url: str, run_id: str, counts: dict, done: threading.Event, delay_s: float, query: str) -> None:

@@ -26,7 +26,7 @@ from rig_daq.runfolder import RUN_JSON, write_json
 from rig_daq.schema import FILES
 from rig_daq.store import write_twins
 
-TOKEN = "bench-token"
+TOKEN = "bench-token-0123456789"
 
 
 def clones(run: Path, data: Path, n: int) -> list[str]:

@@ -26,7 +26,7 @@ from _timing import machine, until, wait_for_health
 
 from plc_sim.harness import free_port
 
-TOKEN = "bench-token"
+TOKEN = "bench-token-0123456789"
 
 
 def rss_mb(pid: int) -> float:

@@ -97,6 +97,15 @@ class RigLimits:
     driving_power_w: Range = Range(0.0, 30000.0, "W")    # 30 kW SINAMICS G120 motor
     axle_force_n: Range = Range(0.0, 25000.0, "N")       # hydraulic cylinder and frame
 
+    def check(self, where: str) -> None:
+        """The rated values are hard bounds: a range may be narrowed in rig.toml, never widened past them."""
+        rated = RigLimits()
+        for name in ("speed_kmh", "driving_power_w", "axle_force_n"):
+            given, most = getattr(self, name), getattr(rated, name)
+            if given.low < most.low or given.high > most.high:
+                raise ConfigError(f"[{where}].{name} = [{given.low:g}, {given.high:g}] {most.unit}: must lie within "
+                                  f"the rig's rated [{most.low:g}, {most.high:g}] {most.unit} (narrow it, never widen)")
+
 
 @dataclass(frozen=True)
 class PlcConfig:
@@ -107,7 +116,7 @@ class PlcConfig:
     rack: int = setting(0, 0, 7)
     slot: int = setting(1, 0, 31)
     connect_timeout_s: float = positive(2.0, "s", 60.0)
-    read_timeout_s: float = positive(1.0, "s", 10.0)       # under the PLC monitor's hold (spec §2 watchdog: 2 s)
+    read_timeout_s: float = positive(1.0, "s", 1.5)        # well under the PLC's heartbeat watchdog (spec §2: 2 s)
     reconnect_attempts: int = setting(3, 0, 100)
     reconnect_delay_s: float = positive(0.5, "s", 60.0)
     reconnect_backoff: float = setting(2.0, 1.0, 10.0)
@@ -133,6 +142,25 @@ class LoadCellConfig:
     timeout_s: float = positive(1.0, "s", 10.0)
 
 
+THERMOCOUPLE_NAMES = ("beam", "shoe", "bolt")   # the rig's junctions (rig_daq.schema names their columns)
+CANMOD_CONNECTORS = ("TL", "TR", "BL", "BR")    # the CANmod.temp's connectors: top-left … bottom-right
+CAN_EXTENDED_ID_MAX = 0x1FFFFFFF
+
+
+def check_channels(key: str, channels: dict[str, Any], allowed: tuple[str, ...] | None) -> None:
+    """Each of the rig's thermocouples on a channel of its own (``allowed``: the only channel names)."""
+    unknown = sorted(set(channels) - set(THERMOCOUPLE_NAMES))
+    if unknown:
+        raise ConfigError(f"{key}: unknown thermocouple(s) {', '.join(unknown)}; the rig's are "
+                          f"{', '.join(THERMOCOUPLE_NAMES)}")
+    for name, channel in channels.items():
+        if not isinstance(channel, str) or not channel or (allowed is not None and channel not in allowed):
+            words = f"one of {', '.join(allowed)}" if allowed is not None else "a channel name"
+            raise ConfigError(f"{key}.{name} = {channel!r}: must be {words}")
+    if len(set(channels.values())) != len(channels):
+        raise ConfigError(f"{key}: two thermocouples on one channel ({channels})")
+
+
 @dataclass(frozen=True)
 class CanThermocoupleConfig:
     """CSS Electronics CANmod.temp on a CAN bus: which connector (TL, TR, BL, BR) is which thermocouple,
@@ -147,6 +175,13 @@ class CanThermocoupleConfig:
     frame_timeout_s: float = positive(1.0, "s", 10.0)
     options: dict[str, Any] = field(default_factory=dict)   # extra python-can Bus arguments (host, port…)
 
+    def check(self, where: str) -> None:
+        check_channels(f"[{where}].channels", self.channels, CANMOD_CONNECTORS)
+        for name, frame_id in self.frame_ids.items():
+            if isinstance(frame_id, bool) or not isinstance(frame_id, int) or not 0 <= frame_id <= CAN_EXTENDED_ID_MAX:
+                raise ConfigError(f"[{where}].frame_ids.{name} = {frame_id!r}: must be a CAN identifier, 0 to "
+                                  f"0x7FF (11 bits) or to 0x{CAN_EXTENDED_ID_MAX:X} (29 bits)")
+
 
 @dataclass(frozen=True)
 class NiThermocoupleConfig:
@@ -155,6 +190,9 @@ class NiThermocoupleConfig:
     channels: dict[str, str] = field(default_factory=lambda: {
         "beam": "SC1Mod1/ai0", "shoe": "SC1Mod1/ai1", "bolt": "SC1Mod1/ai2"})
     cold_junction_channel: str = "SC1Mod1/_cjTemp"   # the SCXI-1303's sensor, read as a channel of its own
+
+    def check(self, where: str) -> None:
+        check_channels(f"[{where}].channels", self.channels, None)
 
 
 @dataclass(frozen=True)

@@ -115,7 +115,7 @@ def test_stopping_the_service_stops_the_test_safely(tmp_path):
     assert f"run {run_id} stopped safely: aborted" in out
 
 
-TOKEN = "stop-token"
+TOKEN = "stop-token-0123456789"
 
 
 def _serve(tmp_path, stdout):

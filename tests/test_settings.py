@@ -125,3 +125,38 @@ def test_the_example_documents_every_key_of_every_section():
         for key in dataclasses.fields(section.type if isinstance(section.type, type) else type(
                 getattr(RigConfig(), section.name))):
             assert re.search(rf"^#? ?{key.name} =", body.group(1), re.M), f"[{section.name}].{key.name} undocumented"
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[limits]\ndriving_power_w = [0, 1e9]\n", "driving_power_w = [0, 1e+09] W: must lie within the rig's rated"),
+    ("[limits]\nspeed_kmh = [0, 1e6]\n", "[limits].speed_kmh = [0, 1e+06] km/h: must lie within"),
+    ("[limits]\naxle_force_n = [0, 1e9]\n", "[limits].axle_force_n = [0, 1e+09] N: must lie within"),
+    ("[can_thermocouples]\nchannels = {beam = 5, shoe = \"ZZ\"}\n", "[can_thermocouples].channels.beam = 5: must be"),
+    ("[can_thermocouples]\nchannels = {shoe = \"ZZ\"}\n", "channels.shoe = 'ZZ': must be one of TL"),
+    ("[can_thermocouples]\nchannels = {rotor = \"TL\"}\n", "unknown thermocouple(s) rotor"),
+    ("[can_thermocouples]\nchannels = {beam = \"TL\", shoe = \"TL\"}\n", "two thermocouples on one channel"),
+    ("[can_thermocouples]\nframe_ids = {CANmodTemp = 0x20000000}\n", "must be a CAN identifier"),
+    ("[ni_thermocouples]\nchannels = {beam = 3}\n", "[ni_thermocouples].channels.beam = 3: must be a channel name"),
+    ("[service]\ntoken = \"x\"\n", "[service].token is 1 characters: a service token must be at least 16"),
+    ("[service]\ntrusted_proxies = \"10.0.0.1, not-an-address\"\n", "'not-an-address' is not an IP address"),
+    ("[plc]\nread_timeout_s = 5\n", "[plc].read_timeout_s = 5 s: must be"),
+    ("[store]\nquery_memory_mb = 100000\n", "[store].query_memory_mb = 100000 MB: must be"),
+    ("[store]\nquery_memory_mb = 256\nquery_answer_mb = 64\n", "must be at least 16 × query_answer_mb"),
+])
+def test_hostile_settings_are_refused_by_key(tmp_path, text, words):
+    """Settings a probe got accepted: past the rig's rated values, channels that do not exist, a CAN id
+    past 29 bits, a one-character token, a PLC time-out beyond the watchdog, a query bound off the scale."""
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as refused:
+        load_config(path)
+    assert words in str(refused.value), str(refused.value)
+
+
+def test_narrowed_limits_and_known_channels_are_accepted(tmp_path):
+    path = tmp_path / "rig.toml"
+    path.write_text("[limits]\ndriving_power_w = [0, 12000]\n[can_thermocouples]\nchannels = {beam = \"BR\", "
+                    "shoe = \"TR\", bolt = \"BL\"}\nframe_ids = {CANmodTemp = 0x1FFFFFFF}\n"
+                    "[service]\ntrusted_proxies = \"10.0.0.0/8\"\n")
+    config = load_config(path)
+    assert config.limits.driving_power_w.high == 12000 and config.service.proxies == ["10.0.0.0/8"]

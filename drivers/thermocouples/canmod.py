@@ -22,7 +22,7 @@ import can
 import cantools
 
 from drivers.clock import REAL_CLOCK, Clock
-from drivers.config import CanThermocoupleConfig
+from drivers.config import CANMOD_CONNECTORS, CanThermocoupleConfig
 
 from .sample import TcSample, TcStatus
 
@@ -31,7 +31,7 @@ from .sample import TcSample, TcStatus
 logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 MODULE_STATUS = {0: TcStatus.OK, 1: TcStatus.COLD_JUNCTION_ERROR, 2: TcStatus.OPEN_CIRCUIT, 3: TcStatus.OUT_OF_RANGE}
-CONNECTORS = ("TL", "TR", "BL", "BR")   # the module's connectors: top-left … bottom-right on its back
+CONNECTORS = CANMOD_CONNECTORS   # the module's connectors: top-left … bottom-right on its back (drivers.config)
 # The vendor's message names, the connectors each carries and its cold-junction signal.
 STANDARD, HR_TOP, HR_BOTTOM = "Thermocouple", "ThermocoupleHrTop", "ThermocoupleHrBottom"
 FRAMES = {STANDARD: (CONNECTORS, "CJTemp", ""), HR_TOP: (("TL", "TR"), "CJTempHRTop", "HR"),

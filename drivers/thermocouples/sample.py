@@ -6,7 +6,9 @@ import enum
 import math
 from typing import NamedTuple, Protocol
 
-THERMOCOUPLES = ("beam", "shoe", "bolt")   # the rig's junctions, in the order they are logged
+from drivers.config import THERMOCOUPLE_NAMES
+
+THERMOCOUPLES = THERMOCOUPLE_NAMES   # the rig's junctions, in the order they are logged (drivers.config)
 
 
 class TcStatus(enum.Enum):
