@@ -83,7 +83,7 @@ def from_run_folder(folder: Path, points: int) -> dict[str, Any]:
     def read(name: str, columns: tuple[str, ...]) -> pd.DataFrame:
         try:
             frame = read_table(folder, name, columns).sort_values("t_s", kind="stable")   # the schema's columns, dtypes
-        except (FileNotFoundError, pd.errors.EmptyDataError, ValueError):
+        except FileNotFoundError:   # not written yet; a damaged file is the RunFolderError it raises (422)
             frame = pd.DataFrame()
         return frame.reindex(columns=list(columns))   # a column the file lacks: empty, not an error
 

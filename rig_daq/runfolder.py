@@ -17,6 +17,7 @@ import os
 import shutil
 import stat
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -414,15 +415,86 @@ def list_runs(data_dir: str | Path) -> list[dict[str, Any]]:
     return [run for folder in sorted(Path(data_dir).glob("*/")) if (run := read_run(folder)) is not None]
 
 
+class RunFolderError(ValueError):
+    """A run folder's file that cannot be read as the schema describes it; the message names the file
+    (and the column or line), ``short`` the same with the run folder's name for its path."""
+
+    def __init__(self, folder: Path, name: str, detail: str) -> None:
+        super().__init__(f"{Path(folder) / name}: {detail}")
+        self.short = f"{Path(folder).name}/{name}: {detail}"
+
+
+class PartialRowWarning(UserWarning):
+    """A CSV's last row was cut (the run's process died mid-write): it is left out."""
+
+
 def read_table(folder: Path, name: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
     """A run-folder CSV as the schema describes it: ``columns`` (all the file has if None), numbers as
-    float64. A column the schema lacks is a KeyError; one the file lacks (an older folder) is empty."""
+    float64. A column the schema lacks is a KeyError; one the file lacks (an older folder) is empty.
+
+    Every reader of a run folder comes through here, so each checks it the same way: text that is not
+    UTF-8, a header that is cut or names a column the schema lacks, a row with too many fields or a
+    value that is not its column's type raise RunFolderError naming the file and where; a last row
+    cut mid-write is left out with a PartialRowWarning, never read as a row of NaN."""
     import pandas as pd  # the readers' dependency, not the writer's
 
+    folder = Path(folder)
     described = FILES[name]
     wanted = described.names if columns is None else tuple(columns)
     for column in wanted:
         described.column(column)   # KeyError names it
+    cut = _check_csv(folder, name, described.names)
     numbers = {c.name: "float64" for c in described.columns if c.dtype == "float64" and c.name in wanted}
-    frame = pd.read_csv(folder / name, usecols=lambda c: c in wanted, dtype=numbers)
+    try:
+        frame = pd.read_csv(folder / name, usecols=lambda c: c in wanted, dtype=numbers)
+    except pd.errors.ParserError as exc:
+        raise RunFolderError(folder, name, f"damaged: {exc}") from None
+    except ValueError as exc:   # a value that is not a number in a number's column: say which column
+        raise RunFolderError(folder, name, _bad_column(folder / name, numbers) or str(exc)) from None
+    if cut:
+        warnings.warn(f"{folder / name}: its last row was cut mid-write (the process died?) and is left out",
+                      PartialRowWarning, stacklevel=2)
+        frame = frame.iloc[:-1]
     return frame.reindex(columns=[c for c in wanted if columns is not None or c in frame.columns])
+
+
+def _check_csv(folder: Path, name: str, known: Sequence[str]) -> bool:
+    """The file checked as text and its header against the schema; whether the last row is cut (the
+    file does not end with a newline). The whole file is decoded (about 10 ms for an 8 h test's 25 MB)
+    so that a reader of a few columns refuses the same file as a reader of all of them."""
+    path = folder / name
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise RunFolderError(folder, name, f"cannot be read: {exc.strerror or exc}") from None
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise RunFolderError(folder, name, f"not UTF-8 text (line {line}: {exc.reason})") from None
+    header, newline, _ = data.partition(b"\n")
+    if not newline:
+        raise RunFolderError(folder, name, "its header is cut (no whole first line): not a run folder's CSV "
+                                           "as written")
+    columns = header.decode("utf-8").rstrip("\r").split(",")
+    if columns[:1] != ["t_s"]:
+        raise RunFolderError(folder, name, f"its header starts with {columns[0]!r}, not t_s")
+    unknown = [c for c in columns if c not in known]
+    if unknown:
+        raise RunFolderError(folder, name, f"its header names column {unknown[0]!r}, which the schema of {name} "
+                                           "does not have (a damaged header?)")
+    return len(data) > len(header) + 1 and not data.endswith(b"\n")
+
+
+def _bad_column(path: Path, numbers: dict[str, str]) -> str | None:
+    import pandas as pd
+
+    frame = pd.read_csv(path, usecols=lambda c: c in numbers, dtype=str)
+    for column in (c for c in numbers if c in frame.columns):
+        values = frame[column].dropna()
+        bad = values[pd.to_numeric(values, errors="coerce").isna()]
+        if len(bad):
+            return f"column {column} has {bad.iloc[0]!r} at data row {int(bad.index[0]) + 1}: not a number"
+    return None

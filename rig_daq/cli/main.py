@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 
 from rig_daq import __version__
@@ -46,6 +47,9 @@ def build_parser() -> Parser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # a warning (a run folder's cut last row, …) as one line of the command's, not Python's file:line form
+    python_form, warnings.formatwarning = warnings.formatwarning, lambda message, *_, **__: \
+        f"{args.prog}: warning: {message}\n"
     try:
         return int(args.handler(args) or EXIT_OK)
     except ValueError as exc:  # bad input found past argument parsing: nothing was written
@@ -54,6 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"{args.prog}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    finally:
+        warnings.formatwarning = python_form
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from rig_daq.export import FORMAT_NAMES
 from rig_daq.live import clean, sse
 from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
+from rig_daq.runfolder import RunFolderError
 from rig_daq.store import StoreError
 from rig_daq.store.catalog import AnswerTooLarge, QueryError, catalog_filters
 from rig_daq.store.compare import CHANNELS, compare
@@ -154,6 +155,11 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     app.add_middleware(BodyLimit)
     app.add_middleware(Audited, audit=audit)
     app.add_middleware(SecurityHeaders)
+
+    @app.exception_handler(RunFolderError)
+    async def damaged_run(request: Request, exc: RunFolderError) -> JSONResponse:
+        """A run folder's file damaged by hand: named (the run's folder, not the server's path), 422."""
+        return JSONResponse({"detail": exc.short}, status_code=422)
 
     @app.exception_handler(RequestError)
     async def refused(request: Request, exc: RequestError) -> JSONResponse:

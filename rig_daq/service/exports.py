@@ -14,7 +14,7 @@ from starlette.background import BackgroundTask
 
 from rig_daq.export.common import ExportError
 from rig_daq.export.formats import export
-from rig_daq.runfolder import read_run
+from rig_daq.runfolder import RunFolderError, read_run
 
 MEDIA = {"mdf4": ("application/octet-stream", ".mf4"), "csv-zip": ("application/zip", ".zip"),
          "parquet": ("application/zip", "-parquet.zip"), "report": ("application/pdf", "-report.pdf")}
@@ -45,6 +45,9 @@ def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool =
     except ExportError as exc:
         shutil.rmtree(work, ignore_errors=True)
         raise HTTPException(409 if "still running" in str(exc) else 422, str(exc)) from None
+    except RunFolderError as exc:   # a damaged file of the run: named, without the server's folders
+        shutil.rmtree(work, ignore_errors=True)
+        raise HTTPException(422, exc.short) from None
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise

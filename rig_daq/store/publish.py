@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, RUN_JSON, CsvLog, read_run, read_table
+from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, RUN_JSON, CsvLog, RunFolderError, read_run, read_table
 from rig_daq.schema import FILES
 
 from .twins import RUN_ROW, StoreError, checksum, fresh_twin, twin_problems, write_twins
@@ -122,7 +122,7 @@ def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | N
     more to that disk could cost the run's own records."""
     try:
         write_twins(folder)
-    except (StoreError, OSError) as exc:   # derived files only: the run's record is whole without them
+    except (StoreError, RunFolderError, OSError) as exc:   # derived files only: the run's record is whole without them
         message = (f"no Parquet twins for {folder.name} ({exc}); not published; `rig-daq store rebuild "
                    f"{folder.parent}` makes them when there is room")
         LOG.warning(message)
@@ -131,7 +131,7 @@ def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | N
         return None
     try:
         publish(folder, root)
-    except (StoreError, OSError) as exc:
+    except (StoreError, RunFolderError, OSError) as exc:
         message = f"not published: {exc}; `rig-daq store sync` publishes it when the store is back"
         LOG.warning(message)
         if note is not None:
@@ -166,7 +166,7 @@ def sync(data_dir: Path, root: Path, say: Callable[[str], None] | None = None) -
     for folder in finished_runs(data_dir):
         try:
             result = publish(folder, root)
-        except (StoreError, OSError) as exc:
+        except (StoreError, RunFolderError, OSError) as exc:
             problems.append(f"{folder.name}: {exc}")
             continue
         if result.copied:
@@ -185,6 +185,6 @@ def rebuild(data_dir: Path, say: Callable[[str], None] | None = None) -> tuple[i
             count += 1
             if say is not None:
                 say(f"rebuilt {folder}")
-        except (StoreError, OSError) as exc:
+        except (StoreError, RunFolderError, OSError) as exc:
             problems.append(str(exc))
     return count, problems
