@@ -44,7 +44,8 @@ def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool =
             path = export(folder, fmt, work / name, images=images)
     except ExportError as exc:
         shutil.rmtree(work, ignore_errors=True)
-        raise HTTPException(409 if "still running" in str(exc) else 422, str(exc)) from None
+        words = str(exc).replace(f"{folder.parent}/", "")   # the run's folder by its name, not the server's path
+        raise HTTPException(409 if "still running" in words else 422, words) from None
     except RunFolderError as exc:   # a damaged file of the run: named, without the server's folders
         shutil.rmtree(work, ignore_errors=True)
         raise HTTPException(422, exc.short) from None
