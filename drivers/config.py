@@ -148,11 +148,8 @@ CAN_EXTENDED_ID_MAX = 0x1FFFFFFF
 
 
 def check_channels(key: str, channels: dict[str, Any], allowed: tuple[str, ...] | None) -> None:
-    """Each of the rig's thermocouples on a channel of its own (``allowed``: the only channel names)."""
-    unknown = sorted(set(channels) - set(THERMOCOUPLE_NAMES))
-    if unknown:
-        raise ConfigError(f"{key}: unknown thermocouple(s) {', '.join(unknown)}; the rig's are "
-                          f"{', '.join(THERMOCOUPLE_NAMES)}")
+    """Each thermocouple on a channel of its own (``allowed``: the only channel names). Names beyond the
+    rig's junctions are allowed: a spare channel wired for commissioning (`rig-daq check` reports it)."""
     for name, channel in channels.items():
         if not isinstance(channel, str) or not channel or (allowed is not None and channel not in allowed):
             words = f"one of {', '.join(allowed)}" if allowed is not None else "a channel name"

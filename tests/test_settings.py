@@ -133,7 +133,6 @@ def test_the_example_documents_every_key_of_every_section():
     ("[limits]\naxle_force_n = [0, 1e9]\n", "[limits].axle_force_n = [0, 1e+09] N: must lie within"),
     ("[can_thermocouples]\nchannels = {beam = 5, shoe = \"ZZ\"}\n", "[can_thermocouples].channels.beam = 5: must be"),
     ("[can_thermocouples]\nchannels = {shoe = \"ZZ\"}\n", "channels.shoe = 'ZZ': must be one of TL"),
-    ("[can_thermocouples]\nchannels = {rotor = \"TL\"}\n", "unknown thermocouple(s) rotor"),
     ("[can_thermocouples]\nchannels = {beam = \"TL\", shoe = \"TL\"}\n", "two thermocouples on one channel"),
     ("[can_thermocouples]\nframe_ids = {CANmodTemp = 0x20000000}\n", "must be a CAN identifier"),
     ("[ni_thermocouples]\nchannels = {beam = 3}\n", "[ni_thermocouples].channels.beam = 3: must be a channel name"),

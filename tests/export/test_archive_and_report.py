@@ -90,7 +90,7 @@ def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path, cli):
     blocked = tmp_path / "a-file"
     blocked.write_text("not a folder")
     code, _, err = cli("export", completed, "--format", "mdf4", "--out", blocked / "x.mf4")
-    assert code == 1 and f"cannot write {blocked / 'x.mf4'}" in err
+    assert code == 2 and f"{blocked} is not a folder" in err, err   # refused before anything is written
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "broken", "running"]   # nothing made
 
 
