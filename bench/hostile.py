@@ -4,11 +4,13 @@ held an abort up for 29–30 s).
 Starts `rig-daq serve --sim` as its own process with an operator and N viewers. Each round starts a
 short test, waits for it to run and times the operator's POST /runs/{id}/abort (and a GET /rig), first
 with the service idle, then with every viewer sending a heavy SELECT again and again (each in a
-thread of a process of its own, 50 ms after a refusal). Prints abort's p50/p99 idle and under the
-flood, their difference (goal: p99 under load ≤ idle p99 + 50 ms), GET /rig's, and how the flood's
-queries were answered (200 run, 429 refused past the bounds).
+thread of a process of its own, again at once after an answer and after the Retry-After of a
+refusal, as the dashboard does). Prints abort's p50/p99 idle and under the flood, their difference
+(goal: p99 under load ≤ idle p99 + 50 ms), GET /rig's, and how the flood's queries were answered
+(200 run, 429 refused past the bounds). ``--impatient S``: a refused viewer asks again after S
+seconds whatever Retry-After says (a request flood rather than heavy queries).
 
-    python bench/hostile.py [--viewers 45] [--rounds 20] [--json]
+    python bench/hostile.py [--viewers 45] [--rounds 20] [--impatient 0.05] [--json]
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ HEAVY = "SELECT sum(a.range * b.range) FROM range(20000) a, range(20000) b"
 TEST = {"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 4, "braking_h": 4}
 
 
-def flood(url: str, tokens: list[str], stop: multiprocessing.Event, counts: multiprocessing.Queue) -> None:
+def flood(url: str, tokens: list[str], stop: multiprocessing.Event, counts: multiprocessing.Queue,
+          impatient_s: float | None) -> None:
     """Every viewer's heavy query, again and again, until ``stop``; the answers' statuses counted."""
     seen: Counter[int] = Counter()
     lock = threading.Lock()
@@ -46,14 +49,16 @@ def flood(url: str, tokens: list[str], stop: multiprocessing.Event, counts: mult
     def viewer(token: str) -> None:
         with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=120) as client:
             while not stop.is_set():
+                retry_s = 1.0
                 try:
-                    status = client.post("/catalog/sql", json={"sql": HEAVY}).status_code
+                    answer = client.post("/catalog/sql", json={"sql": HEAVY})
+                    status, retry_s = answer.status_code, float(answer.headers.get("retry-after", 1))
                 except httpx.HTTPError:
                     status = 0
                 with lock:
                     seen[status] += 1
                 if status != 200:
-                    time.sleep(0.05)
+                    stop.wait(impatient_s if impatient_s is not None else retry_s)
 
     threads = [threading.Thread(target=viewer, args=(t,), daemon=True) for t in tokens]
     for t in threads:
@@ -89,6 +94,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--viewers", type=int, default=45)
     parser.add_argument("--rounds", type=int, default=20)
+    parser.add_argument("--impatient", type=float, metavar="S", help="ask again S s after a refusal, not after "
+                                                                      "its Retry-After")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="rig-daq-hostile-"))
@@ -106,7 +113,7 @@ def main() -> None:
             wait_for_health(client)
             idle_abort, idle_rig = rounds(client, args.rounds)
             stop, counts = multiprocessing.Event(), multiprocessing.Queue()
-            flooding = multiprocessing.Process(target=flood, args=(url, viewers, stop, counts))
+            flooding = multiprocessing.Process(target=flood, args=(url, viewers, stop, counts, args.impatient))
             flooding.start()
             time.sleep(2.0)   # the flood under way: every viewer has sent its first query
             loaded_abort, loaded_rig = rounds(client, args.rounds)
@@ -116,7 +123,7 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(60)
-    figures = {"machine": machine(), "viewers": args.viewers, "rounds": args.rounds,
+    figures = {"machine": machine(), "viewers": args.viewers, "rounds": args.rounds, "impatient_s": args.impatient,
                "abort": {"idle": ms(idle_abort), "flood": ms(loaded_abort)},
                "rig": {"idle": ms(idle_rig), "flood": ms(loaded_rig)}, "flood_statuses": statuses}
     figures["abort_p99_over_idle_ms"] = round(figures["abort"]["flood"]["p99_ms"] - figures["abort"]["idle"]["p99_ms"],
@@ -125,7 +132,9 @@ def main() -> None:
         print(json.dumps(figures, indent=1))
         return
     a, r = figures["abort"], figures["rig"]
-    print(f"{machine()}; {args.viewers} viewers flooding the catalog with heavy queries, {args.rounds} aborts each way")
+    pace = f"again {args.impatient:g} s after a refusal" if args.impatient is not None else "after each Retry-After"
+    print(f"{machine()}; {args.viewers} viewers flooding the catalog with heavy queries ({pace}), {args.rounds} "
+          "aborts each way")
     print(f"abort:    idle p50 {a['idle']['p50_ms']} ms p99 {a['idle']['p99_ms']} ms; under the flood p50 "
           f"{a['flood']['p50_ms']} ms p99 {a['flood']['p99_ms']} ms: p99 {figures['abort_p99_over_idle_ms']:+.1f} ms "
           "over idle (goal ≤ +50 ms)")

@@ -403,8 +403,9 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     async def _catalog(user: str, sql: str, params: list[Any], max_rows: int) -> dict[str, Any]:
         loop = asyncio.get_running_loop()
         try:
+            place = queries.reserve(user)   # on the event loop, before any thread: past the bounds, 429 at once
             result = await loop.run_in_executor(query_threads, lambda: queries.query(
-                user, manager.catalog_roots(), sql, params, max_rows=max_rows))
+                user, manager.catalog_roots(), sql, params, max_rows=max_rows, reservation=place))
         except QueriesBusy as exc:
             raise HTTPException(429, str(exc), headers={"Retry-After": str(exc.retry_after_s)}) from None
         except AnswerTooLarge as exc:

@@ -128,6 +128,12 @@ class _Worker:
         self.process.join(5.0)
 
 
+@dataclass
+class Reservation:
+    user: str
+    worker: _Worker | None   # an idle worker, or None: one is started for the query
+
+
 class QueryPool:
     """``query`` runs one SELECT of ``user``'s in a worker; Busy past the bounds, QueryError for a query
     refused, failed, too large or stopped."""
@@ -152,9 +158,17 @@ class QueryPool:
 
         threading.Thread(target=start, name="rig-daq-query-warm", daemon=True).start()
 
+    def reserve(self, user: str) -> Reservation:
+        """A place for one query of ``user``'s, now or Busy: taken before the query is handed to a thread,
+        so that nothing queues behind the bounds."""
+        return Reservation(user, self._take(user))
+
     def query(self, user: str, roots: Sequence[Path], sql: str, params: Sequence[Any] | None = None,
-              max_rows: int | None = None) -> Result:
-        worker = self._take(user)
+              max_rows: int | None = None, reservation: Reservation | None = None) -> Result:
+        """The query's answer (blocking); its place reserved here unless ``reservation`` holds one."""
+        if reservation is None:
+            reservation = self.reserve(user)
+        worker = reservation.worker
         limits = self.limits
         reply = None
         if worker is None:
