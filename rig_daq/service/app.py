@@ -414,9 +414,8 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             raise HTTPException(400, _no_paths(str(exc))) from None
         except StoreError as exc:
             raise HTTPException(503, _no_paths(str(exc))) from None
-        damaged["runs"] = result.warnings
-        return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated,
-                "warnings": result.warnings}
+        damaged["runs"] = said = [_no_paths(w) for w in result.warnings]
+        return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated, "warnings": said}
 
     def _no_paths(text: str) -> str:
         """A message without the server's own folders (the stores' paths become their names)."""

@@ -124,3 +124,24 @@ def test_inputs_that_once_gave_500(hostile):
         assert surrogate.status_code == 422, surrogate.text
         bad = operator.post("/catalog/sql", json={"sql": "SELECT * FROM no_such_view"})
         assert bad.status_code == 400 and str(server.manager.data_dir) not in bad.text
+
+
+def test_a_damaged_stored_run_costs_only_itself_and_health_says_so(tmp_path):
+    """A run in the store whose Parquet file is broken: every query still answers (even SELECT 1), the
+    run is left out and named in the answer's warnings, and /health counts it."""
+    from tests.store.conftest import synthetic
+
+    store = tmp_path / "store"
+    store.mkdir()
+    runs = synthetic(tmp_path / "elsewhere", 2, "R2", store=store, hours=0.2)
+    broken = store / "rig=R2" / runs[0].name / "run.parquet"
+    broken.write_bytes(broken.read_bytes()[:50])
+    config = dataclasses.replace(RigConfig(), store=dataclasses.replace(StoreConfig(), root=str(store)))
+    with LiveServer(tmp_path / "runs", speed=2000.0, config=config) as server, server.client() as client:
+        assert client.post("/catalog/sql", json={"sql": "SELECT 1"}).json()["rows"] == [[1]]
+        listed = client.get("/catalog/runs").json()
+        assert [row[listed["columns"].index("run_id")] for row in listed["rows"]] == [runs[1].name]
+        assert any(f"run {runs[0].name} left out" in w for w in listed["warnings"])
+        assert str(store) not in json.dumps(listed["warnings"])                # the store by its name only
+        health = client.get("/health").json()
+        assert any("1 stored runs are left out" in w for w in health["warnings"])
