@@ -17,8 +17,8 @@ one-megabyte strings is made whole before its memory limit sees it (4 GB in 6 s,
 from __future__ import annotations
 
 import multiprocessing
-import resource
 import shutil
+import sys
 import tempfile
 import threading
 from collections import Counter
@@ -69,8 +69,11 @@ def _serve(conn: Connection, limits: PoolLimits, temp_dir: str) -> None:
     import duckdb  # noqa: F401  (the libraries in place before the cap is measured from them)
     import pyarrow  # noqa: F401
 
-    cap = _vm_data_bytes() + limits.memory_mb * 2**20
-    resource.setrlimit(resource.RLIMIT_DATA, (cap, cap))
+    if sys.platform.startswith("linux"):   # elsewhere (a Windows rig PC) DuckDB's own limit alone bounds it
+        import resource
+
+        cap = _vm_data_bytes() + limits.memory_mb * 2**20
+        resource.setrlimit(resource.RLIMIT_DATA, (cap, cap))
     # DuckDB's own accounting below the cap, so that most queries stop with its words, not ours
     query_limits = QueryLimits(max(limits.memory_mb * 3 // 4, 32), limits.threads, temp_dir,
                                int(limits.answer_mb * 1e6))
