@@ -64,25 +64,17 @@ def test_every_reader_refuses_a_damaged_file_naming_it(cli, copy, tmp_path, how,
 
 @pytest.mark.parametrize("how", HOW)
 def test_the_store_and_the_service_name_the_damaged_file(copy, how):
-    from starlette.testclient import TestClient
-
-    from rig_daq.config import RigConfig
-    from rig_daq.service.app import create_app
-    from rig_daq.service.manager import RunManager
     from rig_daq.store import settle
+    from tests.service.conftest import LiveServer
 
     words = damage(copy, how)
     assert words.split(": ")[-1] in settle(copy, None)                         # the store says it, never raises
-    manager = RunManager(RigConfig(), copy.parent, sim=False)
-    app = create_app(manager, "t" * 16)
-    with TestClient(app, headers={"Authorization": f"Bearer {'t' * 16}"}) as client:
+    with LiveServer(copy.parent, speed=2000.0) as server, server.client() as client:
         for path in (f"/runs/{copy.name}/series", f"/runs/{copy.name}/export?format=mdf4",
                      f"/runs/{copy.name}/report"):
             answer = client.get(path)
             assert answer.status_code == 422 and words.split(": ")[-1] in answer.text, (path, answer.text)
             assert str(copy.parent) not in answer.text
-    app.state.queries.close()
-    manager.close()
 
 
 def test_a_cut_last_row_is_left_out_with_a_warning(copy, tmp_path):
