@@ -31,6 +31,13 @@ ANSWER_COPIES = 16     # a query's memory over its answer's bound (512 MB over 3
 MIN_TOKEN_CHARS = 16   # a service token shorter than this is guessed in hours at the sign-in's pace
 
 
+def check_token(token: str | None, where: str) -> None:
+    """A service token long enough not to be guessed (ConfigError naming ``where``)."""
+    if token is not None and len(token) < MIN_TOKEN_CHARS:
+        raise ConfigError(f"{where} is {len(token)} characters: a service token must be at least "
+                          f"{MIN_TOKEN_CHARS} (rig-daq users add makes named ones)")
+
+
 @dataclass(frozen=True)
 class ProtocolConfig:
     """The alpine-braking protocol (spec §2), its abort limits, tolerances and the safe stop's thresholds."""
@@ -99,9 +106,7 @@ class ServiceConfig:
     trusted_proxies: str = ""
 
     def check(self, where: str) -> None:
-        if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
-            raise ConfigError(f"[{where}].token is {len(self.token)} characters: a service token must be at least "
-                              f"{MIN_TOKEN_CHARS} (rig-daq users add makes named ones)")
+        check_token(self.token, f"[{where}].token")
         for entry in self.proxies:
             try:
                 ipaddress.ip_network(entry, strict=False)

@@ -10,6 +10,7 @@ A lock file holds the service's pid while a run is live: a folder whose run.json
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import math
 import operator
@@ -443,25 +444,25 @@ def read_table(folder: Path, name: str, columns: Sequence[str] | None = None) ->
     wanted = described.names if columns is None else tuple(columns)
     for column in wanted:
         described.column(column)   # KeyError names it
-    cut = _check_csv(folder, name, described.names)
+    data = _checked_csv(folder, name, described.names)
+    whole = data[:data.rfind(b"\n") + 1]   # a last row cut mid-write is not parsed at all
+    if len(whole) < len(data):
+        warnings.warn(f"{folder / name}: its last row was cut mid-write (the process died?) and is left out",
+                      PartialRowWarning, stacklevel=2)
     numbers = {c.name: "float64" for c in described.columns if c.dtype == "float64" and c.name in wanted}
     try:
-        frame = pd.read_csv(folder / name, usecols=lambda c: c in wanted, dtype=numbers)
+        frame = pd.read_csv(io.BytesIO(whole), usecols=lambda c: c in wanted, dtype=numbers)
     except pd.errors.ParserError as exc:
         raise RunFolderError(folder, name, f"damaged: {exc}") from None
     except ValueError as exc:   # a value that is not a number in a number's column: say which column
-        raise RunFolderError(folder, name, _bad_column(folder / name, numbers) or str(exc)) from None
-    if cut:
-        warnings.warn(f"{folder / name}: its last row was cut mid-write (the process died?) and is left out",
-                      PartialRowWarning, stacklevel=2)
-        frame = frame.iloc[:-1]
+        raise RunFolderError(folder, name, _bad_column(whole, numbers) or str(exc)) from None
     return frame.reindex(columns=[c for c in wanted if columns is not None or c in frame.columns])
 
 
-def _check_csv(folder: Path, name: str, known: Sequence[str]) -> bool:
-    """The file checked as text and its header against the schema; whether the last row is cut (the
-    file does not end with a newline). The whole file is decoded (about 10 ms for an 8 h test's 25 MB)
-    so that a reader of a few columns refuses the same file as a reader of all of them."""
+def _checked_csv(folder: Path, name: str, known: Sequence[str]) -> bytes:
+    """The file's bytes, checked as text and its header against the schema. The whole file is decoded
+    (about 10 ms for an 8 h test's 25 MB) so that a reader of a few columns refuses the same file as a
+    reader of all of them. FileNotFoundError as it is: a file not written yet."""
     path = folder / name
     try:
         data = path.read_bytes()
@@ -485,13 +486,13 @@ def _check_csv(folder: Path, name: str, known: Sequence[str]) -> bool:
     if unknown:
         raise RunFolderError(folder, name, f"its header names column {unknown[0]!r}, which the schema of {name} "
                                            "does not have (a damaged header?)")
-    return len(data) > len(header) + 1 and not data.endswith(b"\n")
+    return data
 
 
-def _bad_column(path: Path, numbers: dict[str, str]) -> str | None:
+def _bad_column(data: bytes, numbers: dict[str, str]) -> str | None:
     import pandas as pd
 
-    frame = pd.read_csv(path, usecols=lambda c: c in numbers, dtype=str)
+    frame = pd.read_csv(io.BytesIO(data), usecols=lambda c: c in numbers, dtype=str)
     for column in (c for c in numbers if c in frame.columns):
         values = frame[column].dropna()
         bad = values[pd.to_numeric(values, errors="coerce").isna()]

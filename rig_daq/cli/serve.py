@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rig_daq.config import MIN_TOKEN_CHARS, RigConfig, load_config, with_rig, with_store
+from rig_daq.config import RigConfig, check_token, load_config, with_rig, with_store
 
 from .output import emit_json, estimate_words, table
 
@@ -102,9 +102,7 @@ def _serve(args: argparse.Namespace) -> int:
         expires = check_pair(cert, key)
         print(f"rig-daq serve: HTTPS with {cert} (valid until {expires:%Y-%m-%d})", flush=True)
     token = os.environ.get("RIG_DAQ_TOKEN") or service.token
-    if token is not None and len(token) < MIN_TOKEN_CHARS:
-        raise ValueError(f"the service token (RIG_DAQ_TOKEN or [service] token) is {len(token)} characters: it must "
-                         f"be at least {MIN_TOKEN_CHARS}")
+    check_token(token, "the service token (RIG_DAQ_TOKEN or [service] token)")   # ConfigError: exit 2
     try:
         directory = Directory(users_file, token)
     except UsersError as exc:

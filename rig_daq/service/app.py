@@ -8,8 +8,9 @@ No `from __future__ import annotations` here: FastAPI reads these annotations at
 """
 
 import asyncio
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import asynccontextmanager
+from contextlib import asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -31,14 +32,14 @@ from rig_daq.store.catalog import AnswerTooLarge, QueryError, catalog_filters
 from rig_daq.store.compare import CHANNELS, compare
 from rig_daq.store.compare import MAX_RUNS as MAX_COMPARED
 from rig_daq.store.query_pool import Busy as QueriesBusy
-from rig_daq.store.query_pool import PoolLimits, QueryPool
+from rig_daq.store.query_pool import PoolLimits, QueryPool, Slots
 from rig_daq.store.twins import RUN_SCHEMA
 from rig_daq.thermal import all_wheels
 
 from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard, allowed
-from .exports import made_for_download
+from .exports import made_for_download, without_paths
 from .headers import Audited, SecurityHeaders
-from .limits import BodyLimit, Heavy
+from .limits import BodyLimit
 from .manager import Busy, RunManager
 from .users import ROLES, Directory, User, UsersError
 
@@ -106,7 +107,19 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     queries = QueryPool(limits)
     query_threads = ThreadPoolExecutor(limits.workers, thread_name_prefix="catalog")   # each waits on its worker
     control = ThreadPoolExecutor(CONTROL_THREADS, thread_name_prefix="control")
-    heavy = Heavy(limits.workers, limits.per_user)
+    heavy = Slots(limits.workers, limits.per_user, "exports, reports or comparisons")
+
+    @contextmanager
+    def bounded(user: str) -> Iterator[None]:
+        """One of the heavy slots for ``user``'s export, report or comparison, or 429 at once."""
+        try:
+            heavy.take(user)
+        except QueriesBusy as exc:
+            raise HTTPException(429, str(exc), headers={"Retry-After": str(exc.retry_after_s)}) from None
+        try:
+            yield
+        finally:
+            heavy.give_back(user)
     damaged: dict[str, list[str]] = {"runs": []}   # the catalog's last word on runs it left out (/health)
 
     async def signed_in(request: Request,
@@ -277,7 +290,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
             "mdf4 (ASAM MDF 4.10), csv-zip (the folder as one zip) or parquet (a zip of one Parquet file a "
             "stream)"))], images: bool = True) -> FileResponse:
         """A finished run for another tool, as `rig-daq export` makes it."""
-        with heavy.enter(request.state.user.name, "export"):
+        with bounded(request.state.user.name):
             return made_for_download(manager.folder(run_id), run_id, format, images)
 
     @app.get("/runs/{run_id}/report", responses={404: {"description": "no such run"},
@@ -285,7 +298,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
                                                  422: {"description": "a file of the run folder is missing"}})
     def report(run_id: str, request: Request) -> FileResponse:
         """The test report (PDF) of a finished run, as `rig-daq report` makes it."""
-        with heavy.enter(request.state.user.name, "report"):
+        with bounded(request.state.user.name):
             return made_for_download(manager.folder(run_id), run_id, "report")
 
     @app.get("/runs/{run_id}/stream", responses={404: {"description": "no such run"}})
@@ -385,7 +398,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         """One channel of each stored run on one grid of time since brake-on, with limits, the model's
         curve and the key figures; ``missing`` names the ids the store does not have."""
         try:
-            with heavy.enter(request.state.user.name, "comparison"):
+            with bounded(request.state.user.name):
                 return clean(compare(manager.catalog_roots(), ids, channel, points))
         except QueryError as exc:
             raise HTTPException(422, str(exc)) from None
@@ -418,10 +431,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         return {"columns": result.columns, "rows": result.rows, "truncated": result.truncated, "warnings": said}
 
     def _no_paths(text: str) -> str:
-        """A message without the server's own folders (the stores' paths become their names)."""
-        for root in manager.catalog_roots():
-            text = text.replace(str(root.resolve()), f"<{root.name}>").replace(str(root), f"<{root.name}>")
-        return text
+        return without_paths(text, manager.catalog_roots())
 
     @app.get("/protocol")
     async def protocol() -> dict[str, Any]:

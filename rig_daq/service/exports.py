@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from fastapi import HTTPException
@@ -18,6 +19,15 @@ from rig_daq.runfolder import RunFolderError, read_run
 
 MEDIA = {"mdf4": ("application/octet-stream", ".mf4"), "csv-zip": ("application/zip", ".zip"),
          "parquet": ("application/zip", "-parquet.zip"), "report": ("application/pdf", "-report.pdf")}
+
+
+def without_paths(text: str, folders: Iterable[Path]) -> str:
+    """``text`` without the server's own folders: what is inside them by its path from there, each
+    folder itself by its name (no answer names a path of the server's)."""
+    for folder in folders:
+        for form in dict.fromkeys((str(Path(folder).resolve()), str(folder))):
+            text = text.replace(form + "/", "").replace(form, f"<{Path(folder).name}>")
+    return text
 
 
 def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool = True) -> FileResponse:
@@ -44,7 +54,7 @@ def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool =
             path = export(folder, fmt, work / name, images=images)
     except ExportError as exc:
         shutil.rmtree(work, ignore_errors=True)
-        words = str(exc).replace(f"{folder.parent}/", "")   # the run's folder by its name, not the server's path
+        words = without_paths(str(exc), [folder.parent])   # the run's folder by its name, not the server's path
         raise HTTPException(409 if "still running" in words else 422, words) from None
     except RunFolderError as exc:   # a damaged file of the run: named, without the server's folders
         shutil.rmtree(work, ignore_errors=True)

@@ -1,5 +1,4 @@
-"""A cap on request bodies: a request larger than it is refused with 413 before it is read whole;
-and a cap on the heavy answers (exports, reports, comparisons) being made at once.
+"""A cap on request bodies: a request larger than it is refused with 413 before it is read whole.
 
 A small ASGI middleware rather than a setting because uvicorn and Starlette have no body limit of
 their own; it checks Content-Length, and reads a body sent without one (chunked) up to the cap.
@@ -8,13 +7,7 @@ their own; it checks Content-Length, and reads a body sent without one (chunked)
 from __future__ import annotations
 
 import json
-import threading
-from collections import Counter
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
-
-from fastapi import HTTPException
 
 MAX_BODY_BYTES = 64 * 1024   # a run request is well under 1 kB; operator and notes are bounded (request.py)
 
@@ -57,29 +50,3 @@ class BodyLimit:
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
         await send({"type": "http.response.body", "body": body})
 
-
-class Heavy:
-    """Exports, reports and comparisons a few at once, in all and per user: one past it is refused
-    (429 with Retry-After) rather than queued on the threads the service's other answers share."""
-
-    def __init__(self, at_once: int, per_user: int) -> None:
-        self.at_once, self.per_user = at_once, per_user
-        self._running: Counter[str] = Counter()
-        self._lock = threading.Lock()
-
-    @contextmanager
-    def enter(self, user: str, what: str) -> Iterator[None]:
-        with self._lock:
-            if self._running[user] >= self.per_user:
-                raise HTTPException(429, f"{user} has {self._running[user]} exports, reports or comparisons being "
-                                         f"made (at most {self.per_user} at once): ask for the {what} again when "
-                                         "it is done", headers={"Retry-After": "2"})
-            if sum(self._running.values()) >= self.at_once:
-                raise HTTPException(429, f"{self.at_once} exports, reports or comparisons are being made (the most "
-                                         f"at once): ask for the {what} again shortly", headers={"Retry-After": "2"})
-            self._running[user] += 1
-        try:
-            yield
-        finally:
-            with self._lock:
-                self._running[user] -= 1

@@ -88,9 +88,11 @@ class Catalog:
         self.damaged: dict[Path, str] = {}
         # the runs with their run row in place as they stand now (a later one needs a new Catalog)
         self._folders = [f for root in self.roots for f in run_folders(root, RUN_ROW)]
-        self._open()
+        while not self._open():   # each damaged run found while the views are made is left out, then again
+            pass
 
-    def _open(self) -> None:
+    def _open(self) -> bool:
+        """The locked-down connection and the runs view; False when a damaged run was left out on the way."""
         self.con = duckdb.connect(config={"autoinstall_known_extensions": False, "autoload_known_extensions": False})
         self._made: set[str] = set()
         limits = self.limits
@@ -99,8 +101,7 @@ class Catalog:
                     if (f / name).is_file()]
         try:
             self.con.execute("SET enable_progress_bar = false")   # a service's stderr is its log
-            self.con.execute("SET allowed_paths = ?", [readable])
-            self.con.execute("SET allowed_directories = ?", [[]])
+            self.con.execute("SET allowed_paths = ?", [readable])   # and no allowed_directories: no folder
             if limits.memory_mb is not None:
                 self.con.execute(f"SET memory_limit = '{int(limits.memory_mb)}MB'")
                 self.con.execute(f"SET max_temp_directory_size = '{int(limits.memory_mb)}MB'")
@@ -112,12 +113,11 @@ class Catalog:
             self.con.execute("SET lock_configuration = true")
             self._views("runs")
         except duckdb.Error as exc:
-            if self._leave_out(exc):
-                self.con.close()
-                self._open()
-                return
             self.con.close()
+            if self._leave_out(exc):
+                return False
             raise StoreError(self._explain(exc)) from None
+        return True
 
     def _leave_out(self, exc: Exception) -> bool:
         """The run whose file ``exc`` names, left out (True); False when it names none of ours."""
@@ -191,7 +191,8 @@ class Catalog:
                 if not self._leave_out(exc):
                     raise QueryError(self._explain(exc)) from None
                 self.con.close()
-                self._open()
+                while not self._open():
+                    pass
         raise StoreError("every stored run is damaged")
 
     def _run(self, sql: str, params: Sequence[Any] | None, max_rows: int | None, timeout_s: float | None) -> Result:

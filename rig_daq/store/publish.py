@@ -51,9 +51,10 @@ def _stored_checksum(folder: Path) -> str | None:
 def ensure_twins(folder: Path) -> None:
     """The run's Parquet twins, made now unless the run row and every twin are as new as the CSVs and
     sound (twins.twin_problems); StoreError when even the new ones are not: nothing broken is published."""
-    if not (folder / RUN_ROW).exists() or any(fresh_twin(folder, name) is None for name in FILES) \
-            or twin_problems(folder):
-        write_twins(folder)
+    if (folder / RUN_ROW).exists() and all(fresh_twin(folder, name) for name in FILES) \
+            and not twin_problems(folder):
+        return
+    write_twins(folder)
     problems = twin_problems(folder)
     if problems:
         raise StoreError(f"{folder}: not published, its Parquet files are not sound: {'; '.join(problems)}")

@@ -22,11 +22,14 @@ import sys
 import tempfile
 import threading
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
+
+from rig_daq.config import StoreConfig
 
 from .catalog import Catalog, QueryError, QueryLimits, Result
 from .twins import StoreError
@@ -35,25 +38,62 @@ STARTUP_S = 60.0   # a worker's imports, on a loaded machine
 
 
 class Busy(RuntimeError):
-    """Too many queries at once (in all or for this user); ``retry_after_s`` says when to ask again."""
+    """Too many at once (in all or for this user); ``retry_after_s`` says when to ask again."""
 
     def __init__(self, message: str, retry_after_s: int) -> None:
         super().__init__(message)
         self.retry_after_s = retry_after_s
 
 
+class Slots:
+    """At most ``at_once`` things being done in all and ``per_user`` for each user: ``take`` one now or
+    Busy, never a wait (the service's queries, and its exports, reports and comparisons)."""
+
+    def __init__(self, at_once: int, per_user: int, what: str) -> None:
+        self.at_once, self.per_user, self.what = at_once, per_user, what
+        self._running: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    @property
+    def running(self) -> int:
+        return sum(self._running.values())
+
+    def take(self, user: str) -> None:
+        with self._lock:
+            if self._running[user] >= self.per_user:
+                raise Busy(f"{user} has {self._running[user]} {self.what} running (at most {self.per_user} at "
+                           "once): ask again when one is done", 2)
+            if sum(self._running.values()) >= self.at_once:
+                raise Busy(f"{self.at_once} {self.what} are running (the most at once): ask again shortly", 2)
+            self._running[user] += 1
+
+    def give_back(self, user: str) -> None:
+        with self._lock:
+            self._running[user] -= 1
+
+    @contextmanager
+    def held(self, user: str) -> Iterator[None]:
+        self.take(user)
+        try:
+            yield
+        finally:
+            self.give_back(user)
+
+
 @dataclass(frozen=True)
 class PoolLimits:
-    memory_mb: int = 512
-    threads: int = 1
-    timeout_s: float = 30.0
-    answer_mb: float = 32.0
-    workers: int = 2
-    per_user: int = 2
+    """[store]'s query bounds (rig_daq.config.StoreConfig, where their defaults and ranges are)."""
+
+    memory_mb: int
+    threads: int
+    timeout_s: float
+    answer_mb: float
+    workers: int
+    per_user: int
 
     @classmethod
-    def from_store(cls, store: Any) -> PoolLimits:
-        """From rig.toml's [store] section (rig_daq.config.StoreConfig)."""
+    def from_store(cls, store: StoreConfig | None = None) -> PoolLimits:
+        store = store or StoreConfig()
         return cls(store.query_memory_mb, store.query_threads, store.query_timeout_s, store.query_answer_mb,
                    store.query_workers, store.queries_per_user)
 
@@ -142,11 +182,11 @@ class QueryPool:
     refused, failed, too large or stopped."""
 
     def __init__(self, limits: PoolLimits | None = None) -> None:
-        self.limits = limits or PoolLimits()
+        self.limits = limits = limits or PoolLimits.from_store()
+        self.slots = Slots(limits.workers, limits.per_user, "queries")
         self._temp = tempfile.mkdtemp(prefix="rig-daq-queries-")   # DuckDB's spill folder: no store, not cwd
         self._lock = threading.Lock()
         self._idle: list[_Worker] = []
-        self._running: Counter[str] = Counter()
         self._closed = False
 
     def warm(self) -> None:
@@ -196,21 +236,15 @@ class QueryPool:
         return answer
 
     def _take(self, user: str) -> _Worker | None:
+        if self._closed:
+            raise Busy("the service is stopping", 5)
+        self.slots.take(user)
         with self._lock:
-            if self._closed:
-                raise Busy("the service is stopping", 5)
-            if self._running[user] >= self.limits.per_user:
-                raise Busy(f"{user} has {self._running[user]} queries running (at most {self.limits.per_user} "
-                           "at once): wait for it to finish", 2)
-            if sum(self._running.values()) >= self.limits.workers:
-                raise Busy(f"{self.limits.workers} queries are running (the most at once): ask again shortly", 2)
-            self._running[user] += 1
-            worker = self._idle.pop() if self._idle else None
-        return worker   # None: the caller starts one, outside the lock
+            return self._idle.pop() if self._idle else None   # None: the caller starts one, outside the lock
 
     def _give_back(self, user: str, worker: _Worker | None) -> None:
+        self.slots.give_back(user)
         with self._lock:
-            self._running[user] -= 1
             if worker is not None and worker.process.is_alive() and not self._closed:
                 self._idle.append(worker)
 

@@ -33,6 +33,11 @@ def twin_name(csv: str) -> str:
     return csv.removesuffix(".csv") + ".parquet"
 
 
+def rows_column(csv: str) -> str:
+    """The run row's column that counts ``csv``'s rows."""
+    return f"rows_{csv.removesuffix('.csv')}"
+
+
 def _identity(meta: dict[str, Any]) -> dict[str, Any]:
     keys = ("id", "rig", "source", "wheel", "outcome", "abort_reason", "started_utc", "ended_utc", "schema_version")
     return {**{k: meta.get(k) for k in keys}, "braking_power_w": (meta.get("setpoints") or {}).get("braking_power_w")}
@@ -119,7 +124,7 @@ def twin_problems(folder: Path) -> list[str]:
             continue
         if names != ["rig", "run_id", *described.names]:
             problems.append(f"{path} has the columns {names}, not the schema's")
-        elif rows != (expected := row.get(f"rows_{name.removesuffix('.csv')}")):
+        elif rows != (expected := row.get(rows_column(name))):
             problems.append(f"{path} has {rows} rows, its CSV had {expected}")
     return problems
 
@@ -188,7 +193,7 @@ RUN_SCHEMA = pa.schema([
     ("braking_power_end_w", pa.float64()), ("braking_power_drift_w", pa.float64()),
     ("predicted_limit", pa.string()), ("predicted_limit_in_s", pa.float64()), ("prediction_error_s", pa.float64()),
     ("schema_version", pa.int64()), ("checksum", pa.string()),
-    *((f"rows_{name.removesuffix('.csv')}", pa.int64()) for name in FILES),   # each stream's rows: a reader checks
+    *((rows_column(name), pa.int64()) for name in FILES),   # each stream's rows: a reader checks
 ])
 _DRIFT_WINDOW_S = 300.0   # the braking power's first and last five minutes (the CLI's summary shows the same)
 
@@ -257,5 +262,5 @@ def run_row(meta: dict[str, Any], frames: dict[str, pd.DataFrame], digest: str) 
         "braking_power_end_w": end, "braking_power_drift_w": None if start is None else end - start,
         "predicted_limit": prediction.get("limit"), "predicted_limit_in_s": predicted_in,
         "prediction_error_s": error, "schema_version": int(meta.get("schema_version") or 1), "checksum": digest,
-        **{f"rows_{name.removesuffix('.csv')}": len(frame) for name, frame in frames.items()},
+        **{rows_column(name): len(frame) for name, frame in frames.items()},
     }

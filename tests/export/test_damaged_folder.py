@@ -62,19 +62,24 @@ def test_every_reader_refuses_a_damaged_file_naming_it(cli, copy, tmp_path, how,
     assert "Traceback" not in err and list(out.iterdir()) == []             # nothing written, not a smaller one
 
 
-@pytest.mark.parametrize("how", HOW)
-def test_the_store_and_the_service_name_the_damaged_file(copy, how):
+def test_the_store_and_the_service_name_the_damaged_file(completed, tmp_path):
+    """Each damage in a copy of its own, all served by one service."""
     from rig_daq.store import settle
     from tests.service.conftest import LiveServer
 
-    words = damage(copy, how)
-    assert words.split(": ")[-1] in settle(copy, None)                         # the store says it, never raises
-    with LiveServer(copy.parent, speed=2000.0) as server, server.client() as client:
-        for path in (f"/runs/{copy.name}/series", f"/runs/{copy.name}/export?format=mdf4",
-                     f"/runs/{copy.name}/report"):
-            answer = client.get(path)
-            assert answer.status_code == 422 and words.split(": ")[-1] in answer.text, (path, answer.text)
-            assert str(copy.parent) not in answer.text
+    data = tmp_path / "data"
+    damaged = {}
+    for i, how in enumerate(HOW):
+        copy = data / f"{completed.name}-{i}"
+        shutil.copytree(completed, copy)
+        damaged[copy.name] = damage(copy, how).split(": ")[-1]
+        assert damaged[copy.name] in settle(copy, None)                    # the store says it, never raises
+    with LiveServer(data, speed=2000.0) as server, server.client() as client:
+        for run, words in damaged.items():
+            for path in (f"/runs/{run}/series", f"/runs/{run}/export?format=mdf4", f"/runs/{run}/report"):
+                answer = client.get(path)
+                assert answer.status_code == 422 and words in answer.text, (path, answer.text)
+                assert str(data) not in answer.text
 
 
 def test_a_cut_last_row_is_left_out_with_a_warning(copy, tmp_path):

@@ -17,9 +17,11 @@ from rig_daq.service.users import Directory, UsersFile
 from .conftest import TOKEN, LiveServer
 
 
-@pytest.fixture
-def hostile(tmp_path):
-    """A service with an operator and a viewer, and a small query bound (2 at once, 1 a user; 512 MB each)."""
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory):
+    """A service with an operator and a viewer, and a small query bound (2 at once, 1 a user; 512 MB each),
+    shared by the module's probes (each leaves the rig idle; the lockout holds off wrong tokens only)."""
+    tmp_path = tmp_path_factory.mktemp("hostile")
     users = UsersFile(tmp_path / "users.json")
     tokens = {role: users.add(f"{role}1", role) for role in ("viewer", "operator")}
     store = dataclasses.replace(StoreConfig(), query_workers=2, queries_per_user=1, query_timeout_s=20.0)
@@ -62,10 +64,10 @@ def test_heavy_queries_never_hold_up_an_abort(hostile):
         floods = [threading.Thread(target=flood) for _ in range(45)]   # as the probe: 45–50 at once
         for t in floods:
             t.start()
-        pool, end = server.app.state.queries, time.monotonic() + 30
-        while sum(pool._running.values()) < 1 and time.monotonic() < end:   # the flood under way
+        slots, end = server.app.state.queries.slots, time.monotonic() + 30
+        while slots.running < 1 and time.monotonic() < end:   # the flood under way
             time.sleep(0.01)
-        assert sum(pool._running.values()) == 1   # one viewer: one query at once
+        assert slots.running == 1   # one viewer: one query at once
         started = time.monotonic()
         abort = operator.post(f"/runs/{run_id}/abort")
         abort_s = time.monotonic() - started
