@@ -92,6 +92,11 @@ def test_a_cut_last_row_is_left_out_with_a_warning(copy, tmp_path):
     assert [w.category for w in said] == [PartialRowWarning]
     assert len(cut) == len(whole) - 1 and not cut.iloc[-1].isna().all()
     assert cut.equals(whole.iloc[:-1])
+    path.write_bytes(path.read_bytes().rsplit(b"\n", 1)[0] + b"\n9999.9,2026-12-19T00:00:00.000Z,-")   # cut in a number
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        assert read_table(copy, "thermocouples.csv").equals(whole.iloc[:-1])
+    assert [w.category for w in said] == [PartialRowWarning]
     done = rig_daq("export", copy, "--format", "parquet", "--out", tmp_path)   # its own process: its stderr
     assert done.returncode == 0 and "rig-daq export: warning:" in done.stderr, done.stderr
     assert "last row was cut" in done.stderr and "Traceback" not in done.stderr
