@@ -8,13 +8,13 @@ one run compared and one run's own page in the same run. Target: 20 runs within 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import httpx
@@ -22,7 +22,8 @@ from _timing import machine, until, wait_for_health
 from export import simulated_run
 
 from plc_sim.harness import free_port
-from rig_daq.runfolder import RUN_JSON, write_json
+from rig_daq.record import read_meta
+from rig_daq.runfolder import write_meta
 from rig_daq.schema import FILES
 from rig_daq.store import write_twins
 
@@ -32,14 +33,14 @@ TOKEN = "bench-token-0123456789"
 def clones(run: Path, data: Path, n: int) -> list[str]:
     """``n`` runs in ``data``: the run's CSVs hard-linked, its run.json with a new id, twins made anew."""
     ids = []
-    meta = json.loads((run / RUN_JSON).read_text())
+    meta = read_meta(run)
     for i in range(n):
         run_id = f"{run.name}-{i:02d}"
         folder = data / run_id
         folder.mkdir(parents=True)
         for name in FILES:
             os.link(run / name, folder / name)
-        write_json(folder / RUN_JSON, {**meta, "id": run_id})
+        write_meta(folder, replace(meta, id=run_id))
         write_twins(folder)
         ids.append(run_id)
     return ids

@@ -19,7 +19,7 @@ from _timing import machine
 
 from rig_daq.export.formats import export
 from rig_daq.export.report import write_report
-from rig_daq.runfolder import read_table
+from rig_daq.record import read_csv
 from rig_daq.schema import FILES
 
 
@@ -57,10 +57,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         run = args.run or simulated_run(work / "runs")
-        rows = {name: len(read_table(run, name, ("t_s",))) for name in FILES}
+        rows = {name: len(read_csv(run, name, ("t_s",))) for name in FILES}
         print(f"machine: {machine()}\nrun: {run.name}: " + ", ".join(f"{n} {r:,}" for n, r in rows.items()))
         figures = {
-            "pandas reads the CSVs (baseline)": timed(lambda: [read_table(run, n) for n in FILES]),
+            "pandas reads the CSVs (baseline)": timed(lambda: [read_csv(run, n) for n in FILES]),
             "export mdf4": timed(export, run, "mdf4", work / "run.mf4"),
         }
         started = time.perf_counter()

@@ -9,11 +9,11 @@ same run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import duckdb
@@ -21,8 +21,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from _timing import machine
 
-from rig_daq.runfolder import write_json
-from rig_daq.schema import FILES
+from rig_daq.record import read_meta
+from rig_daq.runfolder import write_meta
+from rig_daq.schema import FILES, Setpoints
 from rig_daq.store import settle
 from rig_daq.store.catalog import Catalog, catalog_filters
 from rig_daq.store.twins import RUN_SCHEMA, twin_name
@@ -35,7 +36,7 @@ def store(root: Path, n: int) -> None:
     """``n`` runs: one short synthetic run's files hard-linked, each with its own run.json and row."""
     base = synthesize_run(root / "_base", "dual-steel", 2000, free_roll_h=0.1, braking_h=0.2, step_s=60, rig="lab")
     settle(base, None)
-    meta, row = json.loads((base / "run.json").read_text()), pq.read_table(base / "run.parquet").to_pylist()[0]
+    meta, row = read_meta(base), pq.read_table(base / "run.parquet").to_pylist()[0]
     for i in range(n):
         folder = root / "lab" / f"run-{i:05d}"
         folder.mkdir(parents=True)
@@ -43,8 +44,7 @@ def store(root: Path, n: int) -> None:
             for file in (name, twin_name(name)):
                 os.link(base / file, folder / file)
         wheel, power = ("dual-steel", "single-aluminium")[i % 2], 1000.0 + 500 * (i % 7)
-        write_json(folder / "run.json", {**meta, "id": folder.name, "wheel": wheel,
-                                         "setpoints": {"braking_power_w": power}})
+        write_meta(folder, replace(meta, id=folder.name, wheel=wheel, setpoints=Setpoints(braking_power_w=power)))
         pq.write_table(pa.Table.from_pylist([{**row, "run_id": folder.name, "wheel": wheel, "braking_power_w": power,
                                               "shoe_max_c": row["shoe_max_c"] + i % 97}], schema=RUN_SCHEMA),
                        folder / "run.parquet")

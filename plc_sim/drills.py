@@ -13,28 +13,20 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-# kind: (what happens at the rig, how the simulator makes it happen)
-DRILLS: dict[str, tuple[str, Callable[[Any], None]]] = {
-    "plc-drop": ("the PLC's Ethernet link goes down", lambda sim: sim.drop_s7()),
-    "plc-freeze": ("the PLC stops answering; its TCP connection stays open", lambda sim: sim.freeze_s7()),
-    "plc-stop": ("the PLC CPU goes to STOP: outputs off, DB12 no longer updated", lambda sim: sim.stop_plc()),
-    "e-stop": ("someone presses the emergency stop: the PLC goes to its safe state", lambda sim: sim.press_estop()),
-    "heartbeat-stop": ("the service's heartbeat no longer reaches the PLC", lambda sim: sim.stop_heartbeat()),
-    "shoe-open": ("the shoe thermocouple's wire breaks (open circuit)", lambda sim: sim.open_thermocouple("shoe")),
-    "beam-freeze": ("the beam thermocouple's reading stops changing", lambda sim: sim.freeze_thermocouple("beam")),
-    "thermocouple-jump": ("the shoe reading steps by 40 °C (loose junction)",
-                          lambda sim: sim.jump_thermocouple("shoe", 40.0)),
-    "load-leak": ("the hydraulic cylinder leaks faster than the pump makes up: the axle load drifts off",
-                  lambda sim: sim.leak_hydraulics(1.05)),
-    "load-spike": ("a hydraulic pressure spike: the axle force jumps by 8 kN, past the rig limit",
-                   lambda sim: sim.spike_load(8000.0)),
-    "loadcell-offline": ("the WP231 load cell stops answering on Modbus", lambda sim: sim.loadcell_offline()),
-    "ppr-saturate": ("the air supply drops: the pressure regulator cannot pass 0.5 bar",
-                     lambda sim: sim.saturate_ppr(0.5)),
-    "drive-fault": ("the drive trips: alarm bit set, it coasts to a stop", lambda sim: sim.drive_fault()),
-    "camera-stop": ("the camera stops exporting", lambda sim: sim.stop_camera()),
-    "camera-corrupt": ("every camera export arrives half-written", lambda sim: sim.corrupt_camera()),
-}
+from .faults import drills_of
+
+
+def _drills() -> dict[str, tuple[str, Callable[[Any], None]]]:
+    """KIND: (what happens at the rig, how the simulator makes it happen), read from the faults'
+    declarations (plc_sim.faults) on the scan loop's rig and on the servers."""
+    from .rig import SimulatedRig
+    from .servers import Servers
+
+    return {kind: (what, lambda sim, name=name, args=args: getattr(sim, name)(*args))
+            for kind, (what, name, args) in drills_of(SimulatedRig, Servers).items()}
+
+
+DRILLS = _drills()
 PHASES = ("checks", "loading", "spin-up", "free-roll", "braking")
 _UNIT_S = {"h": 3600.0, "m": 60.0, "min": 60.0, "s": 1.0}
 _WHEN = re.compile(r"^(?:(?P<phase>[a-z-]+?)(?:\+(?P<after>[\d.]+)(?P<after_unit>h|min|m|s))?"

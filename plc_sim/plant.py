@@ -85,12 +85,15 @@ class PlantInputs:
 class Plant:
     """True state of the rig; `step(dt, inputs)` advances it."""
 
-    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C) -> None:
+    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C,
+                 warm: bool = False) -> None:
+        """``warm``: start at the model's free-roll steady state (else cold, at ambient)."""
         c = constants()
         self.wheel = wheel
         self.model = wheel_model(wheel, dof=dof)
         self.ambient_c = ambient_c
-        self.temperatures_c = np.full(len(self.model.states), float(ambient_c))  # cold start
+        self.temperatures_c = self.model.steady_temperatures(0.0, ambient_c) if warm else \
+            np.full(len(self.model.states), float(ambient_c))
         self._index = {s: i for i, s in enumerate(self.model.states)}
         self._friction_body = self._index["virtual" if dof == 5 else "shoe"]
         self.wheel_radius_m = wheel_radius_m(wheel)

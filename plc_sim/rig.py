@@ -8,6 +8,7 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import can
 import numpy as np
@@ -17,11 +18,13 @@ from drivers.config import CameraConfig, WireConfig
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .can_module import CanModuleSender
+from .faults import RigFaults, drill, remote, remote_calls
 from .flir_export import write_flir_jpeg
 from .modbus_server import LoadCellServer
 from .plant import Plant, constants
 from .plc import PlcFaults, SoftPlc
 from .sensors import THERMOCOUPLES, Thermocouples, tyre_image
+from .servers import CALLS as SERVER_CALLS
 from .servers import Servers
 from .shared import SharedMemory
 from .socketcand import SocketcandServer
@@ -43,6 +46,8 @@ class SimOptions:
     can_sim_timestamps: bool = False          # stamp frames with simulated time (a reader on the sim's clock)
     camera_interval_s: float | None = None    # default: plant.toml [sensors] camera_interval_s (spec §1: 30 s)
     wire_log: bool = False                    # log the wires' traffic on the monotonic clock (plc_sim.wire_log)
+    warm: bool = False                        # the wheel starts at the model's free-roll steady state, not at
+    #                                           ambient: a limit-trip test then needs minutes of free roll, not hours
 
 
 def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -60,15 +65,6 @@ def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig
                    region_a1=rect(config.region_a1), region_a2=rect(config.region_a2))
 
 
-@dataclass
-class RigFaults:
-    thermocouple_open: frozenset[str] = frozenset()
-    thermocouple_frozen: dict[str, float] | None = None
-    thermocouple_offset_c: dict[str, float] | None = None
-    camera_stopped: bool = False
-    camera_corrupt: bool = False
-
-
 class SimulatedRig:
     """Servers answer on ``config``'s ports and folders; the service connects as to the real rig."""
 
@@ -81,7 +77,7 @@ class SimulatedRig:
         opts = self.options
         self.scan_s = opts.scan_s or constants()["scan"]["period_s"]
         self.rng = np.random.default_rng(opts.seed)
-        self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
+        self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c, warm=opts.warm)
         self.servers = Servers(config) if memory is None else None
         self.plc = SoftPlc(memory if self.servers is None else self.servers.s7.memory, self.plant, self.rng,
                            config.limits)
@@ -128,6 +124,7 @@ class SimulatedRig:
         """When the scan that writes the camera's next export ends (inf once the camera is stopped)."""
         return math.inf if self.faults.camera_stopped else self._next_camera_s
 
+    @remote
     def scan_work(self) -> dict[str, float]:
         """Scans run so far and the wall time they took (bench/protocol.py: the simulator's share)."""
         return {"scans": self._scans, "busy_s": self.busy_s}
@@ -191,6 +188,7 @@ class SimulatedRig:
         if self.wire is not None:
             self.wire.export(self.t_s, path.name, targets)
 
+    @remote
     def snapshot(self) -> dict[str, float | bool]:
         """The plant's and PLC's state now, as plain values (for another process)."""
         p = self.plant
@@ -200,95 +198,97 @@ class SimulatedRig:
                 "rim_c": p.temperature("rim"), "safe_state": self.plc.safe_state,
                 "alarm_watchdog": self.plc.alarm_watchdog, "images": self._image_number}
 
-    # -- faults -----------------------------------------------------------------------------
-    def _servers(self) -> Servers:
-        if self.servers is None:
-            raise RuntimeError("the S7 and Modbus servers run in the servers' process: fault them there")
-        return self.servers
+    # -- faults (plc_sim.faults: each declared here or on Servers, with its drill) ---------------
+    def __getattr__(self, name: str) -> Any:
+        """The servers' faults (drop_s7, loadcell_offline, …) on the in-process rig, which runs them too."""
+        if name in SERVER_CALLS:
+            servers = self.__dict__.get("servers")
+            if servers is None:
+                raise RuntimeError("the S7 and Modbus servers run in the servers' process: fault them there")
+            return getattr(servers, name)
+        raise AttributeError(f"{type(self).__name__} has no {name!r}")
 
-    def drop_s7(self) -> None:
-        self._servers().drop_s7()
-
-    def restore_s7(self) -> None:
-        self._servers().restore_s7()
-
-    def freeze_s7(self) -> None:
-        self._servers().freeze_s7()
-
-    def thaw_s7(self) -> None:
-        self._servers().thaw_s7()
-
+    @drill("shoe-open", "the shoe thermocouple's wire breaks (open circuit)", "shoe")
     def open_thermocouple(self, name: str) -> None:
         self.faults.thermocouple_open = self.faults.thermocouple_open | {name}
 
+    @drill("beam-freeze", "the beam thermocouple's reading stops changing", "beam")
     def freeze_thermocouple(self, name: str) -> None:
         frozen = dict(self.faults.thermocouple_frozen or {})
         frozen[name] = self.thermocouples.read_c(self.plant)[name]
         self.faults.thermocouple_frozen = frozen
 
+    @drill("thermocouple-jump", "the shoe reading steps by 40 °C (loose junction)", "shoe", 40.0)
     def jump_thermocouple(self, name: str, by_c: float = 40.0) -> None:
         """A loose junction: the reading steps by ``by_c`` and stays there."""
         offset = dict(self.faults.thermocouple_offset_c or {})
         offset[name] = offset.get(name, 0.0) + by_c
         self.faults.thermocouple_offset_c = offset
 
+    @remote
     def heat_tyre(self, by_c: float) -> None:
         """A hot tyre (a dragging brake, a soft tyre): its temperature steps up by ``by_c``."""
         self.plant.heat("tyre", by_c)
 
+    @remote
     def heat_shoe(self, by_c: float) -> None:
         """A hot shoe (a brake grabbing): the shoe thermocouple's body steps up by ``by_c``."""
         self.plant.heat("shoe", by_c)
 
+    @remote
     def rest(self) -> None:
         """Between two tests: every fault given taken back and the rig cooled to ambient, at rest."""
         self.faults = RigFaults()
         self.plc.faults = PlcFaults()
         opts = self.options
-        self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c)
+        self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c, warm=opts.warm)
 
+    @remote
     def wire_log(self, since_mono_s: float = 0.0) -> dict[str, list]:
         """The frames, exports and alarm edges since a monotonic time (plc_sim.wire_log)."""
         if self.wire is None:
             raise RuntimeError("no wire log: start the simulator with wire_log=True (the real-time one has it)")
         return self.wire.since(since_mono_s)
 
+    @drill("camera-stop", "the camera stops exporting")
     def stop_camera(self) -> None:
         self.faults.camera_stopped = True
 
+    @drill("camera-corrupt", "every camera export arrives half-written")
     def corrupt_camera(self) -> None:
         """Every export from now on is cut off half-way (a camera or network share failing)."""
         self.faults.camera_corrupt = True
 
+    @drill("load-leak", "the hydraulic cylinder leaks faster than the pump makes up: the axle load drifts off", 1.05)
     def leak_hydraulics(self, fraction_of_pump: float = 1.05) -> None:
         """The cylinder leaks faster than the pump can make up: the axle load drifts off."""
         self.plant.leak_m_per_s = fraction_of_pump * self.plant.hydraulics["max_rate_m_per_s"]
 
+    @drill("load-spike", "a hydraulic pressure spike: the axle force jumps by 8 kN, past the rig limit", 8000.0)
     def spike_load(self, by_n: float = 8000.0) -> None:
         """A hydraulic pressure spike: the cylinder jumps out, the axle force rises by ``by_n`` at once."""
         self.plant.cylinder_m += by_n / self.plant.hydraulics["stiffness_n_per_m"]
 
+    @drill("drive-fault", "the drive trips: alarm bit set, it coasts to a stop")
     def drive_fault(self) -> None:
         """The drive trips: it coasts to a stop and sets its alarm bit until the cause is cleared."""
         self.plc.faults.drive_fault = True
 
+    @drill("e-stop", "someone presses the emergency stop: the PLC goes to its safe state")
     def press_estop(self) -> None:
         """Someone presses the emergency stop: the PLC goes to its safe state (no alarm bit says why)."""
         self.plc.faults.estop = True
 
+    @drill("plc-stop", "the PLC CPU goes to STOP: outputs off, DB12 no longer updated")
     def stop_plc(self) -> None:
         """The PLC CPU goes to STOP: outputs to their substitute values, DB12 no longer updated."""
         self.plc.faults.cpu_stopped = True
 
-    def loadcell_offline(self) -> None:
-        self._servers().loadcell_offline()
-
-    def loadcell_online(self) -> None:
-        self._servers().loadcell_online()
-
+    @drill("ppr-saturate", "the air supply drops: the pressure regulator cannot pass 0.5 bar", 0.5)
     def saturate_ppr(self, limit_bar: float = 0.5) -> None:
         self.plc.faults.ppr_limit_bar = limit_bar
 
+    @drill("heartbeat-stop", "the service's heartbeat no longer reaches the PLC")
     def stop_heartbeat(self) -> None:
         """Heartbeat writes stop reaching the PLC, as if the service had died."""
         self.plc.faults.heartbeat_lost = True
@@ -303,3 +303,6 @@ class SimulatedRig:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+SIM_CALLS = remote_calls(SimulatedRig)   # what the scan loop's process answers (plc_sim.scan_loop)

@@ -13,12 +13,10 @@ from pathlib import Path
 from drivers.config import WireConfig
 
 from .child import answer, connection_from_argv
+from .faults import drill, remote, remote_calls
 from .modbus_server import LoadCellServer
 from .s7_server import S7Server
 from .shared import SharedMemory
-
-CALLS = frozenset({"command_log", "drop_s7", "restore_s7", "freeze_s7", "thaw_s7", "loadcell_offline",
-                   "loadcell_online"})
 
 
 class Servers:
@@ -35,27 +33,34 @@ class Servers:
             self.s7.stop()
             raise
 
+    @remote
     def command_log(self, since_mono_s: float = 0.0) -> list[tuple[float, bytes]]:
         """The S7 writes to DB11 since a monotonic time (plc_sim.wire_log)."""
         return self.s7.commands.since(since_mono_s)
 
+    @drill("plc-drop", "the PLC's Ethernet link goes down")
     def drop_s7(self) -> None:
         """The PLC's Ethernet link goes down (the server stops answering connections)."""
         self.s7.stop()
 
+    @remote
     def restore_s7(self) -> None:
         if not self.s7.running:
             self.s7.start()
 
+    @drill("plc-freeze", "the PLC stops answering; its TCP connection stays open")
     def freeze_s7(self) -> None:
         self.s7.freeze()
 
+    @remote
     def thaw_s7(self) -> None:
         self.s7.thaw()
 
+    @drill("loadcell-offline", "the WP231 load cell stops answering on Modbus")
     def loadcell_offline(self) -> None:
         self.loadcell.stop()
 
+    @remote
     def loadcell_online(self) -> None:
         if not self.loadcell.running:
             self.loadcell.start()
@@ -64,6 +69,9 @@ class Servers:
         self.s7.stop()
         self.loadcell.close()
 
+
+
+CALLS = remote_calls(Servers)   # what the servers' process answers
 
 def serve(conn: Connection, memory_path: Path) -> None:
     config, cpu = conn.recv()

@@ -78,11 +78,13 @@ def from_run_folder(folder: Path, points: int) -> dict[str, Any]:
     """The same view, from a run's CSV files (a finished run, or one read back after the service restarted)."""
     import pandas as pd
 
-    from rig_daq.runfolder import read_table
+    from rig_daq.record import RunRecord
+
+    record = RunRecord(folder)
 
     def read(name: str, columns: tuple[str, ...]) -> pd.DataFrame:
         try:
-            frame = read_table(folder, name, columns).sort_values("t_s", kind="stable")   # the schema's columns, dtypes
+            frame = record.stream(name, columns)   # the schema's columns and dtypes, in time order
         except FileNotFoundError:   # not written yet; a damaged file is the RunFolderError it raises (422)
             frame = pd.DataFrame()
         return frame.reindex(columns=list(columns))   # a column the file lacks: empty, not an error

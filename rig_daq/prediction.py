@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
+from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_model
 from rig_daq.thermal.parameters import spec_weights
 
@@ -78,3 +80,12 @@ def expected_curve(wheel: str, braking_power_w: float, braking_h: float, limits_
         return None
     curve = Predictor(wheel, limits_c, ambient_c).predict(None, braking_power_w, braking_h * 3600)["curve"]
     return {"t_s": curve["t_from_now_s"], "shoe_c": curve["shoe_c"], "tyre_avg_c": curve["tyre_c"]}
+
+
+def expected_for(meta: RunMeta) -> dict[str, list[float]] | None:
+    """`expected_curve` of the test run.json describes: its wheel, power, braking time, limits, ambient."""
+    limits = meta.limits
+    return expected_curve(meta.wheel, meta.setpoints.braking_power_w or 0, meta.durations_h.braking or 0,
+                          {"shoe": PROTOCOL_BRAKE_LIMIT_C if limits.brake_c is None else limits.brake_c,
+                           "tyre": PROTOCOL_TYRE_LIMIT_C if limits.tyre_c is None else limits.tyre_c},
+                          DEFAULT_AMBIENT_C if meta.ambient_c is None else meta.ambient_c)

@@ -1,4 +1,5 @@
-"""The run folder: run.json, one CSV per source, events, and the camera images ingested.
+"""The run folder written: run.json, one CSV per source, events, and the camera images ingested (its
+reader is `rig_daq.record`).
 
 Rows are written by column name, go to the OS every second of the run and are fsync'd at most
 once a second of wall time, so a crash loses at most about the last second and every file stays
@@ -10,7 +11,6 @@ A lock file holds the service's pid while a run is live: a folder whose run.json
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import math
 import operator
@@ -18,19 +18,16 @@ import os
 import shutil
 import stat
 import time
-import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from rig_daq.schema import FILES, RunMeta, read_meta
-
-if TYPE_CHECKING:
-    import pandas as pd
+from rig_daq.record import RUN_JSON, read_meta
+from rig_daq.schema import FILES, RunMeta
 
 COLUMNS = {name: f.names for name, f in FILES.items()}   # each CSV's columns (rig_daq.schema)
-RUN_JSON, LOCK, RESERVE = "run.json", "run.lock", "run.reserve"
+LOCK, RESERVE = "run.lock", "run.reserve"
 MB = 1e6
 
 
@@ -184,6 +181,11 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     replace_atomically(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
 
 
+def write_meta(folder: Path, meta: RunMeta) -> None:
+    """``folder``'s run.json, replaced atomically: every writer of run.json comes through a RunMeta."""
+    write_json(Path(folder) / RUN_JSON, meta.as_json())
+
+
 def utc_iso(moment: datetime) -> str:
     return moment.strftime("%Y-%m-%dT%H:%M:%S.") + f"{moment.microsecond // 1000:03d}Z"
 
@@ -311,11 +313,9 @@ class RunFolder:
 
     def save(self, **changes: Any) -> None:
         """Change run.json's keys (KeyError for a key RunMeta lacks) and write it."""
-        RunMeta.check_keys(changes)
-        for key, value in changes.items():
-            setattr(self.record, key, value)
+        self.record.change(**changes)
         try:
-            self._guarded(lambda: write_json(self.path / RUN_JSON, self.meta))
+            self._guarded(lambda: write_meta(self.path, self.record))
         except OSError:
             pass
 
@@ -352,46 +352,35 @@ def _lock_pid(folder: Path) -> int | None:
         return None
 
 
-def read_run(folder: Path) -> dict[str, Any] | None:
-    """run.json of ``folder`` (a version-1 one with its version and source filled in), or None."""
-    try:
-        data = json.loads((folder / RUN_JSON).read_text())
-    except (OSError, ValueError):
-        return None
-    return read_meta(data) if isinstance(data, dict) else None
-
-
-def active_run(data_dir: str | Path) -> dict[str, Any] | None:
-    """The run a live process is executing in ``data_dir``, if any."""
+def active_run(data_dir: str | Path) -> tuple[RunMeta, int] | None:
+    """The run a live process is executing in ``data_dir``, if any, and that process's pid."""
     for folder in sorted(Path(data_dir).glob("*/")):
         pid = _lock_pid(folder)
         if pid is not None and _alive(pid):
-            run = read_run(folder)
-            if run is not None and run.get("outcome") == "running":
-                return {**run, "pid": pid}
+            meta = read_meta(folder)
+            if meta is not None and meta.outcome == "running":
+                return meta, pid
     return None
 
 
-def recover_interrupted(data_dir: str | Path) -> list[dict[str, Any]]:
+def recover_interrupted(data_dir: str | Path) -> list[RunMeta]:
     """Mark runs left "running" by a process that is gone as "interrupted"; returns them."""
     found = []
     for folder in sorted(Path(data_dir).glob("*/")):
-        run = read_run(folder)
-        if run is None or run.get("outcome") != "running":
+        meta = read_meta(folder)
+        if meta is None or meta.outcome != "running":
             continue
         pid = _lock_pid(folder)
         if pid is not None and _alive(pid):
             continue
         last_t = _last_t_s(folder / "plc.csv")
         ended = datetime.fromtimestamp(max(p.stat().st_mtime for p in folder.iterdir()), UTC)
-        changes = {"outcome": "interrupted", "ended_utc": utc_iso(ended), "abort_t_s": last_t,
-                   "abort_reason": "the service stopped during the run (crash, kill or power cut); "
-                                   f"data up to t_s={last_t} is on disk"}
-        RunMeta.check_keys(changes)
-        run.update(changes)
-        write_json(folder / RUN_JSON, run)
+        meta.change(outcome="interrupted", ended_utc=utc_iso(ended), abort_t_s=last_t,
+                    abort_reason="the service stopped during the run (crash, kill or power cut); "
+                                 f"data up to t_s={last_t} is on disk")
+        write_meta(folder, meta)
         (folder / LOCK).unlink(missing_ok=True)
-        found.append(run)
+        found.append(meta)
     return found
 
 
@@ -409,93 +398,4 @@ def _last_t_s(csv_path: Path) -> float | None:
             return float(line.split(",", 1)[0])
         except ValueError:
             continue
-    return None
-
-
-def list_runs(data_dir: str | Path) -> list[dict[str, Any]]:
-    return [run for folder in sorted(Path(data_dir).glob("*/")) if (run := read_run(folder)) is not None]
-
-
-class RunFolderError(ValueError):
-    """A run folder's file that cannot be read as the schema describes it; the message names the file
-    (and the column or line), ``short`` the same with the run folder's name for its path."""
-
-    def __init__(self, folder: Path, name: str, detail: str) -> None:
-        super().__init__(f"{Path(folder) / name}: {detail}")
-        self.short = f"{Path(folder).name}/{name}: {detail}"
-
-
-class PartialRowWarning(UserWarning):
-    """A CSV's last row was cut (the run's process died mid-write): it is left out."""
-
-
-def read_table(folder: Path, name: str, columns: Sequence[str] | None = None) -> pd.DataFrame:
-    """A run-folder CSV as the schema describes it: ``columns`` (all the file has if None), numbers as
-    float64. A column the schema lacks is a KeyError; one the file lacks (an older folder) is empty.
-
-    Every reader of a run folder comes through here, so each checks it the same way: text that is not
-    UTF-8, a header that is cut or names a column the schema lacks, a row with too many fields or a
-    value that is not its column's type raise RunFolderError naming the file and where; a last row
-    cut mid-write is left out with a PartialRowWarning, never read as a row of NaN."""
-    import pandas as pd  # the readers' dependency, not the writer's
-
-    folder = Path(folder)
-    described = FILES[name]
-    wanted = described.names if columns is None else tuple(columns)
-    for column in wanted:
-        described.column(column)   # KeyError names it
-    data = _checked_csv(folder, name, described.names)
-    whole = data[:data.rfind(b"\n") + 1]   # a last row cut mid-write is not parsed at all
-    if len(whole) < len(data):
-        warnings.warn(f"{folder / name}: its last row was cut mid-write (the process died?) and is left out",
-                      PartialRowWarning, stacklevel=2)
-    numbers = {c.name: "float64" for c in described.columns if c.dtype == "float64" and c.name in wanted}
-    try:
-        frame = pd.read_csv(io.BytesIO(whole), usecols=lambda c: c in wanted, dtype=numbers)
-    except pd.errors.ParserError as exc:
-        raise RunFolderError(folder, name, f"damaged: {exc}") from None
-    except ValueError as exc:   # a value that is not a number in a number's column: say which column
-        raise RunFolderError(folder, name, _bad_column(whole, numbers) or str(exc)) from None
-    return frame.reindex(columns=[c for c in wanted if columns is not None or c in frame.columns])
-
-
-def _checked_csv(folder: Path, name: str, known: Sequence[str]) -> bytes:
-    """The file's bytes, checked as text and its header against the schema. The whole file is decoded
-    (about 10 ms for an 8 h test's 25 MB) so that a reader of a few columns refuses the same file as a
-    reader of all of them. FileNotFoundError as it is: a file not written yet."""
-    path = folder / name
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise
-    except OSError as exc:
-        raise RunFolderError(folder, name, f"cannot be read: {exc.strerror or exc}") from None
-    try:
-        data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        raise RunFolderError(folder, name, f"not UTF-8 text (line {line}: {exc.reason})") from None
-    header, newline, _ = data.partition(b"\n")
-    if not newline:
-        raise RunFolderError(folder, name, "its header is cut (no whole first line): not a run folder's CSV "
-                                           "as written")
-    columns = header.decode("utf-8").rstrip("\r").split(",")
-    if columns[:1] != ["t_s"]:
-        raise RunFolderError(folder, name, f"its header starts with {columns[0]!r}, not t_s")
-    unknown = [c for c in columns if c not in known]
-    if unknown:
-        raise RunFolderError(folder, name, f"its header names column {unknown[0]!r}, which the schema of {name} "
-                                           "does not have (a damaged header?)")
-    return data
-
-
-def _bad_column(data: bytes, numbers: dict[str, str]) -> str | None:
-    import pandas as pd
-
-    frame = pd.read_csv(io.BytesIO(data), usecols=lambda c: c in numbers, dtype=str)
-    for column in (c for c in numbers if c in frame.columns):
-        values = frame[column].dropna()
-        bad = values[pd.to_numeric(values, errors="coerce").isna()]
-        if len(bad):
-            return f"column {column} has {bad.iloc[0]!r} at data row {int(bad.index[0]) + 1}: not a number"
     return None

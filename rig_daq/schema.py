@@ -7,19 +7,21 @@ the analysis read this; README's "The run folder" section is rendered from it (`
 list of their own. Adding a column is one edit here.
 
 Versions: 1 is every folder written before run.json carried ``schema_version``; 2 adds the key,
-``source`` and ``rig``. A version-1 folder reads as it is (`read_meta`; its rig: "unnamed").
+``source`` and ``rig``; 3 makes ``started_by`` and ``aborted_by`` a name and a role apart. Older
+folders read as they are (`RunMeta.from_json`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from drivers.s7.dbmap import MEASUREMENTS
 from drivers.thermocouples import THERMOCOUPLES, TcStatus
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 Dtype = Literal["float64", "int64", "bool", "string"]
 # characters a cell of each kind takes in the CSV, as the run folder writes it (the disk estimate)
 _WIDTH = {"float64": 9, "int64": 2, "bool": 1, "string": 9}   # 2512.3456 · -1 · 0/1 · free-roll
@@ -35,6 +37,12 @@ class Column:
     description: str
     origin: str          # where the value comes from: a wire, a driver, a computation
     width: int = 0       # typical characters in a cell (0: the dtype's)
+    label: str = ""      # its name on a plot or a page ("tyre avg (L1)"); "" for the column's name
+
+    @property
+    def shown(self) -> str:
+        """How plots and pages name the column."""
+        return self.label or self.name
 
     @property
     def chars(self) -> int:
@@ -79,11 +87,12 @@ _TIME = (Column("t_s", "s", "float64", "seconds since the start of the run, on t
 _S7_TYPES = {"REAL": "float64", "INT": "int64", "UINT": "int64", "DINT": "int64", "UDINT": "int64", "BOOL": "bool"}
 # DB12 fields the run folder does not log: the heartbeat echo and the scan counter feed the monitors only
 _PLC_NOT_LOGGED = ("heartbeat_echo", "scan_count")
+_PLC_LABELS = {"speed_kmh": "speed", "axle_force_n": "axle load", "driving_power_w": "driving power"}
 # columns the service adds to DB12's, and after which DB12 field each goes
 _PLC_COMPUTED = {
     "driving_power_w": (
         Column("braking_power_w", "W", "float64", "braking power: driving power less the free-roll losses now "
-               "(empty outside braking)", "computed: driving_power_w − free_roll_power_w"),
+               "(empty outside braking)", "computed: driving_power_w − free_roll_power_w", label="braking power"),
         Column("free_roll_power_w", "W", "float64", "free-roll losses now: the free roll's closing mean moved along "
                "the losses' fitted dependence on tyre temperature (empty outside braking)",
                "computed: protocol.losses (spec §2)")),
@@ -98,7 +107,8 @@ def _plc_columns() -> tuple[Column, ...]:
             continue
         where = f"{f.offset}.{f.bit}" if f.kind == "BOOL" else str(f.offset)
         columns.append(Column(f.name, f.unit, _S7_TYPES[f.kind], f.doc,
-                              f"PLC: DB{MEASUREMENTS.number} {MEASUREMENTS.name}.{f.name} ({f.kind} at byte {where})"))
+                              f"PLC: DB{MEASUREMENTS.number} {MEASUREMENTS.name}.{f.name} ({f.kind} at byte {where})",
+                              label=_PLC_LABELS.get(f.name, "")))
         columns.extend(_PLC_COMPUTED.get(f.name, ()))
     return tuple(columns)
 
@@ -112,7 +122,8 @@ FILES: dict[str, FileSchema] = {f.name: f for f in (
                _plc_columns()),
     FileSchema("thermocouples.csv", "the J-type thermocouples, cold-junction compensated", "ten a second", 10.0, (
         *_TIME,
-        *(Column(f"{n}_c", "°C", "float64", f"{n} thermocouple temperature", _TC_SOURCE) for n in THERMOCOUPLES),
+        *(Column(f"{n}_c", "°C", "float64", f"{n} thermocouple temperature", _TC_SOURCE, label=n)
+          for n in THERMOCOUPLES),
         *(Column(f"{n}_status", "", "string", f"{n} channel status: {_TC_STATUSES}",
                  "the source's status, then rig-daq's health checks (stale, frozen, jump)", width=2)
           for n in THERMOCOUPLES),
@@ -123,11 +134,11 @@ FILES: dict[str, FileSchema] = {f.name: f for f in (
         Column("file", "", "string", "the image kept in the run folder (empty when the disk had no room for it)",
                "rig-daq: the export ingested", width=19),
         Column("tyre_avg_c", "°C", "float64", "average tyre temperature: mean along line L1 (bead → tread)",
-               "camera export, [camera] line_l1"),
+               "camera export, [camera] line_l1", label="tyre avg (L1)"),
         Column("tyre_max_c", "°C", "float64", "maximum tyre temperature: mean of region A1 (hottest band near the "
-               "bead)", "camera export, [camera] region_a1"),
+               "bead)", "camera export, [camera] region_a1", label="tyre max (A1)"),
         Column("rim_c", "°C", "float64", "rim temperature: mean of region A2 (outer rim edge)",
-               "camera export, [camera] region_a2"))),
+               "camera export, [camera] region_a2", label="rim (A2)"))),
     FileSchema("loadcell.csv", "the SIWAREX WP231 load cell", "one a second", 1.0, (
         *_TIME,
         Column("axle_force_n", "N", "float64", "axle force measured by the RLC5000 load cell",
@@ -153,30 +164,96 @@ OTHER_FILES = {
 # -- run.json ----------------------------------------------------------------------------------
 def _key(doc: str, default: Any = None, *, optional: bool = False) -> Any:
     """A run.json key with its meaning; ``optional`` keys are left out of run.json while None."""
-    if isinstance(default, dict | list):
-        return field(default_factory=lambda: type(default)(default), metadata={"doc": doc, "optional": optional})
+    if isinstance(default, dict | list) or dataclasses.is_dataclass(default):
+        factory = (lambda: type(default)()) if dataclasses.is_dataclass(default) else \
+            (lambda: type(default)(default))
+        return field(default_factory=factory, metadata={"doc": doc, "optional": optional})
     return field(default=default, metadata={"doc": doc, "optional": optional})
+
+
+def _from(cls: type, data: Any) -> Any:
+    """A small table of run.json as ``cls``; keys it does not have are left out (a newer writer's)."""
+    if data is None or isinstance(data, cls):
+        return data
+    if isinstance(data, str) and cls is Person:
+        return Person.from_label(data)
+    names = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: v for k, v in dict(data).items() if k in names})
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """What the test held: the PLC's setpoints and the braking power asked for."""
+
+    speed_kmh: float | None = None
+    axle_force_n: float | None = None
+    braking_power_w: float | None = None
+    free_roll_power_w: float | None = None          # found at the end of the free roll
+    driving_power_setpoint_w: float | None = None   # their sum, held while braking
+
+
+@dataclass(frozen=True)
+class Durations:
+    """The phases' planned lengths (h)."""
+
+    free_roll: float | None = None
+    braking: float | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The limits in force (°C); ``raised`` above the protocol's, with ``override`` its reason."""
+
+    brake_c: float | None = None
+    tyre_c: float | None = None
+    raised: bool = False
+    override: str | None = None
+
+
+@dataclass(frozen=True)
+class Person:
+    """Who started or stopped a test: a name and, for the service's users, a role."""
+
+    name: str
+    role: str | None = None   # viewer, operator or admin; None for the login that ran `rig-daq run`
+
+    @property
+    def label(self) -> str:
+        """How events.csv names the person: "t.ndlovu (operator)"."""
+        return self.name if self.role is None else f"{self.name} ({self.role})"
+
+    @classmethod
+    def from_label(cls, text: str) -> Person:
+        """A version-2 run.json's one string ("otto (operator)", or a login name)."""
+        match = re.fullmatch(r"(.*) \((viewer|operator|admin)\)", text)
+        return cls(match.group(1), match.group(2)) if match else cls(text)
+
+
+_TABLES = {"setpoints": Setpoints, "durations_h": Durations, "limits": Limits, "started_by": Person,
+           "aborted_by": Person}
 
 
 @dataclass
 class RunMeta:
-    """run.json. The nested tables' keys are in the docs; every writer builds one of these."""
+    """run.json, typed. Every writer builds one of these and every reader gets one (`from_json`)."""
 
     id: str = _key("the run's id: its folder's name")
     schema_version: int = _key("version of this description the folder was written to (none: 1)", SCHEMA_VERSION)
     source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
     rig: str = _key("the rig's name ([rig] name, --rig; default the host name): its folder in the store", "")
     operator: str = _key("the person at the rig (typed at the start)", "")
-    started_by: str | None = _key("who started the test: the service's signed-in user, or the login that ran "
-                                  "`rig-daq run`", optional=True)
-    aborted_by: str | None = _key("who asked for the safe stop, when a person did (REST abort, Ctrl-C)",
-                                  optional=True)
+    started_by: Person | None = _key("who started the test: name, and role for the service's signed-in users "
+                                     "(null role: the login that ran `rig-daq run`)", optional=True)
+    aborted_by: Person | None = _key("who asked for the safe stop, when a person did (REST abort, Ctrl-C): name "
+                                     "and role", optional=True)
     notes: str = _key("free text", "")
     wheel: str = _key("wheel configuration (rig-daq model params --wheel …)", "")
-    setpoints: dict = _key("speed_kmh, axle_force_n, braking_power_w, free_roll_power_w (found at the end of the "
-                           "free roll), driving_power_setpoint_w (their sum, held while braking)", {})
-    durations_h: dict = _key("free_roll and braking: the phases' planned lengths (h)", {})
-    limits: dict = _key("brake_c and tyre_c in force; raised (above the protocol's) and override (its reason)", {})
+    setpoints: Setpoints = _key("speed_kmh, axle_force_n, braking_power_w, free_roll_power_w (found at the end of "
+                                "the free roll), driving_power_setpoint_w (their sum, held while braking)",
+                                Setpoints())
+    durations_h: Durations = _key("free_roll and braking: the phases' planned lengths (h)", Durations())
+    limits: Limits = _key("brake_c and tyre_c in force; raised (above the protocol's) and override (its reason)",
+                          Limits())
     software_version: str = _key("rig-daq's version", "")
     phase: str = _key("the phase now (the last one when the run ended)", "idle")
     ambient_c: float | None = _key("ambient temperature (°C): the cold junction at the checks")
@@ -200,19 +277,47 @@ class RunMeta:
     ambient_from: str | None = _key("how the ambient was found (imported runs)", optional=True)
     imported: dict | None = _key("at_utc, originals (path, bytes, sha256), offsets, map, timezone, warnings "
                                  "(imported runs)", optional=True)
+    extra: dict = field(default_factory=dict, repr=False, compare=False,
+                        metadata={"doc": "", "optional": True, "internal": True})   # a newer writer's keys, kept
+
+    def __post_init__(self) -> None:
+        for key, cls in _TABLES.items():
+            setattr(self, key, _from(cls, getattr(self, key)))
 
     def as_json(self) -> dict[str, Any]:
-        out = {}
-        for f in dataclasses.fields(self):
+        out: dict[str, Any] = {}
+        for f in _fields():
             value = getattr(self, f.name)
             if value is None and f.metadata["optional"]:
                 continue
-            out[f.name] = value
-        return out
+            out[f.name] = dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+        return {**self.extra, **out}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RunMeta:
+        """A run.json as read: what version 1 left out filled in (schema_version 1, the source, rig
+        "unnamed"), version 2's "name (role)" strings as a Person, keys this version lacks kept aside."""
+        data = dict(data)
+        if "schema_version" not in data:
+            source = "imported" if data.get("source") == "imported" else \
+                {"simulated": "simulated", "synthetic": "synthetic"}.get(data.get("clock"), "rig")
+            data = {"rig": "unnamed", **data, "schema_version": 1, "source": source}
+        known = set(cls.keys())
+        tables = {k: v for k, v in data.items() if k in _TABLES and not isinstance(v, dict | str | None)}
+        if tables:
+            raise ValueError(f"run.json's {', '.join(tables)} is not a table")
+        return cls(**{k: v for k, v in data.items() if k in known},
+                   extra={k: v for k, v in data.items() if k not in known})
+
+    def change(self, **changes: Any) -> None:
+        """Set run.json's keys (KeyError for a key RunMeta lacks); tables may be given as dicts."""
+        self.check_keys(changes)
+        for key, value in changes.items():
+            setattr(self, key, _from(_TABLES[key], value) if key in _TABLES else value)
 
     @classmethod
     def keys(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
+        return tuple(f.name for f in _fields())
 
     @classmethod
     def check_keys(cls, keys: Any) -> None:
@@ -221,13 +326,9 @@ class RunMeta:
             raise KeyError(f"run.json has no key {', '.join(unknown)} (rig_daq/schema.py RunMeta describes it)")
 
 
-def read_meta(data: dict[str, Any]) -> dict[str, Any]:
-    """A run.json as read, with what version 1 left out filled in: schema_version 1 and the source."""
-    if "schema_version" in data:
-        return data
-    source = "imported" if data.get("source") == "imported" else \
-        {"simulated": "simulated", "synthetic": "synthetic"}.get(data.get("clock"), "rig")
-    return {"rig": "unnamed", **data, "schema_version": 1, "source": source}
+def _fields() -> tuple[dataclasses.Field, ...]:
+    """run.json's keys: RunMeta's fields but the one that keeps a newer writer's keys."""
+    return tuple(f for f in dataclasses.fields(RunMeta) if not f.metadata.get("internal"))
 
 
 # -- rendering ---------------------------------------------------------------------------------
@@ -238,11 +339,14 @@ def describe() -> dict[str, Any]:
             "rows": {name: f.rows for name, f in FILES.items()},
             "other_files": dict(OTHER_FILES),
             "run_json": {f.name: {"type": _type_name(f.type), "description": f.metadata["doc"]}
-                         for f in dataclasses.fields(RunMeta)}}
+                         for f in _fields()}}
 
 
 def _type_name(hint: Any) -> str:
-    return str(hint).replace("None", "null").replace(" | ", " or ")
+    text = str(hint)
+    for name, cls in {c.__name__: c for c in _TABLES.values()}.items():   # a small table: its keys
+        text = text.replace(name, "{" + ", ".join(f.name for f in dataclasses.fields(cls)) + "}")
+    return text.replace("None", "null").replace(" | ", " or ")
 
 
 def markdown() -> str:
@@ -255,10 +359,16 @@ def markdown() -> str:
                   "| column | unit | dtype | what it is | from |", "|---|---|---|---|---|"]
         lines += [f"| `{c.name}` | {c.unit} | {c.dtype} | {c.description} | {c.origin} |" for c in f.columns]
     lines += ["", "`run.json`:", "", "| key | type | what it is |", "|---|---|---|"]
-    lines += [f"| `{f.name}` | {_type_name(f.type)} | {f.metadata['doc']} |" for f in dataclasses.fields(RunMeta)]
+    lines += [f"| `{f.name}` | {_type_name(f.type)} | {f.metadata['doc']} |" for f in _fields()]
     return "\n".join(lines)
 
 
 def units() -> dict[str, str]:
     """Every numeric column's unit by name (the service's readings, the dashboard's labels)."""
     return {c.name: c.unit for f in FILES.values() for c in f.columns if c.unit and c.dtype == "float64"}
+
+
+def labels() -> dict[str, str]:
+    """The columns that have a name of their own on plots and pages ("tyre avg (L1)"), by column name
+    (a page shows any other by its column name)."""
+    return {c.name: c.label for f in FILES.values() for c in f.columns if c.label}

@@ -24,16 +24,25 @@ def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **requ
         return meta, tmp_path / meta["id"], sim.plc, sim.plant
 
 
-def run_long(tmp_path, wheel, power, seen=None):
-    """The full 4 h + 4 h test as `rig-daq run --sim` runs it (simulator in its own processes);
-    returns the plant's and PLC's state at the end with it. ``seen``: a list that gets the test's
-    status 30 min into braking."""
+WARM_FREE_ROLL_H = 0.25   # the free-roll power's 10 min mean after the loss fit's first 5 min
+
+
+def run_to_the_limit(tmp_path, wheel, power, seen=None):
+    """A 4 h braking as `rig-daq run --sim` runs it (simulator in its own processes), the wheel
+    starting at the model's free-roll steady state (`warm`), so a short free roll stands for the
+    protocol's 4 h; returns the plant's and PLC's state at the end with it. ``seen``: a list that
+    gets the test's status 30 min into braking."""
     def progress(status):
         if seen is not None and not seen and status["phase"] == "braking" and status["phase_t_s"] >= 1800:
             seen.append(status)
-    with simulated_rig(wheel=wheel, process=True) as io:
-        meta = AlpineTest(io, TestRequest(wheel, power, 4.0, 4.0), tmp_path, progress=progress).run()
+    with simulated_rig(wheel=wheel, process=True, warm=True) as io:
+        meta = AlpineTest(io, TestRequest(wheel, power, WARM_FREE_ROLL_H, 4.0), tmp_path, progress=progress).run()
         return meta, tmp_path / meta["id"], io.simulator.snapshot()
+
+
+def braking_started_s(folder):
+    plc = read(folder, "plc.csv")
+    return float(plc.loc[plc["phase"] == "braking", "t_s"].iloc[0])
 
 
 def read(folder, name):
@@ -76,19 +85,24 @@ def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_pa
     assert last["speed_kmh"] < 0.5 and last["axle_force_n"] < 500 and last["braking_pressure_bar"] < 0.1
 
 
-def test_dual_steel_at_4kw_completes_under_the_brake_limit(tmp_path):
-    meta, folder, _ = run_long(tmp_path, "dual-steel", 4000)
-    assert meta["outcome"] == "completed", meta["abort_reason"]
-    shoe = read(folder, "thermocouples.csv")["shoe_c"]
-    assert 200 < shoe.max() < 300
+def test_dual_steel_at_4kw_stays_under_both_limits_by_the_model():
+    """The lumped model (which is the lumped plant) from the free-roll steady state: 4 h of 4 kW on
+    the dual-steel wheel take the shoe past 200 °C and under 300 °C, the tyre under 80 °C. Before,
+    this was an 8 h simulated run asserting the same range on its CSV."""
+    from rig_daq.prediction import expected_curve
+
+    curve = expected_curve("dual-steel", 4000.0, 4.0, {"shoe": 300.0, "tyre": 80.0})
+    assert 200 < max(curve["shoe_c"]) < 300 and max(curve["tyre_avg_c"]) < 80
+    assert curve["t_s"][-1] == pytest.approx(4 * 3600, abs=60)
 
 
 def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     seen = []
-    meta, folder, end = run_long(tmp_path, "single-aluminium", 4000, seen)
+    meta, folder, end = run_to_the_limit(tmp_path, "single-aluminium", 4000, seen)
+    brake_on = braking_started_s(folder)
     # the model's estimate 30 min into braking, against when the limit actually tripped
     prediction = seen[0]["prediction"]
-    assert prediction["limit"] == "tyre" and prediction["t_s"] >= 4 * 3600 + 1740
+    assert prediction["limit"] == "tyre" and prediction["t_s"] >= brake_on + 1740
     actual_in_s = meta["abort_t_s"] - prediction["t_s"]
     print(f"tyre limit predicted 30 min into braking: in {prediction['limit_in_s']:.0f} s; "
           f"tripped {actual_in_s:.0f} s later")
@@ -97,13 +111,13 @@ def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     assert meta["outcome"] == "aborted" and "average tyre temperature" in meta["abort_reason"]
     thermal = read(folder, "thermal.csv")
     assert thermal["tyre_avg_c"].iloc[-1] > 80 or thermal["tyre_avg_c"].max() > 80
-    assert 4 * 3600 < meta["abort_t_s"] < 8 * 3600                  # during braking
+    assert brake_on < meta["abort_t_s"] < brake_on + 4 * 3600          # during braking
     assert not end["safe_state"] and end["braking_power_w"] == 0
     assert end["speed_kmh"] < 0.5 and end["axle_force_n"] < 500
 
 
 def test_dual_cfrp_at_4kw_is_stopped_by_the_brake_limit(tmp_path):
-    meta, folder, end = run_long(tmp_path, "dual-cfrp", 4000)
+    meta, folder, end = run_to_the_limit(tmp_path, "dual-cfrp", 4000)
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("brake temperature")
     tcs = read(folder, "thermocouples.csv")
     at = tcs[tcs["t_s"] <= meta["abort_t_s"] + 1e-6]
@@ -187,7 +201,7 @@ def test_interrupted_run_is_recognised(tmp_path):
     (folder / "plc.csv").write_text("t_s,utc\n0.0,x\n1.0,y\n17.0,z\n18.")
     assert active_run(tmp_path) is None
     [run] = recover_interrupted(tmp_path)
-    assert run["outcome"] == "interrupted" and run["abort_t_s"] == 17.0
+    assert run.outcome == "interrupted" and run.abort_t_s == 17.0
     assert json.loads((folder / "run.json").read_text())["outcome"] == "interrupted"
     assert not (folder / "run.lock").exists()
 

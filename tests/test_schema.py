@@ -12,7 +12,8 @@ import pytest
 
 from drivers.s7.dbmap import MEASUREMENTS
 from rig_daq import schema
-from rig_daq.runfolder import COLUMNS, RunFolder, list_runs, read_run, read_table
+from rig_daq.record import RunRecord, read_csv, read_meta
+from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.schema import RunMeta
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -58,7 +59,7 @@ def test_schema_json_describes_every_column_of_a_real_run(real_run):
 
 def test_run_json_carries_the_schema_version_and_only_described_keys(real_run):
     meta = json.loads((real_run / "run.json").read_text())
-    assert meta["schema_version"] == schema.SCHEMA_VERSION == 2
+    assert meta["schema_version"] == schema.SCHEMA_VERSION == 3
     assert meta["source"] == "simulated"
     assert set(meta) <= set(RunMeta.keys())
     described = json.loads(rig_daq("schema", "--json").stdout)["run_json"]
@@ -79,10 +80,10 @@ def test_a_key_or_a_column_the_schema_lacks_is_refused(tmp_path):
     folder = RunFolder.create(tmp_path, RunMeta(id="r1", wheel="dual-steel"))
     with pytest.raises(KeyError, match="run.json has no key colour"):
         folder.save(colour="red")
-    assert "colour" not in read_run(folder.path)
+    assert "colour" not in read_meta(folder.path).as_json()
     folder.finish("completed")
     with pytest.raises(KeyError, match="plc.csv has no column 'colour'"):
-        read_table(folder.path, "plc.csv", ("t_s", "colour"))
+        read_csv(folder.path, "plc.csv", ("t_s", "colour"))
     with pytest.raises(TypeError):
         RunMeta(id="r2", colour="red")
 
@@ -116,8 +117,24 @@ def test_a_folder_written_before_the_schema_still_reads(tmp_path):
     (old / "run.json").write_text(json.dumps({"id": old.name, "wheel": "dual-steel", "outcome": "completed",
                                               "clock": "simulated", "setpoints": {"braking_power_w": 2500}}))
     (old / "plc.csv").write_text("t_s,utc,phase,speed_kmh\n1.000,2024-01-01T00:00:01.000Z,checks,0.0000\n")
-    meta = read_run(old)
-    assert meta["schema_version"] == 1 and meta["source"] == "simulated"
-    assert [r["id"] for r in list_runs(tmp_path)] == [old.name]
-    frame = read_table(old, "plc.csv", ("t_s", "speed_kmh", "driving_power_w"))
+    meta = read_meta(old)
+    assert meta.schema_version == 1 and meta.source == "simulated" and meta.rig == "unnamed"
+    assert meta.setpoints.braking_power_w == 2500 and meta.limits.brake_c is None and meta.started_by is None
+    frame = RunRecord(old).stream("plc.csv", ("t_s", "speed_kmh", "driving_power_w"))
     assert list(frame.columns) == ["t_s", "speed_kmh", "driving_power_w"] and frame["driving_power_w"].isna().all()
+
+
+def test_a_version_2_folder_reads_its_people_as_a_name_and_a_role(tmp_path):
+    """Version 2 wrote "name (role)" as one string; version 3 writes a name and a role apart."""
+    old = tmp_path / "v2"
+    old.mkdir()
+    (old / "run.json").write_text(json.dumps({"id": "v2", "schema_version": 2, "source": "simulated", "rig": "a",
+                                              "started_by": "t.ndlovu (operator)", "aborted_by": "otto",
+                                              "future_key": [1, 2]}))
+    meta = read_meta(old)
+    assert meta.started_by == schema.Person("t.ndlovu", "operator") and meta.aborted_by == schema.Person("otto")
+    written = meta.as_json()
+    assert written["started_by"] == {"name": "t.ndlovu", "role": "operator"}
+    assert written["future_key"] == [1, 2]   # a newer writer's key is kept when the file is written again
+    (old / "run.json").write_text(json.dumps({"id": "v2", "limits": "hot"}))
+    assert read_meta(old) is None   # a run.json whose tables are not tables is not read as a run

@@ -81,7 +81,7 @@ def test_kill_mid_braking(tmp_path):
         assert m["alarm_watchdog"] and not m["brake_loop_active"] and m["ppr_command_bar"] == 0
         # the next start recognises the interrupted run
         [run] = recover_interrupted(out)
-        assert run["outcome"] == "interrupted" and run["abort_t_s"] > 0
+        assert run.outcome == "interrupted" and run.abort_t_s > 0
         assert not (folder / "run.lock").exists()
     finally:
         if service is not None and service.poll() is None:

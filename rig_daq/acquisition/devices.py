@@ -18,6 +18,7 @@ from drivers.camera.watcher import ExportWatcher
 from drivers.link import Link
 from drivers.loadcell import LoadCell
 from drivers.s7 import PlcClient, PlcUnavailable
+from drivers.s7.dbmap import MEASUREMENTS
 from drivers.thermocouples import THERMOCOUPLES, ChannelHealth, TcSample, TcStatus, ThermocoupleSource
 from rig_daq.runfolder import MB, RunFolder, free_bytes
 from rig_daq.schema import FILES, Column
@@ -38,6 +39,7 @@ class Record(NamedTuple):
 class Device(Protocol):
     file: str | None                      # the run-folder CSV it fills (rig_daq.schema.FILES), None: none
     group: str                            # its group in the safety table
+    provides: tuple[str, ...]             # the readings its records' checks may hold (the table's wiring)
     live: str | None                      # the kind of item subscribers get (None: not published)
     live_keys: tuple[str, ...] | None     # the row's keys in that item (None: every value read)
     rate_hz: float
@@ -83,6 +85,7 @@ class Thermocouples(_Described):
 
     file, group, live = "thermocouples.csv", "thermocouples", "thermocouples"
     live_keys = tuple(f"{n}_c" for n in THERMOCOUPLES)
+    provides = (*THERMOCOUPLES, "shoe_c")   # each channel's fault in words (None: fine), the shoe when sound
     rate_hz = FILES["thermocouples.csv"].rows_per_s
     _KEYS = tuple((name, f"{name}_c", f"{name}_status") for name in THERMOCOUPLES)
 
@@ -125,6 +128,7 @@ class Plc(_Described):
 
     file, group, live, live_keys = "plc.csv", "plc", "plc", None
     rate_hz = FILES["plc.csv"].rows_per_s
+    provides = (*MEASUREMENTS.names, "answered_t")
 
     def __init__(self, plc: PlcClient, t0: float) -> None:
         self.plc, self.t0 = plc, t0
@@ -149,6 +153,7 @@ class LoadCellDevice(_Described):
 
     file, group, live, live_keys = "loadcell.csv", "loadcell", None, None
     rate_hz = FILES["loadcell.csv"].rows_per_s
+    provides = ("answered_t",)
 
     def __init__(self, cell: LoadCell, t0: float) -> None:
         self.cell, self.t0 = cell, t0
@@ -167,6 +172,7 @@ class Camera(_Described):
     file, group, live = "thermal.csv", "camera", "thermal"
     live_keys = ("tyre_avg_c", "tyre_max_c", "rim_c")
     rate_hz = CAMERA_POLL_HZ
+    provides = (*live_keys, "readable_t")
 
     def __init__(self, watcher: ExportWatcher, geometry: TyreGeometry, t0: float) -> None:
         self.watcher, self.geometry, self.t0 = watcher, geometry, t0
@@ -215,9 +221,15 @@ class DataDisk(_Described):
     """The run folder's disk: a failed write, and the free space."""
 
     group, live, live_keys, rate_hz = "disk", None, None, POLL_HZ
+    provides = ("write_error", "free_mb")
 
     def __init__(self, folder: RunFolder) -> None:
         self.folder = folder
 
     def read(self, t: float) -> tuple[Record, ...]:
         return (Record(None, {"write_error": self.folder.write_error, "free_mb": free_bytes(self.folder.path) / MB}),)
+
+
+def provided() -> dict[str, tuple[str, ...]]:
+    """Each safety-table group's readings, as the devices provide them (what `Safety` checks its wiring on)."""
+    return {d.group: d.provides for d in (Thermocouples, Plc, LoadCellDevice, Camera, DataDisk)}

@@ -15,6 +15,7 @@ from rig_daq.thermal import WheelModel, material, wheel_spec
 from rig_daq.thermal.cfrp import rim_variant
 from rig_daq.thermal.max_tyre import MaxTyreModel
 from rig_daq.thermal.parameters import derivation, derived_wheels
+from rig_daq.timeaxis import hour_axis
 
 from .fit import FitResult, Problem, on_bounds, run_errors, wheel_errors
 from .runs import COMPONENTS
@@ -112,21 +113,22 @@ def plots(problem: Problem, result: FitResult, out: Path) -> list[Path]:
     for w, data in problem.wheels.items():
         target = problem.targets[w]
         model = problem.simulate(result.parameters[data.wheel], data.t_s, data.power_w, target[:, 0], data.ambient_c)
-        hours = data.t_s / 3600
+        seconds = data.t_s   # the axis says h:mm
         fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), dpi=100, sharex=True,
                                           gridspec_kw={"height_ratios": [3, 1.3]})
         for i, c in enumerate(COMPONENTS):
-            top.plot(hours, target[i], ".", ms=3, color=colours[c], alpha=0.5, label=f"{c} measured")
-            top.plot(hours, model[i], "-", lw=2, color=colours[c], label=f"{c} model")
+            top.plot(seconds, target[i], ".", ms=3, color=colours[c], alpha=0.5, label=f"{c} measured")
+            top.plot(seconds, model[i], "-", lw=2, color=colours[c], label=f"{c} model")
             err = 100 * (target[i] - model[i]) / target[i]
-            bottom.plot(hours, err, color=colours[c], lw=1.2)
+            bottom.plot(seconds, err, color=colours[c], lw=1.2)
         top.set_ylabel("temperature (°C)")
         top.set_title(f"{w}: power-averaged braking ({np.mean(data.power_w):.0f} W mean), {result.method} fit")
         top.legend(ncol=4, fontsize=8, loc="upper left")
         top.grid(alpha=0.3)
         bottom.axhline(0, color="k", lw=0.8)
         bottom.set_ylabel("error (%)")
-        bottom.set_xlabel("time after brake-on (h)")
+        hour_axis(bottom, float(seconds[-1] - seconds[0]))
+        bottom.set_xlabel("time after brake-on (h:mm)")
         bottom.grid(alpha=0.3)
         fig.tight_layout()
         path = out / f"fit_{re.sub(r'[^A-Za-z0-9.-]+', '_', w).strip('_')}.png"

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rig_daq.runfolder import read_run, read_table
-from rig_daq.store.twins import fresh_twin
+from rig_daq.record import RunNotReadable, RunRecord
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
@@ -41,29 +40,17 @@ def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.nd
     return np.interp(t, data["t_s"].to_numpy(), data[column].to_numpy())
 
 
-def _read(folder: Path, name: str, columns: tuple[str, ...]) -> pd.DataFrame:
-    """A stream of a run: its Parquet twin when there is one as new as the CSV (a store's runs
-    always have one), else the CSV."""
-    twin = fresh_twin(folder, name)
-    if twin is not None:
-        try:
-            return pd.read_parquet(twin, columns=list(columns))
-        except (OSError, ValueError) as exc:
-            raise AnalysisError(f"{twin}: unreadable ({exc}); `rig-daq store rebuild {folder.parent}` makes it "
-                                "anew from the CSV") from None
-    return read_table(folder, name, columns)
-
-
 def load_run(folder: str | Path) -> BrakingRun:
     folder = Path(folder)
-    meta = read_run(folder)
-    if meta is None or "wheel" not in meta:
+    record = RunRecord.find(folder)
+    if record is None:
         raise AnalysisError(f"{folder} is not a run folder (no readable run.json)")
+    meta = record.meta
     try:
-        plc = _read(folder, "plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
-        tcs = _read(folder, "thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
-        thermal = _read(folder, "thermal.csv", ("t_s", "rim_c", "tyre_avg_c", "tyre_max_c"))
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        plc = record.stream("plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
+        tcs = record.stream("thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
+        thermal = record.stream("thermal.csv", ("t_s", "rim_c", "tyre_avg_c", "tyre_max_c"))
+    except (OSError, RunNotReadable, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise AnalysisError(f"{folder}: unreadable data file ({exc})") from None
     braking = plc[plc["phase"] == "braking"]
     if braking.empty:
@@ -83,7 +70,7 @@ def load_run(folder: str | Path) -> BrakingRun:
         "tyre_max": _interp(thermal, "tyre_max_c", absolute, str(folder)),
     }
     power = braking[["t_s", "braking_power_w"]].dropna()
-    requested = float(meta.get("setpoints", {}).get("braking_power_w") or 0.0)
+    requested = float(meta.setpoints.braking_power_w or 0.0)
     if len(power) >= 2:
         # mean over each 30 s interval of what was logged (held over the interval, as the model takes it)
         edges = np.append(absolute, absolute[-1] + GRID_S)
@@ -93,8 +80,8 @@ def load_run(folder: str | Path) -> BrakingRun:
         power_w = pd.Series(power_w).ffill().bfill().to_numpy()
     else:
         power_w = np.full(grid.size, requested)
-    ambient = meta.get("ambient_c")
-    return BrakingRun(meta["id"], meta["wheel"], requested, grid, measured, power_w,
+    ambient = meta.ambient_c
+    return BrakingRun(record.id, meta.wheel, requested, grid, measured, power_w,
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C)
 
 

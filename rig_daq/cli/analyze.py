@@ -49,12 +49,11 @@ def _best(campaign: list[FitResult], started: float) -> FitResult:
 
 def _stored(stores: list[Path], where: str | None) -> list[Path]:
     """The folders of the stored runs ``where`` picks (every run when None), oldest first."""
-    from rig_daq.store.catalog import Catalog, QueryError
+    from rig_daq.store.catalog import Catalog, QueryError, RunsQuery
 
     with Catalog(stores) as catalog:
         try:
-            result = catalog.query(f"SELECT folder FROM runs {'WHERE ' + where if where else ''} "
-                                   "ORDER BY started_utc, run_id")
+            result = catalog.runs(RunsQuery(where=where, desc=False, columns=("folder",)))
         except QueryError as exc:
             raise ValueError(f"--where: {exc}") from None
     if not result.rows:

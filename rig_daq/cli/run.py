@@ -72,24 +72,28 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_run, prog=p.prog)
 
 
-def _summary(meta: dict, folder: Path) -> None:
-    from rig_daq.runfolder import read_table
+def _summary(folder: Path) -> None:
+    """The run's key figures (`RunRecord.figures`: what the store's catalog holds of it)."""
+    from rig_daq.figures import DRIFT_WINDOW_S
+    from rig_daq.record import RunRecord
 
-    plc = read_table(folder, "plc.csv", ("t_s", "phase", "braking_power_w"))
-    tcs = read_table(folder, "thermocouples.csv", ("t_s", "shoe_c"))
-    thermal = read_table(folder, "thermal.csv", ("t_s", "tyre_avg_c"))
-    braking = plc.loc[plc["phase"] == "braking", "braking_power_w"].dropna()
-    minute = 60
-    rows = [("outcome", meta["outcome"]), ("reason", meta["abort_reason"] or "—"),
-            ("run folder", str(folder)), ("test time", f"{plc['t_s'].iloc[-1] / 3600:.2f} h" if len(plc) else "—"),
-            ("free-roll power", quantity(meta["setpoints"]["free_roll_power_w"], unit="W"))]
-    if len(braking) > 2 * minute:
-        rows += [("braking power, first 5 min", f"{braking.iloc[:5 * minute].mean():.0f} W"),
-                 ("braking power, last 5 min", f"{braking.iloc[-5 * minute:].mean():.0f} W")]
-    rows += [("max shoe", f"{tcs['shoe_c'].max():.1f} °C (limit {meta['limits']['brake_c']:g})"),
-             ("max tyre (L1)", f"{thermal['tyre_avg_c'].max():.1f} °C (limit {meta['limits']['tyre_c']:g})"
-              if len(thermal) else "—"),
-             ("samples", f"plc {len(plc)}, thermocouples {len(tcs)}, camera {len(thermal)}")]
+    record = RunRecord(folder)
+    row, meta = record.figures(), record.meta
+    window = f"{DRIFT_WINDOW_S / 60:g} min"
+
+    def celsius(value: float | None, limit: float | None) -> str:
+        return "—" if value is None else f"{value:.1f} °C (limit {limit:g})"
+
+    rows = [("outcome", meta.outcome), ("reason", meta.abort_reason or "—"), ("run folder", str(folder)),
+            ("test time", "—" if row["test_time_s"] is None else f"{row['test_time_s'] / 3600:.2f} h"),
+            ("free-roll power", quantity(meta.setpoints.free_roll_power_w, unit="W"))]
+    if row["braking_power_start_w"] is not None:
+        rows += [(f"braking power, first {window}", f"{row['braking_power_start_w']:.0f} W"),
+                 (f"braking power, last {window}", f"{row['braking_power_end_w']:.0f} W")]
+    rows += [("max shoe", celsius(row["shoe_max_c"], meta.limits.brake_c)),
+             ("max tyre (L1)", celsius(row["tyre_avg_max_c"], meta.limits.tyre_c)),
+             ("samples", f"plc {row['rows_plc']}, thermocouples {row['rows_thermocouples']}, "
+                         f"camera {row['rows_thermal']}")]
     print(table(rows))
 
 
@@ -135,6 +139,7 @@ def _run(args: argparse.Namespace) -> int:
     from rig_daq.protocol import AlpineTest, RequestError, TestRequest
     from rig_daq.rig import checked, make_rig
     from rig_daq.runfolder import active_run, recover_interrupted
+    from rig_daq.schema import Person
     from rig_daq.store import note_in_events, settle
 
     from .progress import TestProgress
@@ -158,17 +163,17 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     for run in recover_interrupted(args.out):
-        print(f"note: run {run['id']} was interrupted; marked so in its run.json", file=sys.stderr)
-        settle(args.out / run["id"], store, note_in_events(args.out / run["id"]))
+        print(f"note: run {run.id} was interrupted; marked so in its run.json", file=sys.stderr)
+        settle(args.out / run.id, store, note_in_events(args.out / run.id))
     busy = active_run(args.out)
     if busy is not None:
-        print(f"{args.prog}: error: run {busy['id']} is in progress (pid {busy['pid']}); one test at a time",
+        print(f"{args.prog}: error: run {busy[0].id} is in progress (pid {busy[1]}); one test at a time",
               file=sys.stderr)
         return EXIT_ERROR
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
     try:
         with rig.open(filled, drills) as session:
-            login = _login()
+            login = Person(_login())
             test = AlpineTest(session.io, request, args.out, progress=progress,
                               meta={**session.meta, "started_by": login}, hooks=session.hooks, store=store)
             test.tell = progress.event
@@ -183,5 +188,5 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(result)
     else:
-        _summary(result, folder)
+        _summary(folder)
     return EXIT_COMPLETED if result["outcome"] == "completed" else EXIT_ABORTED

@@ -122,7 +122,7 @@ def _serve(args: argparse.Namespace) -> int:
     manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None,
                          config_path=None if args.config is None else str(args.config))
     for run in manager.interrupted:
-        print(f"rig-daq serve: run {run['id']} was interrupted; marked so", flush=True)
+        print(f"rig-daq serve: run {run.id} was interrupted; marked so", flush=True)
     rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
     scheme = "https" if cert is not None else "http"
     print(f"rig-daq serve: {scheme}://{host}:{port} ({rig}), runs in {data_dir}, users in {users_file}", flush=True)

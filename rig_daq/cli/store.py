@@ -8,9 +8,6 @@ from pathlib import Path
 
 from .output import emit_json, table
 
-RUNS_COLUMNS = ("rig", "run_id", "wheel", "braking_power_w", "source", "outcome", "shoe_max_c", "tyre_avg_max_c",
-                "limit_tripped", "limit_trip_after_brake_on_s", "braking_power_drift_w")
-
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("store", help="the Parquet twins of finished runs, and publishing them to a store",
@@ -80,9 +77,10 @@ def _sql(args: argparse.Namespace) -> int:
 
 
 def _runs(args: argparse.Namespace) -> int:
-    where = f"WHERE {args.where}" if args.where else ""
-    columns = ", ".join(RUNS_COLUMNS) if not args.json else "* EXCLUDE (folder)"
-    names, rows = _query(args, f"SELECT {columns} FROM runs {where} ORDER BY started_utc DESC NULLS LAST")
+    from rig_daq.store.catalog import LISTED, RunsQuery
+
+    sql, _ = RunsQuery(where=args.where, columns=None if args.json else LISTED).sql()
+    names, rows = _query(args, sql)
     _emit(args, names, rows)
     return 0
 

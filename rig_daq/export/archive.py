@@ -9,9 +9,10 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from rig_daq.runfolder import LOCK, RESERVE, read_table
+from rig_daq.record import RUN_ROW, RunRecord, twin_name
+from rig_daq.runfolder import LOCK, RESERVE
 from rig_daq.schema import FILES
-from rig_daq.store.twins import twin_name, write_twin
+from rig_daq.store.twins import write_twin
 
 from .common import write_into_place
 
@@ -22,7 +23,7 @@ def archived(folder: Path, images: bool = True) -> list[Path]:
     """The record's files: the CSVs, run.json, run.log and (``images``) the camera exports; not the
     lock, the reserve, hidden files in the making or the derived Parquet twins. Regular files inside
     the folder only: a link (to a users file, to another folder) is never followed nor taken."""
-    derived = {twin_name(n) for n in FILES} | {"run.parquet"}
+    derived = {twin_name(n) for n in FILES} | {RUN_ROW}
     files = []
     for top, dirs, names in os.walk(folder, followlinks=False):
         dirs[:] = sorted(d for d in dirs if not d.startswith(".") and not os.path.islink(os.path.join(top, d)))
@@ -37,9 +38,10 @@ def archived(folder: Path, images: bool = True) -> list[Path]:
     return sorted(files)
 
 
-def write_csv_zip(folder: Path, meta: dict[str, Any], out: Path, images: bool = True, **_: Any) -> Path:
+def write_csv_zip(record: RunRecord, out: Path, images: bool = True, **_: Any) -> Path:
     """A zip whose one top folder is the run's id, deflated (camera JPEGs stored: they do not shrink)."""
-    top = Path(folder).resolve().name   # the folder's own name: run.json's id is the user's word, not a path
+    folder = record.path
+    top = folder.resolve().name   # the folder's own name: run.json's id is the user's word, not a path
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as archive:
@@ -51,15 +53,13 @@ def write_csv_zip(folder: Path, meta: dict[str, Any], out: Path, images: bool = 
     return write_into_place(out, write)
 
 
-def write_parquet(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
+def write_parquet(record: RunRecord, out: Path, **_: Any) -> Path:
     """A folder ``out`` of plc.parquet, thermocouples.parquet, …, each read back equal to its CSV, run.json's
     key fields in each file's metadata. No run.json beside them: the folder is not a run folder, and
     nothing that lists runs takes it for one."""
-    rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
-
     def write(tmp: Path) -> None:
         tmp.mkdir()
         for name in FILES:
-            write_twin(read_table(folder, name), name, rig, run_id, meta, tmp / twin_name(name))
+            write_twin(record.csv(name), name, record.rig, record.id, record.meta, tmp / twin_name(name))
 
     return write_into_place(out, write, folder=True)

@@ -16,8 +16,8 @@ assert tuple(FORMATS) == FORMAT_NAMES
 
 
 def export(folder: str | Path, fmt: str, out: str | Path, **options: Any) -> Path:
-    """``folder`` (a finished run) written to ``out`` as ``fmt``; ExportError for a bad run or format."""
+    """``folder`` (a finished run) written to ``out`` as ``fmt``; ExportError for a bad format, the
+    record's errors (rig_daq.record.RunNotReadable) for a run that cannot be read whole."""
     if fmt not in FORMATS:
         raise ExportError(f"unknown format {fmt!r}: one of {', '.join(FORMATS)}")
-    meta = finished_run(folder)
-    return FORMATS[fmt](Path(folder), meta, Path(out), **options)
+    return FORMATS[fmt](finished_run(folder), Path(out), **options)

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from rig_daq.runfolder import RUN_JSON, read_table
-from rig_daq.schema import FILES, Column
+from rig_daq.record import RUN_JSON, RunRecord
+from rig_daq.schema import FILES, Column, RunMeta
 
 from .common import write_into_place
 
@@ -36,21 +36,20 @@ def _comment(column: Column) -> str:
         f"{column.description}; from {column.origin}"
 
 
-def header_fields(meta: dict[str, Any]) -> dict[str, str]:
+def header_fields(meta: RunMeta) -> dict[str, str]:
     """The MDF header's author, subject and project, from run.json."""
-    power = (meta.get("setpoints") or {}).get("braking_power_w")
-    return {"author": meta.get("operator") or meta.get("started_by") or "",
-            "subject": f"{meta.get('wheel') or ''} at {power:g} W" if isinstance(power, int | float)
-            else str(meta.get("wheel") or ""),
-            "project": meta.get("rig") or ""}
+    power = meta.setpoints.braking_power_w
+    return {"author": meta.operator or (meta.started_by.name if meta.started_by else ""),
+            "subject": f"{meta.wheel} at {power:g} W" if isinstance(power, int | float) else meta.wheel,
+            "project": meta.rig}
 
 
-def write_mdf4(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
+def write_mdf4(record: RunRecord, out: Path, **_: Any) -> Path:
     from asammdf import MDF, Signal  # the export's dependency, imported when asked for
 
     mdf = MDF(version="4.10")
     for name, described in FILES.items():
-        frame = read_table(folder, name).sort_values("t_s", kind="stable")
+        frame = record.stream(name)
         t = frame["t_s"].to_numpy(dtype=np.float64)
         signals = []
         for column in described.columns:
@@ -62,14 +61,16 @@ def write_mdf4(folder: Path, meta: dict[str, Any], out: Path, **_: Any) -> Path:
         if signals and len(t):
             mdf.append(signals, acq_name=name.removesuffix(".csv"), comment=f"{name}: {described.description}")
     # the comment first: MDF4 keeps author, subject and project in the header comment's XML
-    mdf.header.comment = f"rig-daq run {meta.get('id')}: {meta.get('outcome')}" + \
-        (f" ({meta['abort_reason']})" if meta.get("abort_reason") else "")
+    meta = record.meta
+    mdf.header.comment = f"rig-daq run {meta.id}: {meta.outcome}" + \
+        (f" ({meta.abort_reason})" if meta.abort_reason else "")
     for key, value in header_fields(meta).items():
         setattr(mdf.header, key, value)
-    if meta.get("started_utc"):
-        mdf.header.start_time = datetime.fromisoformat(meta["started_utc"].replace("Z", "+00:00"))
+    if meta.started_utc:
+        mdf.header.start_time = datetime.fromisoformat(meta.started_utc.replace("Z", "+00:00"))
     for attached, mime in ((RUN_JSON, "application/json"), ("events.csv", "text/csv")):
-        mdf.attach((folder / attached).read_bytes(), file_name=attached, embedded=True, compression=True, mime=mime)
+        mdf.attach((record.path / attached).read_bytes(), file_name=attached, embedded=True, compression=True,
+                   mime=mime)
 
     def save(tmp: Path) -> None:
         mdf.save(tmp, overwrite=True, compression=2)   # 2: transposed and deflated data blocks

@@ -18,13 +18,11 @@ import numpy as np
 import pandas as pd
 
 from rig_daq import __version__
-from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
+from rig_daq.figures import run_row
 from rig_daq.live_history import stride
-from rig_daq.prediction import expected_curve
-from rig_daq.runfolder import read_table
-from rig_daq.schema import FILES
-from rig_daq.store.twins import checksum, run_row
-from rig_daq.thermal import DEFAULT_AMBIENT_C
+from rig_daq.prediction import expected_for
+from rig_daq.schema import FILES, RunMeta, labels
+from rig_daq.store.twins import checksum
 from rig_daq.timeaxis import hmmss, hour_axis
 
 from .archive import archived
@@ -60,30 +58,28 @@ def phases(events: pd.DataFrame, end_t_s: float) -> list[tuple[str, float, float
             for i, (t, name) in enumerate(rows)]
 
 
-def identity_lines(meta: dict[str, Any], row: dict[str, Any], spans: list[tuple[str, float, float]]) -> list[str]:
-    sp, lim = meta.get("setpoints") or {}, meta.get("limits") or {}
-    lines = [f"Run              {meta.get('id')}",
-             f"Rig              {meta.get('rig') or 'unnamed'}   (source: {meta.get('source')})",
-             f"Wheel            {meta.get('wheel')}",
-             f"Braking power    {_f(sp.get('braking_power_w'), 'W', 0)}",
-             f"Operator         {meta.get('operator') or '—'}   started by {meta.get('started_by') or '—'}"
-             + (f"   aborted by {meta['aborted_by']}" if meta.get("aborted_by") else ""),
-             f"Start (UTC)      {meta.get('started_utc') or '—'}",
-             f"End (UTC)        {meta.get('ended_utc') or '—'}",
-             f"Software         rig-daq {meta.get('software_version') or '—'} (run), {__version__} (this report); "
-             f"schema {meta.get('schema_version')}",
-             "", f"OUTCOME          {meta.get('outcome')}"
-             + (f": {meta['abort_reason']}" if meta.get("abort_reason") else ""),
-             f"Stopped at       {_duration(meta.get('abort_t_s'))} test time" if meta.get("abort_t_s") is not None
-             else "", "",
-             "Setpoints", f"  speed           {_f(sp.get('speed_kmh'), 'km/h')}",
-             f"  axle force      {_f(sp.get('axle_force_n'), 'N', 0)}",
-             f"  braking power   {_f(sp.get('braking_power_w'), 'W', 0)}",
-             f"  free-roll power {_f(sp.get('free_roll_power_w'), 'W', 1)} (found at the end of the free roll)",
-             f"  driving power   {_f(sp.get('driving_power_setpoint_w'), 'W', 1)} (held while braking)",
-             "Limits", f"  brake (shoe)    {_f(lim.get('brake_c'), '°C')}",
-             f"  tyre (L1 avg)   {_f(lim.get('tyre_c'), '°C')}"
-             + (f"   RAISED: {lim.get('override')}" if lim.get("raised") else ""),
+def identity_lines(meta: RunMeta, row: dict[str, Any], spans: list[tuple[str, float, float]]) -> list[str]:
+    sp, lim = meta.setpoints, meta.limits
+    lines = [f"Run              {meta.id}",
+             f"Rig              {meta.rig or 'unnamed'}   (source: {meta.source})",
+             f"Wheel            {meta.wheel}",
+             f"Braking power    {_f(sp.braking_power_w, 'W', 0)}",
+             f"Operator         {meta.operator or '—'}   started by "
+             f"{meta.started_by.label if meta.started_by else '—'}"
+             + (f"   aborted by {meta.aborted_by.label}" if meta.aborted_by else ""),
+             f"Start (UTC)      {meta.started_utc or '—'}",
+             f"End (UTC)        {meta.ended_utc or '—'}",
+             f"Software         rig-daq {meta.software_version or '—'} (run), {__version__} (this report); "
+             f"schema {meta.schema_version}",
+             "", f"OUTCOME          {meta.outcome}" + (f": {meta.abort_reason}" if meta.abort_reason else ""),
+             f"Stopped at       {_duration(meta.abort_t_s)} test time" if meta.abort_t_s is not None else "", "",
+             "Setpoints", f"  speed           {_f(sp.speed_kmh, 'km/h')}",
+             f"  axle force      {_f(sp.axle_force_n, 'N', 0)}",
+             f"  braking power   {_f(sp.braking_power_w, 'W', 0)}",
+             f"  free-roll power {_f(sp.free_roll_power_w, 'W', 1)} (found at the end of the free roll)",
+             f"  driving power   {_f(sp.driving_power_setpoint_w, 'W', 1)} (held while braking)",
+             "Limits", f"  brake (shoe)    {_f(lim.brake_c, '°C')}",
+             f"  tyre (L1 avg)   {_f(lim.tyre_c, '°C')}" + (f"   RAISED: {lim.override}" if lim.raised else ""),
              "", "Phases (test time h:mm:ss, length)"]
     lines += [f"  {name:<12} from {_duration(t)}  for {_duration(length)}" for name, t, length in spans]
     lines += ["", "Key figures",
@@ -93,11 +89,11 @@ def identity_lines(meta: dict[str, Any], row: dict[str, Any], spans: list[tuple[
               f"  braking power   start {_f(row['braking_power_start_w'], 'W')} · end "
               f"{_f(row['braking_power_end_w'], 'W')} · drift {_f(row['braking_power_drift_w'], 'W')} "
               "(first and last 5 min of braking)"]
-    losses = meta.get("free_roll_losses") or {}
-    lines += [f"  free-roll losses {_f(sp.get('free_roll_power_w'), 'W')} at the end of the free roll; "
+    losses = meta.free_roll_losses or {}
+    lines += [f"  free-roll losses {_f(sp.free_roll_power_w, 'W')} at the end of the free roll; "
               f"{_f(losses.get('w_per_tyre_c'), 'W/°C', 2)} per °C of tyre from "
               f"{_f(losses.get('reference_tyre_c'), '°C')} ({losses.get('samples', '—')} samples)"]
-    predicted = meta.get("prediction_at_brake_on")
+    predicted = meta.prediction_at_brake_on
     lines += ["", "Prediction at brake-on (the thermal model: an estimate, not a safety function)"]
     if not predicted:
         lines.append("  none recorded (the run did not reach braking, or its model was not known)")
@@ -128,36 +124,32 @@ def _text_pages(pdf: Any, title: str, lines: list[str]) -> None:
         _text_page(pdf, title + (" (continued)" if start else ""), lines[start:start + LINES_PER_PAGE])
 
 
-def _plot_page(pdf: Any, meta: dict[str, Any], frames: dict[str, pd.DataFrame], row: dict[str, Any]) -> None:
+def _plot_page(pdf: Any, meta: RunMeta, frames: dict[str, pd.DataFrame], row: dict[str, Any]) -> None:
     import matplotlib.pyplot as plt
 
     tcs, thermal, plc = (frames[n].iloc[stride(len(frames[n]), PLOT_POINTS)]
                          for n in ("thermocouples.csv", "thermal.csv", "plc.csv"))
-    limits = meta.get("limits") or {}
+    limits = meta.limits
     fig, (top, bottom) = plt.subplots(2, 1, figsize=A4, height_ratios=[3, 2], sharex=True)
-    for frame, column, label, colour in ((tcs, "shoe_c", "shoe", "#d1495b"), (tcs, "beam_c", "beam", "#edae49"),
-                                         (thermal, "rim_c", "rim (A2)", "#00798c"),
-                                         (thermal, "tyre_avg_c", "tyre avg (L1)", "#30638e"),
-                                         (thermal, "tyre_max_c", "tyre max (A1)", "#7a9cc6")):
+    shown = labels()
+    for frame, column, colour in ((tcs, "shoe_c", "#d1495b"), (tcs, "beam_c", "#edae49"),
+                                  (thermal, "rim_c", "#00798c"), (thermal, "tyre_avg_c", "#30638e"),
+                                  (thermal, "tyre_max_c", "#7a9cc6")):
         if column in frame and frame[column].notna().any():
-            top.plot(frame["t_s"], frame[column], label=label, color=colour, lw=1)
-    for key, label, colour in (("brake_c", "brake limit", "#d1495b"), ("tyre_c", "tyre limit", "#30638e")):
-        if limits.get(key) is not None:
-            top.axhline(limits[key], color=colour, ls=":", lw=1)
-            top.annotate(f"{label} {limits[key]:g} °C", (0.01, limits[key]), xycoords=("axes fraction", "data"),
+            top.plot(frame["t_s"], frame[column], label=shown[column], color=colour, lw=1)
+    for limit, label, colour in ((limits.brake_c, "brake limit", "#d1495b"), (limits.tyre_c, "tyre limit", "#30638e")):
+        if limit is not None:
+            top.axhline(limit, color=colour, ls=":", lw=1)
+            top.annotate(f"{label} {limit:g} °C", (0.01, limit), xycoords=("axes fraction", "data"),
                          color=colour, fontsize=8, va="bottom")
     brake_on = row["brake_on_t_s"]
-    power = (meta.get("setpoints") or {}).get("braking_power_w")
-    curve = expected_curve(meta.get("wheel") or "", power or 0, (meta.get("durations_h") or {}).get("braking") or 0,
-                           {"shoe": limits.get("brake_c", PROTOCOL_BRAKE_LIMIT_C),
-                            "tyre": limits.get("tyre_c", PROTOCOL_TYRE_LIMIT_C)},
-                           meta.get("ambient_c") or DEFAULT_AMBIENT_C) if brake_on is not None else None
+    curve = expected_for(meta) if brake_on is not None else None
     if curve is not None:
         t = np.asarray(curve["t_s"]) + brake_on
-        top.plot(t, curve["shoe_c"], color="#d1495b", ls="--", lw=1, label="shoe (model)")
-        top.plot(t, curve["tyre_avg_c"], color="#30638e", ls="--", lw=1, label="tyre avg (model)")
+        top.plot(t, curve["shoe_c"], color="#d1495b", ls="--", lw=1, label=f"{shown['shoe_c']} (model)")
+        top.plot(t, curve["tyre_avg_c"], color="#30638e", ls="--", lw=1, label=f"{shown['tyre_avg_c']} (model)")
     top.set_ylabel("°C")
-    top.set_title(f"Temperatures of run {meta.get('id')}", fontsize=10)
+    top.set_title(f"Temperatures of run {meta.id}", fontsize=10)
     top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0, 0.93))
     top.grid(alpha=0.3)
     braking = plc[plc["phase"] == "braking"]
@@ -179,7 +171,7 @@ def _plot_page(pdf: Any, meta: dict[str, Any], frames: dict[str, pd.DataFrame], 
     plt.close(fig)
 
 
-def _camera_page(pdf: Any, folder: Path, meta: dict[str, Any], thermal: pd.DataFrame) -> str:
+def _camera_page(pdf: Any, folder: Path, meta: RunMeta, thermal: pd.DataFrame) -> str:
     """The last image the run kept, with L1/A1/A2 drawn; what was shown, in words."""
     import matplotlib.pyplot as plt
 
@@ -189,7 +181,7 @@ def _camera_page(pdf: Any, folder: Path, meta: dict[str, Any], thermal: pd.DataF
     kept = [f for f in thermal["file"].dropna().astype(str) if f and (folder / f).is_file()] if len(thermal) else []
     if not kept:
         return "no camera image was kept in this run folder"
-    camera = meta.get("camera") or {}
+    camera = meta.camera or {}
     try:
         image = read_export(folder / kept[-1], camera.get("emissivity"), camera.get("reflected_c"))
     except CameraFileError as exc:
@@ -217,9 +209,9 @@ def write_report(folder: str | Path, out: str | Path) -> Path:
     matplotlib.use("Agg")
     from matplotlib.backends.backend_pdf import PdfPages
 
-    folder = Path(folder)
-    meta = finished_run(folder)
-    frames = {name: read_table(folder, name).sort_values("t_s", kind="stable") for name in FILES}
+    record = finished_run(folder)
+    folder, meta = record.path, record.meta
+    frames = {name: record.stream(name) for name in FILES}
     row = run_row(meta, frames, checksum(folder))
     events = frames["events.csv"]
     end = max([float(f["t_s"].max()) for f in frames.values() if len(f)] or [0.0])
@@ -231,10 +223,10 @@ def write_report(folder: str | Path, out: str | Path) -> Path:
         # not a PDF writer failing half-way through its own close
         made = io.BytesIO()
         with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(made, metadata={
-                "Title": f"rig-daq test report {meta.get('id')}", "Author": meta.get("operator") or "",
-                "Subject": f"{meta.get('wheel')} at {(meta.get('setpoints') or {}).get('braking_power_w')} W",
-                "Keywords": f"{meta.get('rig')} {meta.get('outcome')}", "Creator": f"rig-daq {__version__}"}) as pdf:
-            _text_page(pdf, f"Brake test report — {meta.get('id')}", identity_lines(meta, row, spans), first=True)
+                "Title": f"rig-daq test report {meta.id}", "Author": meta.operator,
+                "Subject": f"{meta.wheel} at {meta.setpoints.braking_power_w} W",
+                "Keywords": f"{meta.rig} {meta.outcome}", "Creator": f"rig-daq {__version__}"}) as pdf:
+            _text_page(pdf, f"Brake test report — {meta.id}", identity_lines(meta, row, spans), first=True)
             _plot_page(pdf, meta, frames, row)
             camera = _camera_page(pdf, folder, meta, frames["thermal.csv"])
             lines = [f"{_duration(r.t_s)}  {r.kind:<8} {r.message}" for r in events.itertuples()]
@@ -242,7 +234,7 @@ def write_report(folder: str | Path, out: str | Path) -> Path:
             listing = [f"camera: {camera}", f"data checksum (the catalog's): {row['checksum']}", "",
                        "sha256 of every file                                              bytes  file"]
             listing += [f"{digest}  {size:>10}  {name}" for name, size, digest in files]
-            _text_pages(pdf, f"Files of run {meta.get('id')} ({len(files)})", listing)
+            _text_pages(pdf, f"Files of run {meta.id} ({len(files)})", listing)
         tmp.write_bytes(made.getvalue())
 
     return write_into_place(Path(out), write)

@@ -14,6 +14,7 @@ import gc
 import math
 from collections import deque
 from collections.abc import Callable, Iterable
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -22,12 +23,13 @@ from drivers.camera.regions import camera_geometry
 from drivers.s7 import PlcError
 from rig_daq import __version__
 from rig_daq.acquisition import Acquisition, RigIO, devices
+from rig_daq.acquisition.devices import provided
 from rig_daq.config import ProtocolConfig
 from rig_daq.live import Broadcaster
 from rig_daq.prediction import Predictor
 from rig_daq.runfolder import RunFolder
 from rig_daq.runlog import library_log
-from rig_daq.schema import RunMeta
+from rig_daq.schema import Durations, Person, RunMeta, Setpoints
 from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
@@ -70,21 +72,19 @@ class AlpineTest:
         r = self.request
         self.folder = RunFolder.create(data_dir, RunMeta(
             id=run_id, rig=rig, operator=r.operator, notes=r.notes, wheel=r.wheel,
-            setpoints={"speed_kmh": self.protocol.speed_kmh, "axle_force_n": self.protocol.axle_force_n,
-                       "braking_power_w": r.braking_power_w, "free_roll_power_w": None,
-                       "driving_power_setpoint_w": None},
-            durations_h={"free_roll": r.free_roll_h, "braking": r.braking_h},
-            limits={"brake_c": self.limits.brake_c, "tyre_c": self.limits.tyre_c,
-                    "raised": self.limits.raised, "override": self.limits.override},
+            setpoints=Setpoints(speed_kmh=self.protocol.speed_kmh, axle_force_n=self.protocol.axle_force_n,
+                                braking_power_w=r.braking_power_w),
+            durations_h=Durations(free_roll=r.free_roll_h, braking=r.braking_h), limits=self.limits,
             camera=camera_geometry(io.config.camera),
             software_version=__version__, phase=Phase.IDLE.value, **(meta or {})))
         self.folder.on_event = self._tell_event
-        if self.folder.meta.get("started_by"):
-            self.folder.event(0.0, "operator", f"started by {self.folder.meta['started_by']}")
+        if self.folder.record.started_by is not None:
+            self.folder.event(0.0, "operator", f"started by {self.folder.record.started_by.label}")
         if self.limits.raised:
             self.folder.event(0.0, "info", f"limits raised above the protocol's: brake {self.limits.brake_c:g} °C, "
                                            f"tyre {self.limits.tyre_c:g} °C; reason: {self.limits.override}")
-        self.safety = Safety(safety_table(self.protocol, self.limits, self.config.camera.interval_s))
+        self.safety = Safety(safety_table(self.protocol, self.limits, self.config.camera.interval_s),
+                             provided())
         self.safe_stop = safe_stop_steps(self.protocol)
         self.safe_stop_max_s = sum(timeout for _, _, timeout in self.safe_stop)
         self.phase = Phase.IDLE
@@ -104,7 +104,7 @@ class AlpineTest:
         self._loss_slope_w_per_c = 0.0
         self._loss_reference_c: float | None = None
         self._requested_abort: str | None = None
-        self._aborted_by: str | None = None
+        self._aborted_by: Person | None = None
         self.prediction: dict[str, Any] | None = None
         self._predictor: Predictor | None = None
         self._predicted_at = -math.inf
@@ -154,7 +154,7 @@ class AlpineTest:
         if self.tell is not None:
             self.tell(t_s, kind, message)
 
-    def abort(self, reason: str = "operator", by: str | None = None) -> None:
+    def abort(self, reason: str = "operator", by: Person | None = None) -> None:
         """Ask a running test to stop safely (from another thread); acted on within a second.
         ``by``: the person who asked (run.json's aborted_by, and an event)."""
         if by is not None and self._requested_abort is None and not self.stopping:
@@ -185,8 +185,8 @@ class AlpineTest:
         self._loss_slope_w_per_c = self._loss_fit.slope()
         self._loss_reference_c = self.thermal().get("tyre_avg_c")
         setpoint = self.free_roll_power_w + self.request.braking_power_w
-        self.folder.save(setpoints={**self.folder.meta["setpoints"], "driving_power_setpoint_w": round(setpoint, 2),
-                                    "free_roll_power_w": round(self.free_roll_power_w, 2)},
+        self.folder.save(setpoints=replace(self.folder.record.setpoints, driving_power_setpoint_w=round(setpoint, 2),
+                                           free_roll_power_w=round(self.free_roll_power_w, 2)),
                          free_roll_losses={"w_per_tyre_c": round(self._loss_slope_w_per_c, 3),
                                            "reference_tyre_c": self._loss_reference_c,
                                            "samples": self._loss_fit.n})
@@ -201,7 +201,7 @@ class AlpineTest:
 
     # -- the model's estimate (not a safety function: the monitors stop the test) --------------
     def _start_predictions(self) -> None:
-        ambient = self.folder.meta.get("ambient_c")
+        ambient = self.folder.record.ambient_c
         self._predictor = Predictor(self.request.wheel, {"shoe": self.limits.brake_c, "tyre": self.limits.tyre_c},
                                     DEFAULT_AMBIENT_C if ambient is None else ambient)
         self._predict(self.request.braking_power_w)
@@ -225,7 +225,7 @@ class AlpineTest:
 
     def arm_disk(self, reserve_mb: float) -> None:
         """From the checks on: stop when less than the reserve is left beyond the space held back."""
-        self.safety.monitor("data disk free space").limit = reserve_mb
+        self.safety.monitor("disk", "free_mb").limit = reserve_mb
 
     # -- time passing -------------------------------------------------------------------------
     @property
@@ -290,7 +290,7 @@ class AlpineTest:
         if self._requested_abort and not self.stopping:
             if self._aborted_by is not None:
                 self.folder.save(aborted_by=self._aborted_by)
-                self.folder.event(self.t, "operator", f"safe stop asked for by {self._aborted_by}")
+                self.folder.event(self.t, "operator", f"safe stop asked for by {self._aborted_by.label}")
             raise Abort(self._requested_abort, "operator")
         if self.progress is not None:
             self.progress(self.status())

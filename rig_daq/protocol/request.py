@@ -12,6 +12,7 @@ from rig_daq.config import (
     TYRE_LIMIT_CEILING_C,
     ProtocolConfig,
 )
+from rig_daq.schema import Limits
 from rig_daq.thermal import all_wheels
 
 OPERATOR_MAX_CHARS, NOTES_MAX_CHARS = 200, 4000
@@ -44,13 +45,6 @@ class TestRequest:
     def as_dict(self) -> dict:
         return asdict(self)
 
-
-@dataclass(frozen=True)
-class Limits:
-    brake_c: float
-    tyre_c: float
-    raised: bool
-    override: str | None
 
 
 def _finite(value: float | None) -> bool:

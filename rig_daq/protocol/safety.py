@@ -14,10 +14,10 @@ from typing import Any
 
 from drivers.thermocouples import THERMOCOUPLES
 from rig_daq.config import ProtocolConfig
+from rig_daq.schema import Limits
 
 from .monitors import Above, Alarm, Condition, Deviation, Frozen, Monitor, Silent
 from .phases import Phase
-from .request import Limits
 
 C, L, S, F, B = Phase.CHECKS, Phase.LOADING, Phase.SPIN_UP, Phase.FREE_ROLL, Phase.BRAKING
 ALWAYS = frozenset({C, L, S, F, B})
@@ -83,11 +83,24 @@ def safety_table(p: ProtocolConfig, limits: Limits, camera_interval_s: float,
     )
 
 
-class Safety:
-    """Arms the table's monitors by phase and checks the samples fed to it."""
+class WiringError(ValueError):
+    """A monitor of the table that no device feeds: it would never trip."""
 
-    def __init__(self, table: Iterable[Armed]) -> None:
+
+class Safety:
+    """Arms the table's monitors by phase and checks the samples fed to it. ``provided``: each group's
+    readings as the devices give them (`acquisition.devices.provided`); a row whose group or reading
+    is not there is a WiringError now, not a monitor that silently never trips."""
+
+    def __init__(self, table: Iterable[Armed], provided: Mapping[str, Iterable[str]]) -> None:
         self.table = tuple(table)
+        for row in self.table:
+            if row.group not in provided:
+                raise WiringError(f"safety table: {row.monitor.name!r} is fed by group {row.group!r}, which no "
+                                  f"device provides (groups: {', '.join(provided)})")
+            if row.reading not in set(provided[row.group]):
+                raise WiringError(f"safety table: {row.monitor.name!r} reads {row.group}.{row.reading}, which the "
+                                  f"{row.group} device does not provide ({', '.join(provided[row.group])})")
         self._armed: dict[str, list[tuple[str, Monitor]]] = {}
         self.phase: Phase | None = None
 
@@ -109,8 +122,12 @@ class Safety:
                 if trip is not None:
                     raise Abort(trip.reason, trip.kind)
 
-    def monitor(self, name: str) -> Monitor:
-        return next(row.monitor for row in self.table if row.monitor.name == name)
+    def monitor(self, group: str, reading: str) -> Monitor:
+        """The monitor fed by ``group``.``reading`` (its wiring, not its display name); KeyError if none."""
+        for row in self.table:
+            if (row.group, row.reading) == (group, reading):
+                return row.monitor
+        raise KeyError(f"the safety table has no monitor on {group}.{reading}")
 
     def armed(self) -> list[str]:
         return [m.describe() for rows in self._armed.values() for _, m in rows]

@@ -15,7 +15,7 @@ from starlette.background import BackgroundTask
 
 from rig_daq.export.common import ExportError
 from rig_daq.export.formats import export
-from rig_daq.runfolder import RunFolderError, read_run
+from rig_daq.record import RunNotReadable, RunRecord, RunStillRunning
 
 MEDIA = {"mdf4": ("application/octet-stream", ".mf4"), "csv-zip": ("application/zip", ".zip"),
          "parquet": ("application/zip", "-parquet.zip"), "report": ("application/pdf", "-report.pdf")}
@@ -32,10 +32,8 @@ def without_paths(text: str, folders: Iterable[Path]) -> str:
 
 def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool = True) -> FileResponse:
     """404 for no such run, 409 for one still running, 422 for a folder that is not whole."""
-    if folder is None:
+    if folder is None or RunRecord.find(folder) is None:
         raise HTTPException(404, f"no run {run_id!r}")
-    if (read_run(folder) or {}).get("outcome") == "running":
-        raise HTTPException(409, f"run {run_id} is still running; exports and reports read finished runs")
     media, suffix = MEDIA[fmt]
     work = Path(tempfile.mkdtemp(prefix="rig-daq-export-"))
     name = folder.name + suffix
@@ -54,11 +52,10 @@ def made_for_download(folder: Path | None, run_id: str, fmt: str, images: bool =
             path = export(folder, fmt, work / name, images=images)
     except ExportError as exc:
         shutil.rmtree(work, ignore_errors=True)
-        words = without_paths(str(exc), [folder.parent])   # the run's folder by its name, not the server's path
-        raise HTTPException(409 if "still running" in words else 422, words) from None
-    except RunFolderError as exc:   # a damaged file of the run: named, without the server's folders
+        raise HTTPException(422, without_paths(str(exc), [folder.parent])) from None
+    except RunNotReadable as exc:   # running (409), or a file missing or damaged (422): named by the run's folder
         shutil.rmtree(work, ignore_errors=True)
-        raise HTTPException(422, exc.short) from None
+        raise HTTPException(409 if isinstance(exc, RunStillRunning) else 422, exc.short) from None
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise

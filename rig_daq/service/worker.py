@@ -28,7 +28,9 @@ from typing import Any
 
 from rig_daq.live import sse
 from rig_daq.protocol.phases import Phase
-from rig_daq.protocol.request import Limits, TestRequest
+from rig_daq.schema import Limits, Person
+
+from .messages import Cancel, Cancelled, Done, Failed, Go, Items, Opened, OpenRig, Ready, RunTest, Started, StopTest
 
 FLUSH_S = 0.02            # the test's items reach the service in batches this often (a stream polls at 50 ms)
 PARENT_GONE = "the service's process ended"
@@ -69,10 +71,10 @@ class RemoteTest:
     def prediction(self) -> dict[str, Any] | None:
         return self._status.get("prediction")
 
-    def abort(self, reason: str = "operator", by: str | None = None) -> None:
+    def abort(self, reason: str = "operator", by: Person | None = None) -> None:
         """Ask the test to stop safely, as AlpineTest.abort does."""
         try:
-            self._worker.send(("abort", reason, by))
+            self._worker.send(StopTest(reason, by))
         except WorkerGone:   # the worker died: its run is being marked interrupted, there is nothing to stop
             pass
 
@@ -80,7 +82,7 @@ class RemoteTest:
 class Worker:
     """Start the worker, then send it commands and read what it sends."""
 
-    def __init__(self, rig: tuple[str, Any, dict[str, Any]], timeout_s: float = 60.0) -> None:
+    def __init__(self, rig: OpenRig, timeout_s: float = 60.0) -> None:
         parent, child = socket.socketpair()
         # a session of its own: Ctrl-C reaches the service, whose shutdown stops the test safely
         self.process = subprocess.Popen([sys.executable, "-m", __name__, str(child.fileno())],
@@ -89,18 +91,18 @@ class Worker:
         self.conn = Connection(parent.detach())
         self._send_lock = threading.Lock()
         self.send(rig)
-        if self.receive(timeout_s) != ("ready",):
+        if not isinstance(self.receive(timeout_s), Ready):
             self.close()
             raise WorkerGone("the test process did not start")
 
-    def send(self, message: tuple) -> None:
+    def send(self, message: object) -> None:
         with self._send_lock:
             try:
                 self.conn.send(message)
             except OSError as exc:
                 raise WorkerGone(f"the test process is gone ({exc})") from None
 
-    def receive(self, timeout_s: float | None = None) -> tuple:
+    def receive(self, timeout_s: float | None = None) -> object:
         try:
             if timeout_s is not None and not self.conn.poll(timeout_s):
                 raise WorkerGone(f"the test process did not answer within {timeout_s:g} s")
@@ -142,7 +144,7 @@ class Outbox:
     def status(self, status: dict[str, Any]) -> None:
         self._status = status
 
-    def send(self, message: tuple) -> None:
+    def send(self, message: object) -> None:
         """One message, after every item before it; nothing once the service is gone."""
         with self.lock:
             self._flush()
@@ -159,9 +161,9 @@ class Outbox:
         status, self._status = self._status, None
         if items or status is not None:
             text = b"".join(text for _, _, text in items)
-            self._send(("items", text, [(kind, data) for kind, data, _ in items], status))
+            self._send(Items(text, [(kind, data) for kind, data, _ in items], status))
 
-    def _send(self, message: tuple) -> None:
+    def _send(self, message: object) -> None:
         if self.gone:
             return
         try:
@@ -182,48 +184,45 @@ def _sendable(exc: Exception) -> Exception:
 class _Runner:
     """One test in a thread of the worker, as the service's manager ran it in one of its own."""
 
-    def __init__(self, rig: Any, outbox: Outbox, request: TestRequest, faults: list[str], data_dir: str,
-                 store: Path | None, started_by: str | None) -> None:
+    def __init__(self, rig: Any, outbox: Outbox, asked: RunTest) -> None:
         self.rig, self.outbox, self.test = rig, outbox, None
-        self.stop: tuple[str, str | None] | None = None   # an abort asked before the test existed
-        self.answers: Queue[str] = Queue()
-        self.args = request, faults, data_dir, store, started_by
+        self.stop: StopTest | None = None   # an abort asked before the test existed
+        self.answers: Queue[Go | Cancel] = Queue()
+        self.asked = asked
         self.thread = threading.Thread(target=self._run, name="alpine-test")
         self.thread.start()
 
     def _run(self) -> None:
         from rig_daq.protocol import AlpineTest
 
-        request, faults, data_dir, store, started_by = self.args
-        began = False
+        asked, began = self.asked, False
         try:
-            with self.rig.open(request, self.rig.faults(faults, request)) as session:
-                self.outbox.send(("opened",))
-                if self.answers.get() != "go":   # the service gave up waiting: close the rig, start nothing
-                    self.outbox.send(("cancelled",))
+            with self.rig.open(asked.request, self.rig.faults(asked.faults, asked.request)) as session:
+                self.outbox.send(Opened())
+                if not isinstance(self.answers.get(), Go):   # the service gave up waiting: close the rig, start nothing
+                    self.outbox.send(Cancelled())
                     return
-                meta = {**session.meta, **({"started_by": started_by} if started_by else {})}
-                test = AlpineTest(session.io, request, data_dir, broadcaster=self.outbox,
-                                  progress=self.outbox.status, meta=meta, hooks=session.hooks, store=store)
+                meta = {**session.meta, **({"started_by": asked.started_by} if asked.started_by else {})}
+                test = AlpineTest(session.io, asked.request, asked.data_dir, broadcaster=self.outbox,
+                                  progress=self.outbox.status, meta=meta, hooks=session.hooks, store=asked.store)
                 self.test, began = test, True
                 if self.stop is not None:
-                    test.abort(*self.stop)
-                self.outbox.send(("started", dict(test.folder.meta), test.limits, str(test.folder.path),
-                                  test.status()))
+                    test.abort(self.stop.reason, by=self.stop.by)
+                self.outbox.send(Started(dict(test.folder.meta), test.limits, str(test.folder.path), test.status()))
                 test.run()
                 final = test.status()
-            self.outbox.send(("done", final))
+            self.outbox.send(Done(final))
         except Exception as exc:
             if began:
                 traceback.print_exc()
-            self.outbox.send(("failed", _sendable(exc), began))
+            self.outbox.send(Failed(_sendable(exc), began))
 
-    def abort(self, reason: str, by: str | None = None) -> None:
-        self.stop = reason, by
+    def abort(self, stop: StopTest) -> None:
+        self.stop = stop
         if self.test is not None:
-            self.test.abort(reason, by=by)
+            self.test.abort(stop.reason, by=stop.by)
         else:
-            self.answers.put("cancel")
+            self.answers.put(Cancel())
 
 
 def as_batch_job(kind: str, options: dict[str, Any]) -> bool:
@@ -253,32 +252,30 @@ def main() -> None:
     for stop in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop, signal.SIG_IGN)
     conn = Connection(int(sys.argv[1]))
-    kind, config, options = conn.recv()
-    as_batch_job(kind, options)   # before the worker starts threads and processes of its own
-    rig = make_rig(kind, config, **options)
+    opening: OpenRig = conn.recv()
+    as_batch_job(opening.kind, opening.options)   # before the worker starts threads and processes of its own
+    rig = make_rig(opening.kind, opening.config, **opening.options)
     outbox = Outbox(conn)
-    outbox.send(("ready",))
+    outbox.send(Ready())
     runner: _Runner | None = None
     while True:
         try:
             message = conn.recv()
-        except (EOFError, OSError):
-            message = ("gone",)
-        command = message[0]
-        if command == "run":
-            if runner is not None:
-                runner.thread.join()
-            runner = _Runner(rig, outbox, *message[1:])
-        elif command in ("go", "cancel") and runner is not None:
-            runner.answers.put(command)
-        elif command == "abort" and runner is not None:
-            runner.abort(message[1], message[2])
-        elif command == "gone":
+        except (EOFError, OSError):   # the service is gone
             outbox.gone = True
             if runner is not None and runner.thread.is_alive():
-                runner.abort(PARENT_GONE)   # the rig stops safely and the files are closed before the worker ends
+                runner.abort(StopTest(PARENT_GONE))   # the rig stops safely and the files are closed first
                 runner.thread.join()
             return
+        match message:
+            case RunTest():
+                if runner is not None:
+                    runner.thread.join()
+                runner = _Runner(rig, outbox, message)
+            case Go() | Cancel() if runner is not None:
+                runner.answers.put(message)
+            case StopTest() if runner is not None:
+                runner.abort(message)
 
 
 if __name__ == "__main__":

@@ -170,6 +170,11 @@ class Catalog:
             return f"{text}\nA stored Parquet file is damaged: make the twins anew with {rebuild}"
         return text
 
+    def runs(self, query: RunsQuery) -> Result:
+        """The runs ``query`` picks, in its order, its page (QueryError as `query`)."""
+        sql, params = query.sql()
+        return self.query(sql, params)
+
     def query(self, sql: str, params: Sequence[Any] | None = None, max_rows: int | None = None,
               timeout_s: float | None = None) -> Result:
         """One SELECT; QueryError for anything else, for DuckDB's refusals and past ``timeout_s``;
@@ -258,6 +263,47 @@ def _plain(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+LISTED = ("rig", "run_id", "wheel", "braking_power_w", "source", "outcome", "reason", "shoe_max_c",
+          "tyre_avg_max_c", "limit_tripped", "limit_trip_after_brake_on_s", "braking_power_drift_w")
+"""The columns a list of runs shows in a terminal (`rig-daq runs`); the page and --json take every one."""
+
+
+@dataclass(frozen=True)
+class RunsQuery:
+    """"The runs, newest first", built one way for the service, `rig-daq runs` and `analyze --store`:
+    ``filters`` (`catalog_filters`' names) or ``where`` (a condition in SQL, the CLI's), the column sorted
+    on and its direction, a page, and the columns (every one but the server's folder by default)."""
+
+    filters: dict[str, Any] = field(default_factory=dict)
+    where: str | None = None
+    order_by: str = "started_utc"
+    desc: bool = True
+    offset: int = 0
+    limit: int | None = None
+    columns: tuple[str, ...] | None = None
+    total: bool = False   # add a column "total": how many matched, before the page
+
+    def sql(self) -> tuple[str, list[Any]]:
+        """The SELECT and its parameters; QueryError for a bad filter or sort column."""
+        if self.order_by not in RUN_SCHEMA.names:
+            raise QueryError(f"cannot sort on {self.order_by!r}: one of {', '.join(RUN_SCHEMA.names)}")
+        clause, params = catalog_filters(**self.filters)
+        if self.where:
+            clause = f"{clause} AND ({self.where})" if clause else f"WHERE ({self.where})"
+        columns = ", ".join(self.columns) if self.columns else "* EXCLUDE (folder)"
+        total = ", count(*) OVER () AS total" if self.total else ""
+        page = (f" LIMIT {int(self.limit)}" if self.limit is not None else "") + \
+            (f" OFFSET {int(self.offset)}" if self.offset else "")
+        return (f"SELECT {columns}{total} FROM runs {clause} ORDER BY {self.order_by} "
+                f"{'DESC' if self.desc else 'ASC'} NULLS LAST, run_id{page}"), params
+
+    def count_sql(self) -> tuple[str, list[Any]]:
+        clause, params = catalog_filters(**self.filters)
+        if self.where:
+            clause = f"{clause} AND ({self.where})" if clause else f"WHERE ({self.where})"
+        return f"SELECT count(*) FROM runs {clause}", params
 
 
 def catalog_filters(**given: Any) -> tuple[str, list[Any]]:

@@ -11,16 +11,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
-from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
-from rig_daq.prediction import expected_curve
-from rig_daq.runfolder import read_run, read_table
-from rig_daq.schema import FILES
-from rig_daq.thermal import DEFAULT_AMBIENT_C
+from rig_daq.prediction import expected_for
+from rig_daq.record import RunRecord
+from rig_daq.schema import FILES, RunMeta
 
 from .catalog import Catalog, QueryError
-from .twins import fresh_twin
 
 # channel → (its stream, the runs view's limit column for it, the model's curve of it)
 CHANNELS: dict[str, tuple[str, str | None, str | None]] = {
@@ -55,16 +51,9 @@ def parse_ids(text: str) -> list[tuple[str | None, str]]:
     return parsed
 
 
-def _channel(folder: Path, stream: str, channel: str) -> tuple[np.ndarray, np.ndarray]:
-    twin = fresh_twin(folder, stream)
-    if twin is not None:
-        table = pq.read_table(twin, columns=["t_s", channel])
-        t, v = (table.column(c).to_numpy(zero_copy_only=False).astype(float) for c in ("t_s", channel))
-    else:
-        frame = read_table(folder, stream, ("t_s", channel))
-        t, v = frame["t_s"].to_numpy(dtype=float), frame[channel].to_numpy(dtype=float)
-    order = np.argsort(t, kind="stable")
-    return t[order], v[order]
+def _channel(record: RunRecord, stream: str, channel: str) -> tuple[np.ndarray, np.ndarray]:
+    frame = record.stream(stream, ("t_s", channel))
+    return frame["t_s"].to_numpy(dtype=float), frame[channel].to_numpy(dtype=float)
 
 
 def _on_grid(t: np.ndarray, v: np.ndarray, grid: np.ndarray) -> list[float | None]:
@@ -83,16 +72,13 @@ def _interpolated(t: np.ndarray, v: np.ndarray, grid: np.ndarray) -> list[float 
     return [None if not math.isfinite(x) else round(float(x), 2) for x in values]
 
 
-def _model(row: dict[str, Any], meta: dict[str, Any], channel: str) -> tuple[np.ndarray, np.ndarray] | None:
-    power, braking_h = row.get("braking_power_w"), (meta.get("durations_h") or {}).get("braking")
+def _model(meta: RunMeta, channel: str) -> tuple[np.ndarray, np.ndarray] | None:
+    power, braking_h = meta.setpoints.braking_power_w, meta.durations_h.braking
     if CHANNELS[channel][2] is None or not power or not braking_h:
         return None
     if channel == "braking_power_w":   # what the test held: the setpoint over the braking time
         return np.array([0.0, braking_h * 3600]), np.array([power, power], dtype=float)
-    curve = expected_curve(row.get("wheel") or "", power, braking_h,
-                           {"shoe": row.get("brake_limit_c") or PROTOCOL_BRAKE_LIMIT_C,
-                            "tyre": row.get("tyre_limit_c") or PROTOCOL_TYRE_LIMIT_C},
-                           meta.get("ambient_c") or DEFAULT_AMBIENT_C)
+    curve = expected_for(meta)
     return None if curve is None else (np.asarray(curve["t_s"]), np.asarray(curve[channel]))
 
 
@@ -119,10 +105,10 @@ def compare(roots: Sequence[Path], ids: str, channel: str, points: int = 2000) -
     stream, limit_key, _ = CHANNELS[channel]
     traces, span = [], [math.inf, -math.inf]
     for row in runs:
-        folder = Path(row.pop("folder"))
-        t, v = _channel(folder, stream, channel)
+        record = RunRecord(Path(row.pop("folder")))
+        t, v = _channel(record, stream, channel)
         shift = row["brake_on_t_s"] if row["brake_on_t_s"] is not None else 0.0
-        model = _model(row, read_run(folder) or {}, channel)
+        model = _model(record.meta, channel)
         traces.append((t - shift, v, model))
         for times in (t - shift, *(() if model is None else (model[0],))):
             if len(times):

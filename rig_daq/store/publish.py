@@ -20,10 +20,11 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, RUN_JSON, CsvLog, RunFolderError, read_run, read_table
+from rig_daq.record import RUN_JSON, RUN_ROW, RunNotReadable, RunRecord, fresh_twin, read_csv, read_meta
+from rig_daq.runfolder import COLUMNS, LOCK, RESERVE, CsvLog
 from rig_daq.schema import FILES
 
-from .twins import RUN_ROW, StoreError, checksum, fresh_twin, twin_problems, write_twins
+from .twins import StoreError, checksum, twin_problems, write_twins
 
 _LEFT_OUT = (LOCK, RESERVE)
 LOG = logging.getLogger("rig_daq.store")
@@ -65,8 +66,8 @@ def publish(folder: Path, root: Path) -> Published:
     OSError when the store cannot be written (nothing half-published is left in sight)."""
     folder, root = Path(folder), Path(root)
     ensure_twins(folder)
-    meta = read_run(folder) or {}
-    rig, run_id = meta.get("rig") or "unnamed", meta.get("id") or folder.name
+    record = RunRecord(folder)
+    rig, run_id = record.rig, record.id
     if not root.is_dir():
         raise FileNotFoundError(f"the store {root} does not exist (or its share is not mounted)")
     place = rig_folder(root, rig)
@@ -113,7 +114,8 @@ def run_folders(root: Path, holding: str) -> list[Path]:
 
 def finished_runs(data_dir: Path) -> list[Path]:
     """The run folders of a data folder or a store that have ended (not running)."""
-    return [p for p in run_folders(data_dir, RUN_JSON) if (read_run(p) or {}).get("outcome") not in (None, "running")]
+    return [p for p in run_folders(data_dir, RUN_JSON) if (meta := read_meta(p)) is not None and
+            meta.outcome != "running"]
 
 
 def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | None = None) -> str | None:
@@ -123,7 +125,7 @@ def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | N
     more to that disk could cost the run's own records."""
     try:
         write_twins(folder)
-    except (StoreError, RunFolderError, OSError) as exc:   # derived files only: the run's record is whole without them
+    except (StoreError, RunNotReadable, OSError) as exc:   # derived files only: the run's record is whole without them
         message = (f"no Parquet twins for {folder.name} ({exc}); not published; `rig-daq store rebuild "
                    f"{folder.parent}` makes them when there is room")
         LOG.warning(message)
@@ -132,7 +134,7 @@ def settle(folder: Path, root: Path | None, note: Callable[[str, str], None] | N
         return None
     try:
         publish(folder, root)
-    except (StoreError, RunFolderError, OSError) as exc:
+    except (StoreError, RunNotReadable, OSError) as exc:
         message = f"not published: {exc}; `rig-daq store sync` publishes it when the store is back"
         LOG.warning(message)
         if note is not None:
@@ -149,7 +151,7 @@ def note_in_events(folder: Path) -> Callable[[str, str], None]:
     the twins anew so they stay equal to the CSVs."""
     def note(kind: str, message: str) -> None:
         path = folder / "events.csv"
-        last = read_table(folder, "events.csv", ("t_s", "utc")).tail(1)
+        last = read_csv(folder, "events.csv", ("t_s", "utc")).tail(1)
         t_s, utc = (float(last["t_s"].iloc[0]), str(last["utc"].iloc[0])) if len(last) else (0.0, "")
         log = CsvLog(path, COLUMNS["events.csv"])
         try:
@@ -167,7 +169,7 @@ def sync(data_dir: Path, root: Path, say: Callable[[str], None] | None = None) -
     for folder in finished_runs(data_dir):
         try:
             result = publish(folder, root)
-        except (StoreError, RunFolderError, OSError) as exc:
+        except (StoreError, RunNotReadable, OSError) as exc:
             problems.append(f"{folder.name}: {exc}")
             continue
         if result.copied:
@@ -186,6 +188,6 @@ def rebuild(data_dir: Path, say: Callable[[str], None] | None = None) -> tuple[i
             count += 1
             if say is not None:
                 say(f"rebuilt {folder}")
-        except (StoreError, RunFolderError, OSError) as exc:
+        except (StoreError, RunNotReadable, OSError) as exc:
             problems.append(str(exc))
     return count, problems

@@ -55,7 +55,7 @@ def cli(capsys):
 
 
 def same_values(csv: Any, other: Any, dtype: str) -> bool:
-    """A CSV column (as read_table gives it) equal to the same column read back by another format's
+    """A CSV column (as read_csv gives it) equal to the same column read back by another format's
     library, by the schema's dtype: floats with NaN for empty cells, text (bytes or str, empty for
     none), integers and flags as integers."""
     if dtype == "float64":

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 from pypdf import PdfReader
 
-from rig_daq.runfolder import read_table
+from rig_daq.record import read_csv
 from rig_daq.schema import FILES
 from rig_daq.store.twins import twin_name
 
@@ -39,7 +39,7 @@ def test_parquet_reads_back_equal_to_the_csvs(completed, tmp_path, cli):
     assert code == 0, err
     for name, described in FILES.items():
         table = pq.read_table(tmp_path / "pq" / twin_name(name))
-        back, csv = table.to_pandas(), read_table(completed, name)
+        back, csv = table.to_pandas(), read_csv(completed, name)
         for column in described.columns:
             assert same_values(csv[column.name], back[column.name], column.dtype), column.name
             assert table.schema.field(column.name).metadata[b"unit"].decode() == column.unit
@@ -78,14 +78,14 @@ def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path, cli):
     for command in (["export", broken, "--format", "mdf4", "--out", tmp_path / "b.mf4"],
                     ["report", broken, "--out", tmp_path / "b.pdf"]):
         code, _, err = cli(*command)
-        assert code == 2 and f"{broken / 'loadcell.csv'} is missing" in err, err
+        assert code == 2 and f"{broken / 'loadcell.csv'}: missing" in err, err
 
     running = tmp_path / "running"
     shutil.copytree(completed, running)
     meta = json.loads((running / "run.json").read_text())
     (running / "run.json").write_text(json.dumps({**meta, "outcome": "running", "ended_utc": None}))
     code, _, err = cli("export", running, "--format", "csv-zip", "--out", tmp_path / "r.zip")
-    assert code == 2 and "is still running; exports and reports read finished runs" in err
+    assert code == 2 and "is still running; exports, reports and the store read finished runs" in err
 
     blocked = tmp_path / "a-file"
     blocked.write_text("not a folder")

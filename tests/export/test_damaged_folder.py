@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rig_daq.runfolder import PartialRowWarning, RunFolderError, read_table
+from rig_daq.record import PartialRowWarning, RunFolderError, read_csv
 from tests.store.conftest import rig_daq
 
 
@@ -84,18 +84,18 @@ def test_the_store_and_the_service_name_the_damaged_file(completed, tmp_path):
 
 def test_a_cut_last_row_is_left_out_with_a_warning(copy, tmp_path):
     path = copy / "thermocouples.csv"
-    whole = read_table(copy, "thermocouples.csv")
+    whole = read_csv(copy, "thermocouples.csv")
     path.write_bytes(path.read_bytes()[:-7])                                # the last row cut mid-write
     with warnings.catch_warnings(record=True) as said:
         warnings.simplefilter("always")
-        cut = read_table(copy, "thermocouples.csv")
+        cut = read_csv(copy, "thermocouples.csv")
     assert [w.category for w in said] == [PartialRowWarning]
     assert len(cut) == len(whole) - 1 and not cut.iloc[-1].isna().all()
     assert cut.equals(whole.iloc[:-1])
     path.write_bytes(path.read_bytes().rsplit(b"\n", 1)[0] + b"\n9999.9,2026-12-19T00:00:00.000Z,-")   # cut in a number
     with warnings.catch_warnings(record=True) as said:
         warnings.simplefilter("always")
-        assert read_table(copy, "thermocouples.csv").equals(whole.iloc[:-1])
+        assert read_csv(copy, "thermocouples.csv").equals(whole.iloc[:-1])
     assert [w.category for w in said] == [PartialRowWarning]
     done = rig_daq("export", copy, "--format", "parquet", "--out", tmp_path)   # its own process: its stderr
     assert done.returncode == 0 and "rig-daq export: warning:" in done.stderr, done.stderr
@@ -105,5 +105,5 @@ def test_a_cut_last_row_is_left_out_with_a_warning(copy, tmp_path):
 def test_a_damaged_file_is_a_runfolder_error_with_a_short_name(copy):
     damage(copy, "cut header")
     with pytest.raises(RunFolderError) as refused:
-        read_table(copy, "thermocouples.csv")
+        read_csv(copy, "thermocouples.csv")
     assert refused.value.short.startswith(f"{copy.name}/thermocouples.csv: ")

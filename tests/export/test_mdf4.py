@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from asammdf import MDF
 
-from rig_daq.runfolder import read_table
+from rig_daq.record import read_csv
 from rig_daq.schema import FILES
 
 from .conftest import rig_daq, same_values
@@ -95,7 +95,7 @@ def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path, 
     with MDF(out) as mdf:
         groups = {g.channel_group.acq_name: i for i, g in enumerate(mdf.groups)}
         for name, described in FILES.items():
-            frame = read_table(folder, name).sort_values("t_s", kind="stable")
+            frame = read_csv(folder, name).sort_values("t_s", kind="stable")
             if not len(frame):
                 assert name.removesuffix(".csv") not in groups
                 continue
@@ -108,7 +108,8 @@ def test_a_simulated_run_reads_back_equal_to_its_csvs(which, request, tmp_path, 
                 assert same_values(frame[column.name], signal.samples, column.dtype), (name, column.name)
                 assert signal.unit == column.unit and column.description in signal.comment
                 checked += len(frame)
-        assert mdf.header.author == (meta["operator"] or meta["started_by"]) and mdf.header.project == meta["rig"]
+        author = meta["operator"] or (meta.get("started_by") or {}).get("name", "")
+        assert mdf.header.author == author and mdf.header.project == meta["rig"]
         assert meta["wheel"] in mdf.header.subject
         assert bytes(mdf.extract_attachment(0)[0]) == (folder / "run.json").read_bytes()
     assert checked > 10_000    # the thermocouples' 10 Hz rows among them

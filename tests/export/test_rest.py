@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 from asammdf import MDF
 from pypdf import PdfReader
 
-from rig_daq.runfolder import read_table
+from rig_daq.record import read_csv
 from tests.service.conftest import LiveServer
 
 
@@ -34,14 +34,14 @@ def test_exports_and_the_report_over_rest(completed, tmp_path):
         (tmp_path / "got.mf4").write_bytes(mf4.content)
         with MDF(tmp_path / "got.mf4") as mdf:
             shoe = mdf.get("shoe_c")
-            csv = read_table(completed, "thermocouples.csv")
+            csv = read_csv(completed, "thermocouples.csv")
             assert np.array_equal(shoe.samples, csv["shoe_c"].to_numpy(), equal_nan=True) and shoe.unit == "°C"
 
         parquet = api.get(f"/runs/{run_id}/export", params={"format": "parquet"})
         assert parquet.status_code == 200
         with zipfile.ZipFile(io.BytesIO(parquet.content)) as archive:
             plc = pq.read_table(io.BytesIO(archive.read(f"{run_id}/plc.parquet"))).to_pandas()
-        assert np.array_equal(plc["t_s"], read_table(completed, "plc.csv")["t_s"])
+        assert np.array_equal(plc["t_s"], read_csv(completed, "plc.csv")["t_s"])
 
         zipped = api.get(f"/runs/{run_id}/export", params={"format": "csv-zip", "images": "false"})
         with zipfile.ZipFile(io.BytesIO(zipped.content)) as archive:
@@ -58,4 +58,4 @@ def test_exports_and_the_report_over_rest(completed, tmp_path):
         refused = api.get("/runs/still-running/report")
         assert refused.status_code == 409 and "still running" in refused.json()["detail"]
         missing = api.get("/runs/broken/export", params={"format": "mdf4"})
-        assert missing.status_code == 422 and "thermal.csv is missing" in missing.json()["detail"]
+        assert missing.status_code == 422 and "thermal.csv: missing" in missing.json()["detail"]

@@ -2,14 +2,16 @@
 not trip, a good value resets it; the table arms by phase; reasons show enough digits."""
 
 import math
+from dataclasses import replace
 
 import pytest
 
+from rig_daq.acquisition.devices import provided
 from rig_daq.config import ProtocolConfig
 from rig_daq.protocol import Abort, Phase
 from rig_daq.protocol.monitors import Above, Alarm, Condition, Deviation, Frozen, Silent, beyond
-from rig_daq.protocol.request import Limits
-from rig_daq.protocol.safety import Safety, safety_table, table_markdown
+from rig_daq.protocol.safety import Safety, WiringError, safety_table, table_markdown
+from rig_daq.schema import Limits
 from tests.conftest import StepClock
 
 
@@ -82,7 +84,7 @@ def test_a_negative_hold_is_refused():
 
 def test_the_table_arms_by_phase_and_disarms_while_stopping():
     p = ProtocolConfig()
-    safety = Safety(safety_table(p, Limits(300.0, 80.0, False, None), 30.0))
+    safety = Safety(safety_table(p, Limits(300.0, 80.0, False, None), 30.0), provided())
     safety.enter(Phase.CHECKS)
     assert "axle load off 20000 ± 1000 N" not in safety.armed()
     safety.check("plc", 0.0, {"axle_force_n": 0.0})                       # not armed yet: no trip
@@ -97,3 +99,17 @@ def test_the_table_arms_by_phase_and_disarms_while_stopping():
     markdown = table_markdown(safety.table)
     assert markdown.count("\n") == len(safety.table) + 1
     assert "| brake temperature | brake temperature > 300 °C" in markdown
+
+
+def test_a_monitor_no_device_feeds_is_refused_when_the_table_is_built():
+    """A typo in the table's wiring (a group or a reading no device gives) would disarm a monitor silently."""
+    table = safety_table(ProtocolConfig(), Limits(300.0, 80.0, False, None), 30.0)
+    brake = next(row for row in table if row.reading == "shoe_c")
+    for wrong, said in ((replace(brake, reading="shoe_temp"), "reads thermocouples.shoe_temp"),
+                        (replace(brake, group="thermocouple"), "group 'thermocouple', which no device provides")):
+        with pytest.raises(WiringError, match=said):
+            Safety((*table, wrong), provided())
+    safety = Safety(table, provided())
+    assert safety.monitor("disk", "free_mb").name == "data disk free space"
+    with pytest.raises(KeyError, match="no monitor on disk.free_gb"):
+        safety.monitor("disk", "free_gb")

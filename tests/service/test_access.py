@@ -80,7 +80,8 @@ def test_a_viewer_cannot_start_but_may_abort_and_who_did_it_is_kept(served, tmp_
         meta = viewer.get(f"/runs/{run_id}").json()
         events = viewer.get(f"/runs/{run_id}/files/events.csv").text
     assert meta["outcome"] == "aborted" and meta["abort_reason"] == "operator"
-    assert meta["started_by"] == "operator1 (operator)" and meta["aborted_by"] == "viewer1 (viewer)"
+    assert meta["started_by"] == {"name": "operator1", "role": "operator"}
+    assert meta["aborted_by"] == {"name": "viewer1", "role": "viewer"}
     assert meta["operator"] == "api"                                   # the person at the rig, as typed
     assert "started by operator1 (operator)" in events and "safe stop asked for by viewer1 (viewer)" in events
     audit = [json.loads(line) for line in (server.manager.data_dir / "audit.jsonl").read_text().splitlines()]

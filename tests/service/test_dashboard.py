@@ -204,7 +204,7 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
         page.wait_for_selector("#outcome:has-text('completed')", timeout=120_000)
         page.wait_for_selector("#progress-text:has-text('No test is running')")
         readings = page.text_content("#readings")                              # nothing read between tests
-        assert "Braking power—" in readings and "km/h" not in readings, readings
+        assert "braking power—" in readings and "km/h" not in readings, readings   # the schema's label
 
         logged = api.get(f"/runs/{run_id}/files/events.csv").text.strip().splitlines()[1:]
         for _ in range(3):                                                      # a run page, the runs, again
@@ -243,7 +243,8 @@ def test_a_viewer_sees_no_start_form_but_may_stop_the_test(browser, tmp_path):
         page.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
         server.manager.wait(60)
         meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
-        assert meta["started_by"] == "t.ndlovu (operator)" and meta["aborted_by"] == "watcher (viewer)"
+        assert meta["started_by"] == {"name": "t.ndlovu", "role": "operator"}
+        assert meta["aborted_by"] == {"name": "watcher", "role": "viewer"}
         assert problems == []                      # the page works under its Content-Security-Policy
 
 

@@ -105,7 +105,7 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
                 if want is not None:
                     assert (float(value) == want) if isinstance(want, float) else value == str(want), column
         page.select_option("#compare-channel", "tyre_avg_c")
-        page.wait_for_selector("#compare-title:has-text('tyre average')")
+        page.wait_for_selector("#compare-title:has-text('tyre avg (L1)')")
         shot = tmp_path / "compare.png"
         page.screenshot(path=shot, full_page=True)
         print(f"screenshot of the compare view: {shot}")

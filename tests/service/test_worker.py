@@ -12,6 +12,7 @@ import pytest
 
 from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster, clean, sse
+from rig_daq.service.messages import OpenRig
 from rig_daq.service.worker import Worker, as_batch_job
 
 from .test_api import SHORT, read_stream
@@ -109,7 +110,7 @@ def test_the_lab_rig_and_a_simulator_at_real_time_pace_keep_the_normal_policy():
     assert not as_batch_job("lab", {"config_path": None})
     assert not as_batch_job("sim", {"speed": 1.0, "process": True})
     assert os.sched_getscheduler(0) == os.SCHED_OTHER   # asked here, and nothing changed
-    worker = Worker(("sim", RigConfig(), {"speed": 1.0, "process": True}))
+    worker = Worker(OpenRig("sim", RigConfig(), {"speed": 1.0, "process": True}))
     try:
         assert os.sched_getscheduler(worker.process.pid) == os.SCHED_OTHER
     finally:

@@ -92,7 +92,7 @@ def test_a_row_cap_and_a_time_limit(served, monkeypatch):
     import dataclasses
 
     client, server, *_ = served
-    import rig_daq.service.app as app
+    import rig_daq.service.routes.catalog as app
 
     monkeypatch.setattr(app, "CATALOG_MAX_ROWS", 1000)
     capped = sql(client, "SELECT range AS n FROM range(5000)").json()

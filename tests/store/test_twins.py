@@ -9,7 +9,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from rig_daq.runfolder import read_run
+from rig_daq.record import read_meta
 from rig_daq.schema import FILES
 from rig_daq.store import StoreError, write_twins
 from rig_daq.store.catalog import Catalog
@@ -48,7 +48,7 @@ def test_each_twin_read_back_by_pyarrow_equals_its_csv(tripped):
 
 def test_the_run_row_holds_the_key_figures_the_csvs_give(tripped):
     row = pq.read_table(tripped / "run.parquet").to_pylist()[0]
-    meta = read_run(tripped)
+    meta = read_meta(tripped).as_json()
     tcs, thermal, plc = (pd.read_csv(tripped / n) for n in ("thermocouples.csv", "thermal.csv", "plc.csv"))
     assert row["rig"] == "R7" and row["run_id"] == tripped.name and row["outcome"] == "aborted"
     assert row["limit_tripped"] == "brake" and "brake temperature" in meta["abort_reason"]
@@ -89,7 +89,7 @@ def test_a_run_folder_missing_a_csv_or_still_running_is_refused(tmp_path, trippe
     copy = tmp_path / tripped.name
     shutil.copytree(tripped, copy)
     (copy / "loadcell.csv").unlink()
-    with pytest.raises(StoreError, match="loadcell.csv missing"):
+    with pytest.raises(StoreError, match="loadcell.csv: missing"):
         write_twins(copy)
     meta = json.loads((copy / "run.json").read_text())
     (copy / "run.json").write_text(json.dumps({**meta, "outcome": "running"}))

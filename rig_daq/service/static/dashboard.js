@@ -7,9 +7,8 @@ const TOKEN_KEY = "rig-daq-token";
 const HISTORY_POINTS = 3000;    // a late joiner's first view of the run: rows a series
 const MAX_ROWS = 8000;          // beyond this the plot keeps every other row: memory and frame time stay flat
 const SERIES = ["shoe_c", "beam_c", "rim_c", "tyre_avg_c", "tyre_max_c", "braking_power_w"];
-const READINGS = [["speed_kmh", "Speed"], ["axle_force_n", "Axle load"], ["driving_power_w", "Driving power"],
-  ["braking_power_w", "Braking power"], ["shoe_c", "Shoe (thermocouple)"], ["beam_c", "Beam (thermocouple)"],
-  ["tyre_avg_c", "Tyre average (L1)"], ["tyre_max_c", "Tyre maximum (A1)"], ["rim_c", "Rim (A2)"]];
+const READINGS = ["speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c",
+  "tyre_avg_c", "tyre_max_c", "rim_c"];
 const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);
 
 const $ = (selector) => document.querySelector(selector);
@@ -20,6 +19,8 @@ let token = sessionStorage.getItem(TOKEN_KEY);
 let protocol = null;
 // a column's unit from the run folder's schema (GET /protocol: units), e.g. unit("shoe_c") → "°C"
 const unit = (column) => (protocol && protocol.units && protocol.units[column]) || "";
+// and its name on plots and pages (GET /protocol: labels), e.g. label("tyre_avg_c") → "tyre avg (L1)"
+const label = (column) => (protocol && protocol.labels && protocol.labels[column]) || column;
 
 class AuthError extends Error {}
 
@@ -79,9 +80,12 @@ function hmm(s) {
   const m = Math.round(Math.abs(s) / 60);
   return `${s < 0 && m ? "−" : ""}${Math.floor(m / 60)}:${String(m % 60).padStart(2, "0")}`;
 }
-const TIME_STEPS_S = [60, 120, 300, 600, 900, 1800, 3600, 7200, 14400];   // ticks on round minutes, whole hours
-// beyond 2 h a tick on every whole hour (or every 2nd, 4th); shorter runs on round minutes
-const timeSteps = (u, axis, min, max) => (max - min > 7200 ? TIME_STEPS_S.filter((s) => s >= 3600) : TIME_STEPS_S);
+// ticks on round minutes, whole hours (GET /protocol: time_steps_s, rig_daq.timeaxis's); beyond 2 h a tick
+// on every whole hour (or every 2nd, 4th); shorter runs on round minutes
+const timeSteps = (u, axis, min, max) => {
+  const steps = protocol.time_steps_s;
+  return max - min > 7200 ? steps.filter((s) => s >= 3600) : steps;
+};
 const timeAxis = (label) => ({ label, incrs: timeSteps, space: 60, values: (u, v) => {
   const labels = v.map(hmm);
   if (u.root.parentElement) u.root.parentElement.dataset.ticks = labels.join(" ");   // what the axis shows (tests)
@@ -161,14 +165,14 @@ class Chart {
       ],
       series: [
         { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
-        { label: "shoe", scale: "C", stroke: brake, width: 2 },
-        { label: "beam", scale: "C", stroke: "#edae49" },
-        { label: "rim (A2)", scale: "C", stroke: "#00798c" },
-        { label: "tyre avg (L1)", scale: "C", stroke: tyre, width: 2 },
-        { label: "tyre max (A1)", scale: "C", stroke: "#7a9cc6" },
-        { label: "braking power", scale: "W", stroke: "#8c8c8c", width: 1 },
-        { label: "shoe (model)", scale: "C", stroke: brake, dash: [6, 4] },
-        { label: "tyre avg (model)", scale: "C", stroke: tyre, dash: [6, 4] },
+        { label: label("shoe_c"), scale: "C", stroke: brake, width: 2 },
+        { label: label("beam_c"), scale: "C", stroke: "#edae49" },
+        { label: label("rim_c"), scale: "C", stroke: "#00798c" },
+        { label: label("tyre_avg_c"), scale: "C", stroke: tyre, width: 2 },
+        { label: label("tyre_max_c"), scale: "C", stroke: "#7a9cc6" },
+        { label: label("braking_power_w"), scale: "W", stroke: "#8c8c8c", width: 1 },
+        { label: `${label("shoe_c")} (model)`, scale: "C", stroke: brake, dash: [6, 4] },
+        { label: `${label("tyre_avg_c")} (model)`, scale: "C", stroke: tyre, dash: [6, 4] },
       ],
       hooks: { draw: [(u) => this.overlay(u)] },
     }, this.data(), container);
@@ -317,10 +321,10 @@ function showRig(rig) {
   $("#phase").textContent = rig.phase;
   $("#run-id").textContent = rig.run_id || "—";
   const over = { shoe_c: rig.limits.brake_c, tyre_avg_c: rig.limits.tyre_c };
-  const cells = READINGS.map(([key, label]) => {
+  const cells = READINGS.map((key) => {
     const r = rig.readings[key];
     const box = element("div", undefined, r && over[key] !== undefined && r.value >= over[key] ? "over" : "");
-    box.append(element("dt", label), element("dd", r ? `${fmt(r.value, key.endsWith("_c") ? 1 : 0)} ${r.unit}` : "—"));
+    box.append(element("dt", label(key)), element("dd", r ? `${fmt(r.value, key.endsWith("_c") ? 1 : 0)} ${r.unit}` : "—"));
     return box;
   });
   const limits = element("div");
@@ -585,8 +589,7 @@ function selectionChanged() {
 // -- the compare view -----------------------------------------------------------------------------
 const PALETTE = ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
   "#7f7f7f", "#003f5c", "#a05195", "#f95d6a", "#665191", "#2f4b7c", "#1a7f37", "#edae49", "#00798c", "#6a4c93", "#000000"];
-const CHANNEL_NAMES = { shoe_c: "shoe", beam_c: "beam", rim_c: "rim (A2)", tyre_avg_c: "tyre average (L1)",
-  tyre_max_c: "tyre maximum (A1)", braking_power_w: "braking power" };
+const CHANNELS = ["shoe_c", "beam_c", "rim_c", "tyre_avg_c", "tyre_max_c", "braking_power_w"];   // /compare's
 const FIGURE_COLUMNS = [["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"],
   ["braking_power_w", ["Power", "braking_power_w"], 0], ["outcome", "Outcome"], ["shoe_max_c", ["Shoe max", "shoe_c"], 1],
   ["beam_max_c", ["Beam max", "beam_c"], 1], ["rim_max_c", ["Rim max", "rim_c"], 1],
@@ -601,7 +604,7 @@ const compareState = { chart: null };
 async function showCompare(ids) {
   const select = $("#compare-channel");
   if (!select.options.length) {
-    select.append(...Object.entries(CHANNEL_NAMES).map(([value, name]) => { const o = element("option", name); o.value = value; return o; }));
+    select.append(...CHANNELS.map((value) => { const o = element("option", label(value)); o.value = value; return o; }));
     select.addEventListener("change", () => showCompare(compareIds()));
   }
   const started = performance.now();
@@ -615,7 +618,7 @@ async function showCompare(ids) {
     return;
   }
   const fetched = performance.now();
-  $("#compare-title").textContent = `Compare ${view.runs.length} run${view.runs.length === 1 ? "" : "s"}: ${CHANNEL_NAMES[view.channel]}`;
+  $("#compare-title").textContent = `Compare ${view.runs.length} run${view.runs.length === 1 ? "" : "s"}: ${label(view.channel)}`;
   $("#compare-link").href = `/?compare=${encodeURIComponent(ids)}`;
   if (view.missing.length) {
     $("#compare-missing").textContent = `not in the store: ${view.missing.join(", ")} (a wrong id, or a run not stored yet)`;
@@ -646,7 +649,7 @@ function drawCompare(view) {
   const plot = new uPlot({
     width: Math.max(container.clientWidth - 2, 400), height: 460,
     scales: { x: { time: false }, y: { range: (p, lo, hi) => [Math.min(lo ?? 0, 0), Math.ceil(Math.max(hi ?? 0, ...limits) * 1.08 / 10) * 10] } },
-    axes: [timeAxis("time since brake-on (h:mm)"), { scale: "y", label: `${CHANNEL_NAMES[view.channel]} (${u})` }],
+    axes: [timeAxis("time since brake-on (h:mm)"), { scale: "y", label: `${label(view.channel)} (${u})` }],
     series,
     hooks: { draw: [(p) => {
       const { ctx, bbox } = p, dpr = devicePixelRatio || 1;
@@ -657,8 +660,8 @@ function drawCompare(view) {
       for (const value of limits) {
         const y = p.valToPos(value, "y", true);
         ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
-        const label = `limit ${value} ${u}`;
-        ctx.fillText(label, bbox.left + bbox.width - ctx.measureText(label).width - 4 * dpr, y - 3 * dpr);
+        const text = `limit ${value} ${u}`;
+        ctx.fillText(text, bbox.left + bbox.width - ctx.measureText(text).width - 4 * dpr, y - 3 * dpr);
       }
       ctx.restore();
     }] },

@@ -1,0 +1,106 @@
+"""The scan loop's process: `python -m plc_sim.scan_loop FD MEMORY` (started by plc_sim.remote).
+
+It runs the soft PLC, the plant, the CAN frames over socketcand and the camera exports
+(`SimulatedRig` on the PLC memory the servers' process serves), in step with the service's clock
+(plc_sim.lockstep) or at a pace of the wall clock (``realtime``), and answers the remote calls the
+rig declares (plc_sim.faults)."""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+from .child import answer, connection_from_argv
+from .lockstep import may_scan, paced_step, scans_ahead, sync_point
+from .rig import SIM_CALLS, SimulatedRig
+from .shared import SharedMemory
+
+PR_SET_TIMERSLACK = 29
+
+
+def _precise_waits() -> None:
+    """Linux: 1 µs timer slack, so the scan loop's short waits for the service are short."""
+    try:
+        ctypes.CDLL(None).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _pin(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it
+
+
+def _cpus(pin: bool) -> tuple[int | None, int | None]:
+    """(the service's and the servers' CPU, the scan loop's CPU), or Nones when not pinning.
+
+    On two cores, the servers only run while the service waits for their answer, so they share
+    its core, and the scan loop has the other to itself: that keeps every wake-up on a free core.
+    """
+    if not pin or not hasattr(os, "sched_setaffinity"):
+        return None, None
+    cpus = sorted(os.sched_getaffinity(0))
+    return (cpus[0], cpus[-1]) if len(cpus) >= 2 else (None, None)
+
+
+def pin(cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it
+
+
+def _scan_loop(conn: Connection, memory_path: Path) -> None:
+    config, options, lead_s, sync_s, cpu, realtime = conn.recv()
+    pin(cpu)
+    _precise_waits()
+    memory = SharedMemory(memory_path)
+    times = memory.clocks   # [service clock, scan loop clock]
+    try:
+        rig = SimulatedRig(config, options, memory=memory)
+    except Exception as exc:  # reported to the parent, which raises it there
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ok", rig.scan_s))
+    gc.freeze()   # what was made so far lives to the end: a full collection no longer walks it (65 ms, ×30)
+    if realtime:   # the watchdog counts real seconds, as a PLC does: at ×50 a service a few ms late is no fault
+        rig.plc.watchdog_clock = time.monotonic
+    running = False
+    try:
+        while True:
+            if conn.poll():
+                try:
+                    request, args = conn.recv()
+                except EOFError:   # the service is gone: stop (its PLC connection went with it)
+                    break
+                if request == "close":
+                    break
+                if request == "run":
+                    running = rig.can_bus.wait_for_clients(1, timeout_s=args[0])
+                    conn.send(("ok", running) if running else ("error", "no CAN client connected to the simulator"))
+                else:
+                    answer(conn, rig, SIM_CALLS, request, args)
+                continue
+            if realtime:
+                if running:
+                    paced_step(rig, memory.pace)
+                    times[1] = rig.t_s
+                else:
+                    time.sleep(1e-3)
+                continue
+            service_t = times[0]
+            rig.plc.publish(sync_point(service_t, sync_s))
+            if running and rig.t_s < service_t + lead_s - 1e-9 and may_scan(rig, service_t):
+                scans_ahead(rig, times, lead_s, sync_s)
+            else:
+                time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
+    finally:
+        rig.close()
+        memory.close()
+        conn.close()
+
+
+if __name__ == "__main__":
+    _scan_loop(*connection_from_argv())
