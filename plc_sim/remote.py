@@ -91,6 +91,12 @@ class RemoteRig:
             return lambda *args: self.call(name, *args)
         raise AttributeError(name)
 
+    def rest(self) -> None:
+        """Between two tests: both processes' faults taken back, the rig cooled to ambient, at rest."""
+        self.call("rest")                                  # the servers (their answer first)
+        assert self._sim is not None
+        self._sim.call("rest")
+
     def run(self, client_timeout_s: float = 5.0) -> None:
         """Let simulated time pass once the service's CAN reader is connected."""
         assert self._sim is not None

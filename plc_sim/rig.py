@@ -237,7 +237,10 @@ class SimulatedRig:
 
     @remote
     def rest(self) -> None:
-        """Between two tests: every fault given taken back and the rig cooled to ambient, at rest."""
+        """Between two tests: every fault given taken back and the rig cooled to ambient, at rest (the
+        servers' faults too when they run in this process; RemoteRig.rest mends both processes)."""
+        if self.servers is not None:
+            self.servers.rest()
         self.faults = RigFaults()
         self.plc.faults = PlcFaults()
         opts = self.options

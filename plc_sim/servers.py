@@ -65,6 +65,13 @@ class Servers:
         if not self.loadcell.running:
             self.loadcell.start()
 
+    @remote
+    def rest(self) -> None:
+        """Between two tests: every fault of the servers' taken back (the link up, answering)."""
+        self.restore_s7()
+        self.thaw_s7()
+        self.loadcell_online()
+
     def close(self) -> None:
         self.s7.stop()
         self.loadcell.close()

@@ -5,11 +5,43 @@ import fcntl
 import os
 import shutil
 import subprocess
+import sys
 import uuid
+from pathlib import Path
 
 import pytest
 
 from plc_sim.harness import free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rig_daq(*args: object, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:
+    """`rig-daq ARGS…` in a process of its own, as a shell runs it: for what only a process shows (its
+    exit on a signal, a whole test's run, what it imports, the environment it reads)."""
+    return subprocess.run([sys.executable, "-m", "rig_daq", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=env)
+
+
+@pytest.fixture
+def cli(capsys, monkeypatch):
+    """`rig-daq ARGS…` in this process, without two seconds of interpreter start a call: the command's
+    own paths and messages (exit code, stdout and stderr as a CompletedProcess). The token variable
+    of the shell running the tests is not the command's."""
+    from rig_daq.cli.main import main
+
+    monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
+
+    def call(*args: object) -> subprocess.CompletedProcess:
+        argv = [str(a) for a in args]
+        try:
+            code = main(argv)
+        except SystemExit as exc:   # argparse's usage errors
+            code = int(exc.code or 0)
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(argv, code, out, err)
+
+    return call
 
 
 @contextlib.contextmanager

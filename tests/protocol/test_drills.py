@@ -1,18 +1,23 @@
-"""Every fault drill through `rig-daq run --sim --fault KIND@WHEN`, as a lab would rehearse it: the
-simulator in its own processes, every value over the wires. Each ends with exit 3, run.json's
-reason naming the fault, the safe stop (or the PLC's own watchdog) in events.csv, and every
-sample up to the fault on disk."""
+"""Every fault drill as a lab would rehearse it: each ends with run.json's reason naming the fault,
+the safe stop (or the PLC's own watchdog) in events.csv, and every sample up to the fault on disk.
+
+The drills run one after another on one simulator in this process (mended and cooled between them,
+`rest()`), through the same drill schedule `rig-daq run --sim --fault` uses; two of them go through
+that command itself, the simulator in its own processes, for its exit code and its JSON."""
 
 import json
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
 
 from plc_sim.drills import DRILLS, DrillError, parse_drill, parse_drills
+from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.rig.simulated import DrillSchedule, simulated_rig
+from tests.conftest import rig_daq
 
-SHORT = ["--free-roll-h", "0.1", "--braking-h", "0.3"]
+FREE_ROLL_H, BRAKING_H = 0.1, 0.3
+SHORT = ["--free-roll-h", str(FREE_ROLL_H), "--braking-h", str(BRAKING_H)]
+THROUGH_THE_CLI = ("plc-drop", "e-stop")   # a servers' fault and a scan loop's, each in its own process
 REASONS = {
     "plc-drop": "PLC unreachable for", "plc-freeze": "PLC unreachable for",
     "plc-stop": "PLC scan counter unchanged", "e-stop": "PLC safe state",
@@ -26,23 +31,32 @@ REASONS = {
 SAFE_STOP = ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded"]
 
 
-def rig_daq(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=timeout)
-
-
 def test_every_drill_kind_has_an_expected_reason():
     assert set(REASONS) == set(DRILLS)
 
 
-@pytest.mark.parametrize("kind", sorted(DRILLS))
-def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(tmp_path, kind):
-    out = rig_daq("run", "--sim", "--wheel", "dual-steel", "--power", "2500", "--out", str(tmp_path), *SHORT,
-                  "--fault", f"{kind}@braking+1m", "--json", "--quiet")
-    assert out.returncode == 3, out.stderr[-2000:]
-    assert "Traceback" not in out.stderr
-    meta = json.loads(out.stdout)
+@pytest.fixture(scope="module")
+def rig():
+    """One simulator (in this process, on the lockstep clock) for every drill of the module."""
+    with simulated_rig(wheel="dual-steel") as io:
+        yield io
+
+
+def drilled(io, out, kind):
+    """The test `rig-daq run --sim --fault KIND@braking+1m` runs, on the module's simulator, mended first."""
+    io.simulator.rest()
+    for _ in range(20):   # what the last test's end left on the wires read and gone
+        io.clock.sleep(0.1)
+        io.thermocouples.read()
+    spec = f"{kind}@braking+1m"
+    drills = parse_drills([spec], FREE_ROLL_H, BRAKING_H)
+    return AlpineTest(io, TestRequest("dual-steel", 2500, FREE_ROLL_H, BRAKING_H), out,
+                      meta={"source": "simulated", "clock": "simulated", "drills": [spec]},
+                      hooks=[DrillSchedule(drills, io.simulator)]).run()
+
+
+def assert_drilled(meta, folder, kind):
     assert REASONS[kind] in meta["abort_reason"], meta["abort_reason"]
-    folder = tmp_path / meta["id"]
     assert json.loads((folder / "run.json").read_text()) == meta
     [fired] = meta["drills_fired"]
     events = pd.read_csv(folder / "events.csv")
@@ -66,6 +80,23 @@ def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(tmp_path,
         assert last["braking_pressure_bar"] < 0.1 and last["speed_kmh"] < 0.5 and last["axle_force_n"] < 500
 
 
+@pytest.mark.parametrize("kind", sorted(DRILLS))
+def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(rig, tmp_path, kind):
+    meta = drilled(rig, tmp_path, kind)
+    assert meta["outcome"] == "aborted"
+    assert_drilled(meta, tmp_path / meta["id"], kind)
+
+
+@pytest.mark.parametrize("kind", THROUGH_THE_CLI)
+def test_a_drill_through_the_command_exits_3_with_run_json(tmp_path, kind):
+    out = rig_daq("run", "--sim", "--wheel", "dual-steel", "--power", "2500", "--out", tmp_path, *SHORT,
+                  "--fault", f"{kind}@braking+1m", "--json", "--quiet")
+    assert out.returncode == 3, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
+    meta = json.loads(out.stdout)
+    assert_drilled(meta, tmp_path / meta["id"], kind)
+
+
 @pytest.mark.parametrize("spec, words", [
     ("melt-down@5h", "unknown fault 'melt-down'"),
     ("plc-drop", "bad time"),
@@ -73,9 +104,9 @@ def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(tmp_path,
     ("plc-drop@braking+5", "bad time"),
     ("plc-drop@braking+1h", "after the end of braking"),
 ])
-def test_a_bad_drill_is_refused_with_the_list_and_nothing_is_written(tmp_path, spec, words):
-    out = rig_daq("run", "--sim", "--wheel", "dual-steel", "--power", "2500", "--out", str(tmp_path / "data"),
-                  *SHORT, "--fault", spec, timeout=60)
+def test_a_bad_drill_is_refused_with_the_list_and_nothing_is_written(tmp_path, cli, spec, words):
+    out = cli("run", "--sim", "--wheel", "dual-steel", "--power", "2500", "--out", tmp_path / "data",
+              *SHORT, "--fault", spec)
     assert out.returncode == 2 and words in out.stderr, out.stderr
     if "unknown" in words:
         assert all(kind in out.stderr for kind in DRILLS)
@@ -93,17 +124,17 @@ def test_drill_times_parse():
         parse_drills(["camera-stop@free-roll+30m"], free_roll_h=0.1, braking_h=0.3)
 
 
-def test_help_lists_every_drill_and_the_limits_from_the_protocol():
-    out = rig_daq("run", "--help", timeout=60)
+def test_help_lists_every_drill_and_the_limits_from_the_protocol(cli):
+    out = cli("run", "--help")
     assert out.returncode == 0
     for kind, (what, _) in DRILLS.items():
         assert kind in out.stdout and what.split()[0] in out.stdout
     assert "the protocol's 300 °C" in out.stdout and "the protocol's 80 °C" in out.stdout
 
 
-def test_drills_need_the_simulator(tmp_path):
+def test_drills_need_the_simulator(tmp_path, cli):
     config = tmp_path / "rig.toml"
     config.write_text("[plc]\nport = 1\n")
-    out = rig_daq("run", "--config", str(config), "--wheel", "dual-steel", "--power", "2500", "--out",
-                  str(tmp_path / "data"), "--fault", "plc-drop@5h", timeout=60)
+    out = cli("run", "--config", config, "--wheel", "dual-steel", "--power", "2500", "--out",
+              tmp_path / "data", "--fault", "plc-drop@5h")
     assert out.returncode == 2 and "--fault drills the simulator" in out.stderr
