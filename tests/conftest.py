@@ -3,11 +3,14 @@
 import contextlib
 import fcntl
 import os
+import re
 import shutil
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -23,23 +26,29 @@ def rig_daq(*args: object, timeout: float = 300, env: dict | None = None) -> sub
                           timeout=timeout, cwd=ROOT, env=env)
 
 
+class Ran(NamedTuple):
+    """What a command in this process gave: ``code, out, err = cli(…)`` or ``cli(…).returncode``."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
 @pytest.fixture
 def cli(capsys, monkeypatch):
     """`rig-daq ARGS…` in this process, without two seconds of interpreter start a call: the command's
-    own paths and messages (exit code, stdout and stderr as a CompletedProcess). The token variable
-    of the shell running the tests is not the command's."""
+    own paths and messages. The token variable of the shell running the tests is not the command's."""
     from rig_daq.cli.main import main
 
     monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
 
-    def call(*args: object) -> subprocess.CompletedProcess:
-        argv = [str(a) for a in args]
+    def call(*args: object) -> Ran:
         try:
-            code = main(argv)
+            code = main([str(a) for a in args])
         except SystemExit as exc:   # argparse's usage errors
             code = int(exc.code or 0)
         out, err = capsys.readouterr()
-        return subprocess.CompletedProcess(argv, code, out, err)
+        return Ran(code, out, err)
 
     return call
 
@@ -119,3 +128,134 @@ def standalone_rig_toml(path, s7, modbus, can_port, export_dir, plc="", can="", 
     cam = scaled_camera(CameraConfig(export_dir=str(export_dir)), 160, 120)
     path.write_text(rig_toml("127.0.0.1", s7, modbus, can_port, cam, plc, can, tail))
     return path
+
+
+# -- a Dask cluster on loopback, started with distributed's own command line ---------------------
+def dask_cli(*args):
+    exe = str(Path(sys.executable).with_name("dask"))
+    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@contextlib.contextmanager
+def dask_cluster():
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1."""
+    from distributed import Client
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = dask_cli("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    # --no-nanny: the process the test kills is the worker itself, not a nanny that would restart it
+    workers = [dask_cli("worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard", "--host",
+                        "127.0.0.1") for _ in range(2)]
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with Client(address, timeout=5) as client:
+                    client.wait_for_workers(2, timeout=60)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the scheduler did not start"
+                time.sleep(0.5)
+        yield address, workers
+    finally:   # the workers first (a worker left without its scheduler waits out its timeouts), then it
+        for proc in (*workers, scheduler):
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+# -- the dashboard in a real browser (headless Chromium through Playwright) ------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _need_browser() -> None:
+    missing = "Chromium (apt-get install chromium)" if CHROMIUM is None else None
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing = "Playwright for Python (pip install -e '.[dev]')"
+    if missing is None:
+        return
+    unavailable(f"the browser tests need {missing}")
+
+
+@pytest.fixture
+def served(tmp_path):
+    """`rig-daq serve --sim` in its own process (the page's tests); yields (base URL, the login link it printed)."""
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}   # --sim makes a token and prints its link
+    server = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "150", "--port", str(port),
+                               "--data-dir", str(tmp_path / "runs")], env=env, stdout=subprocess.PIPE, text=True)
+    link = None
+    try:
+        for line in server.stdout:
+            if found := re.search(r"dashboard (http://\S+/#token=\S+)", line):
+                link = found.group(1)
+                break
+        assert link is not None, "serve --sim printed no dashboard link"
+        base = f"http://127.0.0.1:{port}"
+        wait_for_health(base, server)   # the link is printed as uvicorn starts, before it listens
+        yield base, link
+    finally:
+        server.terminate()
+        server.wait(timeout=60)
+
+
+def wait_for_health(base: str, server: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Until the service at ``base`` answers /health (its process still alive)."""
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        assert server.poll() is None, f"the service ended with {server.returncode}"
+        try:
+            if httpx.get(f"{base}/health", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        assert time.monotonic() < deadline, f"{base} did not answer /health within {timeout_s:g} s"
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Chromium for the pytest run (each test opens contexts of its own in it)."""
+    _need_browser()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield chromium
+        chromium.close()
+
+
+def watched(context):
+    """A page, and the console errors and uncaught exceptions it reports."""
+    page = context.new_page()
+    problems = []
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
+    return page, problems
+
+
+def open_run_page(page, run_id: str, outcome: str) -> str:
+    """From the runs list (which must show ``outcome``) to the run's page; its summary text."""
+    page.click("text=Runs")
+    page.wait_for_selector(f"#runs tr[data-run='{run_id}']")
+    assert outcome in page.text_content("#runs tbody")
+    page.click(f"#runs tr[data-run='{run_id}'] a")   # its stored row (not the one of a test still ending)
+    page.wait_for_selector("#run-files a[data-file='run.json']")
+    return page.text_content("#run-summary")
+
+
+def until(page, expression: str, timeout_s: float = 30.0) -> None:
+    """Until ``expression`` is true in the page. Polled from here with page.evaluate: Playwright's own
+    wait_for_function compiles its predicate in the page, which the page's CSP (no 'unsafe-eval') refuses."""
+    deadline = time.monotonic() + timeout_s
+    while not page.evaluate(expression):
+        assert time.monotonic() < deadline, f"not within {timeout_s:g} s: {expression}"
+        page.wait_for_timeout(50)

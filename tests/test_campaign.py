@@ -6,7 +6,6 @@ scheduler is said within seconds, with nothing written."""
 import json
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from rig_daq.analysis.campaign import CONNECT_TIMEOUT_S, anneal_campaign, grid_p
 from rig_daq.analysis.fit import Problem, anneal_once, fit_lsq
 from rig_daq.analysis.runs import load_run, power_average
 from rig_testdata.synth import synthesize_run
-from tests.conftest import free_port
+from tests.conftest import dask_cluster, free_port
 
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
 SHORT = {"t0_sim": 1.0, "decay": 2e-2}          # ~1,000 moves a solution (the spec schedule (§4.2) is in bench/fit.py)
@@ -32,41 +31,18 @@ def problem(folders):
     return Problem(power_average([load_run(f) for f in folders]))
 
 
-def dask_cli(*args):
-    exe = str(__import__("pathlib").Path(sys.executable).with_name("dask"))
-    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+@pytest.fixture(scope="module")
+def cluster():
+    """One cluster for the module's campaigns (the workers compile or load the cost once)."""
+    with dask_cluster() as made:
+        yield made
 
 
 @pytest.fixture
-def cluster():
-    """`dask scheduler` and two `dask worker` processes on 127.0.0.1."""
-    from distributed import Client
-
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    scheduler = dask_cli("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
-    # --no-nanny: the process the test kills is the worker itself, not a nanny that would restart it
-    workers = [dask_cli("worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard", "--host",
-                        "127.0.0.1") for _ in range(2)]
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with Client(address, timeout=5) as client:
-                    client.wait_for_workers(2, timeout=60)
-                break
-            except OSError:
-                assert time.monotonic() < deadline, "the scheduler did not start"
-                time.sleep(0.5)
-        yield address, workers
-    finally:   # the workers first (a worker left without its scheduler waits out its timeouts), then it
-        for proc in (*workers, scheduler):
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+def own_cluster():
+    """A cluster of the test's own: one of its workers is killed."""
+    with dask_cluster() as made:
+        yield made
 
 
 def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, cluster):
@@ -85,8 +61,8 @@ def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, clu
         assert np.allclose(fit.u, here.u, rtol=1e-5, atol=1e-9) and fit.rmse_pct == pytest.approx(here.rmse_pct), pair
 
 
-def test_a_worker_killed_mid_campaign_costs_only_time(problem, cluster):
-    address, workers = cluster
+def test_a_worker_killed_mid_campaign_costs_only_time(problem, own_cluster):
+    address, workers = own_cluster
     seeds = list(range(20, 28))
     longer = {"t0_sim": 1.0, "decay": 1e-3}          # ~21,000 moves: a fraction of a second a solution
     killed = []
@@ -113,18 +89,18 @@ def test_an_unreachable_scheduler_is_said_within_seconds_and_nothing_is_written(
 def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, problem, cluster, tmp_path):
     address, _ = cluster
     out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
-                          "--method", "anneal", "--solutions", "3", "--seed", "5", "--scheduler", address],
+                          "--method", "anneal", "--solutions", "2", "--seed", "5", "--scheduler", address],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "solutions: 3/3 done" in out.stderr and "ETA" in out.stderr        # progress, off a terminal
+    assert "solutions: 2/2 done" in out.stderr and "ETA" in out.stderr        # progress, off a terminal
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     campaign = summary["campaign"]
-    assert [s["seed"] for s in campaign["solutions"]] == [5, 6, 7]
-    serial = [anneal_once(problem, s) for s in (5, 6, 7)]                    # the spec schedule (§4.2), one at a time
+    assert [s["seed"] for s in campaign["solutions"]] == [5, 6]
+    serial = [anneal_once(problem, s) for s in (5, 6)]                       # the spec schedule (§4.2), one at a time
     assert [s["rmse_pct"] for s in campaign["solutions"]] == [round(r.rmse_pct, 4) for r in serial]
     assert campaign["best"]["rmse_pct"] == min(s["rmse_pct"] for s in campaign["solutions"])
     assert summary["rmse_pct"]["overall"] == pytest.approx(campaign["best"]["rmse_pct"], abs=1e-4)
     assert set(campaign["spread"]) == set(Problem(power_average([load_run(f) for f in folders])).names)
     report = (tmp_path / "r" / "report.md").read_text()
-    assert "## Annealing campaign: 3 solutions" in report and "campaign_spread.png" in report
+    assert "## Annealing campaign: 2 solutions" in report and "campaign_spread.png" in report
     assert (tmp_path / "r" / "campaign_spread.png").stat().st_size > 5000

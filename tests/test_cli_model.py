@@ -8,10 +8,7 @@ import pandas as pd
 import pytest
 
 from rig_daq.thermal import wheel_model
-
-
-def rig_daq(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=60)
+from tests.conftest import rig_daq
 
 
 def test_params_json_has_the_documented_keys():

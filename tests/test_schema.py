@@ -4,8 +4,6 @@ before schema_version still read."""
 
 import json
 import pathlib
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
@@ -15,13 +13,11 @@ from rig_daq import schema
 from rig_daq.record import RunRecord, read_csv, read_meta
 from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.schema import RunMeta
+from tests.conftest import rig_daq
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def rig_daq(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=ROOT)
 
 
 @pytest.fixture(scope="module")

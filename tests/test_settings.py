@@ -5,8 +5,6 @@ limit taken only with its reason, which every run then logs."""
 import dataclasses
 import json
 import pathlib
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
@@ -43,9 +41,6 @@ BAD = [
 ]
 
 
-def rig_daq(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=ROOT)
 
 
 @pytest.mark.parametrize("text, key, allowed", BAD, ids=[b[1].split(" ")[0] for b in BAD])
@@ -60,7 +55,7 @@ CLI = [("check", b) for b in BAD[:5]] + [("run", BAD[0]), ("serve", BAD[4])]
 
 
 @pytest.mark.parametrize("command, bad", CLI, ids=[f"{c}-{b[1].split(' ')[0]}" for c, b in CLI])
-def test_each_command_refuses_it_with_exit_2_before_connecting(tmp_path, command, bad):
+def test_each_command_refuses_it_with_exit_2_before_connecting(tmp_path, cli, command, bad):
     text, key, allowed = bad
     config = tmp_path / "rig.toml"
     config.write_text("[plc]\nhost = \"127.0.0.1\"\nport = 1\n" + text)   # nothing listens there: a connect would fail
@@ -68,7 +63,7 @@ def test_each_command_refuses_it_with_exit_2_before_connecting(tmp_path, command
             "run": ["run", "--config", str(config), "--wheel", "dual-steel", "--power", "2500", "--out",
                     str(tmp_path / "runs")],
             "serve": ["serve", "--config", str(config), "--data-dir", str(tmp_path / "runs")]}[command]
-    out = rig_daq(*args)
+    out = cli(*args)
     assert out.returncode == 2, (out.stdout, out.stderr)
     assert key in out.stderr and str(config) in out.stderr
     assert "Traceback" not in out.stderr and "PLC" not in out.stderr

@@ -37,23 +37,6 @@ def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-@pytest.fixture
-def cli(capsys):
-    """`rig-daq ARGS…` in this process (its exit code, stdout, stderr): the command's own paths
-    and messages, without two seconds of interpreter start a call."""
-    from rig_daq.cli.main import main
-
-    def call(*args: object) -> tuple[int, str, str]:
-        try:
-            code = main([str(a) for a in args])
-        except SystemExit as exc:   # argparse's usage errors
-            code = int(exc.code)
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return call
-
-
 def same_values(csv: Any, other: Any, dtype: str) -> bool:
     """A CSV column (as read_csv gives it) equal to the same column read back by another format's
     library, by the schema's dtype: floats with NaN for empty cells, text (bytes or str, empty for

@@ -3,8 +3,6 @@ and helpers to run `rig-daq import`."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,14 +11,12 @@ from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
 from plc_sim.rig import scaled_camera
 from tests.conftest import made_once
+from tests.conftest import rig_daq as run_cli
 
 WHEELS = ("dual-steel", "single-steel")
 POWER_W = 2500
 
 
-def run_cli(*args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "rig_daq", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from pathlib import Path
 from pypdf import PdfReader
 
 from rig_testdata.legacy_export import export_run
-from tests.service.test_dashboard import browser, open_run_page, served, until, watched  # noqa: F401  (fixtures)
+from tests.conftest import open_run_page, until, watched
 
 from .conftest import import_args, run_cli
 

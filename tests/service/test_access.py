@@ -1,10 +1,8 @@
 """Who may do what: named users and roles, the one table endpoint by endpoint, who did it (run.json,
 events.csv, audit.jsonl), changes without a restart, failed sign-ins slowed, and bad users files."""
 
-import functools
 import json
 import os
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -18,8 +16,7 @@ from rig_daq.service.app import create_app
 from rig_daq.service.manager import RunManager
 from rig_daq.service.users import ROLES, Directory, UsersFile
 
-from .conftest import TOKEN, LiveServer
-from .test_api import SHORT
+from .conftest import SHORT, TOKEN, LiveServer
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -147,21 +144,7 @@ def test_failed_sign_ins_are_slowed_per_address(tmp_path):
             assert anonymous.get("/health").status_code == 200        # the open endpoints stay open
 
 
-def rig_daq(capsys, monkeypatch, *args):
-    """The CLI in this process (each call in a fresh process cost seconds): exit code, stdout, stderr."""
-    from rig_daq.cli.main import main
-
-    monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
-    try:
-        code = main(list(args))
-    except SystemExit as exc:   # argparse's refusals
-        code = exc.code
-    out = capsys.readouterr()
-    return subprocess.CompletedProcess(args, code, out.out, out.err)
-
-
-def test_the_users_commands_and_their_refusals(tmp_path, capsys, monkeypatch):
-    cli = functools.partial(rig_daq, capsys, monkeypatch)
+def test_the_users_commands_and_their_refusals(tmp_path, cli):
     users = tmp_path / "users.json"
     made = cli("users", "add", "t.ndlovu", "--role", "operator", "--file", str(users), "--json")
     assert made.returncode == 0, made.stderr

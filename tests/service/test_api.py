@@ -6,26 +6,7 @@ import json
 
 import pytest
 
-from .conftest import TOKEN
-
-SHORT = {"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.1, "braking_h": 0.1, "operator": "api"}
-
-
-def read_stream(api, run_id, until="end", limit=100000, into=None):
-    """The stream's events up to ``until``; ``into``: a list each is appended to as it comes."""
-    events = [] if into is None else into
-    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
-        assert response.status_code == 200
-        assert response.headers["content-type"].startswith("text/event-stream")
-        kind = None
-        for line in response.iter_lines():
-            if line.startswith("event: "):
-                kind = line[7:]
-            elif line.startswith("data: "):
-                events.append((kind, json.loads(line[6:])))
-                if kind == until or len(events) >= limit:
-                    break
-    return events
+from .conftest import SHORT, TOKEN, read_stream
 
 
 def test_health_needs_no_token_everything_else_does(live):

@@ -4,87 +4,12 @@
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import pytest
-
-from tests.conftest import free_port, unavailable
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-def _need_browser() -> None:
-    missing = "Chromium (apt-get install chromium)" if CHROMIUM is None else None
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        missing = "Playwright for Python (pip install -e '.[dev]')"
-    if missing is None:
-        return
-    unavailable(f"the browser tests need {missing}")
-
-
-@pytest.fixture
-def served(tmp_path):
-    """`rig-daq serve --sim` in its own process; yields (base URL, the login link it printed)."""
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if k != "RIG_DAQ_TOKEN"}   # --sim makes a token and prints its link
-    server = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "150", "--port", str(port),
-                               "--data-dir", str(tmp_path / "runs")], env=env, stdout=subprocess.PIPE, text=True)
-    link = None
-    try:
-        for line in server.stdout:
-            if found := re.search(r"dashboard (http://\S+/#token=\S+)", line):
-                link = found.group(1)
-                break
-        assert link is not None, "serve --sim printed no dashboard link"
-        yield f"http://127.0.0.1:{port}", link
-    finally:
-        server.terminate()
-        server.wait(timeout=60)
-
-
-@pytest.fixture
-def browser():
-    _need_browser()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        yield chromium
-        chromium.close()
-
-
-def watched(context):
-    """A page, and the console errors and uncaught exceptions it reports."""
-    page = context.new_page()
-    problems = []
-    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
-    return page, problems
-
-
-def open_run_page(page, run_id: str, outcome: str) -> str:
-    """From the runs list (which must show ``outcome``) to the run's page; its summary text."""
-    page.click("text=Runs")
-    page.wait_for_selector(f"#runs tr[data-run='{run_id}']")
-    assert outcome in page.text_content("#runs tbody")
-    page.click(f"#runs tr[data-run='{run_id}'] a")   # its stored row (not the one of a test still ending)
-    page.wait_for_selector("#run-files a[data-file='run.json']")
-    return page.text_content("#run-summary")
-
-
-def until(page, expression: str, timeout_s: float = 30.0) -> None:
-    """Until ``expression`` is true in the page. Polled from here with page.evaluate: Playwright's own
-    wait_for_function compiles its predicate in the page, which the page's CSP (no 'unsafe-eval') refuses."""
-    deadline = time.monotonic() + timeout_s
-    while not page.evaluate(expression):
-        assert time.monotonic() < deadline, f"not within {timeout_s:g} s: {expression}"
-        page.wait_for_timeout(50)
+from tests.conftest import free_port, open_run_page, until, watched
 
 
 def rows(page) -> int:

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from rig_daq.store import settle
 from rig_testdata.synth import synthesize_run
+from tests.conftest import until, watched
 from tests.service.conftest import TOKEN, LiveServer
-from tests.service.test_dashboard import browser, until, watched  # noqa: F401  (fixtures)
 
 SHORT = 52   # beyond one page of 50
 LONG = {"long-a": ("dual-steel", 2500.0), "long-b": ("single-aluminium", 4000.0)}

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from .test_api import SHORT
+from .conftest import SHORT
 
 LONGER = {**SHORT, "free_roll_h": 0.5, "braking_h": 0.5}
 

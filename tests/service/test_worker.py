@@ -15,7 +15,7 @@ from rig_daq.live import Broadcaster, clean, sse
 from rig_daq.service.messages import OpenRig
 from rig_daq.service.worker import Worker, as_batch_job
 
-from .test_api import SHORT, read_stream
+from .conftest import SHORT, read_stream
 
 
 def wait_for(predicate, timeout_s, what):

@@ -3,21 +3,17 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from rig_daq.store import settle
 from rig_testdata.synth import synthesize_run
+from tests.conftest import rig_daq
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def rig_daq(*args: object, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "rig_daq", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT)
 
 
 def sim_run(out: Path, rig: str, *extra: object, wheel: str = "single-aluminium", power: int = 4000,

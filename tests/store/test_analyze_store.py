@@ -5,13 +5,17 @@ themselves: the store's copies keep no CSVs here, and the fit equals the one fro
 import json
 import shutil
 
-from tests.test_campaign import cluster  # noqa: F401  (fixture: `dask scheduler` and two `dask worker`)
+from tests.conftest import dask_cluster
 
 from .conftest import rig_daq, synthetic
 
 
-def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store, cluster):  # noqa: F811
-    address, _ = cluster
+def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store):
+    with dask_cluster() as (address, _):
+        _campaign_on(address, tmp_path, store)
+
+
+def _campaign_on(address, tmp_path, store):
     folders = synthetic(tmp_path / "rig-1", 4, "L1", store=store, hours=1.0) + \
         synthetic(tmp_path / "rig-2", 4, "L2", store=store, hours=1.0)
     for csv in store.glob("rig=*/*/*.csv"):      # the store's copies: Parquet (and run.json) only
