@@ -1,4 +1,4 @@
-"""An operator's abort while viewers flood the catalog with heavy queries (issue: 45–50 of them once
+"""An operator's abort while viewers flood the catalog with heavy queries (a probe found 45–50 of them once
 held an abort up for 29–30 s).
 
 Starts `rig-daq serve --sim` as its own process with an operator and N viewers. Each round starts a

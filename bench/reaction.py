@@ -45,7 +45,7 @@ from drivers.s7.dbmap import MEASUREMENTS  # noqa: E402
 from plc_sim import analyser  # noqa: E402
 from plc_sim.plc import overload_n  # noqa: E402
 from rig_daq.acquisition import RigIO  # noqa: E402
-from rig_daq.acquisition.devices import Camera, Plc, Thermocouples  # noqa: E402
+from rig_daq.acquisition.devices import Camera, Plc, ThermocoupleDevice  # noqa: E402
 from rig_daq.config import RigConfig  # noqa: E402
 from rig_daq.protocol import AlpineTest, TestRequest  # noqa: E402
 from rig_daq.protocol.phases import Phase  # noqa: E402
@@ -83,7 +83,7 @@ def fast_when_stopping(test: AlpineTest, sim: Any, pace: float) -> bool:
     return test.stopping
 
 
-def _shoe_c(thermocouples: Thermocouples) -> float:
+def _shoe_c(thermocouples: ThermocoupleDevice) -> float:
     """The shoe's reading now (-inf while it is not a good one)."""
     sample = thermocouples.readings.get("shoe")
     return sample.temperature_c if sample is not None and math.isfinite(sample.temperature_c) else -math.inf
@@ -159,15 +159,15 @@ def _trip(io: RigIO, path: str, pace: float, data_dir: str | Path) -> Trip:
     return Trip(path, released - crossed, hold, meta["outcome"], meta.get("abort_reason") or "")
 
 
-def _faults(sim: Any, config: RigConfig, brake_limit: float | None) -> dict[str, Callable[[Thermocouples], None]]:
-    def heat_shoe(thermocouples: Thermocouples) -> None:   # a step well inside the jump check's allowance
+def _faults(sim: Any, config: RigConfig, brake_limit: float | None) -> dict[str, Callable[[ThermocoupleDevice], None]]:
+    def heat_shoe(thermocouples: ThermocoupleDevice) -> None:   # a step well inside the jump check's allowance
         assert brake_limit is not None
         sim.heat_shoe(brake_limit - BRAKE_STEP_BELOW_C - _shoe_c(thermocouples))
 
-    def heat_tyre(_: Thermocouples) -> None:
+    def heat_tyre(_: ThermocoupleDevice) -> None:
         sim.heat_tyre(config.protocol.tyre_limit_c + 5.0 - sim.snapshot()["tyre_c"])
 
-    def overload(_: Thermocouples) -> None:
+    def overload(_: ThermocoupleDevice) -> None:
         sim.spike_load(overload_n(config.limits) - config.protocol.axle_force_n + 2000.0)
 
     return {"brake": heat_shoe, "tyre": heat_tyre, "overload": overload, "plc-alarm": lambda _: sim.drive_fault(),
@@ -209,7 +209,7 @@ def s7_round_trip_s(samples: int = 200) -> float:
 
 def floors_s(round_trip_s: float) -> dict[str, float]:
     """Each path's floor: the period its sample waits for the service at most, and one round trip."""
-    tc, camera, plc = (1.0 / d.rate_hz for d in (Thermocouples, Camera, Plc))
+    tc, camera, plc = (1.0 / d.rate_hz for d in (ThermocoupleDevice, Camera, Plc))
     return {"brake": tc + round_trip_s, "tyre": camera + round_trip_s, "thermocouple-jump": tc + round_trip_s,
             "overload": plc + round_trip_s, "plc-alarm": plc + round_trip_s}
 

@@ -16,8 +16,19 @@ import math
 
 from _timing import machine, median_time
 
-from rig_daq.live import clean, sse
+from rig_daq.live import sse
 from rig_daq.live_history import History
+
+
+def clean(value: object) -> object:
+    """The peer's walk of every value (what the service did before orjson): NaN and ±inf made None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [clean(v) for v in value]
+    return value
 
 
 def stdlib_sse(kind: str, data: dict) -> bytes:

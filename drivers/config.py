@@ -2,104 +2,34 @@
 
 Sites differ, so everything a site may change lives in rig.toml rather than in code. Each driver's
 section is a dataclass here with defaults that match the built-in simulator, and every setting
-carries what it allows (`setting`: a range, a choice); `build_section` refuses anything else,
-naming `[section].key`, the value and what is allowed. The application owns the whole file
+carries what it allows (`setting`: a range, a choice; drivers.settings builds a section and refuses
+anything else, naming `[section].key`, the value and what is allowed). The application owns the whole file
 (`rig_daq.config`: the protocol's and the service's sections, and the loader).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import tomllib
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
-T = TypeVar("T")
+from .settings import Bounds, ConfigError, build_document, build_section, check_value, load_toml, positive, setting
 
-
-class ConfigError(ValueError):
-    """A rig configuration that cannot be used, naming the key."""
+__all__ = ["Bounds", "ConfigError", "SetpointRanges", "WireConfig", "build_document", "build_section",
+           "check_value", "load_toml", "positive", "setting"]
 
 
 @dataclass(frozen=True)
-class Allowed:
-    """What a setting may be: a range (each end closed or open, None for none) or a set of choices."""
+class SetpointRanges:
+    """What the rig may be asked for (rig.toml's [limits]): checked before any setpoint is written."""
 
-    low: float | None = None
-    high: float | None = None
-    unit: str = ""
-    low_open: bool = False
-    high_open: bool = False
-    choices: tuple[str, ...] = ()
-
-    def words(self) -> str:
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        unit = f" {self.unit}" if self.unit else ""
-        if self.high is None:
-            return f"{'>' if self.low_open else '>='} {self.low:g}{unit}"
-        if self.low is None:
-            return f"{'<' if self.high_open else '<='} {self.high:g}{unit}"
-        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}{')' if self.high_open else ']'}{unit}"
-
-    def admits(self, value: Any) -> bool:
-        if self.choices:
-            return value in self.choices
-        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
-            return False
-        return not (self.high is not None and (value >= self.high if self.high_open else value > self.high))
-
-
-def setting(default: Any, low: float | None = None, high: float | None = None, unit: str = "", *,
-            low_open: bool = False, high_open: bool = False, choices: tuple[str, ...] = ()) -> Any:
-    """A dataclass field with what it allows (`build_section` checks it)."""
-    return field(default=default, metadata={"allowed": Allowed(low, high, unit, low_open, high_open, choices)})
-
-
-def positive(default: float, unit: str, high: float | None = None) -> Any:
-    """A setting that must be > 0 (an interval, a hold time, a rate), and at most ``high``."""
-    return setting(default, 0.0, high, unit, low_open=True)
-
-
-def check_value(key: str, value: Any, rule: Allowed | None) -> None:
-    """ConfigError naming ``key`` (as [section].key), the value and what is allowed."""
-    if rule is None or value is None or rule.admits(value):
-        return
-    shown = f"{value:g} {rule.unit}".rstrip() if isinstance(value, int | float) else repr(value)
-    raise ConfigError(f"{key} = {shown}: must be {rule.words()}")
-
-
-@dataclass(frozen=True)
-class Range:
-    """An allowed closed interval of a quantity, with its unit."""
-
-    low: float
-    high: float
-    unit: str
-
-    def check(self, name: str, value: float) -> float:
-        if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
-            raise ValueError(f"{name} must be a finite number of {self.unit}, got {value!r}")
-        if not self.low <= value <= self.high:
-            raise ValueError(f"{name} {value:g} {self.unit} is outside the rig limits "
-                             f"[{self.low:g}, {self.high:g}] {self.unit}")
-        return float(value)
-
-
-@dataclass(frozen=True)
-class RigLimits:
-    """What the rig may be asked for: checked before any setpoint is written."""
-
-    speed_kmh: Range = Range(0.0, 25.0, "km/h")          # chain drive
-    driving_power_w: Range = Range(0.0, 30000.0, "W")    # 30 kW SINAMICS G120 motor
-    axle_force_n: Range = Range(0.0, 25000.0, "N")       # hydraulic cylinder and frame
+    speed_kmh: Bounds = Bounds(0.0, 25.0, "km/h")          # chain drive
+    driving_power_w: Bounds = Bounds(0.0, 30000.0, "W")    # 30 kW SINAMICS G120 motor
+    axle_force_n: Bounds = Bounds(0.0, 25000.0, "N")       # hydraulic cylinder and frame
 
     def check(self, where: str) -> None:
         """The rated values are hard bounds: a range may be narrowed in rig.toml, never widened past them."""
-        rated = RigLimits()
+        rated = SetpointRanges()
         for name in ("speed_kmh", "driving_power_w", "axle_force_n"):
             given, most = getattr(self, name), getattr(rated, name)
             if given.low < most.low or given.high > most.high:
@@ -211,7 +141,7 @@ class WireConfig:
     """The rig's wires and what they may be asked for: what a driver or the simulator needs of rig.toml."""
 
     plc: PlcConfig = PlcConfig()
-    limits: RigLimits = RigLimits()
+    limits: SetpointRanges = SetpointRanges()
     loadcell: LoadCellConfig = LoadCellConfig()
     can_thermocouples: CanThermocoupleConfig = CanThermocoupleConfig()
     ni_thermocouples: NiThermocoupleConfig = NiThermocoupleConfig()
@@ -222,102 +152,3 @@ class WireConfig:
         return WireConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(WireConfig)})
 
 
-def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
-    """An instance of the dataclass ``cls`` from a TOML table; ConfigError names a bad key as [where].key.
-
-    Types first, then each setting's `Allowed`, then the section's own ``check()`` (rules across keys)."""
-    if not isinstance(raw, dict):
-        raise ConfigError(f"[{where}] must be a table")
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(raw) - set(known)
-    if unknown:
-        raise ConfigError(f"unknown key(s) {', '.join(sorted(unknown))} in [{where}]; "
-                          f"valid: {', '.join(known)}")
-    values: dict[str, Any] = {}
-    default = cls()
-    for name, value in raw.items():
-        current = getattr(default, name)
-        key = f"[{where}].{name}"
-        if isinstance(current, Range):
-            if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int | float) for v in value)
-                    and value[0] <= value[1]):
-                raise ConfigError(f"{key} must be [low, high] in {current.unit}, got {value!r}")
-            if not all(math.isfinite(v) and v >= 0 for v in value):
-                raise ConfigError(f"{key} must be finite and >= 0 {current.unit}, got {value!r}")
-            values[name] = Range(float(value[0]), float(value[1]), current.unit)
-        elif isinstance(current, tuple):
-            values[name] = _tuple_like(current, value, key)
-        elif current is None:  # optional values: numbers (camera overrides) or text (token)
-            hint = dataclasses.fields(cls)[[f.name for f in dataclasses.fields(cls)].index(name)].type
-            if "str" in str(hint):
-                if not isinstance(value, str):
-                    raise ConfigError(f"{key} must be a str, got {value!r}")
-                values[name] = value
-                continue
-            values[name] = _number(key, value, float)
-        elif isinstance(current, bool | str | dict):
-            if not isinstance(value, type(current)):
-                raise ConfigError(f"{key} must be a {type(current).__name__}, got {value!r}")
-            # a table's keys are each optional: merged over the defaults, and "" takes a default key out
-            values[name] = {k: v for k, v in {**current, **value}.items() if v != ""} \
-                if isinstance(current, dict) else value
-        elif isinstance(current, int | float):
-            values[name] = _number(key, value, type(current))
-        else:
-            values[name] = value
-        check_value(key, values[name], known[name].metadata.get("allowed"))
-    section = dataclasses.replace(default, **values)
-    check = getattr(section, "check", None)
-    if check is not None:
-        check(where)
-    return section
-
-
-def _number(key: str, value: Any, kind: type) -> float | int:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{key} must be a number, got {value!r}")
-    if kind is int and not float(value).is_integer():
-        raise ConfigError(f"{key} must be a whole number, got {value!r}")
-    return kind(value)
-
-
-def _tuple_like(template: tuple, value: Any, key: str) -> tuple:
-    def shape(t: Any) -> Any:
-        return [shape(x) for x in t] if isinstance(t, tuple) else "int"
-
-    def convert(t: Any, v: Any) -> Any:
-        if isinstance(t, tuple):
-            if not isinstance(v, list) or len(v) != len(t):
-                raise ConfigError(f"{key} must look like {shape(template)}, got {value!r}")
-            return tuple(convert(a, b) for a, b in zip(t, v, strict=True))
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ConfigError(f"{key} must hold non-negative pixel integers, got {value!r}")
-        return v
-
-    return convert(template, value)
-
-
-def build_document(cls: type[T], raw: dict[str, Any]) -> T:
-    """A dataclass of sections (each a dataclass) from a parsed TOML document; unknown sections refused."""
-    defaults = cls()
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = set(raw) - set(names)
-    if unknown:
-        raise ConfigError(f"unknown section(s) {', '.join(sorted(unknown))}; valid: {', '.join(names)}")
-    sections = {name: build_section(type(getattr(defaults, name)), raw[name], name) for name in raw}
-    return dataclasses.replace(defaults, **sections)
-
-
-def load_toml(path: str | Path, what: str, parse: Callable[[dict[str, Any]], T]) -> T:
-    """``parse`` of a TOML file; a missing file, bad TOML or a bad key is a ConfigError naming the file."""
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{what} {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{what} {path} is not valid TOML: {exc}") from None
-    try:
-        return parse(raw)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.config import RigLimits
+from drivers.config import SetpointRanges
 from drivers.s7.dbmap import COMMANDS, MEASUREMENTS, PARAMETERS
 
 from .pid import Pid
@@ -31,18 +31,18 @@ class PlcFaults:
 OVERLOAD_FACTOR = 1.1   # the PLC's own axle-overload trip: this far above the rig's axle-force limit
 
 
-def overload_n(limits: RigLimits) -> float:
+def overload_n(limits: SetpointRanges) -> float:
     """The axle force at which the PLC sets its overload alarm and goes to its safe state."""
     return limits.axle_force_n.high * OVERLOAD_FACTOR
 
 
 class SoftPlc:
     def __init__(self, memory: PlcMemory, plant: Plant, rng: np.random.Generator,
-                 limits: RigLimits | None = None) -> None:
+                 limits: SetpointRanges | None = None) -> None:
         self.memory = memory
         self.plant = plant
         self.rng = rng
-        self.limits = limits or RigLimits()
+        self.limits = limits or SetpointRanges()
         self.faults = PlcFaults()
         c = constants()
         self.noise = c["sensors"]
@@ -73,6 +73,19 @@ class SoftPlc:
         # seconds sees exactly that second's measurements)
         self.publish_until_s = math.inf
         self._held = False
+
+    def restart(self) -> None:
+        """A restart of the CPU between tests: DB10 at its start values (every command off), no
+        alarm latched, the controllers at rest; DB11's parameters stay as the service wrote them."""
+        with self.memory.locked(COMMANDS) as area:
+            area[:] = bytes(len(area))
+        self._commands_raw = b""
+        self.safe_state = self.alarm_watchdog = self.alarm_overload = self._brake_enabled = False
+        self._last_heartbeat, self._reset_was = None, False
+        self._heartbeat_at = self.t_s if self.watchdog_clock is None else self.watchdog_clock()
+        self.brake_pid.reset(0.0)
+        self.load_pid.reset(0.0)
+        self.inputs = PlantInputs()
 
     def _read_blocks(self) -> None:
         areas = self.memory.areas

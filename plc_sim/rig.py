@@ -245,6 +245,7 @@ class SimulatedRig:
         self.plc.faults = PlcFaults()
         opts = self.options
         self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c, warm=opts.warm)
+        self.plc.restart()
 
     @remote
     def wire_log(self, since_mono_s: float = 0.0) -> dict[str, list]:

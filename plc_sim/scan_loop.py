@@ -30,23 +30,6 @@ def _precise_waits() -> None:
         pass
 
 
-def _pin(cpu: int | None) -> None:
-    if cpu is not None:
-        os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it
-
-
-def _cpus(pin: bool) -> tuple[int | None, int | None]:
-    """(the service's and the servers' CPU, the scan loop's CPU), or Nones when not pinning.
-
-    On two cores, the servers only run while the service waits for their answer, so they share
-    its core, and the scan loop has the other to itself: that keeps every wake-up on a free core.
-    """
-    if not pin or not hasattr(os, "sched_setaffinity"):
-        return None, None
-    cpus = sorted(os.sched_getaffinity(0))
-    return (cpus[0], cpus[-1]) if len(cpus) >= 2 else (None, None)
-
-
 def pin(cpu: int | None) -> None:
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it

@@ -312,7 +312,7 @@ def check_data_folder(config: RigConfig, data_dir: Path) -> Finding:
                    f"(about {need / 1e6:.0f} MB each)", "", values)
 
 
-def run_checks(config: RigConfig, data_dir: Path, seconds: float = 3.0, annotated: Path | None = None) -> list[Finding]:
+def commission(config: RigConfig, data_dir: Path, seconds: float = 3.0, annotated: Path | None = None) -> list[Finding]:
     """Every configured device, in the order a technician walks the rig."""
     findings = [check_plc(config, seconds), check_loadcell(config)]
     findings.append(check_ni(config) if config.protocol.thermocouple_source == "ni" else check_can(config, seconds))

@@ -9,7 +9,6 @@ CLI's own test) nothing is kept and nothing is encoded.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -19,27 +18,21 @@ import orjson
 
 from rig_daq.live_history import History
 
-
-def clean(value: Any) -> Any:
-    """JSON has no NaN: readings that are NaN (an open thermocouple) go out as null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: clean(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [clean(v) for v in value]
-    return value
+# NaN and ±inf go out as null (JSON has none: an open thermocouple reads NaN), numpy scalars as numbers
+JSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 
-# NaN and ±inf go out as null, as clean() makes them for the REST answers; numpy scalars as numbers
-SSE_JSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+def encode(value: Any) -> bytes:
+    """The one JSON encoder of the service: its answers (rig_daq.service.app.JsonAnswer) and its streams.
+    orjson rather than the stdlib's: each of a run's items is encoded once (10 Hz × the pace), and a
+    dashboard's history (up to 10 × 20,000 numbers) on each connect, on the event loop; orjson takes a
+    tenth of the time (bench/stream_encode.py)."""
+    return orjson.dumps(value, option=JSON_OPTIONS)
 
 
 def sse(kind: str, data: dict[str, Any]) -> bytes:
-    """One server-sent event, encoded. orjson rather than json + clean(): each of a run's items is
-    encoded once (10 Hz × the pace), and a dashboard's history (up to 10 × 20,000 numbers) on each
-    connect, on the event loop; orjson takes a tenth of the time (bench/stream_encode.py)."""
-    return b"event: " + kind.encode() + b"\ndata: " + orjson.dumps(data, option=SSE_JSON) + b"\n\n"
+    """One server-sent event, encoded."""
+    return b"event: " + kind.encode() + b"\ndata: " + encode(data) + b"\n\n"
 
 
 class Log:

@@ -50,7 +50,7 @@ def test_a_bad_value_is_refused_naming_its_key(text, key, allowed):
     assert key in str(info.value) and allowed in str(info.value)
 
 
-# the five values through `check`; one of them through `run` and `serve` as well
+# five bad values through `check`; one of them through `run` and `serve` as well
 CLI = [("check", b) for b in BAD[:5]] + [("run", BAD[0]), ("serve", BAD[4])]
 
 

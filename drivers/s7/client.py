@@ -18,7 +18,7 @@ import snap7
 from snap7.error import S7ConnectionError, S7Error, S7ProtocolError, S7TimeoutError
 
 from drivers.clock import REAL_CLOCK, Clock
-from drivers.config import PlcConfig, RigLimits
+from drivers.config import PlcConfig, SetpointRanges
 from drivers.link import Link
 
 from .dbmap import COMMAND_FIELDS, COMMANDS, MEASUREMENTS, PARAMETERS, SETPOINT_FIELDS, DataBlock
@@ -48,10 +48,10 @@ PlcLink = Link   # the PLC's S7 link (drivers.link)
 class PlcClient:
     """Setpoints, commands, parameters, measurements and heartbeat of the rig's PLC."""
 
-    def __init__(self, config: PlcConfig | None = None, limits: RigLimits | None = None,
+    def __init__(self, config: PlcConfig | None = None, limits: SetpointRanges | None = None,
                  clock: Clock = REAL_CLOCK) -> None:
         self.config = config or PlcConfig()
-        self.limits = limits or RigLimits()
+        self.limits = limits or SetpointRanges()
         self.clock = clock
         self.link = PlcLink()
         self._lock = threading.RLock()

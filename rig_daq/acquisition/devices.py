@@ -80,7 +80,7 @@ def since_start(link: Link, t0: float) -> float | None:
     return None if link.answered_at is None else link.answered_at - t0
 
 
-class Thermocouples(_Described):
+class ThermocoupleDevice(_Described):
     """The J-type chain, with rig-daq's health checks (stale, frozen, jump) on each channel."""
 
     file, group, live = "thermocouples.csv", "thermocouples", "thermocouples"
@@ -232,4 +232,4 @@ class DataDisk(_Described):
 
 def provided() -> dict[str, tuple[str, ...]]:
     """Each safety-table group's readings, as the devices provide them (what `Safety` checks its wiring on)."""
-    return {d.group: d.provides for d in (Thermocouples, Plc, LoadCellDevice, Camera, DataDisk)}
+    return {d.group: d.provides for d in (ThermocoupleDevice, Plc, LoadCellDevice, Camera, DataDisk)}

@@ -17,7 +17,7 @@ from drivers.s7 import PlcClient
 from drivers.thermocouples import CanThermocouples, ThermocoupleSource
 from rig_daq.config import RigConfig
 
-from .devices import Camera, Device, LoadCellDevice, Plc, Thermocouples
+from .devices import Camera, Device, LoadCellDevice, Plc, ThermocoupleDevice
 
 
 @dataclass
@@ -60,5 +60,5 @@ def connect_rig(config: RigConfig, clock: Clock = REAL_CLOCK) -> RigIO:
 
 def devices(io: RigIO, t0: float) -> tuple[Device, ...]:
     """The devices the acquisition loop samples, in the order it reads them each second."""
-    return (Thermocouples(io.thermocouples), Plc(io.plc, t0), LoadCellDevice(io.loadcell, t0),
+    return (ThermocoupleDevice(io.thermocouples), Plc(io.plc, t0), LoadCellDevice(io.loadcell, t0),
             Camera(io.camera, TyreGeometry.from_config(io.config.camera), t0))

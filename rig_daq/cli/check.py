@@ -32,9 +32,9 @@ def _check(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     data_dir = args.data_dir or Path(config.service.data_dir)
     annotated = args.annotated or args.config.resolve().parent / "camera-check.png"
-    from rig_daq.commissioning import run_checks  # the drivers and their libraries: when `check` runs
+    from rig_daq.commissioning import commission  # the drivers and their libraries: when `check` runs
 
-    findings = run_checks(config, data_dir, args.seconds, annotated)
+    findings = commission(config, data_dir, args.seconds, annotated)
     if args.json:
         emit_json({"devices": [f.as_dict() for f in findings]})
     else:

@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rig_daq.config import RigConfig, check_token, load_config, with_rig, with_store
+from rig_daq.config import ProtocolConfig, RigConfig, check_token, load_config, with_rig, with_store
 
 from .output import emit_json, estimate_words, table
 
@@ -238,8 +238,9 @@ def _watch(args: argparse.Namespace) -> int:
                     elif line.startswith("data: ") and event:
                         data = json.loads(line[6:])
                         if event == "run":
-                            hours = data.get("durations_h") or {}
-                            progress = TestProgress(hours.get("free_roll") or 4.0, hours.get("braking") or 4.0)
+                            hours, defaults = data.get("durations_h") or {}, ProtocolConfig()
+                            progress = TestProgress(hours.get("free_roll") or defaults.free_roll_h,
+                                                    hours.get("braking") or defaults.braking_h)
                         elif event == "end":
                             if progress is not None:
                                 progress.close()

@@ -33,7 +33,7 @@ from rig_daq.schema import Durations, Person, RunMeta, Setpoints
 from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
-from .checks import run_checks
+from .checks import start_up_checks
 from .losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
 from .phases import NEXT, Phase
 from .request import TestRequest, validate
@@ -164,8 +164,8 @@ class AlpineTest:
     def _sequence(self) -> None:
         p, plc = self.protocol, self.io.plc
         self._enter(Phase.CHECKS)
-        checked = run_checks(self.acquisition, self.io, p, (self.request.free_roll_h + self.request.braking_h) * 3600,
-                             self.safe_stop_max_s)
+        planned_s = (self.request.free_roll_h + self.request.braking_h) * 3600
+        checked = start_up_checks(self.acquisition, self.io, p, planned_s, self.safe_stop_max_s)
         self.folder.save(ambient_c=checked.ambient_c)
         self.arm_disk(checked.reserve_mb)
         self._enter(Phase.LOADING)

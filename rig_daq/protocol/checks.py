@@ -25,7 +25,7 @@ class Checked(NamedTuple):
     reserve_mb: float           # held back for a safe stop's records (the disk monitor's floor)
 
 
-def run_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: float, safe_stop_s: float) -> Checked:
+def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: float, safe_stop_s: float) -> Checked:
     """PLC idle and free of alarms, thermocouples plausible, load cell answering, camera exporting,
     room on the data disk for the ``planned_s`` of the test; holds the disk reserve."""
     plc, folder = io.plc, loop.folder

@@ -11,7 +11,7 @@ No `from __future__ import annotations` here: FastAPI reads these annotations at
 
 import asyncio
 from contextlib import asynccontextmanager
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, FastAPI, HTTPException, Request, status
 from fastapi.responses import JSONResponse
@@ -19,6 +19,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
 
 from rig_daq import __version__
+from rig_daq.live import encode
 from rig_daq.protocol import RequestError
 from rig_daq.record import NotARunFolder, RunNotReadable, RunStillRunning
 
@@ -35,6 +36,13 @@ from .routes.protocol import STATIC
 from .users import Directory, User
 
 BEARER = HTTPBearer(auto_error=False)
+
+
+class JsonAnswer(JSONResponse):
+    """Every answer encoded as the streams are (rig_daq.live.encode: NaN as null, orjson)."""
+
+    def render(self, content: Any) -> bytes:
+        return encode(content)
 
 
 def create_app(manager: RunManager, users: Directory | str, warnings: list[str] | None = None,
@@ -83,7 +91,8 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         service.close()
 
     docs = {} if api_docs else {"docs_url": None, "redoc_url": None, "openapi_url": None}
-    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)], **docs,
+    app = FastAPI(title="rig-daq", version=__version__, lifespan=lifespan, dependencies=[Depends(signed_in)],
+                  default_response_class=JsonAnswer, **docs,
                   description="Rolling-road brake test rig: alpine-braking tests over HTTP. Every endpoint but "
                               "/health and the dashboard page (`/`, `/static`) needs `Authorization: Bearer "
                               "<token>`; what each role may call is README's table (rig_daq.service.access).")
@@ -97,12 +106,12 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         """A run that cannot be read as asked, named by the run's folder (not the server's path): 409 while
         it runs, 404 for no run folder, 422 for a file missing or damaged by hand."""
         code = 409 if isinstance(exc, RunStillRunning) else 404 if isinstance(exc, NotARunFolder) else 422
-        return JSONResponse({"detail": exc.short}, status_code=code)
+        return JsonAnswer({"detail": exc.short}, status_code=code)
 
     @app.exception_handler(RequestError)
     async def refused(request: Request, exc: RequestError) -> JSONResponse:
         """A request the rig cannot run: the reasons as ever, and each by its field for a form."""
-        return JSONResponse({"detail": str(exc), "fields": exc.fields}, status_code=422)
+        return JsonAnswer({"detail": str(exc), "fields": exc.fields}, status_code=422)
 
     for area in (protocol_routes, users_routes, runs_routes, catalog_routes):
         area.add_routes(app, service)

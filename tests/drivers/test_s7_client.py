@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from drivers.config import PlcConfig, RigLimits
+from drivers.config import PlcConfig, SetpointRanges
 from drivers.s7 import COMMANDS, MEASUREMENTS, PARAMETERS, PlcClient, PlcMapError, PlcUnavailable, SetpointOutOfRange
 from plc_sim.s7_server import S7Server
 
@@ -91,8 +91,8 @@ def test_out_of_range_setpoint_writes_nothing(server, plc, kwargs, fragment):
 
 
 def test_configured_limits_apply(server):
-    from drivers.config import Range
-    limits = RigLimits(speed_kmh=Range(0.0, 10.0, "km/h"))
+    from drivers.config import Bounds
+    limits = SetpointRanges(speed_kmh=Bounds(0.0, 10.0, "km/h"))
     with PlcClient(config(server.port), limits=limits) as plc:
         with pytest.raises(SetpointOutOfRange):
             plc.write_setpoints(speed_kmh=20.0)

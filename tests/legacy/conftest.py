@@ -3,6 +3,8 @@ and helpers to run `rig-daq import`."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,7 +13,7 @@ from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
 from plc_sim.rig import scaled_camera
 from tests.conftest import made_once
-from tests.conftest import rig_daq as run_cli
+from tests.conftest import rig_daq as run_cli  # noqa: F401  (the legacy tests' command, re-exported)
 
 WHEELS = ("dual-steel", "single-steel")
 POWER_W = 2500
@@ -23,10 +25,14 @@ POWER_W = 2500
 def sim_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One simulated test per wheel: {wheel: run folder}, made once for every worker (read only)."""
     with made_once(tmp_path_factory, "legacy-original") as (data, to_make):
-        for wheel in WHEELS if to_make else ():
-            done = run_cli("run", "--sim", "--wheel", wheel, "--power", POWER_W, "--out", data / wheel,
-                           "--free-roll-h", 1, "--braking-h", 1, "--json", "--quiet")
-            assert done.returncode == 0, done.stderr
+        # the wheels' tests side by side (each in a data folder of its own): one test's wall time, not two
+        running = [subprocess.Popen([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", wheel, "--power",
+                                     str(POWER_W), "--out", str(data / wheel), "--free-roll-h", "1", "--braking-h",
+                                     "1", "--json", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    text=True) for wheel in (WHEELS if to_make else ())]
+        for proc in running:
+            _, err = proc.communicate(timeout=600)
+            assert proc.returncode == 0, err
     return {wheel: next(p for p in (data / wheel).iterdir() if (p / "run.json").is_file()) for wheel in WHEELS}
 
 

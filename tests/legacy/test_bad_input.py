@@ -12,7 +12,7 @@ import pytest
 
 from rig_testdata.legacy_export import export_run
 
-from .conftest import import_args, run_cli
+from .conftest import import_args
 
 
 @pytest.fixture(scope="module")
@@ -82,13 +82,13 @@ CASES: dict[str, tuple[Callable[[dict], None], str, list[str]]] = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_refused_and_nothing_written(legacy_files: dict, sim_map: Path, tmp_path: Path, case: str) -> None:
+def test_refused_and_nothing_written(legacy_files: dict, sim_map: Path, tmp_path: Path, cli, case: str) -> None:
     spoil, culprit, words = CASES[case]
     files = _copy(legacy_files, tmp_path)
     spoil(files)
     out = tmp_path / "runs"
     out.mkdir()
-    done = run_cli(*import_args(files, "dual-steel", sim_map, out))
+    done = cli(*import_args(files, "dual-steel", sim_map, out))
     assert done.returncode == 2, (done.stdout, done.stderr)
     message = done.stderr.strip().splitlines()[-1]
     assert culprit in message, message
@@ -97,31 +97,31 @@ def test_refused_and_nothing_written(legacy_files: dict, sim_map: Path, tmp_path
     assert list(out.iterdir()) == [], "a refused import left files behind"
 
 
-def test_bad_arguments_and_a_second_import(legacy_files: dict, sim_map: Path, tmp_path: Path) -> None:
+def test_bad_arguments_and_a_second_import(legacy_files: dict, sim_map: Path, tmp_path: Path, cli) -> None:
     out = tmp_path / "runs"
     for extra, word in ((["--offset", "plc=3"], "reference clock"), (["--offset", "camera=soon"], "not a number"),
                         (["--wheel", "dual-cfrp"], "invalid choice: 'dual-cfrp'")):
-        done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out, *extra))
+        done = cli(*import_args(legacy_files, "dual-steel", sim_map, out, *extra))
         assert done.returncode == 2 and word in done.stderr, done.stderr
-    done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out))
+    done = cli(*import_args(legacy_files, "dual-steel", sim_map, out))
     assert done.returncode == 0, done.stderr
     assert "warning: camera: its clock" not in done.stdout   # 7 s is no cause for a warning
     first = sorted(p.name for p in out.iterdir())
-    again = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out))
+    again = cli(*import_args(legacy_files, "dual-steel", sim_map, out))
     assert again.returncode == 2 and "imported before" in again.stderr
     assert sorted(p.name for p in out.iterdir()) == first
 
 
-def test_a_clock_far_off_is_warned_and_can_be_given(legacy_files: dict, sim_runs: dict, sim_map: Path,
+def test_a_clock_far_off_is_warned_and_can_be_given(legacy_files: dict, sim_runs: dict, sim_map: Path, cli,
                                                     tmp_path: Path) -> None:
     files = export_run(sim_runs["dual-steel"], tmp_path / "legacy", {"thermocouples": 95.0, "camera": -40.0})
-    done = run_cli(*import_args(files, "dual-steel", sim_map, tmp_path / "found"))
+    done = cli(*import_args(files, "dual-steel", sim_map, tmp_path / "found"))
     assert done.returncode == 0, done.stderr
     truth = files["true_offsets"]   # 95 s and −40 s less the PLC PC's part second
     for kind in ("thermocouples", "camera"):
         found = re.search(rf"warning: {kind}: its clock was ([-+][\d.]+) s off the PLC's", done.stdout)
         assert found and float(found.group(1)) == pytest.approx(truth[kind], abs=1.0), done.stdout
-    given = run_cli(*import_args(files, "dual-steel", sim_map, tmp_path / "given", "--offset", "camera=-20"))
+    given = cli(*import_args(files, "dual-steel", sim_map, tmp_path / "given", "--offset", "camera=-20"))
     assert given.returncode == 0, given.stderr
     found = re.search(r"warning: camera: --offset -20.0 s, the data suggest ([-+][\d.]+) s", given.stdout)
     assert found and float(found.group(1)) == pytest.approx(truth["camera"], abs=1.0), given.stdout
@@ -129,11 +129,11 @@ def test_a_clock_far_off_is_warned_and_can_be_given(legacy_files: dict, sim_runs
     assert meta["imported"]["offsets"]["camera"]["used_s"] == -20.0
 
 
-def test_a_disk_that_fills_while_writing_leaves_nothing(legacy_files: dict, sim_map: Path, small_disk) -> None:  # noqa: F811
+def test_a_disk_that_fills_while_writing_leaves_nothing(legacy_files: dict, sim_map: Path, small_disk, cli) -> None:  # noqa: F811
     """The import is checked, then written under a hidden name: a disk too small for the run folder
     (a 2 MB tmpfs; the thermocouples alone are larger) ends in exit 1 and no folder, half or whole."""
     out = small_disk(2)
-    done = run_cli(*import_args(legacy_files, "dual-steel", sim_map, out))
+    done = cli(*import_args(legacy_files, "dual-steel", sim_map, out))
     assert done.returncode == 1, (done.stdout, done.stderr)
     assert "No space left on device" in done.stderr
     assert list(out.iterdir()) == []

@@ -114,10 +114,13 @@ def test_socketcand_carries_thermocouple_frames_to_python_can(sim_config):
         cfg = dataclasses.replace(sim_config.can_thermocouples, interface="socketcand", channel="can0",
                                   options={"host": "127.0.0.1", "port": port})
         with CanThermocouples(cfg) as tcs:
-            time.sleep(0.2)   # the server's greeting pause
-            rig.advance(0.5)
-            time.sleep(0.2)
-            got = tcs.read()
+            deadline = time.monotonic() + 10
+            while True:   # until the frames of a scan reach the reader (after the server's greeting)
+                rig.advance(0.1)
+                got = tcs.read()
+                if {s.status for s in got.values()} == {TcStatus.OK} or time.monotonic() > deadline:
+                    break
+                time.sleep(0.01)
         assert {s.status for s in got.values()} == {TcStatus.OK}
         assert got["shoe"].temperature_c == pytest.approx(25.0, abs=3.0)
     with pytest.raises(OSError, match="cannot open CAN bus"):

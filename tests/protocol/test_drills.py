@@ -10,6 +10,7 @@ import json
 import pandas as pd
 import pytest
 
+from drivers.s7 import PlcUnavailable
 from plc_sim.drills import DRILLS, DrillError, parse_drill, parse_drills
 from rig_daq.protocol import AlpineTest, TestRequest
 from rig_daq.rig.simulated import DrillSchedule, simulated_rig
@@ -45,9 +46,19 @@ def rig():
 def drilled(io, out, kind):
     """The test `rig-daq run --sim --fault KIND@braking+1m` runs, on the module's simulator, mended first."""
     io.simulator.rest()
-    for _ in range(20):   # what the last test's end left on the wires read and gone
-        io.clock.sleep(0.1)
+    answered = 0
+    for _ in range(600):   # the wires read clear of the last test's end, and the PLC answering again
+        io.clock.sleep(0.1)    # (after a link drop or a freeze the client reconnects on its own time)
         io.thermocouples.read()
+        try:
+            io.plc.beat()
+            io.plc.read_measurements()
+            answered += 1
+        except PlcUnavailable:
+            answered = 0
+        if answered >= 20:
+            break
+    assert answered >= 20, "the mended simulator's PLC did not answer again"
     spec = f"{kind}@braking+1m"
     drills = parse_drills([spec], FREE_ROLL_H, BRAKING_H)
     return AlpineTest(io, TestRequest("dual-steel", 2500, FREE_ROLL_H, BRAKING_H), out,

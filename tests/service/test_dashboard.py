@@ -104,10 +104,11 @@ def event_times(page, selector):
 
 
 def test_what_a_first_week_found_on_the_dashboard(served, browser):
-    """Issue 22's dashboard items, each as a user met it: events of a late joiner in time order, a run
-    page with every event, the token link in a tab already on a run page, no stale readings once
-    idle, the progress bar's labels within their parts, the braking line in the braking phase's
-    own hours, and one resize listener per plot however many pages are visited."""
+    """What a first week in the lab found on the dashboard, each as a user met it: events of a late
+    joiner in time order, a run page with every event, the token link in a tab already on a run
+    page, no stale readings once idle, the progress bar's labels within their parts, the braking
+    line in the braking phase's own hours, and one resize listener per plot however many pages are
+    visited."""
     import httpx
 
     base, link = served

@@ -136,11 +136,12 @@ def test_file_list_protocol_and_field_errors(api, live):
 def test_the_page_needs_no_token_its_data_does(live):
     with live.client(token=None) as anonymous:
         page = anonymous.get("/")
-        assert page.status_code == 200 and "dashboard.js" in page.text and "uPlot.iife.min.js" in page.text
+        assert page.status_code == 200 and "/static/js/main.js" in page.text and "uPlot.iife.min.js" in page.text
         assert "cdn" not in page.text.lower()                         # offline lab PCs: everything is local
         assert anonymous.get("/static/uplot/uPlot.iife.min.js").status_code == 200
         assert "MIT" in anonymous.get("/static/uplot/LICENSE").text
-        assert anonymous.get("/static/dashboard.js").status_code == 200
+        for module in ("main", "core", "chart", "live", "runs", "compare"):   # the page's ES modules
+            assert anonymous.get(f"/static/js/{module}.js").status_code == 200, module
         for path in ("/protocol", "/runs/x/series", "/runs/x/files"):
             assert anonymous.get(path).status_code == 401, path
 

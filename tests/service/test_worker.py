@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from rig_daq.config import RigConfig
-from rig_daq.live import Broadcaster, clean, sse
+from rig_daq.live import Broadcaster, encode, sse
 from rig_daq.service.messages import OpenRig
 from rig_daq.service.worker import Worker, as_batch_job
 
@@ -77,7 +77,7 @@ def test_relayed_items_read_as_published_ones():
     sent = [json.loads(line[6:]) for line in expected.decode().splitlines() if line.startswith("data: ")]
     assert [d.get("beam_c", "absent") for d in sent[:50]] == [None] * 50   # NaN goes out as JSON null
     assert [d["shoe_c"] for d in sent[:50]] == [20 + t for t in range(50)]
-    assert clean(relayed.history.view(10)) == clean(one_by_one.history.view(10))   # NaN == NaN as null
+    assert encode(relayed.history.view(10)) == encode(one_by_one.history.view(10))   # NaN == NaN as null
 
 
 def _policies(pid):

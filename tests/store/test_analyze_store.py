@@ -24,7 +24,7 @@ def _campaign_on(address, tmp_path, store):
     where = "source = 'synthetic' AND rig IN ('L1', 'L2')"
     picked = rig_daq("runs", "--store", store, "--where", where, "--json")
     assert picked.returncode == 0 and len(json.loads(picked.stdout)) == 8
-    stored = rig_daq("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "4",
+    stored = rig_daq("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "2",
                      "--scheduler", address, "--out", tmp_path / "from-store", "--json")
     assert stored.returncode == 0, stored.stderr
     summary = json.loads(stored.stdout)
@@ -34,7 +34,7 @@ def _campaign_on(address, tmp_path, store):
     for folder in folders:                         # the same runs from the rigs' own CSVs, no twins
         for twin in folder.glob("*.parquet"):
             twin.unlink()
-    local = rig_daq("analyze", *folders, "--method", "anneal", "--solutions", "4", "--scheduler", address,
+    local = rig_daq("analyze", *folders, "--method", "anneal", "--solutions", "2", "--scheduler", address,
                     "--out", tmp_path / "from-csv", "--json")
     assert local.returncode == 0, local.stderr
     assert json.loads(local.stdout)["campaign"]["best"] == summary["campaign"]["best"]

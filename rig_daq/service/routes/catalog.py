@@ -9,7 +9,6 @@ from fastapi import FastAPI, HTTPException, Query, Request
 from pydantic import BaseModel, Field
 
 from rig_daq.figures import RUN_SCHEMA
-from rig_daq.live import clean
 from rig_daq.store import StoreError
 from rig_daq.store.catalog import QueryError, RunsQuery
 from rig_daq.store.compare import CHANNELS, compare
@@ -72,7 +71,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
         curve and the key figures; ``missing`` names the ids the store does not have."""
         try:
             with service.bounded(request.state.user.name):
-                return clean(compare(manager.catalog_roots(), ids, channel, points))
+                return compare(manager.catalog_roots(), ids, channel, points)
         except QueryError as exc:
             raise HTTPException(422, str(exc)) from None
         except StoreError as exc:

@@ -10,7 +10,6 @@ from fastapi import FastAPI
 from fastapi.responses import FileResponse
 
 from rig_daq import __version__, schema
-from rig_daq.live import clean
 from rig_daq.protocol import TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
@@ -35,7 +34,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
 
     @api.get("/rig")
     async def rig() -> dict[str, Any]:
-        return clean(manager.rig_state())
+        return manager.rig_state()
 
     @api.get("/", include_in_schema=False)
     async def dashboard() -> FileResponse:
@@ -46,7 +45,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
     def expected(wheel: str, braking_power_w: float, braking_h: float | None = None) -> Any:
         """What the thermal model expects of a test before it is started (the start form asks as it is
         filled in). A model estimate, not a safety function."""
-        return clean(manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h)))
+        return manager.expected(TestRequest(wheel, braking_power_w, braking_h=braking_h))
 
     @api.get("/protocol")
     async def protocol() -> dict[str, Any]:

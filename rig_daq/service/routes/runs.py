@@ -13,7 +13,7 @@ from pydantic import BaseModel, Field
 
 from rig_daq.config import ProtocolConfig
 from rig_daq.export import FORMAT_NAMES
-from rig_daq.live import clean, sse
+from rig_daq.live import sse
 from rig_daq.protocol import TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
@@ -73,18 +73,18 @@ def add_routes(api: FastAPI, service: Service) -> None:
         except OSError as exc:
             raise HTTPException(503, f"the rig cannot be reached: {exc}") from None
         return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])),
-                       expected=clean(manager.expected(test_request)))
+                       expected=manager.expected(test_request))
 
     @api.get("/runs")
     def runs() -> list[dict[str, Any]]:
-        return clean(manager.runs())
+        return manager.runs()
 
     @api.get("/runs/{run_id}", responses={404: {"description": "no such run"}})
     def get_run(run_id: str) -> dict[str, Any]:
         meta = manager.run(run_id)
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return clean(meta)
+        return meta
 
     @api.post("/runs/{run_id}/abort", responses={404: {"description": "no such run"}})
     async def abort(run_id: str, request: Request) -> dict[str, Any]:
@@ -93,7 +93,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
             run_id, by=request.state.user))
         if meta is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return clean(meta)
+        return meta
 
     @api.get("/runs/{run_id}/files/{name:path}", responses={404: {"description": "no such file"}})
     def download(run_id: str, name: str) -> FileResponse:
@@ -115,7 +115,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
         view = manager.series(run_id, points)
         if view is None:
             raise HTTPException(404, f"no run {run_id!r}")
-        return clean(view)
+        return view
 
     @api.get("/runs/{run_id}/export", responses={404: {"description": "no such run"},
                                                  409: {"description": "the run is still running"},

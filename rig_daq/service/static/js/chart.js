@@ -1,0 +1,159 @@
+// rig-daq dashboard: the plot: one row a second, the marks of phases and events, the limits.
+import { clock, element, label, MAX_ROWS, resizers, SERIES, stats, timeAxis, unit } from "./core.js";
+
+// -- the plot ---------------------------------------------------------------------------------
+// One row a second (the PLC's samples), with the latest thermocouple and camera values then.
+export class Trace {
+  constructor() { this.t = []; this.cols = SERIES.map(() => []); this.held = {}; }
+
+  load(series) {
+    this.t = series.t_s.slice();
+    this.cols = SERIES.map((name) => series[name].slice());
+    SERIES.forEach((name, i) => { this.held[name] = this.cols[i][this.cols[i].length - 1] ?? null; });
+  }
+
+  hold(data) { for (const name of SERIES) if (name in data) this.held[name] = data[name]; }
+
+  push(t, plc) {
+    if (this.t.length && t <= this.t[this.t.length - 1]) return;
+    this.t.push(t);
+    SERIES.forEach((name, i) => this.cols[i].push(name === "braking_power_w" ? plc.braking_power_w : this.held[name] ?? null));
+    if (this.t.length > MAX_ROWS) this.thin();
+  }
+
+  thin() {   // every other row, the newest kept
+    const keep = (a) => a.filter((_, i) => i % 2 === (a.length - 1) % 2);
+    this.t = keep(this.t);
+    this.cols = this.cols.map(keep);
+  }
+}
+
+// one window resize listener per plot container: a new plot there replaces the old one's
+export function resizeWith(container, plot) {
+  const resize = () => plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: plot.height });
+  if (resizers.has(container)) window.removeEventListener("resize", resizers.get(container));
+  resizers.set(container, resize);
+  window.addEventListener("resize", resize);
+  stats.resizeListeners = resizers.size;
+}
+
+export class Chart {
+  constructor(container, limits) {
+    this.trace = new Trace();
+    this.limits = limits;            // {brake_c, tyre_c}
+    this.marks = [];                 // {t_s, label, fault}
+    this.prediction = null;
+    this.pending = false;
+    this.started = null;
+    this.container = container;
+    container.replaceChildren();
+    const brake = "#d1495b", tyre = "#30638e";
+    this.plot = new uPlot({
+      width: Math.max(container.clientWidth - 2, 400), height: 420,
+      scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) }, W: { auto: true } },
+      axes: [
+        timeAxis("test time (h:mm)"),
+        { scale: "C", label: unit("shoe_c") },
+        { scale: "W", side: 1, label: `braking power (${unit("braking_power_w")})`, grid: { show: false } },
+      ],
+      series: [
+        { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
+        { label: label("shoe_c"), scale: "C", stroke: brake, width: 2 },
+        { label: label("beam_c"), scale: "C", stroke: "#edae49" },
+        { label: label("rim_c"), scale: "C", stroke: "#00798c" },
+        { label: label("tyre_avg_c"), scale: "C", stroke: tyre, width: 2 },
+        { label: label("tyre_max_c"), scale: "C", stroke: "#7a9cc6" },
+        { label: label("braking_power_w"), scale: "W", stroke: "#8c8c8c", width: 1 },
+        { label: `${label("shoe_c")} (model)`, scale: "C", stroke: brake, dash: [6, 4] },
+        { label: `${label("tyre_avg_c")} (model)`, scale: "C", stroke: tyre, dash: [6, 4] },
+      ],
+      hooks: { draw: [(u) => this.overlay(u)] },
+    }, this.data(), container);
+    resizeWith(container, this.plot);
+  }
+
+  range(lo, hi) {
+    const top = Math.max(hi ?? 0, this.limits.brake_c ?? 0, this.limits.tyre_c ?? 0);
+    return [Math.min(lo ?? 0, 0), Math.ceil(top * 1.08 / 10) * 10];
+  }
+
+  // measured rows, then the model's curve beyond the last of them
+  data() {
+    const tr = this.trace, n = tr.t.length, none = new Array(n).fill(null);
+    const x = tr.t.slice(), cols = tr.cols.map((c) => c.slice()), shoe = none.slice(), tyre = none.slice();
+    const p = this.prediction, last = n ? tr.t[n - 1] : -Infinity;
+    if (p && p.curve) {
+      p.curve.t_from_now_s.forEach((dt, i) => {
+        const t = p.t_s + dt;
+        if (t <= last) return;
+        x.push(t);
+        cols.forEach((c) => c.push(null));
+        shoe.push(p.curve.shoe_c[i]);
+        tyre.push(p.curve.tyre_c[i]);
+      });
+    }
+    return [x, ...cols, shoe, tyre];
+  }
+
+  schedule() {
+    if (this.pending) return;
+    this.pending = true;
+    requestAnimationFrame(() => {
+      this.pending = false;
+      this.started = performance.now();
+      this.plot.setData(this.data());
+    });
+  }
+
+  overlay(u) {   // limit lines, phase changes and faults, drawn over the series
+    const { ctx, bbox } = u, dpr = devicePixelRatio || 1;
+    ctx.save();
+    ctx.font = `${11 * dpr}px sans-serif`;
+    for (const [value, name, color] of [[this.limits.brake_c, "brake limit", "#d1495b"], [this.limits.tyre_c, "tyre limit", "#30638e"]]) {
+      if (value == null) continue;
+      const y = u.valToPos(value, "C", true);
+      ctx.strokeStyle = ctx.fillStyle = color;
+      ctx.setLineDash([2 * dpr, 3 * dpr]);
+      ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
+      ctx.fillText(`${name} ${value} ${unit("shoe_c")}`, bbox.left + 4 * dpr, y - 3 * dpr);
+    }
+    ctx.setLineDash([]);
+    let labelledTo = -Infinity;   // a label only where it does not run into the one before
+    for (const mark of this.marks) {
+      const x = u.valToPos(mark.t_s, "x", true);
+      if (!(x >= bbox.left && x <= bbox.left + bbox.width)) continue;
+      ctx.strokeStyle = ctx.fillStyle = mark.fault ? "#b42318" : "#6e7781";
+      ctx.beginPath(); ctx.moveTo(x, bbox.top); ctx.lineTo(x, bbox.top + bbox.height); ctx.stroke();
+      if (x > labelledTo) {
+        ctx.fillText(mark.label, x + 3 * dpr, bbox.top + (mark.fault ? 26 : 12) * dpr);
+        labelledTo = x + ctx.measureText(mark.label).width + 6 * dpr;
+      }
+    }
+    ctx.restore();
+    if (this.trace.t.length && stats.firstDraw === null) stats.firstDraw = performance.now();
+    if (this.started !== null) {
+      stats.frames += 1;
+      stats.frameMs.push(performance.now() - this.started);
+      if (stats.frameMs.length > 600) stats.frameMs.splice(0, 300);
+      this.started = null;
+    }
+    stats.rows = this.trace.t.length;
+    this.container.dataset.rows = String(this.trace.t.length);   // each plot's own count (tests)
+  }
+}
+
+export const EVENTS_SHOWN = 500;   // the newest; the run's events.csv has them all
+
+export function addEvent(list, e) {
+  const item = element("li", `${clock(e.t_s)}  ${e.kind}: ${e.message}`, e.kind);
+  list.prepend(item);
+  while (list.children.length > EVENTS_SHOWN) list.lastChild.remove();
+}
+
+// a run's phases and other events as one list in time order (phases first at a tie: they open what follows)
+export function addEvents(list, phases, events) {
+  phases.map((p) => ({ t_s: p.t_s, kind: "phase", message: p.phase, order: 0 }))
+    .concat(events.map((e) => ({ ...e, order: 1 })))
+    .sort((a, b) => a.t_s - b.t_s || a.order - b.order)
+    .forEach((e) => addEvent(list, e));
+}
