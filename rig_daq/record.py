@@ -150,10 +150,16 @@ class RunRecord:
 
         twin = fresh_twin(self.path, name)
         if twin is not None:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
             wanted = list(FILES[name].names if columns is None else columns)
+            for column in wanted:
+                FILES[name].column(column)   # KeyError names a column the schema lacks, as read_csv does
             try:
-                frame = pd.read_parquet(twin, columns=wanted)
-            except (OSError, ValueError) as exc:
+                present = set(pq.ParquetFile(twin).schema_arrow.names)   # an older twin: a column it lacks is empty
+                frame = pd.read_parquet(twin, columns=[c for c in wanted if c in present]).reindex(columns=wanted)
+            except (OSError, ValueError, pa.ArrowException) as exc:
                 raise RunFolderError(self.path, twin.name, f"unreadable ({exc}); `rig-daq store rebuild` makes "
                                                            "it anew from the CSV") from None
         else:

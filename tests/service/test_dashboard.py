@@ -85,7 +85,7 @@ def test_a_token_that_changes_under_the_page_gets_a_clear_message(served, browse
     page, _ = watched(browser.new_context())
     page.goto(link)
     page.wait_for_selector("#start-form select option", state="attached")
-    page.evaluate("sessionStorage.setItem('rig-daq-token', 'expired'); token = 'expired'")
+    page.evaluate("sessionStorage.setItem('rig-daq-token', 'expired'); window.rigSession.token = 'expired'")
     page.click("text=Runs")
     page.wait_for_selector("#login:not([hidden])")
     assert "token was refused" in page.text_content("#login-message")

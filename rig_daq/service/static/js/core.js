@@ -17,6 +17,7 @@ export const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: []
   resizeListeners: 0 };   // window listeners the plots hold (one per plot on the page, tests)
 export const resizers = new Map();   // plot container → its window resize listener: a new plot there replaces the old one's
 export const session = { token: sessionStorage.getItem(TOKEN_KEY), protocol: null };   // who, and GET /protocol
+window.rigSession = session;   // the tests change the token under the page, as a new service token would
 // a column's unit from the run folder's schema (GET /protocol: units), e.g. unit("shoe_c") → "°C"
 export const unit = (column) => (session.protocol && session.protocol.units && session.protocol.units[column]) || "";
 // and its name on plots and pages (GET /protocol: labels), e.g. label("tyre_avg_c") → "tyre avg (L1)"
