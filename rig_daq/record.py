@@ -50,8 +50,6 @@ class RunFolderError(RunNotReadable):
     """A file of the folder that cannot be read as the schema describes it (damaged)."""
 
 
-RunDamaged = RunFolderError
-
 
 class PartialRowWarning(UserWarning):
     """A CSV's last row was cut (the run's process died mid-write): it is left out."""

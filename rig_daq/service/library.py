@@ -50,6 +50,11 @@ class RunLibrary:
             return None
         return found[0] if found else None
 
+    def _run_folder(self, run_id: str) -> Path | None:
+        """The folder of run ``run_id`` when it holds a readable run.json."""
+        folder = self.folder(run_id)
+        return None if folder is None or read_meta(folder) is None else folder
+
     def run(self, run_id: str) -> dict[str, Any] | None:
         """run.json of run ``run_id``, or None."""
         folder = self.folder(run_id)
@@ -62,8 +67,8 @@ class RunLibrary:
 
     def file(self, run_id: str, name: str) -> Path | None:
         """A file inside the run folder, never outside it."""
-        folder = self.folder(run_id)
-        if folder is None or run_json(folder) is None:
+        folder = self._run_folder(run_id)
+        if folder is None:
             return None
         folder = folder.resolve()
         try:
@@ -76,8 +81,8 @@ class RunLibrary:
 
     def files(self, run_id: str) -> list[dict[str, Any]] | None:
         """Every file of a run (camera exports included), with its size; None when there is no such run."""
-        folder = self.folder(run_id)
-        if folder is None or run_json(folder) is None:
+        folder = self._run_folder(run_id)
+        if folder is None:
             return None
         return [{"name": p.relative_to(folder).as_posix(), "bytes": p.stat().st_size}
                 for p in sorted(folder.rglob("*"))

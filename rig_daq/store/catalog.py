@@ -289,9 +289,7 @@ class RunsQuery:
         """The SELECT and its parameters; QueryError for a bad filter or sort column."""
         if self.order_by not in RUN_SCHEMA.names:
             raise QueryError(f"cannot sort on {self.order_by!r}: one of {', '.join(RUN_SCHEMA.names)}")
-        clause, params = catalog_filters(**self.filters)
-        if self.where:
-            clause = f"{clause} AND ({self.where})" if clause else f"WHERE ({self.where})"
+        clause, params = self._where()
         columns = ", ".join(self.columns) if self.columns else "* EXCLUDE (folder)"
         total = ", count(*) OVER () AS total" if self.total else ""
         page = (f" LIMIT {int(self.limit)}" if self.limit is not None else "") + \
@@ -300,10 +298,14 @@ class RunsQuery:
                 f"{'DESC' if self.desc else 'ASC'} NULLS LAST, run_id{page}"), params
 
     def count_sql(self) -> tuple[str, list[Any]]:
+        clause, params = self._where()
+        return f"SELECT count(*) FROM runs {clause}", params
+
+    def _where(self) -> tuple[str, list[Any]]:
         clause, params = catalog_filters(**self.filters)
         if self.where:
             clause = f"{clause} AND ({self.where})" if clause else f"WHERE ({self.where})"
-        return f"SELECT count(*) FROM runs {clause}", params
+        return clause, params
 
 
 def catalog_filters(**given: Any) -> tuple[str, list[Any]]:
