@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import can
-
 from drivers.config import CanThermocoupleConfig
+from drivers.pycan import can
 from drivers.thermocouples.canmod import HR_BOTTOM, HR_TOP, STANDARD, module_layout
 
 STATUS_CODE = {"ok": 0, "cold_junction_error": 1, "open_circuit": 2, "out_of_range": 3}

@@ -10,11 +10,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import can
 import numpy as np
 
 from drivers.camera.regions import TyreGeometry
 from drivers.config import CameraConfig, WireConfig
+from drivers.pycan import can
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .can_module import CanModuleSender

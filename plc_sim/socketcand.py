@@ -11,7 +11,7 @@ import socket
 import threading
 import time
 
-import can
+from drivers.pycan import can
 
 _GREETING_PAUSE_S = 0.05  # the client reads "< ok >" by itself: keep frames out of that read
 

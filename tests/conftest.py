@@ -19,6 +19,12 @@ from plc_sim.harness import free_port
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked ``long`` first, the rest in their order: each starts while the other worker has
+    short tests left to share, so the run does not end with one worker waiting on a long test."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
+
+
 def rig_daq(*args: object, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:
     """`rig-daq ARGS…` in a process of its own, as a shell runs it: for what only a process shows (its
     exit on a signal, a whole test's run, what it imports, the environment it reads)."""
@@ -166,6 +172,14 @@ def dask_cluster():
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@pytest.fixture(scope="session")
+def dask_scheduler():
+    """One cluster for each pytest worker's campaigns (its workers compile or load the cost once); a
+    test that kills a worker starts a cluster of its own with dask_cluster()."""
+    with dask_cluster() as (address, _):
+        yield address
 
 
 # -- the dashboard in a real browser (headless Chromium through Playwright) ------------------------

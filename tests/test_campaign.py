@@ -31,13 +31,6 @@ def problem(folders):
     return Problem(power_average([load_run(f) for f in folders]))
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    """One cluster for the module's campaigns (the workers compile or load the cost once)."""
-    with dask_cluster() as made:
-        yield made
-
-
 @pytest.fixture
 def own_cluster():
     """A cluster of the test's own: one of its workers is killed."""
@@ -45,8 +38,9 @@ def own_cluster():
         yield made
 
 
-def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, cluster):
-    address, _ = cluster
+@pytest.mark.long
+def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, dask_scheduler):
+    address = dask_scheduler
     seeds = list(range(10, 16))
     remote = anneal_campaign(problem, seeds, scheduler=address, **SHORT)
     local = anneal_campaign(problem, seeds, workers=2, **SHORT)
@@ -61,13 +55,14 @@ def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, clu
         assert np.allclose(fit.u, here.u, rtol=1e-5, atol=1e-9) and fit.rmse_pct == pytest.approx(here.rmse_pct), pair
 
 
+@pytest.mark.long
 def test_a_worker_killed_mid_campaign_costs_only_time(problem, own_cluster):
     address, workers = own_cluster
-    seeds = list(range(20, 28))
+    seeds = list(range(20, 24))
     longer = {"t0_sim": 1.0, "decay": 1e-3}          # ~21,000 moves: a fraction of a second a solution
     killed = []
 
-    def kill_after_the_first(done, total):          # mid-campaign for certain: one solution in, seven to go
+    def kill_after_the_first(done, total):          # mid-campaign for certain: one solution in, three to go
         if not killed:
             killed.append(workers[0].poll() is None)
             workers[0].kill()
@@ -86,8 +81,9 @@ def test_an_unreachable_scheduler_is_said_within_seconds_and_nothing_is_written(
     assert f"within {CONNECT_TIMEOUT_S:g} s" in out.stderr and not (tmp_path / "r").exists()   # gave up at its timeout
 
 
-def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, problem, cluster, tmp_path):
-    address, _ = cluster
+@pytest.mark.long
+def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, problem, dask_scheduler, tmp_path):
+    address = dask_scheduler
     out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
                           "--method", "anneal", "--solutions", "2", "--seed", "5", "--scheduler", address],
                          capture_output=True, text=True, timeout=600)

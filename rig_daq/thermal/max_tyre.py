@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from scipy.linalg import expm
-from scipy.signal import cont2discrete, lfilter, ss2tf
 
 from .network import as_power_profile, as_time_grid
 from .parameters import check_wheel, max_tyre_validated_up_to_c, tested_wheels, wheel_spec
@@ -61,6 +60,9 @@ class MaxTyreModel:
         c = np.array([[0.0, 1.0]])
         h = np.diff(t)
         if h.size and np.allclose(h, h[0], rtol=1e-9, atol=0.0):
+            # here, not at the top: scipy.signal costs ~1 s to import in every simulator process
+            from scipy.signal import cont2discrete, lfilter, ss2tf
+
             ad, bd, cd, dd, _ = cont2discrete((a, b, c, np.zeros((1, 1))), h[0], method="zoh")
             num, den = ss2tf(ad, bd, cd, dd)
             return lfilter(num[0], den, p)

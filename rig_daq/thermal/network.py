@@ -12,8 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import brentq
-from scipy.signal import lfilter
 
 from .parameters import DEFAULT_AMBIENT_C
 
@@ -218,7 +216,10 @@ class ThermalNetwork:
             Z += z0
             Z *= E
         elif uniform:
-            # Stiff or long, uniform grid: each mode's first-order recursion in C (scipy's lfilter).
+            # Stiff or long, uniform grid: each mode's first-order recursion in C (scipy's lfilter,
+            # imported here: scipy.signal costs ~1 s to import in every simulator process).
+            from scipy.signal import lfilter
+
             Z = np.column_stack([lfilter([0.0, g], [1.0, g - 1.0], target[:, i], zi=[z0[i]])[0]
                                  for i, g in enumerate(gain)])
         else:
@@ -246,6 +247,8 @@ class ThermalNetwork:
         horizon = 40.0 / self.rates_per_s.min()
         grid = np.concatenate([[0.0], np.geomspace(1e-3 / self.rates_per_s.max(), horizon, 6000)])
         path = temperature(grid)
+        from scipy.optimize import brentq  # here, not at the top: as lfilter above
+
         out: dict[str, float | None] = {}
         for state, limit in limits_c.items():
             j = self._index[state]

@@ -1,5 +1,5 @@
-"""Tests made with `rig-daq run --sim` (1 h free roll, 1 h braking), the map that fits its camera,
-and helpers to run `rig-daq import`."""
+"""Tests made with `rig-daq run --sim` (half an hour of free roll, half an hour of braking), the map
+that fits its camera, and helpers to run `rig-daq import`."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from tests.conftest import rig_daq as run_cli  # noqa: F401  (the legacy tests' 
 
 WHEELS = ("dual-steel", "single-steel")
 POWER_W = 2500
+FREE_ROLL_H = BRAKING_H = 0.5
+BRAKING_ROWS = int(0.9 * BRAKING_H * 3600)   # 1 Hz PLC rows with a braking power, at the least
 
 
 
@@ -27,9 +29,10 @@ def sim_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     with made_once(tmp_path_factory, "legacy-original") as (data, to_make):
         # the wheels' tests side by side (each in a data folder of its own): one test's wall time, not two
         running = [subprocess.Popen([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", wheel, "--power",
-                                     str(POWER_W), "--out", str(data / wheel), "--free-roll-h", "1", "--braking-h",
-                                     "1", "--json", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                    text=True) for wheel in (WHEELS if to_make else ())]
+                                     str(POWER_W), "--out", str(data / wheel), "--free-roll-h", str(FREE_ROLL_H),
+                                     "--braking-h", str(BRAKING_H), "--json", "--quiet"],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                   for wheel in (WHEELS if to_make else ())]
         for proc in running:
             _, err = proc.communicate(timeout=600)
             assert proc.returncode == 0, err

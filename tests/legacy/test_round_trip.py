@@ -17,7 +17,7 @@ import pytest
 from rig_daq.live_history import from_run_folder
 from rig_testdata.legacy_export import epoch_s, export_run
 
-from .conftest import import_args, run_cli
+from .conftest import BRAKING_ROWS, import_args, run_cli
 
 OFFSETS = {"thermocouples": -3.0, "camera": 7.0}
 
@@ -78,7 +78,7 @@ def test_round_trip(sim_runs: dict, sim_map: Path, tmp_path: Path, formats: dict
     # (row by row: the phase edges found from the data may fall a row either side of the original's)
     found, logged = imported["plc"]["braking_power_w"], original["plc"]["braking_power_w"]
     both = found.notna() & logged.notna()
-    assert abs(int(found.notna().sum()) - int(logged.notna().sum())) <= 2 and both.sum() > 3000
+    assert abs(int(found.notna().sum()) - int(logged.notna().sum())) <= 2 and both.sum() > BRAKING_ROWS
     np.testing.assert_allclose(found[both], logged[both], atol=3.0)
 
     # the phases within a few seconds
@@ -106,6 +106,7 @@ def _with_zone(sim_map: Path, tmp_path: Path, zone: object) -> Path:
     return path
 
 
+@pytest.mark.long
 def test_analyze_gives_the_same_fit(sim_runs: dict, sim_map: Path, tmp_path: Path) -> None:
     folders = []
     for wheel, run in sim_runs.items():

@@ -11,7 +11,7 @@ import pytest
 
 from rig_testdata.legacy_export import TC_CHANNELS, export_run
 
-from .conftest import POWER_W, run_cli
+from .conftest import BRAKING_ROWS, POWER_W, run_cli
 
 
 def _csv_logs(run: Path, folder: Path, offset_s: float, overlap: bool = False) -> list[Path]:
@@ -70,7 +70,8 @@ def test_plc_log_alone_imports_with_a_warning(sim_runs: dict, sim_map: Path, tmp
     assert "warning: no thermocouples given" in done.stdout and "warning: no camera given" in done.stdout
     folder = next((tmp_path / "out").iterdir())
     plc = pd.read_csv(folder / "plc.csv")
-    assert plc["braking_power_w"].notna().sum() > 3000   # losses held at the free-roll mean without a tyre reading
+    # losses held at the free-roll mean without a tyre reading
+    assert plc["braking_power_w"].notna().sum() > BRAKING_ROWS
     analysis = run_cli("analyze", folder, folder, "--out", tmp_path / "fit")
     assert analysis.returncode == 2 and "beam_c" in analysis.stderr
 

@@ -68,6 +68,20 @@ def api(live):
 SHORT = {"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.1, "braking_h": 0.1, "operator": "api"}
 
 
+@pytest.fixture(scope="session")
+def finished(tmp_path_factory):
+    """One service for the tests that only read a finished run: yields (its client, the id of a SHORT
+    test that completed). Such a test must start nothing (a refused start is fine)."""
+    with LiveServer(tmp_path_factory.mktemp("finished") / "runs", speed=2000.0) as server, server.client() as api:
+        response = api.post("/runs", json=SHORT)
+        assert response.status_code == 201, response.text
+        server.manager.wait(120)
+        run_id = response.json()["id"]
+        assert api.get(f"/runs/{run_id}").json()["outcome"] == "completed"
+        yield api, run_id
+        assert not server.manager.active, "a test of finished runs started one"
+
+
 def read_stream(api, run_id, until="end", limit=100000, into=None):
     """The stream's events up to ``until``; ``into``: a list each is appended to as it comes."""
     events = [] if into is None else into

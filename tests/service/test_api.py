@@ -78,20 +78,18 @@ def test_bad_requests_are_422_with_the_reason(api, body, fragment):
     assert api.get("/rig").json()["state"] == "idle"
 
 
-def test_unknown_runs_and_files_are_404_and_nothing_escapes_the_folder(api, live):
+def test_unknown_runs_and_files_are_404_and_nothing_escapes_the_folder(finished):
+    api, run_id = finished
     assert api.get("/runs/nope").status_code == 404
     assert api.post("/runs/nope/abort").status_code == 404
     assert api.get("/runs/nope/stream").status_code == 404
-    run_id = api.post("/runs", json=SHORT).json()["id"]
-    live.manager.wait(120)
     assert api.get(f"/runs/{run_id}/files/run.json").json()["id"] == run_id
     for name in ("../run.json", "..%2F..%2Fetc%2Fpasswd", "/etc/passwd", "camera/../../x", "missing.csv"):
         assert api.get(f"/runs/{run_id}/files/{name}").status_code == 404, name
 
 
-def test_stream_of_a_finished_run_ends_at_once(api, live):
-    run_id = api.post("/runs", json=SHORT).json()["id"]
-    live.manager.wait(120)
+def test_stream_of_a_finished_run_ends_at_once(finished):
+    api, run_id = finished
     events = read_stream(api, run_id)
     assert [k for k, _ in events] == ["run", "end"]
 
@@ -129,16 +127,10 @@ def test_serve_refuses_to_start_without_a_token(tmp_path):
     assert str(tmp_path / "users.json") in out.stderr                 # where the users would be
 
 
-def test_cli_client_start_status_watch_abort(live):
-    import os
-    import subprocess
-    import sys
-    env = {**os.environ, "RIG_DAQ_TOKEN": TOKEN, "RIG_DAQ_URL": live.url}
-
-    def cli(*args):
-        return subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True, env=env,
-                              timeout=120)
-
+def test_cli_client_start_status_watch_abort(live, cli, monkeypatch):
+    """The client commands against the live service (in this process: the command's own paths)."""
+    monkeypatch.setenv("RIG_DAQ_TOKEN", TOKEN)
+    monkeypatch.setenv("RIG_DAQ_URL", live.url)
     out = cli("start", "--wheel", "dual-steel", "--power", "2500", "--free-roll-h", "2", "--braking-h", "2", "--json")
     assert out.returncode == 0, out.stderr
     run_id = json.loads(out.stdout)["id"]
@@ -161,21 +153,26 @@ def test_cli_client_start_status_watch_abort(live):
     meta = json.loads(cli("status", "--json").stdout)["runs"]
     [run] = [r for r in meta if r["id"] == drilled["id"]]
     assert run["drills"] == ["drive-fault@braking+1m"] and run["abort_reason"].startswith("drive fault")
-    no_token = subprocess.run([sys.executable, "-m", "rig_daq", "status"], capture_output=True, text=True,
-                              env={k: v for k, v in env.items() if k != "RIG_DAQ_TOKEN"}, timeout=60)
+    monkeypatch.delenv("RIG_DAQ_TOKEN")
+    no_token = cli("status")
     assert no_token.returncode == 2 and "RIG_DAQ_TOKEN" in no_token.stderr
 
 
-def test_a_fault_drill_over_rest_ends_aborted_with_its_reason(api, live):
+def test_a_fault_drill_over_rest_ends_aborted_with_its_reason_streamed_as_logged(api, live):
     response = api.post("/runs", json={**SHORT, "faults": ["drive-fault@braking+1m"]})
     assert response.status_code == 201, response.text
     run_id = response.json()["id"]
+    streamed = [d for k, d in read_stream(api, run_id) if k == "event"]     # its events as they are logged
     live.manager.wait(120)
     meta = api.get(f"/runs/{run_id}").json()
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("drive fault: ")
     assert meta["drills"] == ["drive-fault@braking+1m"] and meta["drills_fired"][0]["fault"] == meta["drills"][0]
     events = api.get(f"/runs/{run_id}/files/events.csv").text
     assert "fault drill drive-fault@braking+1m" in events and "safe stop: axle unloaded" in events
+    assert any(e["kind"] == "drill" and "drive-fault" in e["message"] for e in streamed)
+    assert any(e["kind"] == "fault" and "abort: drive fault" in e["message"] for e in streamed)
+    logged = [r for r in csv.DictReader(io.StringIO(events)) if r["kind"] != "phase"]
+    assert [e["message"] for e in streamed] == [r["message"] for r in logged]
 
 
 @pytest.mark.parametrize("faults, words", [

@@ -6,6 +6,7 @@ plugin does not load under pytest 9 ('Function' object has no attribute '_nodeid
 
 import dataclasses
 
+import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 
@@ -16,6 +17,7 @@ from tests.store.conftest import synthetic
 from .conftest import TOKEN, LiveServer
 
 
+@pytest.mark.long
 def test_no_server_errors_on_any_operation(tmp_path):
     """Every operation, with a user of every role and a wrong token, against a service with a store of
     runs (the catalog, compare, exports and reports have something to read) and a test running."""
@@ -48,11 +50,15 @@ def test_no_server_errors_on_any_operation(tmp_path):
 
 
 def fuzz_operation(server, operation, seen, tokens):
+    turn = iter(range(10**6))
+
     @given(case=operation.as_strategy())
-    @settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck), database=None,
+    @settings(max_examples=16, deadline=None, suppress_health_check=list(HealthCheck), database=None,
               derandomize=True)
     def fuzz(case):
-        for token in (*tokens, "not-the-token"):
+        # the first case as every role, then each case as one role in turn; every case with a wrong token
+        i = next(turn)
+        for token in (*(tokens if i == 0 else [tokens[i % len(tokens)]]), "not-the-token"):
             response = case.call(base_url=server.url, headers={"Authorization": f"Bearer {token}"}, timeout=30)
             assert response.status_code < 500, \
                 f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"

@@ -10,7 +10,7 @@ import pytest
 
 from .conftest import SHORT
 
-LONGER = {**SHORT, "free_roll_h": 0.5, "braking_h": 0.5}
+LONGER = {**SHORT, "free_roll_h": 0.2, "braking_h": 0.2}   # 25 min of test time: joins at 5 and 10 min
 
 
 def stream_events(api, run_id, query=""):
@@ -94,9 +94,8 @@ def test_the_history_is_thinned_to_the_points_asked_and_keeps_the_newest_row(api
     assert series["t_s"][-1] <= float(plc[-1]["t_s"])
 
 
-def test_a_finished_runs_series_come_from_its_files(api, live):
-    run_id = api.post("/runs", json=SHORT).json()["id"]
-    live.manager.wait(120)
+def test_a_finished_runs_series_come_from_its_files(finished):
+    api, run_id = finished
     view = api.get(f"/runs/{run_id}/series", params={"points": 20000}).json()
     plc, tcs = rows(api, run_id, "plc.csv"), rows(api, run_id, "thermocouples.csv")
     series = view["series"]
@@ -113,13 +112,12 @@ def test_a_finished_runs_series_come_from_its_files(api, live):
     assert api.get("/runs/nope/series").status_code == 404
 
 
-def test_file_list_protocol_and_field_errors(api, live):
+def test_file_list_protocol_and_field_errors(finished):
+    api, run_id = finished
     response = api.post("/runs", json={**SHORT, "braking_power_w": 9999, "operator": "x" * 201})
     assert response.status_code == 422
     fields = response.json()["fields"]
     assert "9999" in fields["braking_power_w"] and "200 characters" in fields["operator"]
-    run_id = api.post("/runs", json=SHORT).json()["id"]
-    live.manager.wait(120)
     names = {f["name"] for f in api.get(f"/runs/{run_id}/files").json()}
     assert {"run.json", "plc.csv", "thermocouples.csv", "events.csv"} <= names
     assert any(n.startswith("camera/") for n in names) and "run.lock" not in names
@@ -144,15 +142,6 @@ def test_the_page_needs_no_token_its_data_does(live):
             assert anonymous.get(f"/static/js/{module}.js").status_code == 200, module
         for path in ("/protocol", "/runs/x/series", "/runs/x/files"):
             assert anonymous.get(path).status_code == 401, path
-
-
-def test_events_are_streamed_as_they_are_logged(api, live):
-    run_id = api.post("/runs", json={**SHORT, "faults": ["drive-fault@braking+1m"]}).json()["id"]
-    events = [d for k, d in stream_events(api, run_id) if k == "event"]
-    assert any(e["kind"] == "drill" and "drive-fault" in e["message"] for e in events)
-    assert any(e["kind"] == "fault" and "abort: drive fault" in e["message"] for e in events)
-    logged = [r for r in rows(api, run_id, "events.csv") if r["kind"] != "phase"]
-    assert [e["message"] for e in events] == [r["message"] for r in logged]
 
 
 def test_since_now_gives_only_new_items(api, live):

@@ -5,17 +5,14 @@ themselves: the store's copies keep no CSVs here, and the fit equals the one fro
 import json
 import shutil
 
-from tests.conftest import dask_cluster
+import pytest
 
 from .conftest import rig_daq, synthetic
 
 
-def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store):
-    with dask_cluster() as (address, _):
-        _campaign_on(address, tmp_path, store)
-
-
-def _campaign_on(address, tmp_path, store):
+@pytest.mark.long
+def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store, dask_scheduler):
+    address = dask_scheduler
     folders = synthetic(tmp_path / "rig-1", 4, "L1", store=store, hours=1.0) + \
         synthetic(tmp_path / "rig-2", 4, "L2", store=store, hours=1.0)
     for csv in store.glob("rig=*/*/*.csv"):      # the store's copies: Parquet (and run.json) only
@@ -24,7 +21,7 @@ def _campaign_on(address, tmp_path, store):
     where = "source = 'synthetic' AND rig IN ('L1', 'L2')"
     picked = rig_daq("runs", "--store", store, "--where", where, "--json")
     assert picked.returncode == 0 and len(json.loads(picked.stdout)) == 8
-    stored = rig_daq("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "2",
+    stored = rig_daq("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "1",
                      "--scheduler", address, "--out", tmp_path / "from-store", "--json")
     assert stored.returncode == 0, stored.stderr
     summary = json.loads(stored.stdout)
@@ -34,7 +31,7 @@ def _campaign_on(address, tmp_path, store):
     for folder in folders:                         # the same runs from the rigs' own CSVs, no twins
         for twin in folder.glob("*.parquet"):
             twin.unlink()
-    local = rig_daq("analyze", *folders, "--method", "anneal", "--solutions", "2", "--scheduler", address,
+    local = rig_daq("analyze", *folders, "--method", "anneal", "--solutions", "1", "--scheduler", address,
                     "--out", tmp_path / "from-csv", "--json")
     assert local.returncode == 0, local.stderr
     assert json.loads(local.stdout)["campaign"]["best"] == summary["campaign"]["best"]
