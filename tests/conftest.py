@@ -258,7 +258,9 @@ def watched(context):
 
 def open_run_page(page, run_id: str, outcome: str) -> str:
     """From the runs list (which must show ``outcome``) to the run's page; its summary text."""
+    shown = page.evaluate("window.rigStats.runsShown")
     page.click("text=Runs")
+    until(page, f"window.rigStats.runsShown > {shown}")   # this visit's list, not the rows of the last one
     page.wait_for_selector(f"#runs tr[data-run='{run_id}']")
     assert outcome in page.text_content("#runs tbody")
     page.click(f"#runs tr[data-run='{run_id}'] a")   # its stored row (not the one of a test still ending)

@@ -1,6 +1,6 @@
 // rig-daq dashboard: the Runs page (filters, sort, pages) and a finished run's page (files, exports, report).
 import {
-  $, api, apiJson, AuthError, clock, element, fmt, HISTORY_POINTS, hmm, hours, label, MARKED, session
+  $, api, apiJson, AuthError, clock, element, fmt, HISTORY_POINTS, hmm, hours, label, MARKED, session, stats
 } from "./core.js";
 import { addEvents, Chart } from "./chart.js";
 import { heading } from "./compare.js";
@@ -127,6 +127,7 @@ export async function showRuns() {
   $("#runs-prev").disabled = runsState.offset === 0;
   $("#runs-next").disabled = to >= answer.total;
   selectionChanged();
+  stats.runsShown += 1;
 }
 
 export function selectionChanged() {
