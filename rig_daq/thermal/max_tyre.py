@@ -8,13 +8,16 @@ through two cascaded first-order lags, which hold for every pair of time constan
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from scipy.linalg import expm
 
 from .network import as_power_profile, as_time_grid
 from .parameters import check_wheel, max_tyre_validated_up_to_c, tested_wheels, wheel_spec
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Below this relative gap between τ1 and τ2 the step uses the critical form at their mean:
 # its error is O(gap²) (the response is symmetric in τ1, τ2), where the general form would lose
@@ -78,6 +81,8 @@ class MaxTyreModel:
 
     def simulate(self, t_s: object, braking_power_w: object, initial_c: float) -> pd.Series:
         """Absolute maximum tyre temperature (°C) = initial + ΔT, indexed by ``t_s``."""
+        import pandas as pd  # here: the simulator's plant needs no pandas (~0.5 s of import)
+
         t = as_time_grid(t_s)
         return pd.Series(initial_c + self.rise_c(t, braking_power_w), index=pd.Index(t, name="t_s"),
                          name="tyre_max_c")

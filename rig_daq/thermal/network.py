@@ -9,11 +9,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from .parameters import DEFAULT_AMBIENT_C
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Largest λ·(t_end − t_start) for the one-pass closed form; exp(500) ≈ 1e217 is far from overflow.
 _MAX_DECADES = 500.0
@@ -107,7 +111,13 @@ class ThermalNetwork:
         self._target_heat = self._G @ self.heat_w / lam
         self._target_per_ambient_c = self._G @ self.air_w_per_c / lam
         self._target_per_watt = self._G @ self.braking_input / lam
-        self._column_index = pd.Index(self.columns)  # built once: a list costs pandas 20 µs a call
+
+    @cached_property
+    def _column_index(self) -> pd.Index:
+        """Built once: a list costs pandas 20 µs a call."""
+        import pandas as pd
+
+        return pd.Index(self.columns)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -190,6 +200,8 @@ class ThermalNetwork:
     def simulate(self, t_s: object, braking_power_w: object, initial_c: object = None,
                  ambient_c: float = DEFAULT_AMBIENT_C) -> pd.DataFrame:
         """Temperatures on ``t_s`` as a DataFrame indexed by ``t_s``, columns ``<state>_c``."""
+        import pandas as pd  # here: the simulator steps the network without pandas (~0.5 s of import)
+
         t, h = _grid(t_s)
         T = self._simulate(t, h, braking_power_w, initial_c, ambient_c)
         return pd.DataFrame(T, index=pd.Index(t, name="t_s", copy=False), columns=self._column_index, copy=False)
