@@ -19,6 +19,18 @@ from plc_sim.harness import free_port
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Once, before any pytest worker starts: the compiled annealing cost built (or found) in the
+    package's cache, so the tests' processes and Dask workers load it rather than several compiling it
+    at once on a fresh clone (tests/test_compiled_fit.py compiles in a cache of its own)."""
+    if hasattr(session.config, "workerinput"):
+        return
+    done = subprocess.run([sys.executable, "-m", "rig_daq.analysis.fastcost"], capture_output=True, text=True,
+                          timeout=600, cwd=ROOT)
+    if done.returncode != 0:
+        pytest.exit(f"the annealing cost did not compile: {done.stderr[-2000:]}", returncode=1)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The tests marked ``long`` first, the rest in their order: each starts while the other worker has
     short tests left to share, so the run does not end with one worker waiting on a long test."""

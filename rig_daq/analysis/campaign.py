@@ -120,6 +120,11 @@ def anneal_campaign(problem: Problem, seeds: Sequence[int], scheduler: str | Non
 
 def _anneal_all(client: Any, shared: Any, seeds: Sequence[int], progress: Progress | None,
                 schedule: dict[str, float]) -> list[FitResult]:
+    # the compiled cost built (or loaded) here first: workers that share this install's cache (a local
+    # cluster, a lab's cluster on one machine) then load it, not each compile it at once (~9 s each)
+    from . import fastcost
+
+    fastcost.ready(lambda line: print(line, file=sys.stderr))
     futures = [client.submit(_anneal, shared, int(seed), dict(schedule), key=f"anneal-{seed}-{shared.key}",
                              retries=2) for seed in seeds]
     return _gather(client, futures, progress)
