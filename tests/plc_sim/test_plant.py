@@ -67,9 +67,10 @@ def test_friction_fades_above_120c():
 
 
 def test_braking_power_drifts_up_under_constant_driving_power_as_in_spec2():
-    """The protocol on the soft PLC (no sockets): 4 h free roll, then 4 h at free-roll + 2.5 kW."""
+    """The protocol on the soft PLC (no sockets): the free roll's end (the wheel at its free-roll steady
+    state, then a quarter of an hour of free roll), then 4 h at free-roll + 2.5 kW."""
     memory = PlcMemory()   # the DBs alone: no server
-    plant = Plant("dual-steel")
+    plant = Plant("dual-steel", warm=True)
     plc = SoftPlc(memory, plant, np.random.default_rng(1))
     memory.write(COMMANDS, {"speed_setpoint_kmh": 20.0, "force_setpoint_n": 20000.0, "drive_on": True,
                             "load_on": True})
@@ -86,7 +87,7 @@ def test_braking_power_drifts_up_under_constant_driving_power_as_in_spec2():
             powers.append(plant.braking_power_w)
         return np.array(powers)
 
-    run(3.9 * HOUR)
+    run(0.15 * HOUR)
     free = []
     for _ in range(60):
         run(6.0)

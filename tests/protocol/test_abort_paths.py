@@ -94,7 +94,7 @@ def test_silent_sources_trip_on_a_clock_that_did_not_start_at_zero(tmp_path, fau
             fault(test.io.simulator)
     inject.done = False
     with simulated_rig(wheel="dual-steel") as io:
-        io.clock.sleep(5000.0)                              # the rig has been on for a while
+        io.clock.sleep(600.0)              # the rig has been on for a while: far longer than any hold
         meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.05, 0.1), tmp_path, hooks=[inject]).run()
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith(reason), meta["abort_reason"]
     assert meta["abort_t_s"] < 0.05 * 3600 + 60 + 75
