@@ -12,8 +12,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.optimize  # noqa: F401  the model's root finder and filter, loaded before a test starts, not at
-import scipy.signal  # noqa: F401  its first prediction (rig_daq.thermal imports them where used)
+
+# the model's root finder and filter, loaded before a test starts, not at its first prediction
+# (rig_daq.thermal imports them where they are used, so the simulator's processes need not)
+import scipy.optimize  # noqa: F401
+import scipy.signal  # noqa: F401
 
 from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
 from rig_daq.schema import RunMeta

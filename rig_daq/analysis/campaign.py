@@ -124,7 +124,7 @@ def _anneal_all(client: Any, shared: Any, seeds: Sequence[int], progress: Progre
     # cluster, a lab's cluster on one machine) then load it, not each compile it at once (~9 s each)
     from . import fastcost
 
-    fastcost.ready(lambda line: print(line, file=sys.stderr))
+    fastcost.ready()
     futures = [client.submit(_anneal, shared, int(seed), dict(schedule), key=f"anneal-{seed}-{shared.key}",
                              retries=2) for seed in seeds]
     return _gather(client, futures, progress)

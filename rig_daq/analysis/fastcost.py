@@ -109,9 +109,14 @@ def wheel_sse(pw: np.ndarray, dof: int, ambient_c: float, h_s: float, power_w: n
 _ready = False
 
 
-def ready(say: Callable[[str], None] | None = None) -> float:
+def _on_stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def ready(say: Callable[[str], None] | None = _on_stderr) -> float:
     """Compile (or load from compiled.CACHE_DIR) the cost, once a process; says "compiling the
-    fit, once: … s" when it had to compile. Returns the seconds it took."""
+    fit, once: … s" (on stderr unless ``say`` is given, or None for nothing) when it had to compile.
+    Returns the seconds it took."""
     global _ready
     if _ready:
         return 0.0
@@ -129,7 +134,7 @@ class FastCost:
     """`Problem.rmse`, evaluated per wheel and remembered, for moves of one parameter at a time."""
 
     def __init__(self, problem) -> None:  # noqa: ANN001 (fit.Problem; imported there)
-        ready(lambda line: print(line, file=sys.stderr))
+        ready()
         self.problem = problem
         self.dof = problem.dof
         slots = SLOTS[self.dof]
@@ -185,4 +190,4 @@ if __name__ == "__main__":
     # so that numba caches it under the module's name
     from rig_daq.analysis import fastcost
 
-    fastcost.ready(lambda line: print(line, file=sys.stderr))
+    fastcost.ready()

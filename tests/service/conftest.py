@@ -82,10 +82,11 @@ def finished(tmp_path_factory):
         assert not server.manager.active, "a test of finished runs started one"
 
 
-def read_stream(api, run_id, until="end", limit=100000, into=None):
-    """The stream's events up to ``until``; ``into``: a list each is appended to as it comes."""
+def read_stream(api, run_id, query="", until="end", limit=100000, into=None):
+    """The stream's events up to ``until``; ``query``: e.g. "?since=now"; ``into``: a list each is
+    appended to as it comes."""
     events = [] if into is None else into
-    with api.stream("GET", f"/runs/{run_id}/stream", timeout=120) as response:
+    with api.stream("GET", f"/runs/{run_id}/stream{query}", timeout=180) as response:
         assert response.status_code == 200
         assert response.headers["content-type"].startswith("text/event-stream")
         kind = None

@@ -5,6 +5,7 @@ plugin does not load under pytest 9 ('Function' object has no attribute '_nodeid
 """
 
 import dataclasses
+import itertools
 
 import pytest
 import schemathesis
@@ -50,7 +51,7 @@ def test_no_server_errors_on_any_operation(tmp_path):
 
 
 def fuzz_operation(server, operation, seen, tokens):
-    turn = iter(range(10**6))
+    turn = itertools.count()
 
     @given(case=operation.as_strategy())
     @settings(max_examples=16, deadline=None, suppress_health_check=list(HealthCheck), database=None,

@@ -8,23 +8,9 @@ import time
 
 import pytest
 
-from .conftest import SHORT
+from .conftest import SHORT, read_stream
 
 LONGER = {**SHORT, "free_roll_h": 0.2, "braking_h": 0.2}   # 25 min of test time: joins at 5 and 10 min
-
-
-def stream_events(api, run_id, query=""):
-    events, kind = [], None
-    with api.stream("GET", f"/runs/{run_id}/stream{query}", timeout=180) as response:
-        assert response.status_code == 200
-        for line in response.iter_lines():
-            if line.startswith("event: "):
-                kind = line[7:]
-            elif line.startswith("data: "):
-                events.append((kind, json.loads(line[6:])))
-                if kind == "end":
-                    break
-    return events
 
 
 def wait_running(api, run_id, t_s, timeout_s=60.0):
@@ -48,7 +34,7 @@ def test_every_subscriber_ends_with_every_sample_however_late_it_joins(api, live
     results = {}
 
     def subscribe(name, query=""):
-        results[name] = stream_events(api, run_id, query)
+        results[name] = read_stream(api, run_id, query)
 
     early = threading.Thread(target=subscribe, args=("early",))
     early.start()
@@ -147,7 +133,7 @@ def test_the_page_needs_no_token_its_data_does(live):
 def test_since_now_gives_only_new_items(api, live):
     run_id = api.post("/runs", json=LONGER).json()["id"]
     wait_running(api, run_id, 300.0)
-    events = stream_events(api, run_id, "?since=now")
+    events = read_stream(api, run_id, "?since=now")
     live.manager.wait(60)
     plc = [d["t_s"] for k, d in events if k == "plc"]
     written = rows(api, run_id, "plc.csv")
