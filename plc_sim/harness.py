@@ -31,6 +31,10 @@ def free_port() -> int:
 # What the service simulates unless told otherwise: a 160×120 camera stored raw, so that the 960
 # images of an 8 h test take seconds (plc_sim's own default is the T640's 640×480 PNG).
 SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
+# the PLC's and the load cell's read timeout against the simulator: on loopback it answers within a
+# millisecond or two, and a drill that silences a wire costs this much wall time at every read (and
+# the one reconnect attempt its delay, 50 ms, when the link is down)
+WIRE_TIMEOUT_S = 0.2
 
 
 @dataclass
@@ -99,9 +103,9 @@ def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: 
         options.update(can_channel=channel)
     wires = dataclasses.replace(
         base,
-        plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=0.5,
-                                reconnect_attempts=2, reconnect_delay_s=0.1),
-        loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=0.5),
+        plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=WIRE_TIMEOUT_S,
+                                reconnect_attempts=1, reconnect_delay_s=0.05),
+        loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=WIRE_TIMEOUT_S),
         can_thermocouples=can,
         camera=camera,
     )

@@ -56,10 +56,9 @@ def test_heavy_queries_never_hold_up_an_abort(hostile):
                                               "braking_h": 4}).json()["id"]
         statuses: list[int] = []
 
-        def flood() -> None:
+        def flood() -> None:   # one query each: the bound is the claim, not how many run after it
             with server.client(tokens["viewer"]) as viewer:
-                for _ in range(2):
-                    statuses.append(viewer.post("/catalog/sql", json={"sql": heavy}).status_code)
+                statuses.append(viewer.post("/catalog/sql", json={"sql": heavy}).status_code)
 
         floods = [threading.Thread(target=flood) for _ in range(45)]   # as the probe: 45–50 at once
         for t in floods:
