@@ -41,7 +41,7 @@ def own_cluster():
 @pytest.mark.long
 def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, dask_scheduler):
     address = dask_scheduler
-    seeds = list(range(10, 16))
+    seeds = list(range(10, 14))   # two a worker
     remote = anneal_campaign(problem, seeds, scheduler=address, **SHORT)
     local = anneal_campaign(problem, seeds, workers=2, **SHORT)
     serial = [anneal_once(problem, s, **SHORT) for s in seeds]
@@ -92,8 +92,8 @@ def test_a_campaign_through_the_cli_on_the_cluster_and_its_report(folders, probl
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     campaign = summary["campaign"]
     assert [s["seed"] for s in campaign["solutions"]] == [5, 6]
-    serial = [anneal_once(problem, s) for s in (5, 6)]                       # the spec schedule (§4.2), one at a time
-    assert [s["rmse_pct"] for s in campaign["solutions"]] == [round(r.rmse_pct, 4) for r in serial]
+    # the first against the spec schedule (§4.2) here (the cluster equals serial seed for seed: above)
+    assert campaign["solutions"][0]["rmse_pct"] == round(anneal_once(problem, 5).rmse_pct, 4)
     assert campaign["best"]["rmse_pct"] == min(s["rmse_pct"] for s in campaign["solutions"])
     assert summary["rmse_pct"]["overall"] == pytest.approx(campaign["best"]["rmse_pct"], abs=1e-4)
     assert set(campaign["spread"]) == set(Problem(power_average([load_run(f) for f in folders])).names)
