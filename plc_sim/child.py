@@ -22,14 +22,12 @@ class SimulatorGone(RuntimeError):
 class Child:
     """The parent's end: start the process, send it one greeting, then make calls."""
 
-    def __init__(self, module: str, path: str | Path, greeting: Any, what: str, timeout_s: float = 60.0,
-                 fds: Collection[int] = ()) -> None:
-        """``fds``: more file descriptors the process inherits, under the same numbers."""
+    def __init__(self, module: str, path: str | Path, greeting: Any, what: str, timeout_s: float = 60.0) -> None:
         self.what = what
         parent, child = socket.socketpair()
         # a session of its own: Ctrl-C stops the test, and the test then stops the simulated rig
         self.process = subprocess.Popen([sys.executable, "-m", module, str(child.fileno()), str(path)],
-                                        pass_fds=[child.fileno(), *fds], start_new_session=True)
+                                        pass_fds=[child.fileno()], start_new_session=True)
         child.close()
         self.conn = Connection(parent.detach())
         self.conn.send(greeting)

@@ -14,7 +14,6 @@ from drivers.config import WireConfig
 
 from . import servers
 from .child import Child, SimulatorGone
-from .doorbell import Doorbell
 from .plant import constants
 from .rig import SIM_CALLS, SimOptions
 from .scan_loop import pin
@@ -59,11 +58,6 @@ class RemoteRig:
         self._memory = SharedMemory.create(self._memory_path)
         self.times = self._memory.clocks   # [service clock, scan loop clock]
         self.pace = self._memory.pace
-        to_scan, to_service = Doorbell.pipe(), Doorbell.pipe()   # (read, write) each
-        waiting = self._memory.waiting
-        self.scan_bell = Doorbell(waiting, 0, None, to_scan[1])         # rung when the service's clock moves
-        self.service_bell = Doorbell(waiting, 1, to_service[0], None)   # waited on for the scan loop's
-        child_ends = (to_scan[0], to_service[1])
         self.realtime = realtime is not None
         if realtime is not None:
             self.pace.set(realtime, sim_s=0.0)
@@ -75,16 +69,14 @@ class RemoteRig:
             self._servers = Child("plc_sim.servers", self._memory_path, (config, service_cpu),
                                   "simulator's S7/Modbus servers")
             self._sim = Child("plc_sim.scan_loop", self._memory_path, (config, self.options, lead_s, sync_s, scan_cpu,
-                                                                    self.realtime, child_ends),
-                              "simulator's scan loop", fds=child_ends)
+                                                                    self.realtime),
+                              "simulator's scan loop")
             pin(service_cpu)
         except BaseException:
             self.close()
             raise
         finally:   # every process has the file mapped now: nothing is left behind, even after a kill
             self._memory_path.unlink(missing_ok=True)
-            for fd in child_ends:
-                os.close(fd)
         self.scan_s = self._sim.started
 
     def call(self, name: str, *args: Any, timeout_s: float = 10.0) -> Any:
@@ -142,8 +134,6 @@ class RemoteRig:
         if self._affinity is not None:
             os.sched_setaffinity(0, self._affinity)
             self._affinity = None
-        self.scan_bell.close()
-        self.service_bell.close()
         self._memory.close()
 
     def __enter__(self) -> RemoteRig:
@@ -151,9 +141,6 @@ class RemoteRig:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-WAIT_S = 0.002   # the longest one wait lasts without a ring (a ring lost to a race costs this)
 
 
 class ProcessSimClock:
@@ -178,16 +165,14 @@ class ProcessSimClock:
         if dt_s <= 0:
             return
         self._t += dt_s
-        rig = self.rig
-        times, target = rig.times, self._t - 1e-9
+        times, target = self.rig.times, self._t - 1e-9
         times[0] = self._t
-        rig.scan_bell.ring()
-        waits = 0
+        spins = 0
         while times[1] < target:
-            waits += 1
-            if waits % 256 == 0 and not rig.alive():   # at most 2 ms a wait: the check is never half a second away
+            spins += 1
+            if spins % 2048 == 0 and not self.rig.alive():
                 raise SimulatorGone(f"the simulator stopped at t={times[1]:.1f} s")
-            rig.service_bell.wait(lambda: times[1] < target, WAIT_S)
+            os.sched_yield()
         if self.speed is not None:
             ahead = self._t / self.speed - (time.monotonic() - self._real0)
             if ahead > 0:

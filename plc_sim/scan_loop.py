@@ -15,13 +15,11 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 
 from .child import answer, connection_from_argv
-from .doorbell import Doorbell
 from .lockstep import may_scan, paced_step, scans_ahead, sync_point
 from .rig import SIM_CALLS, SimulatedRig
 from .shared import SharedMemory
 
 PR_SET_TIMERSLACK = 29
-WAIT_S = 0.002   # the longest one wait for the service lasts without a ring
 
 
 def _precise_waits() -> None:
@@ -38,13 +36,11 @@ def pin(cpu: int | None) -> None:
 
 
 def _scan_loop(conn: Connection, memory_path: Path) -> None:
-    config, options, lead_s, sync_s, cpu, realtime, (from_service, to_service) = conn.recv()
+    config, options, lead_s, sync_s, cpu, realtime = conn.recv()
     pin(cpu)
     _precise_waits()
     memory = SharedMemory(memory_path)
     times = memory.clocks   # [service clock, scan loop clock]
-    bell = Doorbell(memory.waiting, 0, from_service, None)           # the service's clock moved
-    service_bell = Doorbell(memory.waiting, 1, None, to_service)     # the scan loop's clock moved
     try:
         rig = SimulatedRig(config, options, memory=memory)
     except Exception as exc:  # reported to the parent, which raises it there
@@ -81,13 +77,10 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
             rig.plc.publish(sync_point(service_t, sync_s))
             if running and rig.t_s < service_t + lead_s - 1e-9 and may_scan(rig, service_t):
                 scans_ahead(rig, times, lead_s, sync_s)
-                service_bell.ring()
-            else:   # lead used up (or not started): wait for the service's clock, or a request
-                bell.wait(lambda t=service_t: times[0] == t, WAIT_S, also=conn.fileno())
+            else:
+                time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
     finally:
         rig.close()
-        bell.close()
-        service_bell.close()
         memory.close()
         conn.close()
 

@@ -2,7 +2,7 @@
 
 `PlcMemory` is that memory in one process. `SharedMemory` puts it in a small file that the
 simulator's processes all map (plc_sim.process): DB10, DB11, DB12 back to back, the load cell's
-force, and the two clocks (and waiting flags) that keep the scan loop in step with the service. `AreaLock` guards
+force, and the two clocks that keep the scan loop in step with the service. `AreaLock` guards
 the DBs: a thread lock for one process's threads, an flock for the other process, and a gate
 the servers' requests wait at while the PLC is "frozen".
 """
@@ -81,13 +81,13 @@ class AreaLock:
 
 def _layout(blocks: tuple[DataBlock, ...]) -> tuple[dict[int, tuple[int, int]], int, int]:
     """DB offsets and sizes, then the offset of the doubles (force, service clock, scan clock, the
-    real-time pace's anchor: plc_sim.pace, the two waiting flags: plc_sim.doorbell), total."""
+    real-time pace's anchor: plc_sim.pace), total."""
     offsets, at = {}, 0
     for block in blocks:
         offsets[block.number] = (at, block.size)
         at += block.size
     doubles_at = (at + 7) // 8 * 8
-    return offsets, doubles_at, doubles_at + (5 + PACE_SLOTS) * _DOUBLE.size
+    return offsets, doubles_at, doubles_at + (3 + PACE_SLOTS) * _DOUBLE.size
 
 
 class PlcMemory:
@@ -131,9 +131,7 @@ class SharedMemory(PlcMemory):
         # [service clock, scan loop clock], s: 8 aligned bytes each, so a store is never torn
         clocks_at = doubles_at + _DOUBLE.size
         self.clocks = view[clocks_at:clocks_at + 2 * _DOUBLE.size].cast("d")
-        pace_at = clocks_at + 2 * _DOUBLE.size
-        self.pace = Pace(view[pace_at:pace_at + PACE_SLOTS * _DOUBLE.size].cast("d"))
-        self.waiting = view[size - 2 * _DOUBLE.size:size].cast("d")   # [scan loop waits, service waits]
+        self.pace = Pace(view[clocks_at + 2 * _DOUBLE.size:size].cast("d"))
         self.lock = AreaLock(self._fd)
 
     @classmethod
@@ -151,7 +149,7 @@ class SharedMemory(PlcMemory):
     def close(self) -> None:
         if self._map.closed:
             return
-        for view in (self._force, self.clocks, self.pace.cells, self.waiting, *self.areas.values(), self._view):
+        for view in (self._force, self.clocks, self.pace.cells, *self.areas.values(), self._view):
             view.release()
         self._map.close()
         os.close(self._fd)
