@@ -21,6 +21,18 @@ def test_compiled_once_then_loaded_from_the_cache_folder(tmp_path):
     assert _ready(env) == ""                              # the next process says nothing: nothing compiled
 
 
+def test_the_warm_up_call_stays_inside_its_arrays():
+    """`ready` compiles the cost on a made-up run; compiled code does not check bounds, so the
+    Python original does it here: (3, 4) targets for four components once read past the array, and
+    an analyze on a loaded machine died of the division by zero it found there."""
+    import numpy as np
+
+    from rig_daq.analysis import fastcost
+
+    for dof in fastcost.SLOTS:
+        assert np.isfinite(fastcost.wheel_sse.py_func(*fastcost.warm_up_arguments(dof)))
+
+
 def test_a_read_only_install_caches_in_the_users_cache_folder(tmp_path):
     """Where the package's __pycache__ cannot be written (ProtectSystem=strict, a system venv)."""
     code = ("import os, pathlib; import rig_daq.analysis.compiled as c; c.PACKAGE = pathlib.Path('/proc/1'); "

@@ -109,6 +109,12 @@ def wheel_sse(pw: np.ndarray, dof: int, ambient_c: float, h_s: float, power_w: n
 _ready = False
 
 
+def warm_up_arguments(dof: int) -> tuple:
+    """wheel_sse's arguments for a three-point run: what `ready` compiles it on (target is
+    components × points; compiled code reads outside a smaller array without a word)."""
+    return np.ones(len(SLOTS[dof])), dof, 20.0, 30.0, np.zeros(3), np.full((4, 3), 20.0)
+
+
 def _on_stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
@@ -121,8 +127,8 @@ def ready(say: Callable[[str], None] | None = _on_stderr) -> float:
     if _ready:
         return 0.0
     started = time.perf_counter()
-    for dof, slots in SLOTS.items():
-        wheel_sse(np.ones(len(slots)), dof, 20.0, 30.0, np.zeros(3), np.full((3, 4), 20.0))
+    for dof in SLOTS:
+        wheel_sse(*warm_up_arguments(dof))
     took = time.perf_counter() - started
     _ready = True
     if sum(wheel_sse.stats.cache_misses.values()) and say is not None:
