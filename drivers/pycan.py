@@ -1,4 +1,5 @@
-"""python-can, imported without its MF4 log format: ``from drivers.pycan import can``.
+"""python-can, imported without its MF4 log format: ``from drivers.pycan import can`` (and cantools,
+whose tester imports python-can: ``from drivers.pycan import cantools``, so that it finds this one).
 
 python-can loads asammdf for its MF4 reader and writer whenever asammdf is installed (we install it
 for our own MDF4 export), about 1 s of import in every process that talks CAN: the service, the
@@ -21,4 +22,6 @@ if "can" not in sys.modules and "asammdf" not in sys.modules:
 else:
     import can
 
-__all__ = ["can"]
+import cantools  # noqa: E402  (after python-can: cantools.tester imports it, which would load asammdf)
+
+__all__ = ["can", "cantools"]

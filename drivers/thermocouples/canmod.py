@@ -18,11 +18,9 @@ from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 
-import cantools
-
 from drivers.clock import REAL_CLOCK, Clock
 from drivers.config import CANMOD_CONNECTORS, CanThermocoupleConfig
-from drivers.pycan import can
+from drivers.pycan import can, cantools
 
 from .sample import TcSample, TcStatus
 
