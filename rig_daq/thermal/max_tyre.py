@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import expm
 
 from .network import as_power_profile, as_time_grid
 from .parameters import check_wheel, max_tyre_validated_up_to_c, tested_wheels, wheel_spec
@@ -69,6 +68,8 @@ class MaxTyreModel:
             ad, bd, cd, dd, _ = cont2discrete((a, b, c, np.zeros((1, 1))), h[0], method="zoh")
             num, den = ss2tf(ad, bd, cd, dd)
             return lfilter(num[0], den, p)
+        from scipy.linalg import expm  # here too: scipy.linalg is 0.3 s of the scan loop's import otherwise
+
         out = np.zeros(t.size)
         x = np.zeros(2)
         block = np.zeros((3, 3))
