@@ -31,7 +31,9 @@ def people(tmp_path):
 @pytest.fixture
 def served(tmp_path, people):
     users, tokens = people
-    with LiveServer(tmp_path / "runs", speed=2000.0, users=Directory(users.path, TOKEN)) as server:
+    # ×100: a test runs while the users act (none here waits for one to end), on a few % of a core;
+    # as fast as the machine goes, the rig took both cores for as long as each test lasted
+    with LiveServer(tmp_path / "runs", speed=100.0, users=Directory(users.path, TOKEN)) as server:
         yield server, tokens
 
 

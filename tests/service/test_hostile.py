@@ -26,7 +26,8 @@ def hostile(tmp_path_factory):
     tokens = {role: users.add(f"{role}1", role) for role in ("viewer", "operator")}
     store = dataclasses.replace(StoreConfig(), query_workers=2, queries_per_user=1, query_timeout_s=20.0)
     config = dataclasses.replace(RigConfig(), store=store)
-    with LiveServer(tmp_path / "runs", speed=2000.0, config=config, users=Directory(users.path, TOKEN)) as server:
+    # ×100: the flood's test runs on a few % of a core, not on both cores as fast as they go
+    with LiveServer(tmp_path / "runs", speed=100.0, config=config, users=Directory(users.path, TOKEN)) as server:
         yield server, tokens
 
 
