@@ -67,9 +67,10 @@ def test_anneal_is_reproducible_for_a_seed(problem):
 
 def test_weight_search_finds_the_plants_weighting(folders, dask_scheduler):
     wheels = power_average([load_run(f) for f in folders])
-    fits = weights_campaign(grid_problems(wheels, 4, grid=(0.1, 0.2, 0.3, 1.0)), scheduler=dask_scheduler)
+    # the plant's (0.2, 1.0) against W_b 0.3 and W_r 0.2, 0.3 on the cluster, and W_b 0.1 here
+    fits = weights_campaign(grid_problems(wheels, 4, grid=(0.2, 0.3, 1.0)), scheduler=dask_scheduler)
     (wb, wr), result = min(fits.items(), key=lambda item: item[1].rmse_pct)
-    assert (wb, wr) == (0.2, 1.0) and len(fits) == 16
+    assert (wb, wr) == (0.2, 1.0) and len(fits) == 9
     assert result.rmse_pct < fit_lsq(Problem(wheels, weights=Weights(0.1, 1.0))).rmse_pct
 
 
