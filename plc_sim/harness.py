@@ -31,10 +31,10 @@ def free_port() -> int:
 # What the service simulates unless told otherwise: a 160×120 camera stored raw, so that the 960
 # images of an 8 h test take seconds (plc_sim's own default is the T640's 640×480 PNG).
 SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
-# the PLC's and the load cell's read timeout against the simulator: on loopback it answers within a
-# millisecond or two, and a drill that silences a wire costs this much wall time at every read (and
-# the one reconnect attempt its delay, 50 ms, when the link is down)
-WIRE_TIMEOUT_S = 0.2
+# the PLC's and the load cell's read timeout against the simulator. A drill that silences a wire costs
+# this much wall time at every read (and the one reconnect attempt its delay, 50 ms, when the link is
+# down), but 0.2 s was too short: on a loaded 2-core machine one read in the 8 h test's 28,870 missed it
+WIRE_TIMEOUT_S = 0.5
 
 
 @dataclass
