@@ -19,6 +19,7 @@ from drivers.clock import Clock
 from drivers.config import CameraConfig, WireConfig
 
 from .rig import SimOptions, scaled_camera
+from .rig_toml import WIRE_TIMEOUT_S
 
 
 def free_port() -> int:
@@ -31,10 +32,6 @@ def free_port() -> int:
 # What the service simulates unless told otherwise: a 160×120 camera stored raw, so that the 960
 # images of an 8 h test take seconds (plc_sim's own default is the T640's 640×480 PNG).
 SERVICE_SIM_DEFAULTS = {"camera_size": (160, 120), "camera_raw_format": "raw"}
-# the PLC's and the load cell's read timeout against the simulator. A drill that silences a wire costs
-# this much wall time at every read (and the one reconnect attempt its delay, 50 ms, when the link is
-# down), but 0.2 s was too short: on a loaded 2-core machine one read in the 8 h test's 28,870 missed it
-WIRE_TIMEOUT_S = 0.5
 
 
 @dataclass
@@ -103,6 +100,7 @@ def _wired(base: WireConfig, options: dict[str, Any], export_dir: str, process: 
         options.update(can_channel=channel)
     wires = dataclasses.replace(
         base,
+        # one reconnect attempt, 50 ms on: a drill's dropped link costs that at each read, not 0.3 s
         plc=dataclasses.replace(base.plc, host="127.0.0.1", port=free_port(), read_timeout_s=WIRE_TIMEOUT_S,
                                 reconnect_attempts=1, reconnect_delay_s=0.05),
         loadcell=dataclasses.replace(base.loadcell, host="127.0.0.1", port=free_port(), timeout_s=WIRE_TIMEOUT_S),

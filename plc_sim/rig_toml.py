@@ -8,6 +8,11 @@ from pathlib import Path
 
 from drivers.config import CameraConfig
 
+# the PLC's and the load cell's read timeout against the simulator (here and in plc_sim.harness): a
+# drill that silences a wire costs it at every read, but 0.2 s was too short: on a loaded 2-core
+# machine one read in the 8 h test's 28,870 missed it
+WIRE_TIMEOUT_S = 0.5
+
 
 def rig_toml(host: str, s7_port: int, modbus_port: int, can_port: int, camera: CameraConfig,
              plc_extra: str = "", can_extra: str = "", tail: str = "") -> str:
@@ -17,7 +22,7 @@ def rig_toml(host: str, s7_port: int, modbus_port: int, can_port: int, camera: C
 [plc]
 host = "{host}"
 port = {s7_port}
-read_timeout_s = 0.5
+read_timeout_s = {WIRE_TIMEOUT_S}
 {plc_extra}
 [loadcell]
 host = "{host}"
