@@ -150,8 +150,12 @@ def standalone_rig_toml(path, s7, modbus, can_port, export_dir, plc="", can="", 
 
 # -- a Dask cluster on loopback, started with distributed's own command line ---------------------
 def dask_cli(*args):
+    """`dask scheduler|worker …` as a campaign's local cluster runs (quiet_cluster_env: little idle CPU)."""
+    from rig_daq.analysis.campaign import quiet_cluster_env
+
     exe = str(Path(sys.executable).with_name("dask"))
-    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, **quiet_cluster_env()})
 
 
 @contextlib.contextmanager

@@ -23,6 +23,17 @@ import numpy as np
 from .fit import FitResult, Problem, Weights, anneal_once, fit_lsq
 
 CONNECT_TIMEOUT_S = 5.0
+# A campaign's cluster is batch work: no statistical profiler sampling each worker's stack every 10 ms,
+# no event-loop tick every 20 ms, system figures every 5 s. An idle scheduler and two workers took 3.6
+# CPU-s in 30 s with Dask's defaults and 0.8 s with these (tests/conftest.py starts its clusters so too).
+QUIET_CLUSTER = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s"}
+
+
+def quiet_cluster_env() -> dict[str, str]:
+    """QUIET_CLUSTER as the environment of a `dask scheduler` or `dask worker` process."""
+    return {"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value)
+            for key, value in QUIET_CLUSTER.items()}
 
 
 class CampaignError(OSError):
@@ -49,6 +60,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             client.close()
         return
     n = workers or os.cpu_count() or 1
+    dask.config.set(QUIET_CLUSTER)   # the local cluster's workers get this process's config
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
