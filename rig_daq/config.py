@@ -73,6 +73,9 @@ class ProtocolConfig:
     # the start-up checks
     checks_thermocouple_s: float = positive(2.0, "s", 60.0)       # samples looked at before judging them
     checks_camera_margin_s: float = positive(5.0, "s", 600.0)     # beyond camera_silent_intervals for a first export
+    # every thermocouple this close to the ambient (the cold junction) at the start, as the model and the
+    # fit assume; not below 2 °C: two J-type junctions (±2.2 °C) may disagree by that on a cold wheel
+    start_within_c: float = setting(5.0, 2.0, 50.0, "°C")
 
     def check(self, where: str) -> None:
         """Rules across keys: a raised limit needs its reason; the fault band lies beyond the reach band."""

@@ -272,6 +272,9 @@ class RunMeta:
                                optional=True)
     free_roll_losses: dict | None = _key("w_per_tyre_c, reference_tyre_c, samples: the losses' fit over the free "
                                          "roll", optional=True)
+    warm_start: dict | None = _key("a start on a wheel not yet cold (`allow_warm_start`): reason, channel (the hottest "
+                                   "thermocouple), temperature_c, above_ambient_c, start_within_c; the fit leaves "
+                                   "such runs out unless asked", optional=True)
     prediction_at_brake_on: dict | None = _key("the model's estimate at brake-on (not a safety function)",
                                                optional=True)
     ambient_from: str | None = _key("how the ambient was found (imported runs)", optional=True)

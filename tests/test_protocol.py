@@ -25,6 +25,7 @@ def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **requ
 
 
 WARM_FREE_ROLL_H = 0.25   # the free-roll power's 10 min mean after the loss fit's first 5 min
+WARM = "the simulator starts at the model's free-roll steady state"   # single-aluminium's shoe: 9 °C above ambient
 
 
 def run_to_the_limit(tmp_path, wheel, power, seen=None):
@@ -36,7 +37,8 @@ def run_to_the_limit(tmp_path, wheel, power, seen=None):
         if seen is not None and not seen and status["phase"] == "braking" and status["phase_t_s"] >= 1800:
             seen.append(status)
     with simulated_rig(wheel=wheel, process=True, warm=True) as io:
-        meta = AlpineTest(io, TestRequest(wheel, power, WARM_FREE_ROLL_H, 4.0), tmp_path, progress=progress).run()
+        request = TestRequest(wheel, power, WARM_FREE_ROLL_H, 4.0, allow_warm_start=WARM)
+        meta = AlpineTest(io, request, tmp_path, progress=progress).run()
         return meta, tmp_path / meta["id"], io.simulator.snapshot()
 
 

@@ -38,6 +38,7 @@ BAD = [
     ('[loadcell]\nword_order = "middle"\n', "[loadcell].word_order = 'middle'", "one of big, little"),
     ("[ni_thermocouples]\nrate_hz = 10.0\n", "unknown key(s) rate_hz in [ni_thermocouples]", "valid:"),
     ("[protocol]\nsettle_s = inf\n", "[protocol].settle_s must be a number", "inf"),
+    ("[protocol]\nstart_within_c = 0.5\n", "[protocol].start_within_c = 0.5 °C", "must be [2, 50] °C"),
 ]
 
 

@@ -149,6 +149,7 @@ class StoredRuns:
     folders: tuple[str, ...]
     dof: int
     weights: Weights
+    warm_starts: bool = False   # fit runs that started warm too
 
 
 def _load_stored(runs: StoredRuns) -> tuple[Problem, str]:
@@ -157,7 +158,7 @@ def _load_stored(runs: StoredRuns) -> tuple[Problem, str]:
 
     from .runs import load_runs, power_average
 
-    loaded, skipped = load_runs(list(runs.folders))
+    loaded, skipped = load_runs(list(runs.folders), runs.warm_starts)
     problem = Problem(power_average(loaded), runs.dof, runs.weights, skipped=tuple(skipped))
     return problem, get_worker().address
 

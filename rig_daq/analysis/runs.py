@@ -40,12 +40,19 @@ def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.nd
     return np.interp(t, data["t_s"].to_numpy(), data[column].to_numpy())
 
 
-def load_run(folder: str | Path) -> BrakingRun:
+def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
+    """One run's braking phase; AnalysisError for a run that cannot be fitted, or that started warm
+    (run.json's warm_start: the model starts from ambient) unless ``warm_starts``."""
     folder = Path(folder)
     record = RunRecord.find(folder)
     if record is None:
         raise AnalysisError(f"{folder} is not a run folder (no readable run.json)")
     meta = record.meta
+    warm = meta.warm_start
+    if warm and not warm_starts:
+        raise AnalysisError(f"{folder}: started warm, the {warm.get('channel')} {warm.get('above_ambient_c')} °C "
+                            f"above ambient ({warm.get('reason')}); the model starts from ambient "
+                            "(--include-warm-starts fits it)")
     try:
         plc = record.stream("plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
         tcs = record.stream("thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
@@ -85,13 +92,14 @@ def load_run(folder: str | Path) -> BrakingRun:
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C)
 
 
-def load_runs(folders: list[str | Path]) -> tuple[list[BrakingRun], list[dict[str, str]]]:
+def load_runs(folders: list[str | Path], warm_starts: bool = False) -> tuple[list[BrakingRun], list[dict[str, str]]]:
     """The runs that can be fitted, and each one left out with its reason (a drill run whose braking
-    lasted a minute, a run that never braked, an unreadable file); AnalysisError when none is left."""
+    lasted a minute, a run that never braked, a warm start unless ``warm_starts``, an unreadable
+    file); AnalysisError when none is left."""
     runs, skipped = [], []
     for folder in folders:
         try:
-            runs.append(load_run(folder))
+            runs.append(load_run(folder, warm_starts))
         except AnalysisError as exc:
             inside = list(Path(folder).glob("*/run.json")) if Path(folder).is_dir() else []
             hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""

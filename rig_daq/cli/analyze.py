@@ -36,6 +36,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", metavar="tcp://HOST:8786",
                    help="run the campaign (and --weights search) on this Dask scheduler; default: a local "
                         "cluster of this machine's cores, started and stopped here")
+    p.add_argument("--include-warm-starts", action="store_true",
+                   help="fit runs started on a wheel not yet cold too (run.json's warm_start); left out by default")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_analyze, prog=p.prog)
 
@@ -109,7 +111,7 @@ def _analyze(args: argparse.Namespace) -> int:
     campaign, seeds, worker = None, list(range(args.seed, args.seed + args.solutions)), None
     if on_workers:   # the workers read the stored runs themselves: the client sends their folders, not data
         started = time.perf_counter()
-        stored = StoredRuns(tuple(str(f) for f in args.runs), args.dof, weights)
+        stored = StoredRuns(tuple(str(f) for f in args.runs), args.dof, weights, args.include_warm_starts)
         try:
             campaign, problem, worker = anneal_stored(stored, seeds, scheduler=args.scheduler,
                                                       progress=progress_bar("solutions"))
@@ -120,7 +122,7 @@ def _analyze(args: argparse.Namespace) -> int:
         searched, runs, wheels = False, args.runs, problem.wheels
     else:
         try:
-            runs, skipped = load_runs(args.runs)
+            runs, skipped = load_runs(args.runs, args.include_warm_starts)
         except AnalysisError as exc:
             raise ValueError(str(exc)) from None
         wheels = power_average(runs)

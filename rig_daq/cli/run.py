@@ -63,6 +63,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="KIND@WHEN",
                    help="with --sim: inject this fault at that time (repeatable; the list is below)")
     p.add_argument("--override-limits", metavar="REASON", help="allow raising a limit; the reason is logged")
+    p.add_argument("--allow-warm-start", metavar="REASON",
+                   help="start though a thermocouple is more than [protocol] start_within_c above ambient; the "
+                        "reason is logged, and the fit leaves the run out unless asked")
     p.add_argument("--rig", metavar="NAME", help="this rig's name in run ids and the store (default: [rig] name, "
                                                  "else the host name)")
     p.add_argument("--store", type=Path, metavar="DIR", help="publish the finished run to this store (default: "
@@ -153,7 +156,7 @@ def _run(args: argparse.Namespace) -> int:
     config = with_store(with_rig(RigConfig() if args.sim else load_config(args.config), args.rig), args.store)
     store = config.store.path   # a bad value above: exit 2 before anything connects
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
-                          args.brake_limit, args.tyre_limit, args.override_limits)
+                          args.brake_limit, args.tyre_limit, args.override_limits, args.allow_warm_start)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient,
                    speed=args.speed) if args.sim \
         else make_rig("lab", config, config_path=str(args.config))

@@ -165,8 +165,10 @@ class AlpineTest:
         p, plc = self.protocol, self.io.plc
         self._enter(Phase.CHECKS)
         planned_s = (self.request.free_roll_h + self.request.braking_h) * 3600
-        checked = start_up_checks(self.acquisition, self.io, p, planned_s, self.safe_stop_max_s)
-        self.folder.save(ambient_c=checked.ambient_c)
+        checked = start_up_checks(self.acquisition, self.io, p, planned_s, self.safe_stop_max_s,
+                                  self.request.wheel, self.request.allow_warm_start)
+        warm = {"warm_start": checked.warm_start} if checked.warm_start else {}
+        self.folder.save(ambient_c=checked.ambient_c, **warm)
         self.arm_disk(checked.reserve_mb)
         self._enter(Phase.LOADING)
         plc.write_setpoints(axle_force_n=p.axle_force_n, speed_kmh=0.0, driving_power_w=0.0)

@@ -14,6 +14,7 @@ from drivers.thermocouples import THERMOCOUPLES
 from rig_daq.acquisition import Acquisition, RigIO
 from rig_daq.config import ProtocolConfig
 
+from .cold_start import cold_start
 from .disk import MB, free_bytes, reserve_bytes, write_rate_bytes_per_s
 from .safety import Abort
 
@@ -23,11 +24,14 @@ ALARMS = ("safe_state", "alarm_watchdog", "alarm_overload", "alarm_drive_fault")
 class Checked(NamedTuple):
     ambient_c: float | None     # the cold junction: the rig's ambient
     reserve_mb: float           # held back for a safe stop's records (the disk monitor's floor)
+    warm_start: dict | None     # a warm start the request allowed (run.json's warm_start), else None
 
 
-def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: float, safe_stop_s: float) -> Checked:
+def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: float, safe_stop_s: float,
+                    wheel: str, allow_warm_start: str | None = None) -> Checked:
     """PLC idle and free of alarms, thermocouples plausible, load cell answering, camera exporting,
-    room on the data disk for the ``planned_s`` of the test; holds the disk reserve."""
+    the wheel cold (rig_daq.protocol.cold_start), room on the data disk for the ``planned_s`` of the
+    test; holds the disk reserve."""
     plc, folder = io.plc, loop.folder
     m = plc.read_measurements()
     if any(m[a] for a in ALARMS):
@@ -60,10 +64,15 @@ def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: 
     wait = p.camera_silent_intervals * interval + p.checks_camera_margin_s
     if not loop.wait(lambda: camera.latest is not None, wait):
         raise Abort(f"check failed: no readable camera export within {wait:g} s in {io.camera.directory}")
+    warm = cold_start(wheel, readings, camera.latest, ambient, p.start_within_c, allow_warm_start)
+    if warm is not None:
+        folder.event(loop.t, "operator", f"warm start allowed: the {warm['channel']} is "
+                                         f"{warm['above_ambient_c']:.1f} °C above ambient (more than "
+                                         f"{p.start_within_c:g} °C); reason: {warm['reason']}")
     reserve_mb = _check_disk(loop, camera.latest["file"], interval, planned_s, safe_stop_s)
     folder.event(loop.t, "info", f"checks passed: PLC, thermocouples, load cell {sample.force_n:.0f} N, "
-                                 f"camera, ambient {ambient} °C")
-    return Checked(ambient, reserve_mb)
+                                 f"camera, ambient {ambient} °C, {'a warm' if warm else 'a cold'} wheel")
+    return Checked(ambient, reserve_mb, warm)
 
 
 def _check_disk(loop: Acquisition, image_file: str, interval_s: float, planned_s: float, safe_stop_s: float) -> float:

@@ -39,6 +39,7 @@ class TestRequest:
     brake_limit_c: float | None = None        # None: the protocol's (rig.toml [protocol]); lower is allowed
     tyre_limit_c: float | None = None
     limit_override: str | None = None         # reason, required to raise a limit (logged)
+    allow_warm_start: str | None = None       # reason to start on a wheel not yet cold (logged; left out of fits)
 
     __test__ = False  # not a pytest test class
 
@@ -66,6 +67,10 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
         if not _finite(value) or value is None or not MIN_PHASE_S / 3600 <= value <= 48:
             problems.append((field, f"{name} must be at least {MIN_PHASE_S:g} s ({MIN_PHASE_S / 3600:.4f} h) and "
                                     f"at most 48 h, got {value!r}"))
+    warm = request.allow_warm_start
+    if warm is not None and (not isinstance(warm, str) or not warm.strip() or len(warm) > OPERATOR_MAX_CHARS):
+        problems.append(("allow_warm_start", f"allow_warm_start is the reason to start warm: text of 1 to "
+                                             f"{OPERATOR_MAX_CHARS} characters, got {warm!r:.60}"))
     for name, text, most in (("operator", request.operator, OPERATOR_MAX_CHARS), ("notes", request.notes,
                                                                                 NOTES_MAX_CHARS)):
         if not isinstance(text, str) or len(text) > most:
@@ -89,5 +94,5 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
     if problems:
         raise RequestError("; ".join(m for _, m in problems), dict(problems))
     filled = TestRequest(request.wheel, float(p), float(free_roll), float(braking), request.operator, request.notes,
-                         float(brake), float(tyre), request.limit_override)
+                         float(brake), float(tyre), request.limit_override, warm.strip() if warm else None)
     return filled, Limits(float(brake), float(tyre), raised, reason if raised else None)

@@ -71,6 +71,7 @@ def test_abort_is_a_safe_stop_and_idempotent(api, live):
     ({**SHORT, "free_roll_h": -1}, "free-roll time must be at least 10 s"),
     ({**SHORT, "wheel": "dual-wood"}, "unknown wheel"),
     ({**SHORT, "brake_limit_c": 400}, "needs an explicit override"),
+    ({**SHORT, "allow_warm_start": "  "}, "allow_warm_start is the reason to start warm"),
 ])
 def test_bad_requests_are_422_with_the_reason(api, body, fragment):
     response = api.post("/runs", json=body)

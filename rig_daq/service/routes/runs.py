@@ -42,6 +42,9 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
         tyre_limit_c: float | None = Field(None, description=f"lowered average tyre limit (°C; the protocol's is "
                                                              f"{p.tyre_limit_c:g})")
         limit_override: str | None = Field(None, description="reason, required to raise a limit")
+        allow_warm_start: str | None = Field(None, description=f"reason to start though a thermocouple is more than "
+                                                               f"{p.start_within_c:g} °C above ambient (logged; the "
+                                                               "fit leaves the run out unless asked)")
         faults: list[str] = Field([], description="fault drills KIND@WHEN (e.g. plc-drop@braking+5m); only when "
                                                   "the service runs the simulator (rig-daq serve --sim)")
 
