@@ -66,6 +66,11 @@ def setting(default: Any, low: float | None = None, high: float | None = None, u
     return field(default=default, metadata={"allowed": Bounds(low, high, unit, low_open, high_open, choices)})
 
 
+def texts(most: int = 20) -> Any:
+    """A list of words in rig.toml (addresses, URLs), kept as a tuple of at most ``most`` strings."""
+    return field(default=(), metadata={"texts": most})
+
+
 def positive(default: float, unit: str, high: float | None = None) -> Any:
     """A setting that must be > 0 (an interval, a hold time, a rate), and at most ``high``."""
     return setting(default, 0.0, high, unit, low_open=True)
@@ -85,6 +90,8 @@ def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
     Types first, then each setting's `Bounds`, then the section's own ``check()`` (rules across keys)."""
     if not isinstance(raw, dict):
         raise ConfigError(f"[{where}] must be a table")
+    # a key that is a Python word ("from") is the field of its name and an underscore ("from_")
+    raw = {(f"{k}_" if f"{k}_" in {f.name for f in dataclasses.fields(cls)} else k): v for k, v in raw.items()}
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = set(raw) - set(known)
     if unknown:
@@ -95,6 +102,15 @@ def build_section(cls: type, raw: dict[str, Any], where: str) -> Any:
     for name, value in raw.items():
         current = getattr(default, name)
         key = f"[{where}].{name}"
+        if dataclasses.is_dataclass(current) and not isinstance(current, Bounds):   # a table: [where.name]
+            values[name] = build_section(type(current), value, f"{where}.{name}")
+            continue
+        if "texts" in known[name].metadata:
+            most = known[name].metadata["texts"]
+            if not (isinstance(value, list) and len(value) <= most and all(isinstance(v, str) and v for v in value)):
+                raise ConfigError(f"{key} must be a list of at most {most} non-empty strings, got {value!r}")
+            values[name] = tuple(value)
+            continue
         if isinstance(current, Bounds):   # a range in rig.toml: [low, high]
             if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int | float) for v in value)
                     and value[0] <= value[1]):

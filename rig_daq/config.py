@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.config import ConfigError, WireConfig, build_document, load_toml, positive, setting
+from drivers.settings import texts
 
 # spec §2: the test is stopped above these; braking power was limited to 4 kW for safety
 PROTOCOL_BRAKE_LIMIT_C = 300.0
@@ -107,9 +108,12 @@ class ServiceConfig:
     # the reverse proxies in front (addresses or networks, comma-separated) whose X-Forwarded-For is
     # believed; none by default: the socket's peer is who called (sign-in lockout, audit.jsonl)
     trusted_proxies: str = ""
+    public_url: str = ""                     # the dashboard as the lab reaches it: the links in notifications
 
     def check(self, where: str) -> None:
         check_token(self.token, f"[{where}].token")
+        if self.public_url and not re.match(r"^https?://[^\s/]+", self.public_url):
+            raise ConfigError(f"[{where}].public_url = {self.public_url!r}: must start http:// or https:// and a host")
         for entry in self.proxies:
             try:
                 ipaddress.ip_network(entry, strict=False)
@@ -183,6 +187,49 @@ class StoreConfig:
 
 
 @dataclass(frozen=True)
+class SmtpConfig:
+    """The lab's mail server, for `[notify] email` (rig_daq.notify)."""
+
+    host: str = ""
+    port: int = setting(587, 1, 65535)
+    security: str = setting("starttls", choices=("starttls", "tls", "none"))   # none: loopback relays only
+    user: str = ""                           # "" : no login
+    password_file: str = ""                  # the password, alone in a file only the service may read
+    from_: str = ""                          # rig.toml's `from`: the sender's address
+    timeout_s: float = setting(10.0, 1.0, 120.0, "s")
+
+    def check(self, where: str) -> None:
+        if self.user and not self.password_file:
+            raise ConfigError(f"[{where}].user = {self.user!r} needs password_file (the password is never in rig.toml)")
+
+
+@dataclass(frozen=True)
+class NotifyConfig:
+    """Word to the technician when a test ends (rig_daq.notify): e-mail and chat webhooks, sent from
+    an outbox on disk so that no sample and no safe stop waits for a server."""
+
+    email: tuple[str, ...] = texts()
+    webhooks: tuple[str, ...] = texts()
+    retry_max_s: float = setting(3600.0, 10.0, 86400.0, "s")   # the longest wait between two tries of a message
+    smtp: SmtpConfig = SmtpConfig()
+
+    def check(self, where: str) -> None:
+        for address in self.email:
+            if not re.match(r"^[^@\s]+@[^@\s]+$", address):
+                raise ConfigError(f"[{where}].email: {address!r} is not an e-mail address")
+        for url in self.webhooks:
+            if not re.match(r"^https?://[^\s/]+", url):
+                raise ConfigError(f"[{where}].webhooks: {url!r} must start http:// or https:// and a host")
+        if self.email and not (self.smtp.host and self.smtp.from_):
+            raise ConfigError(f"[{where}].email needs [{where}.smtp] host and from")
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """Where each message goes: mailto:ADDRESS and the webhooks' URLs."""
+        return tuple(f"mailto:{a}" for a in self.email) + self.webhooks
+
+
+@dataclass(frozen=True)
 class RigConfig(WireConfig):
     """rig.toml: the wires (drivers.config) and the application's sections."""
 
@@ -190,6 +237,7 @@ class RigConfig(WireConfig):
     protocol: ProtocolConfig = ProtocolConfig()
     service: ServiceConfig = ServiceConfig()
     store: StoreConfig = StoreConfig()
+    notify: NotifyConfig = NotifyConfig()
 
 
 def with_rig(config: RigConfig, name: str | None) -> RigConfig:

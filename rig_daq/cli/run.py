@@ -139,10 +139,12 @@ def signals_abort(abort: Callable[[str, bool], None]) -> Iterator[None]:
 
 def _run(args: argparse.Namespace) -> int:
     from drivers.s7 import PlcError
+    from rig_daq.notify import outbox_of, tell_ended
+    from rig_daq.notify.sender import Sender, drain
     from rig_daq.protocol import AlpineTest, RequestError, TestRequest
     from rig_daq.rig import checked, make_rig
     from rig_daq.runfolder import active_run, recover_interrupted
-    from rig_daq.schema import Person
+    from rig_daq.schema import Person, RunMeta
     from rig_daq.store import note_in_events, settle
 
     from .progress import TestProgress
@@ -165,15 +167,19 @@ def _run(args: argparse.Namespace) -> int:
     except RequestError as exc:
         raise ValueError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
+    outbox = outbox_of(args.out, config)
     for run in recover_interrupted(args.out):
         print(f"note: run {run.id} was interrupted; marked so in its run.json", file=sys.stderr)
         settle(args.out / run.id, store, note_in_events(args.out / run.id))
+        tell_ended(args.out, config, run)
     busy = active_run(args.out)
     if busy is not None:
         print(f"{args.prog}: error: run {busy[0].id} is in progress (pid {busy[1]}); one test at a time",
               file=sys.stderr)
         return EXIT_ERROR
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
+    # what earlier commands could not send goes during the test, from a thread of its own
+    sender = Sender(outbox, config.notify).start() if config.notify.targets else None
     try:
         with rig.open(filled, drills) as session:
             login = Person(_login())
@@ -188,8 +194,19 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_ERROR
     progress.close()
     folder = args.out / result["id"]
+    if sender is not None:
+        sender.stop()
+        tell_ended(args.out, config, RunMeta.from_json(result))
+        _notified(drain(outbox, config.notify, within_s=2 * config.notify.smtp.timeout_s), args.out)
     if args.json:
         emit_json(result)
     else:
         _summary(folder)
     return EXIT_COMPLETED if result["outcome"] == "completed" else EXIT_ABORTED
+
+
+def _notified(left: list, data_dir: Path) -> None:
+    """One line for word that could not be sent yet: it waits in the outbox for the next command or the service."""
+    for message in left:
+        print(f"note: the notification {message.id} ({message.event}) has not reached "
+              f"{', '.join(message.pending)} yet; kept in {data_dir}/.notify (see its log.csv)", file=sys.stderr)

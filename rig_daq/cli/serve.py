@@ -60,6 +60,8 @@ def register(commands: argparse._SubParsersAction) -> None:
             c.add_argument("--fault", action="append", default=[], metavar="KIND@WHEN",
                            help="a fault drill, when the server runs the simulator (repeatable; "
                                 "`rig-daq run --help` lists them)")
+            c.add_argument("--allow-warm-start", metavar="REASON",
+                           help="start though the wheel is not yet cold (as `rig-daq run --allow-warm-start`)")
         if name in ("abort", "watch"):
             c.add_argument("run_id", nargs="?", help="default: the running test")
         if name in ("start", "status"):
@@ -158,6 +160,16 @@ def _client(args: argparse.Namespace):
                         verify=verify)
 
 
+def _ca_hint(args: argparse.Namespace, exc: Exception) -> str:
+    """What to do when the server's certificate is not one this machine trusts."""
+    if "CERTIFICATE_VERIFY_FAILED" not in str(exc) and "certificate verify failed" not in str(exc):
+        return ""
+    if args.ca is None:
+        return ("; the server's certificate is signed by a CA this machine does not trust: give the lab's CA "
+                "certificate with --ca FILE")
+    return f"; the server's certificate is not signed by the CA in --ca {args.ca}, or names another host"
+
+
 def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | list | None:
     import httpx
 
@@ -165,7 +177,7 @@ def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | 
         with _client(args) as client:
             response = client.request(method, path, **kwargs)
     except httpx.HTTPError as exc:
-        raise OSError(f"cannot reach the server at {args.url}: {exc}") from None
+        raise OSError(f"cannot reach the server at {args.url}: {exc}{_ca_hint(args, exc)}") from None
     if response.status_code >= 400:
         detail = response.json().get("detail", response.text) if response.headers.get("content-type", "").startswith(
             "application/json") else response.text
@@ -176,7 +188,8 @@ def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | 
 
 def _start(args: argparse.Namespace) -> int:
     body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
-            "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes, "faults": args.fault}
+            "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes, "faults": args.fault,
+            "allow_warm_start": args.allow_warm_start}
     created = _call(args, "POST", "/runs", json=body)
     if args.json:
         emit_json(created)
@@ -256,5 +269,5 @@ def _watch(args: argparse.Namespace) -> int:
                 if progress is not None:
                     progress.close()
     except httpx.HTTPError as exc:
-        raise OSError(f"stream from {args.url} broke: {exc}") from None
+        raise OSError(f"stream from {args.url} broke: {exc}{_ca_hint(args, exc)}") from None
     return 0

@@ -35,7 +35,7 @@ from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .checks import start_up_checks
 from .losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
-from .phases import NEXT, Phase
+from .phases import MANUAL_ABORT, NEXT, Phase
 from .request import TestRequest, validate
 from .safety import Abort, Safety, safety_table
 
@@ -154,7 +154,7 @@ class AlpineTest:
         if self.tell is not None:
             self.tell(t_s, kind, message)
 
-    def abort(self, reason: str = "operator", by: Person | None = None) -> None:
+    def abort(self, reason: str = MANUAL_ABORT, by: Person | None = None) -> None:
         """Ask a running test to stop safely (from another thread); acted on within a second.
         ``by``: the person who asked (run.json's aborted_by, and an event)."""
         if by is not None and self._requested_abort is None and not self.stopping:
@@ -167,8 +167,8 @@ class AlpineTest:
         planned_s = (self.request.free_roll_h + self.request.braking_h) * 3600
         checked = start_up_checks(self.acquisition, self.io, p, planned_s, self.safe_stop_max_s,
                                   self.request.wheel, self.request.allow_warm_start)
-        warm = {"warm_start": checked.warm_start} if checked.warm_start else {}
-        self.folder.save(ambient_c=checked.ambient_c, **warm)
+        if checked.warm_start:
+            self.folder.save(warm_start=checked.warm_start)
         self.arm_disk(checked.reserve_mb)
         self._enter(Phase.LOADING)
         plc.write_setpoints(axle_force_n=p.axle_force_n, speed_kmh=0.0, driving_power_w=0.0)

@@ -56,6 +56,7 @@ def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: 
     if bad or missing:
         raise Abort(f"check failed: thermocouples not plausible ({', '.join(bad + [f'{n} missing' for n in missing])})")
     ambient = next((s.cold_junction_c for s in readings.values() if math.isfinite(s.cold_junction_c)), None)
+    folder.save(ambient_c=ambient)   # in run.json from here, a start refused below included
     sample = io.loadcell.read()
     if not sample.ok:
         raise Abort(f"check failed: {sample.error}")

@@ -5,6 +5,9 @@ from __future__ import annotations
 import enum
 
 SET_UP_S = 60.0   # checks, loading and spin-up: about a minute before the free roll starts (progress bars)
+# the abort reason of a person's safe stop (REST, the page): what happened; who, with their role, is
+# run.json's aborted_by (a viewer may stop a test too, so the reason never names a role)
+MANUAL_ABORT = "manual abort"
 
 
 class Phase(enum.Enum):

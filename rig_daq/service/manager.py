@@ -4,6 +4,7 @@ the safe stop when the service goes. The runs on disk are the library's (rig_daq
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from pathlib import Path
@@ -11,11 +12,13 @@ from typing import Any
 
 from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
+from rig_daq.notify import outbox_of, tell_ended
+from rig_daq.notify.sender import Sender, drain
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
-from rig_daq.protocol.phases import SET_UP_S
+from rig_daq.protocol.phases import MANUAL_ABORT, SET_UP_S
 from rig_daq.rig import checked, make_rig
-from rig_daq.schema import Person, units
+from rig_daq.schema import Person, RunMeta, units
 
 from .library import RunLibrary, run_json
 from .messages import Cancel, Cancelled, Done, Failed, Go, Items, Opened, OpenRig, RunTest, Started
@@ -26,6 +29,7 @@ from .worker import RemoteTest, Worker, WorkerGone
 READINGS = ("speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c", "tyre_avg_c",
             "tyre_max_c", "rim_c")
 UNITS = {key: units()[key] for key in READINGS}
+log = logging.getLogger(__name__)
 
 
 class Busy(RuntimeError):
@@ -65,7 +69,11 @@ class RunManager:
         self.sim = sim
         self.speed = speed
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
+        self.outbox = outbox_of(self.data_dir, config)
+        self.sender = Sender(self.outbox, config.notify).start() if config.notify.targets else None
         self.interrupted = library.mark_interrupted()
+        for run in self.interrupted:
+            self._tell(run)
         threading.Thread(target=library.sync_store, name="store-sync", daemon=True).start()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -129,6 +137,7 @@ class RunManager:
                         start.ready.set()
                     case Done(status=status):
                         self._status(status)
+                        self._tell(self.test.folder.meta["id"] if self.test is not None else None)
                         break
                     case Cancelled():
                         return
@@ -138,8 +147,9 @@ class RunManager:
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
             if isinstance(exc, WorkerGone):   # its run, if any, is marked interrupted now, not at the next start
-                self.close()
+                self._end_worker()
                 for run in self.library.mark_interrupted():
+                    self._tell(run)
                     if began and run.id == self.test.folder.meta["id"]:
                         self.broadcaster.publish("end", run.as_json())   # its open streams end, as they would have
             with start.lock:
@@ -147,13 +157,31 @@ class RunManager:
                     start.error = exc
             start.ready.set()
 
+    def _tell(self, run: Any) -> None:
+        """The word that a run ended, into the outbox (``run``: its RunMeta, or its id); never raises."""
+        try:
+            if isinstance(run, str):
+                meta = self.library.run(run)
+                run = None if meta is None else RunMeta.from_json(meta)
+            if run is not None and run.outcome != "running":
+                tell_ended(self.data_dir, self.config, run)
+        except Exception as exc:   # a full disk, a bad folder: the test's own records matter more
+            log.warning("notification of run %s not queued: %s", getattr(run, "id", run), exc)
+
     def _status(self, status: dict[str, Any]) -> None:
         if self.test is not None:
             self.test.update(status)
         self._remember(status)
 
     def close(self) -> None:
-        """End the worker process (after shutdown: a test still running there stops safely first)."""
+        """The service is going: end the worker process (after shutdown: a test still running there
+        stops safely first), then the sender, once what is due is tried (the rest waits in the outbox)."""
+        self._end_worker()
+        if self.sender is not None:
+            self.sender.stop()
+            drain(self.outbox, self.config.notify, within_s=2 * self.config.notify.smtp.timeout_s)
+
+    def _end_worker(self) -> None:
         worker, self._worker = self._worker, None
         if worker is not None:
             worker.close(timeout_s=300.0)
@@ -177,11 +205,11 @@ class RunManager:
         return test if test is not None and test.folder.meta["id"] == run_id and self.active else None
 
     def abort(self, run_id: str, by: User | None = None) -> dict[str, Any] | None:
-        """Safe stop now (reason "operator"); idempotent. None when there is no such run. ``by``: the
+        """Safe stop now (reason MANUAL_ABORT); idempotent. None when there is no such run. ``by``: the
         signed-in user who asked."""
         test = self._live(run_id)
         if test is not None:
-            test.abort("operator", by=None if by is None else Person(by.name, by.role))
+            test.abort(MANUAL_ABORT, by=None if by is None else Person(by.name, by.role))
             return {**dict(test.folder.meta), "abort_requested": True}
         return self.library.run(run_id)
 

@@ -27,7 +27,7 @@ from queue import Queue
 from typing import Any
 
 from rig_daq.live import sse
-from rig_daq.protocol.phases import Phase
+from rig_daq.protocol.phases import MANUAL_ABORT, Phase
 from rig_daq.schema import Limits, Person
 
 from .messages import Cancel, Cancelled, Done, Failed, Go, Items, Opened, OpenRig, Ready, RunTest, Started, StopTest
@@ -71,7 +71,7 @@ class RemoteTest:
     def prediction(self) -> dict[str, Any] | None:
         return self._status.get("prediction")
 
-    def abort(self, reason: str = "operator", by: Person | None = None) -> None:
+    def abort(self, reason: str = MANUAL_ABORT, by: Person | None = None) -> None:
         """Ask the test to stop safely, as AlpineTest.abort does."""
         try:
             self._worker.send(StopTest(reason, by))

@@ -7,7 +7,7 @@ import json
 import pandas as pd
 import pytest
 
-from rig_daq.protocol import AlpineTest, TestRequest
+from rig_daq.protocol import MANUAL_ABORT, AlpineTest, TestRequest
 from rig_daq.rig.simulated import simulated_rig
 
 
@@ -117,7 +117,7 @@ def test_the_safe_stop_writes_again_when_the_plc_link_drops_and_comes_back(tmp_p
         meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.1, 0.1), tmp_path, hooks=[drop]).run()
         plant = io.simulator.plant
         assert plant.pressure_bar < 0.1 and plant.speed_kmh < 0.5 and plant.axle_force_n < 500.0
-    assert meta["abort_reason"] == "operator" and drop.back
+    assert meta["abort_reason"] == MANUAL_ABORT and drop.back
     events = pd.read_csv(tmp_path / meta["id"] / "events.csv")["message"].tolist()
     stop = events[events.index("stopping"):]
     assert stop[1].startswith("safe stop: brake released: the PLC did not take the command"), stop

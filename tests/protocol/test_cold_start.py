@@ -55,7 +55,7 @@ def test_a_warm_wheel_is_refused_before_anything_moves(warm_rig, tmp_path):
     last = tcs.iloc[-1]
     excess = {name: last[f"{name}_c"] - last["cold_junction_c"] for name in ("beam", "shoe", "bolt")}
     assert channel == max(excess, key=excess.get) and above == pytest.approx(excess[channel], abs=0.3)
-    assert above > WITHIN_C and ambient == pytest.approx(last["cold_junction_c"], abs=0.05)
+    assert above > WITHIN_C and ambient == pytest.approx(meta["ambient_c"], abs=0.05)
     assert temperature == pytest.approx(ambient + above, abs=0.11)
     start = {"beam": max(last["beam_c"], last["bolt_c"]), "shoe": last["shoe_c"],
              "rim": thermal["rim_c"].iloc[-1], "tyre": thermal["tyre_avg_c"].iloc[-1]}

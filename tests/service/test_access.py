@@ -11,6 +11,7 @@ import pytest
 from fastapi.routing import APIRoute
 
 from rig_daq.config import RigConfig
+from rig_daq.protocol import MANUAL_ABORT
 from rig_daq.service import access
 from rig_daq.service.app import create_app
 from rig_daq.service.manager import RunManager
@@ -78,7 +79,7 @@ def test_a_viewer_cannot_start_but_may_abort_and_who_did_it_is_kept(served, tmp_
         server.manager.wait(120)
         meta = viewer.get(f"/runs/{run_id}").json()
         events = viewer.get(f"/runs/{run_id}/files/events.csv").text
-    assert meta["outcome"] == "aborted" and meta["abort_reason"] == "operator"
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == MANUAL_ABORT
     assert meta["started_by"] == {"name": "operator1", "role": "operator"}
     assert meta["aborted_by"] == {"name": "viewer1", "role": "viewer"}
     assert meta["operator"] == "api"                                   # the person at the rig, as typed

@@ -6,6 +6,8 @@ import json
 
 import pytest
 
+from rig_daq.protocol import MANUAL_ABORT
+
 from .conftest import SHORT, TOKEN, read_stream
 
 
@@ -60,7 +62,7 @@ def test_abort_is_a_safe_stop_and_idempotent(api, live):
     assert first.status_code == 200 and first.json()["abort_requested"]
     live.manager.wait(60)
     meta = api.get(f"/runs/{run_id}").json()
-    assert meta["outcome"] == "aborted" and meta["abort_reason"] == "operator"
+    assert meta["outcome"] == "aborted" and meta["abort_reason"] == MANUAL_ABORT
     again = api.post(f"/runs/{run_id}/abort")
     assert again.status_code == 200 and again.json()["outcome"] == "aborted"
 

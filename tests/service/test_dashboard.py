@@ -166,7 +166,7 @@ def test_a_viewer_sees_no_start_form_but_may_stop_the_test(browser, tmp_path):
         page.wait_for_selector("#abort:not([disabled])")
         page.on("dialog", lambda dialog: dialog.accept())
         page.click("#abort")
-        page.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
+        page.wait_for_selector("#outcome:has-text('aborted: manual abort by watcher (viewer)')", timeout=60_000)
         server.manager.wait(60)
         meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
         assert meta["started_by"] == {"name": "t.ndlovu", "role": "operator"}

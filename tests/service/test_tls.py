@@ -64,7 +64,7 @@ def wait_up(url, **kwargs):
     raise AssertionError(f"{url} did not answer")
 
 
-def test_https_round_trip_and_plain_http_refused(tmp_path, lab_ca):
+def test_https_round_trip_and_plain_http_refused(tmp_path, lab_ca, cli, monkeypatch):
     crt, key = write_pair(tmp_path, lab_ca.issue_cert("127.0.0.1", "localhost"), "rig")
     port = free_port()
     proc = serve(tmp_path, "--port", str(port), "--tls-cert", str(crt), "--tls-key", str(key))
@@ -86,6 +86,10 @@ def test_https_round_trip_and_plain_http_refused(tmp_path, lab_ca):
                                 timeout=60)
         assert status.returncode == 0, status.stderr
         assert json.loads(status.stdout)["rig"]["state"] == "idle"
+        monkeypatch.setenv("RIG_DAQ_TOKEN", token)
+        untrusted = cli("status", "--url", url)                          # no --ca: what to do, not only why
+        assert untrusted.returncode == 1 and "certificate verify failed" in untrusted.stderr
+        assert "give the lab's CA certificate with --ca FILE" in untrusted.stderr
         rig = httpx.get(f"{url}/rig", headers={"Authorization": f"Bearer {token}"}, verify=trusting(tmp_path))
         assert rig.headers["cache-control"] == "no-store"
     finally:

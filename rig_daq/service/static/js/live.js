@@ -41,7 +41,8 @@ export async function follow(runId) {
       c.prediction = d;
       $("#prediction").textContent = estimateWords(d);
     } else if (kind === "end") {
-      const reason = d.abort_reason ? `: ${d.abort_reason}` : "";
+      const by = d.aborted_by ? ` by ${d.aborted_by.name}${d.aborted_by.role ? ` (${d.aborted_by.role})` : ""}` : "";
+      const reason = d.abort_reason ? `: ${d.abort_reason}${by}` : "";
       $("#outcome").textContent = `Run ${d.id} ${d.outcome}${reason}`;
       $("#outcome").className = `outcome-${d.outcome}`;
     }

@@ -178,7 +178,7 @@ export async function showRun(runId) {
   $("#run-title").textContent = `Run ${meta.id}`;
   const predicted = meta.prediction_at_brake_on;
   const words = [`${meta.wheel} at ${meta.setpoints.braking_power_w} W`, `operator ${meta.operator || "—"}`,
-    `${meta.outcome}${meta.abort_reason ? `: ${meta.abort_reason}` : ""}`];
+    `${meta.outcome}${meta.abort_reason ? `: ${meta.abort_reason}` : ""}${meta.aborted_by ? ` by ${meta.aborted_by.name}` : ""}`];
   if (meta.abort_t_s !== null && meta.abort_t_s !== undefined) words.push(`stopped at ${clock(meta.abort_t_s)} test time`);
   if (predicted) words.push(`model at brake-on: ${predicted.limit === null ? "no limit" : `${predicted.limit} limit after ${hours(predicted.limit_in_s)} of braking`}`);
   $("#run-summary").textContent = words.join(" · ");

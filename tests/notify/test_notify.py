@@ -1,0 +1,229 @@
+"""Word to the technician: a test that ends sends one mail (to a real SMTP server on loopback,
+aiosmtpd) and one webhook (to a real HTTP receiver) with its outcome and reason; a slow or dead
+server delays no sample and no safe stop; what it missed waits in the outbox and goes, across a
+restart of the service, once the server is back. `rig-daq notify test` says what each answered."""
+
+import csv
+import email
+import email.policy
+import json
+import threading
+import time
+import tomllib
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import pandas as pd
+import pytest
+from aiosmtpd.controller import Controller
+
+from rig_daq.config import parse_config
+from rig_daq.notify import outbox_of
+from rig_daq.protocol import TestRequest
+from rig_daq.service.manager import RunManager
+from tests.conftest import free_port
+
+SHORT = TestRequest("dual-steel", 2500, 0.01, 0.05)      # a drill 1 min into braking stops it
+DRILL = ["e-stop@braking+1m"]
+PUBLIC = "https://rig-7.lab.example:8000"
+
+
+class Inbox:
+    """aiosmtpd's handler: every mail it accepts."""
+
+    def __init__(self):
+        self.mails = []
+
+    async def handle_DATA(self, server, session, envelope):  # noqa: N802 (aiosmtpd's name)
+        self.mails.append(envelope)
+        return "250 OK"
+
+
+class Hooks(ThreadingHTTPServer):
+    """A chat tool's webhook on loopback: keeps each JSON body; answers ``status`` after ``delay_s``."""
+
+    daemon_threads = True
+
+    def __init__(self, port, delay_s=0.0, status=200):
+        self.bodies, self.delay_s, self.status = [], delay_s, status
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self):  # noqa: N802 (http.server's name)
+                body = self.rfile.read(int(self.headers["Content-Length"]))
+                time.sleep(outer.delay_s)   # a slow chat server: the sender's timeout, not the test's
+                if outer.status < 300:
+                    outer.bodies.append(json.loads(body))
+                self.send_response(outer.status)
+                self.end_headers()
+
+            def log_message(self, *args):
+                pass
+
+        super().__init__(("127.0.0.1", port), Handler)
+        threading.Thread(target=self.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.shutdown()
+        self.server_close()
+
+
+def config_for(smtp_port, hook_port, timeout_s=2):
+    return parse_config(tomllib.loads(f"""
+[service]
+public_url = "{PUBLIC}/"
+[notify]
+email = ["technician@lab.example"]
+webhooks = ["http://127.0.0.1:{hook_port}/hook"]
+[notify.smtp]
+host = "127.0.0.1"
+port = {smtp_port}
+security = "none"
+from = "rig-7@lab.example"
+timeout_s = {timeout_s}
+"""))
+
+
+def until(condition, timeout_s=30.0, what="the condition"):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} within {timeout_s:g} s"
+        time.sleep(0.05)
+
+
+def run_one(config, data_dir):
+    """A test on the service's simulator, stopped by a drill; its run.json."""
+    manager = RunManager(config, data_dir, sim=True, speed=None)
+    try:
+        meta = manager.start(SHORT, DRILL)
+        manager.wait(120)
+        return json.loads((data_dir / meta["id"] / "run.json").read_text()), manager
+    except BaseException:
+        manager.close()
+        raise
+
+
+def log_rows(data_dir):
+    with (data_dir / ".notify" / "log.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture
+def servers():
+    inbox, smtp_port, hook_port = Inbox(), free_port(), free_port()
+    mail = Controller(inbox, hostname="127.0.0.1", port=smtp_port)
+    mail.start()
+    hooks = Hooks(hook_port)
+    yield inbox, hooks, smtp_port, hook_port
+    mail.stop()
+    hooks.close()
+
+
+def test_a_test_that_aborts_sends_one_mail_and_one_webhook_with_its_reason(servers, tmp_path):
+    inbox, hooks, smtp_port, hook_port = servers
+    meta, manager = run_one(config_for(smtp_port, hook_port), tmp_path / "runs")
+    try:
+        until(lambda: inbox.mails and hooks.bodies, what="a mail and a webhook")
+        until(lambda: not manager.outbox.messages(), what="an empty outbox")
+    finally:
+        manager.close()
+    assert meta["outcome"] == "aborted" and "PLC safe state" in meta["abort_reason"]
+    [mail], [hook] = inbox.mails, hooks.bodies
+    assert mail.rcpt_tos == ["technician@lab.example"] and mail.mail_from == "rig-7@lab.example"
+    parsed = email.message_from_bytes(mail.content, policy=email.policy.default)
+    body = parsed.get_content()
+    assert parsed["Subject"].startswith("rig ") and "aborted" in parsed["Subject"]
+    assert f"test {meta['id']} aborted" in body and meta["abort_reason"] in body
+    assert hook["event"] == "test ended" and hook["run_id"] == meta["id"] and hook["outcome"] == "aborted"
+    assert hook["reason"] == meta["abort_reason"] and hook["wheel"] == "dual-steel" and hook["braking_power_w"] == 2500
+    assert hook["link"] == f"{PUBLIC}/#run={meta['id']}" and hook["link"] in hook["text"]
+    assert hook["utc"] == meta["ended_utc"] and "token" not in json.dumps(hook).lower()
+    rows = log_rows(tmp_path / "runs")
+    assert sorted((r["target"], r["outcome"]) for r in rows) == [
+        (f"http://127.0.0.1:{hook_port}/hook", "sent"), ("mailto:technician@lab.example", "sent")]
+    assert {r["run_id"] for r in rows} == {meta["id"]}
+
+
+def test_slow_and_dead_servers_delay_nothing_and_get_the_word_after_a_restart(tmp_path):
+    """The same test with no one to tell, and with a webhook 10 s per reply and no mail server: the
+    same samples at the same stamps and the same safe stop; the word waits in the outbox, and a
+    restarted service sends it once both servers answer."""
+    smtp_port, hook_port = free_port(), free_port()
+    quiet, manager = run_one(parse_config({}), tmp_path / "quiet")
+    manager.close()
+    hooks = Hooks(hook_port, delay_s=10.0)
+    try:
+        loud, manager = run_one(config_for(smtp_port, hook_port), tmp_path / "runs")
+        until(lambda: log_rows_or_none(tmp_path / "runs"), what="the first try in log.csv")
+        manager.close()
+        for name in ("thermocouples.csv", "plc.csv"):
+            a, b = (pd.read_csv(folder / name)["t_s"] for folder in (tmp_path / "quiet" / quiet["id"],
+                                                                       tmp_path / "runs" / loud["id"]))
+            assert a.equals(b), name
+        stops = [pd.read_csv(tmp_path / where / meta["id"] / "events.csv").query(
+                 "kind == 'phase' or message.str.startswith('safe stop') or message.str.startswith('abort')")
+                 [["t_s", "message"]].reset_index(drop=True) for where, meta in (("quiet", quiet), ("runs", loud))]
+        assert stops[0].equals(stops[1]) and "safe stop: axle unloaded" in stops[1]["message"].tolist()
+        assert loud["abort_t_s"] == quiet["abort_t_s"]
+        rows = log_rows(tmp_path / "runs")
+        assert {r["outcome"] for r in rows} == {"failed"} and {r["target"] for r in rows} == {
+            f"http://127.0.0.1:{hook_port}/hook", "mailto:technician@lab.example"}
+        [waiting] = outbox_of(tmp_path / "runs", parse_config({})).messages()
+        assert waiting.fields["run_id"] == loud["id"] and len(waiting.pending) == 2
+
+        hooks.delay_s = 0.0                                     # the servers are back; the service starts again
+        inbox = Inbox()
+        mail = Controller(inbox, hostname="127.0.0.1", port=smtp_port)
+        mail.start()
+        try:
+            again = RunManager(config_for(smtp_port, hook_port), tmp_path / "runs", sim=True)
+            try:
+                until(lambda: inbox.mails and hooks.bodies and not again.outbox.messages(), what="the word sent")
+            finally:
+                again.close()
+        finally:
+            mail.stop()
+        sent = email.message_from_bytes(inbox.mails[0].content, policy=email.policy.default).get_content()
+        assert hooks.bodies[0]["run_id"] == loud["id"] and loud["id"] in sent
+    finally:
+        hooks.close()
+
+
+def log_rows_or_none(data_dir):
+    path = data_dir / ".notify" / "log.csv"
+    return log_rows(data_dir) if path.exists() and len(log_rows(data_dir)) >= 2 else None
+
+
+def test_notify_test_says_what_each_server_answered(servers, tmp_path, cli):
+    inbox, hooks, smtp_port, hook_port = servers
+    rig_toml = tmp_path / "rig.toml"
+    rig_toml.write_text(f"""[notify]
+email = ["technician@lab.example"]
+webhooks = ["http://127.0.0.1:{hook_port}/hook"]
+[notify.smtp]
+host = "127.0.0.1"
+port = {smtp_port}
+security = "none"
+from = "rig-7@lab.example"
+""")
+    ok = cli("notify", "test", "--config", rig_toml)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.count("sent") == 2 and len(inbox.mails) == 1 and hooks.bodies[0]["event"] == "test"
+    hooks.status = 500
+    refused = cli("notify", "test", "--config", rig_toml)
+    assert refused.returncode == 1 and "failed: HTTP 500" in refused.stdout
+
+
+@pytest.mark.parametrize("text, words", [
+    ('[notify]\nemail = ["nobody"]\n[notify.smtp]\nhost = "h"\nfrom = "a@b"\n', "'nobody' is not an e-mail address"),
+    ('[notify]\nemail = ["a@b.c"]\n', "[notify].email needs [notify.smtp] host and from"),
+    ('[notify]\nwebhooks = ["ftp://x"]\n', "must start http:// or https://"),
+    ('[notify.smtp]\nsecurity = "ssl"\n', "[notify.smtp].security = 'ssl': must be one of starttls, tls, none"),
+    ('[notify.smtp]\nuser = "rig"\n', "needs password_file"),
+    ('[notify]\nretry_max_s = 1\n', "[notify].retry_max_s = 1 s: must be [10, 86400] s"),
+])
+def test_bad_notify_settings_are_refused_by_key(text, words):
+    from drivers.config import ConfigError
+
+    with pytest.raises(ConfigError, match=None) as info:
+        parse_config(tomllib.loads(text))
+    assert words in str(info.value)
