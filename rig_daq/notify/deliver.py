@@ -28,10 +28,12 @@ def send(target: str, message: Message, config: NotifyConfig) -> str | None:
 
 def _webhook(url: str, message: Message, config: NotifyConfig) -> str | None:
     body: dict[str, Any] = {"text": message.text, **message.fields}
-    response = httpx.post(url, json=body, timeout=config.smtp.timeout_s)
-    if response.status_code >= 300:
-        return f"HTTP {response.status_code}: {response.text[:200]}"
-    return None
+    # streamed: only the status and the start of what the server says are read, however much it sends
+    with httpx.stream("POST", url, json=body, timeout=config.smtp.timeout_s) as response:
+        if response.status_code < 300:
+            return None
+        said = next(response.iter_bytes(200), b"")[:200].decode("utf-8", "replace")
+        return f"HTTP {response.status_code}: {said}"
 
 
 def _mail(address: str, message: Message, config: NotifyConfig) -> str | None:
