@@ -108,7 +108,7 @@ def test_the_safe_stop_writes_again_when_the_plc_link_drops_and_comes_back(tmp_p
         if test.phase.value == "braking" and test.t - test.phase_started >= 30 and drop.at is None:
             drop.at = test.t
             sim.drop_s7()
-            test.abort("operator")
+            test.abort()
         elif drop.at is not None and not drop.back and test.t >= drop.at + 3:
             drop.back = True
             sim.restore_s7()

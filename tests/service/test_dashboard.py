@@ -67,11 +67,11 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     page.on("dialog", lambda dialog: dialog.accept())               # the abort asks to confirm
     page.click("#abort")
     page.wait_for_selector("#outcome:has-text('aborted')", timeout=60_000)
-    assert "operator" in page.text_content("#outcome")
-    other.wait_for_selector("#outcome:has-text('aborted: operator')", timeout=60_000)
+    assert "manual abort by service-token (admin)" in page.text_content("#outcome")   # what, and who
+    other.wait_for_selector("#outcome:has-text('aborted: manual abort')", timeout=60_000)
 
     summary = open_run_page(page, run_id, "aborted")
-    assert "operator" in summary and "aborted" in summary
+    assert "aborted: manual abort by service-token" in summary and "operator browser test" in summary
     with page.expect_download() as download:
         page.click("#run-files a[data-file='run.json']")
     saved = Path(download.value.path())
