@@ -210,6 +210,7 @@ class NotifyConfig:
 
     email: tuple[str, ...] = texts()
     webhooks: tuple[str, ...] = texts()
+    warn_before_min: float = setting(30.0, 1.0, 600.0, "min")   # the model expects a limit this soon: say so
     retry_max_s: float = setting(3600.0, 10.0, 86400.0, "s")   # the longest wait between two tries of a message
     smtp: SmtpConfig = SmtpConfig()
 

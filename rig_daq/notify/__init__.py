@@ -4,6 +4,9 @@ folder's outbox (rig_daq.notify.outbox) and sent from there by e-mail and to cha
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 from urllib.parse import quote
@@ -13,7 +16,8 @@ from rig_daq.schema import RunMeta
 
 from .outbox import Message, Outbox
 
-__all__ = ["Message", "Outbox", "outbox_of", "tell_ended"]
+log = logging.getLogger(__name__)
+__all__ = ["LimitWarning", "Message", "Outbox", "outbox_of", "tell_ended"]
 
 
 def outbox_of(data_dir: Path, config: RigConfig) -> Outbox:
@@ -31,16 +35,59 @@ def ended_words(meta: RunMeta, rig: str) -> str:
     return f"rig {rig}: test {meta.id} aborted{by} ({what}): {meta.abort_reason or 'no reason recorded'}"
 
 
+def _link(config: RigConfig, run_id: str) -> str | None:
+    public = config.service.public_url.rstrip("/")
+    return f"{public}/#run={quote(run_id)}" if public else None
+
+
+class LimitWarning:
+    """Word when the model expects a limit within `[notify] warn_before_min`, once a run: fed each
+    status of the test (the service's supervisor, or `rig-daq run`'s progress), never the reason of a stop."""
+
+    def __init__(self, data_dir: Path, config: RigConfig) -> None:
+        self.data_dir, self.config = data_dir, config
+        self.warned: set[str] = set()
+
+    def __call__(self, status: dict[str, Any], meta: Callable[[], dict[str, Any]] | None = None) -> Message | None:
+        """``meta``: gives the run's run.json as far as it is written (its rig, wheel and source), read
+        only when the word goes. Never raises: it may run in the test's own thread (`rig-daq run`)."""
+        try:
+            return self._warn(status, meta)
+        except Exception as exc:
+            log.warning("limit warning not queued: %s", exc)
+            return None
+
+    def _warn(self, status: dict[str, Any], run: Callable[[], dict[str, Any]] | None) -> Message | None:
+        p, run_id = status.get("prediction"), status.get("run_id")
+        notify = self.config.notify
+        if not notify.targets or not p or p.get("limit") is None or not run_id or run_id in self.warned \
+                or p["limit_in_s"] > notify.warn_before_min * 60:
+            return None
+        self.warned.add(run_id)
+        meta = run() if run is not None else {}
+        rig = meta.get("rig") or self.config.rig.resolved
+        minutes = p["limit_in_s"] / 60
+        fields: dict[str, Any] = {
+            "event": "limit predicted", "rig": rig, "run_id": run_id, "wheel": meta.get("wheel"),
+            "braking_power_w": p.get("braking_power_w"), "limit": p["limit"], "limit_c": p["limit_c"],
+            "limit_in_s": p["limit_in_s"], "test_t_s": status.get("t_s"),
+            "utc": datetime.now(UTC).isoformat(timespec="seconds"), "link": _link(self.config, run_id),
+            "source": meta.get("source")}
+        text = (f"rig {rig}: test {run_id}: the model expects the {p['limit']} limit ({p['limit_c']:g} °C) in about "
+                f"{minutes:.0f} min (a model estimate, not a safety function: the limit stops the test whatever "
+                "it says)") + (f"\n{fields['link']}" if fields["link"] else "")
+        return outbox_of(self.data_dir, self.config).put("limit predicted", text, fields, notify.targets)
+
+
 def tell_ended(data_dir: Path, config: RigConfig, meta: RunMeta) -> Message | None:
     """The word that a test ended (completed, aborted with its reason, interrupted), into the outbox;
     None without targets. Fields: event, rig, run id, wheel, power, outcome, reason, UTC, the run
     page's link (`[service] public_url`); never a token."""
     rig = meta.rig or config.rig.resolved
-    public = config.service.public_url.rstrip("/")
     fields: dict[str, Any] = {
         "event": "test ended", "rig": rig, "run_id": meta.id, "wheel": meta.wheel,
         "braking_power_w": meta.setpoints.braking_power_w, "outcome": meta.outcome, "reason": meta.abort_reason,
         "aborted_by": meta.aborted_by.label if meta.aborted_by else None, "utc": meta.ended_utc,
-        "link": f"{public}/#run={quote(meta.id)}" if public else None, "source": meta.source}
+        "link": _link(config, meta.id), "source": meta.source}
     text = ended_words(meta, rig) + (f"\n{fields['link']}" if fields["link"] else "")
     return outbox_of(data_dir, config).put("test ended", text, fields, config.notify.targets)

@@ -12,7 +12,7 @@ from typing import Any
 
 from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
-from rig_daq.notify import outbox_of, tell_ended
+from rig_daq.notify import LimitWarning, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
@@ -71,6 +71,7 @@ class RunManager:
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
         self.outbox = outbox_of(self.data_dir, config)
         self.sender = Sender(self.outbox, config.notify).start() if config.notify.targets else None
+        self.warn = LimitWarning(self.data_dir, config)
         self.interrupted = library.mark_interrupted()
         for run in self.interrupted:
             self._tell(run)
@@ -171,6 +172,8 @@ class RunManager:
     def _status(self, status: dict[str, Any]) -> None:
         if self.test is not None:
             self.test.update(status)
+            test = self.test
+            self.warn(status, lambda: test.folder.meta)   # never raises
         self._remember(status)
 
     def close(self) -> None:

@@ -227,3 +227,25 @@ def test_bad_notify_settings_are_refused_by_key(text, words):
     with pytest.raises(ConfigError, match=None) as info:
         parse_config(tomllib.loads(text))
     assert words in str(info.value)
+
+
+def test_the_model_warns_once_before_a_limit_then_the_trip_is_told(servers, tmp_path):
+    """A lowered brake limit the model sees coming within `warn_before_min`: one warning while braking,
+    before the trip, then the trip's own word; both on both targets."""
+    inbox, hooks, smtp_port, hook_port = servers
+    manager = RunManager(config_for(smtp_port, hook_port), tmp_path / "runs", sim=True, speed=None)
+    try:
+        meta = manager.start(TestRequest("dual-steel", 4000, 0.01, 1.0, brake_limit_c=90.0))
+        manager.wait(120)
+        until(lambda: len(hooks.bodies) == 2 and len(inbox.mails) == 2, what="two webhooks and two mails")
+    finally:
+        manager.close()
+    run = json.loads((tmp_path / "runs" / meta["id"] / "run.json").read_text())
+    assert run["outcome"] == "aborted" and run["abort_reason"].startswith("brake temperature")
+    warning, ended = hooks.bodies
+    assert warning["event"] == "limit predicted" and ended["event"] == "test ended"
+    assert warning["run_id"] == ended["run_id"] == meta["id"] and warning["limit"] == "brake"
+    assert warning["limit_c"] == 90.0 and 0 < warning["limit_in_s"] <= 30 * 60
+    assert warning["test_t_s"] < run["abort_t_s"] and "not a safety function" in warning["text"]
+    subjects = [email.message_from_bytes(m.content, policy=email.policy.default)["Subject"] for m in inbox.mails]
+    assert "expects the brake limit" in subjects[0] and "aborted" in subjects[1]
