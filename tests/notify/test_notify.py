@@ -67,8 +67,9 @@ class Hooks(ThreadingHTTPServer):
         self.server_close()
 
 
-def config_for(smtp_port, hook_port, timeout_s=2):
-    return parse_config(tomllib.loads(f"""
+def rig_toml(smtp_port, hook_port, timeout_s=2):
+    """rig.toml's text: the lab's mail server and a chat webhook, both on loopback."""
+    return f"""
 [service]
 public_url = "{PUBLIC}/"
 [notify]
@@ -80,7 +81,11 @@ port = {smtp_port}
 security = "none"
 from = "rig-7@lab.example"
 timeout_s = {timeout_s}
-"""))
+"""
+
+
+def config_for(smtp_port, hook_port, timeout_s=2):
+    return parse_config(tomllib.loads(rig_toml(smtp_port, hook_port, timeout_s)))
 
 
 def until(condition, timeout_s=30.0, what="the condition"):
@@ -195,21 +200,13 @@ def log_rows_or_none(data_dir):
 
 def test_notify_test_says_what_each_server_answered(servers, tmp_path, cli):
     inbox, hooks, smtp_port, hook_port = servers
-    rig_toml = tmp_path / "rig.toml"
-    rig_toml.write_text(f"""[notify]
-email = ["technician@lab.example"]
-webhooks = ["http://127.0.0.1:{hook_port}/hook"]
-[notify.smtp]
-host = "127.0.0.1"
-port = {smtp_port}
-security = "none"
-from = "rig-7@lab.example"
-""")
-    ok = cli("notify", "test", "--config", rig_toml)
+    config = tmp_path / "rig.toml"
+    config.write_text(rig_toml(smtp_port, hook_port))
+    ok = cli("notify", "test", "--config", config)
     assert ok.returncode == 0, ok.stderr
     assert ok.stdout.count("sent") == 2 and len(inbox.mails) == 1 and hooks.bodies[0]["event"] == "test"
     hooks.status = 500
-    refused = cli("notify", "test", "--config", rig_toml)
+    refused = cli("notify", "test", "--config", config)
     assert refused.returncode == 1 and "failed: HTTP 500" in refused.stdout
 
 
