@@ -4,8 +4,10 @@ the reason in words; none raises, and each waits at most the SMTP timeout."""
 
 from __future__ import annotations
 
+import os
 import smtplib
 import ssl
+import stat
 from email.message import EmailMessage
 from pathlib import Path
 from typing import Any
@@ -36,6 +38,14 @@ def _webhook(url: str, message: Message, config: NotifyConfig) -> str | None:
         return f"HTTP {response.status_code}: {said}"
 
 
+def _password(path: Path) -> str:
+    """The SMTP password, from a file only its owner may read (as the users file: POSIX)."""
+    if os.name == "posix" and stat.S_IMODE(path.stat().st_mode) & 0o077:
+        raise PermissionError(f"{path}: others may read the SMTP password (mode "
+                              f"{stat.S_IMODE(path.stat().st_mode):04o}): chmod 600 {path}")
+    return path.read_text(encoding="utf-8").strip()
+
+
 def _mail(address: str, message: Message, config: NotifyConfig) -> str | None:
     smtp = config.smtp
     mail = EmailMessage()
@@ -50,7 +60,6 @@ def _mail(address: str, message: Message, config: NotifyConfig) -> str | None:
         if smtp.security == "starttls":
             server.starttls(context=context)
         if smtp.user:
-            password = Path(smtp.password_file).read_text().strip()
-            server.login(smtp.user, password)
+            server.login(smtp.user, _password(Path(smtp.password_file)))
         refused = server.send_message(mail)
     return f"refused: {refused}" if refused else None

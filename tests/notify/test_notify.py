@@ -246,3 +246,39 @@ def test_the_model_warns_once_before_a_limit_then_the_trip_is_told(servers, tmp_
     assert warning["test_t_s"] < run["abort_t_s"] and "not a safety function" in warning["text"]
     subjects = [email.message_from_bytes(m.content, policy=email.policy.default)["Subject"] for m in inbox.mails]
     assert "expects the brake limit" in subjects[0] and "aborted" in subjects[1]
+
+
+def test_the_smtp_login_takes_its_password_from_a_file_only_the_owner_reads(tmp_path, cli):
+    from aiosmtpd.smtp import AuthResult
+
+    def authenticate(server, session, envelope, mechanism, auth_data):
+        return AuthResult(success=(auth_data.login, auth_data.password) == (b"rig-7", b"s3cret"))
+
+    inbox, port = Inbox(), free_port()
+    mail = Controller(inbox, hostname="127.0.0.1", port=port, authenticator=authenticate, auth_require_tls=False)
+    mail.start()
+    try:
+        secret = tmp_path / "smtp-password"
+        secret.write_text("s3cret\n")
+        secret.chmod(0o600)
+        config = tmp_path / "rig.toml"
+        config.write_text(f"""[notify]
+email = ["technician@lab.example"]
+[notify.smtp]
+host = "127.0.0.1"
+port = {port}
+security = "none"
+user = "rig-7"
+password_file = "{secret}"
+from = "rig-7@lab.example"
+timeout_s = 2
+""")
+        assert cli("notify", "test", "--config", config).returncode == 0 and len(inbox.mails) == 1
+        secret.chmod(0o644)
+        readable = cli("notify", "test", "--config", config)
+        assert readable.returncode == 1 and f"chmod 600 {secret}" in readable.stdout and "s3cret" not in readable.stdout
+        secret.chmod(0o600)
+        secret.write_text("wrong\n")
+        assert cli("notify", "test", "--config", config).returncode == 1 and len(inbox.mails) == 1
+    finally:
+        mail.stop()
