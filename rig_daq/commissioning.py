@@ -221,6 +221,26 @@ def check_can(config: RigConfig, seconds: float = 3.0) -> Finding:
                    f"; cold junction {cold:.1f} °C{extra}", "", values)
 
 
+def check_wheel(config: RigConfig, thermocouples: Finding) -> Finding | None:
+    """Whether a test would start cold (the cold-start check, rig_daq.protocol.cold_start): every
+    thermocouple within [protocol] start_within_c of the cold junction. None without readings."""
+    values, within = thermocouples.values, config.protocol.start_within_c
+    cold = values.get("cold_junction_c")
+    temps = {name: v["temperature_c"] for name, v in values.items()
+             if isinstance(v, dict) and "temperature_c" in v and v.get("status") == "ok"}
+    if not thermocouples.ok or cold is None or not temps:
+        return None
+    above = {name: t - cold for name, t in temps.items()}
+    hottest = max(above, key=above.get)
+    found = {"hottest": hottest, "above_ambient_c": round(above[hottest], 2), "start_within_c": within}
+    words = f"the {hottest} is {above[hottest]:.1f} °C above ambient ({cold:.1f} °C)"
+    if above[hottest] > within:
+        return _fail("wheel temperature", "thermocouples", f"{words}: more than {within:g} °C, a test would be "
+                     "refused now", "let the wheel cool (rig-daq run says how long by the model), or start with "
+                     "--allow-warm-start REASON", **found)
+    return Finding("wheel temperature", True, "thermocouples", f"{words}: cold, within {within:g} °C", "", found)
+
+
 # -- NI-DAQmx ------------------------------------------------------------------------------------
 def check_ni(config: RigConfig) -> Finding:
     cfg = config.ni_thermocouples
@@ -315,6 +335,10 @@ def check_data_folder(config: RigConfig, data_dir: Path) -> Finding:
 def commission(config: RigConfig, data_dir: Path, seconds: float = 3.0, annotated: Path | None = None) -> list[Finding]:
     """Every configured device, in the order a technician walks the rig."""
     findings = [check_plc(config, seconds), check_loadcell(config)]
-    findings.append(check_ni(config) if config.protocol.thermocouple_source == "ni" else check_can(config, seconds))
+    thermocouples = check_ni(config) if config.protocol.thermocouple_source == "ni" else check_can(config, seconds)
+    findings.append(thermocouples)
+    wheel = check_wheel(config, thermocouples)
+    if wheel is not None:
+        findings.append(wheel)
     findings += [check_camera(config, annotated), check_data_folder(config, data_dir)]
     return findings

@@ -68,7 +68,8 @@ def test_all_devices_pass_against_the_standalone_simulator(simulator, tmp_path):
                           "1.5", "--annotated", str(png)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
     devices = json.loads(out.stdout)["devices"]
-    assert [d["name"] for d in devices] == ["PLC", "load cell", "CAN thermocouples", "camera", "data folder"]
+    assert [d["name"] for d in devices] == ["PLC", "load cell", "CAN thermocouples", "wheel temperature", "camera",
+                                            "data folder"]
     assert all(d["ok"] and d["address"] and d["detail"] for d in devices), devices
     by = {d["name"]: d for d in devices}
     assert by["PLC"]["values"]["blocks"] == {f"DB{b.number}": b.size for b in BLOCKS}
@@ -76,12 +77,14 @@ def test_all_devices_pass_against_the_standalone_simulator(simulator, tmp_path):
     can = by["CAN thermocouples"]["values"]
     assert set(can["frames_per_s"]) == {"0x002", "0x003"} and min(can["frames_per_s"].values()) > 3
     assert can["shoe"]["connector"] == "TR" and 15 < can["shoe"]["temperature_c"] < 35
+    wheel = by["wheel temperature"]["values"]                                    # a simulator started cold
+    assert wheel["above_ambient_c"] <= wheel["start_within_c"] and wheel["hottest"] in ("beam", "shoe", "bolt")
     assert png.stat().st_size > 1000 and by["camera"]["values"]["annotated"] == str(png)
     elsewhere = tmp_path / "elsewhere"                      # the technician's shell is somewhere else
     elsewhere.mkdir()
     human = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1"],
                            capture_output=True, text=True, timeout=120, cwd=elsewhere)
-    assert human.returncode == 0 and human.stdout.count("✓") == 5 and "✗" not in human.stdout
+    assert human.returncode == 0 and human.stdout.count("✓") == 6 and "✗" not in human.stdout
     beside = toml.parent / "camera-check.png"                # drawn beside rig.toml, and the line says so
     assert beside.stat().st_size > 1000 and str(beside) in human.stdout and not any(elsewhere.iterdir())
 

@@ -76,7 +76,7 @@ def test_the_rig_toml_it_writes_passes_rig_daqs_check(tmp_path):
         check = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1",
                                 "--data-dir", str(tmp_path / "runs")], capture_output=True, text=True, timeout=120)
         assert check.returncode == 0, check.stdout + check.stderr
-        assert check.stdout.count("✓") == 5
+        assert check.stdout.count("✓") == 6   # the five devices and the wheel cold enough to start
     finally:
         proc.terminate()
         proc.communicate(timeout=20)

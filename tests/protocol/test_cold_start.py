@@ -120,6 +120,11 @@ def test_the_standalone_simulator_keeps_its_heat_and_the_next_test_is_refused(tm
         assert found and found.group(1) == "shoe" and float(found.group(3)) > WITHIN_C, meta["abort_reason"]
         plc = pd.read_csv(tmp_path / "second" / meta["id"] / "plc.csv")
         assert not plc["drive_running"].any() and not plc["load_active"].any()
+        checked = rig_daq("check", "--config", tmp_path / "rig.toml", "--json", "--seconds", "1",
+                          "--data-dir", tmp_path / "first")   # what a technician runs before leaving: the same word
+        assert checked.returncode == 1, checked.stdout + checked.stderr
+        wheel = {d["name"]: d for d in json.loads(checked.stdout)["devices"]}["wheel temperature"]
+        assert not wheel["ok"] and wheel["values"]["hottest"] == "shoe" and "--allow-warm-start" in wheel["next_step"]
     finally:
         sim.terminate()
         sim.communicate(timeout=20)
