@@ -67,21 +67,23 @@ class Hooks(ThreadingHTTPServer):
         self.server_close()
 
 
-def rig_toml(smtp_port, hook_port, timeout_s=2):
-    """rig.toml's text: the lab's mail server and a chat webhook, both on loopback."""
+def rig_toml(smtp_port, hook_port, timeout_s=2, smtp_login=""):
+    """rig.toml's text: the lab's mail server and (``hook_port`` not None) a chat webhook, both on
+    loopback; ``smtp_login``: the server's user and password_file lines."""
+    hooks = f'["http://127.0.0.1:{hook_port}/hook"]' if hook_port is not None else "[]"
     return f"""
 [service]
 public_url = "{PUBLIC}/"
 [notify]
 email = ["technician@lab.example"]
-webhooks = ["http://127.0.0.1:{hook_port}/hook"]
+webhooks = {hooks}
 [notify.smtp]
 host = "127.0.0.1"
 port = {smtp_port}
 security = "none"
 from = "rig-7@lab.example"
 timeout_s = {timeout_s}
-"""
+{smtp_login}"""
 
 
 def config_for(smtp_port, hook_port, timeout_s=2):
@@ -262,17 +264,7 @@ def test_the_smtp_login_takes_its_password_from_a_file_only_the_owner_reads(tmp_
         secret.write_text("s3cret\n")
         secret.chmod(0o600)
         config = tmp_path / "rig.toml"
-        config.write_text(f"""[notify]
-email = ["technician@lab.example"]
-[notify.smtp]
-host = "127.0.0.1"
-port = {port}
-security = "none"
-user = "rig-7"
-password_file = "{secret}"
-from = "rig-7@lab.example"
-timeout_s = 2
-""")
+        config.write_text(rig_toml(port, None, smtp_login=f'user = "rig-7"\npassword_file = "{secret}"\n'))
         assert cli("notify", "test", "--config", config).returncode == 0 and len(inbox.mails) == 1
         secret.chmod(0o644)
         readable = cli("notify", "test", "--config", config)
