@@ -25,6 +25,7 @@ from drivers.s7 import PlcClient, PlcMapError, PlcUnavailable
 from drivers.s7.dbmap import BLOCKS, COMMANDS
 from drivers.thermocouples.canmod import MODULE_STATUS, module_layout, open_bus
 from rig_daq.config import RigConfig
+from rig_daq.protocol.cold_start import hottest_above
 from rig_daq.schema import FILES
 
 PUT_GET = ('in TIA Portal: the CPU > Properties > Protection & Security > Connection mechanisms > tick "Permit '
@@ -230,11 +231,10 @@ def check_wheel(config: RigConfig, thermocouples: Finding) -> Finding | None:
              if isinstance(v, dict) and "temperature_c" in v and v.get("status") == "ok"}
     if not thermocouples.ok or cold is None or not temps:
         return None
-    above = {name: t - cold for name, t in temps.items()}
-    hottest = max(above, key=above.get)
-    found = {"hottest": hottest, "above_ambient_c": round(above[hottest], 2), "start_within_c": within}
-    words = f"the {hottest} is {above[hottest]:.1f} °C above ambient ({cold:.1f} °C)"
-    if above[hottest] > within:
+    hottest, above = hottest_above(temps, cold)
+    found = {"hottest": hottest, "above_ambient_c": round(above, 2), "start_within_c": within}
+    words = f"the {hottest} is {above:.1f} °C above ambient ({cold:.1f} °C)"
+    if above > within:
         return _fail("wheel temperature", "thermocouples", f"{words}: more than {within:g} °C, a test would be "
                      "refused now", "let the wheel cool (rig-daq run says how long by the model), or start with "
                      "--allow-warm-start REASON", **found)

@@ -39,6 +39,12 @@ def check_token(token: str | None, where: str) -> None:
                           f"{MIN_TOKEN_CHARS} (rig-daq users add makes named ones)")
 
 
+def check_http_url(url: str, where: str) -> None:
+    """ConfigError naming ``where`` unless ``url`` is http:// or https:// and a host."""
+    if not re.match(r"^https?://[^\s/]+", url):
+        raise ConfigError(f"{where}: {url!r} must start http:// or https:// and a host")
+
+
 @dataclass(frozen=True)
 class ProtocolConfig:
     """The alpine-braking protocol (spec §2), its abort limits, tolerances and the safe stop's thresholds."""
@@ -112,8 +118,8 @@ class ServiceConfig:
 
     def check(self, where: str) -> None:
         check_token(self.token, f"[{where}].token")
-        if self.public_url and not re.match(r"^https?://[^\s/]+", self.public_url):
-            raise ConfigError(f"[{where}].public_url = {self.public_url!r}: must start http:// or https:// and a host")
+        if self.public_url:
+            check_http_url(self.public_url, f"[{where}].public_url")
         for entry in self.proxies:
             try:
                 ipaddress.ip_network(entry, strict=False)
@@ -219,8 +225,7 @@ class NotifyConfig:
             if not re.match(r"^[^@\s]+@[^@\s]+$", address):
                 raise ConfigError(f"[{where}].email: {address!r} is not an e-mail address")
         for url in self.webhooks:
-            if not re.match(r"^https?://[^\s/]+", url):
-                raise ConfigError(f"[{where}].webhooks: {url!r} must start http:// or https:// and a host")
+            check_http_url(url, f"[{where}].webhooks")
         if self.email and not (self.smtp.host and self.smtp.from_):
             raise ConfigError(f"[{where}].email needs [{where}.smtp] host and from")
 

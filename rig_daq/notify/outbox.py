@@ -68,9 +68,11 @@ class Outbox:
         out = []
         for path in sorted(self.folder.glob("*.json")) if self.folder.is_dir() else ():
             try:
-                out.append(Message(**json.loads(path.read_text())))
+                message = Message(**json.loads(path.read_text()))
             except (OSError, ValueError, TypeError):
                 continue
+            if isinstance(message.targets, dict) and isinstance(message.fields, dict):
+                out.append(message)
         return out
 
     def tried(self, message: Message, results: dict[str, str | None]) -> None:
@@ -92,7 +94,9 @@ class Outbox:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with self.lock:
             new = not self.log_path.exists()
-            with self.log_path.open("a", newline="", encoding="utf-8") as f:
+            # appended, never through a link: a writer does not change a file it did not write
+            fd = os.open(self.log_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+            with os.fdopen(fd, "a", newline="", encoding="utf-8") as f:
                 writer = csv.writer(f)
                 if new:
                     writer.writerow(LOG_COLUMNS)

@@ -4,6 +4,7 @@ every target took it. It never runs in a test's thread: the test only writes to 
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -13,6 +14,7 @@ from rig_daq.config import NotifyConfig
 from .deliver import send
 from .outbox import Message, Outbox
 
+log = logging.getLogger(__name__)
 Send = Callable[[str, Message, NotifyConfig], "str | None"]
 
 
@@ -46,7 +48,10 @@ class Sender:
         now: float | None = float("inf")   # at start (after a restart, say) every message is tried at once
         while not self._stop.is_set():
             self.outbox.arrived.clear()
-            deliver_due(self.outbox, self.config, now)
+            try:
+                deliver_due(self.outbox, self.config, now)
+            except Exception as exc:   # a full disk under the outbox: the thread lives, the next pass tries again
+                log.warning("notifications: %s", exc)
             now = None
             self.outbox.arrived.wait(self.poll_s)
 

@@ -22,16 +22,15 @@ ALARMS = ("safe_state", "alarm_watchdog", "alarm_overload", "alarm_drive_fault")
 
 
 class Checked(NamedTuple):
-    ambient_c: float | None     # the cold junction: the rig's ambient
     reserve_mb: float           # held back for a safe stop's records (the disk monitor's floor)
     warm_start: dict | None     # a warm start the request allowed (run.json's warm_start), else None
 
 
 def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: float, safe_stop_s: float,
                     wheel: str, allow_warm_start: str | None = None) -> Checked:
-    """PLC idle and free of alarms, thermocouples plausible, load cell answering, camera exporting,
-    the wheel cold (rig_daq.protocol.cold_start), room on the data disk for the ``planned_s`` of the
-    test; holds the disk reserve."""
+    """PLC idle and free of alarms, thermocouples plausible (the ambient, their cold junction, into
+    run.json), load cell answering, camera exporting, the wheel cold (rig_daq.protocol.cold_start),
+    room on the data disk for the ``planned_s`` of the test; holds the disk reserve."""
     plc, folder = io.plc, loop.folder
     m = plc.read_measurements()
     if any(m[a] for a in ALARMS):
@@ -73,7 +72,7 @@ def start_up_checks(loop: Acquisition, io: RigIO, p: ProtocolConfig, planned_s: 
     reserve_mb = _check_disk(loop, camera.latest["file"], interval, planned_s, safe_stop_s)
     folder.event(loop.t, "info", f"checks passed: PLC, thermocouples, load cell {sample.force_n:.0f} N, "
                                  f"camera, ambient {ambient} °C, {'a warm' if warm else 'a cold'} wheel")
-    return Checked(ambient, reserve_mb, warm)
+    return Checked(reserve_mb, warm)
 
 
 def _check_disk(loop: Acquisition, image_file: str, interval_s: float, planned_s: float, safe_stop_s: float) -> float:

@@ -44,6 +44,12 @@ def cooling_time_s(wheel: str, readings_c: Mapping[str, float], camera_c: Mappin
     return None
 
 
+def hottest_above(temperatures_c: Mapping[str, float], ambient_c: float) -> tuple[str, float]:
+    """The channel furthest above ambient, and by how much (°C)."""
+    hottest = max(temperatures_c, key=lambda n: temperatures_c[n] - ambient_c)
+    return hottest, temperatures_c[hottest] - ambient_c
+
+
 def cold_start(wheel: str, readings: Mapping[str, TcSample], camera_c: Mapping[str, float] | None,
                ambient_c: float | None, within_c: float, allow_warm_start: str | None) -> dict[str, Any] | None:
     """None when the wheel starts cold; run.json's ``warm_start`` when it is warm and the request
@@ -51,8 +57,7 @@ def cold_start(wheel: str, readings: Mapping[str, TcSample], camera_c: Mapping[s
     if ambient_c is None or not math.isfinite(ambient_c):
         return None   # no cold junction, nothing to compare with: the thermocouple check has said so
     temps = {n: readings[n].temperature_c for n in THERMOCOUPLES}
-    hottest = max(temps, key=lambda n: temps[n] - ambient_c)
-    above = temps[hottest] - ambient_c
+    hottest, above = hottest_above(temps, ambient_c)
     if above <= within_c:
         return None
     found = f"the {hottest} is at {temps[hottest]:.1f} °C, {above:.1f} °C above ambient ({ambient_c:.1f} °C)"

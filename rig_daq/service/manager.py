@@ -158,7 +158,7 @@ class RunManager:
                     start.error = exc
             start.ready.set()
 
-    def _tell(self, run: Any) -> None:
+    def _tell(self, run: RunMeta | str | None) -> None:
         """The word that a run ended, into the outbox (``run``: its RunMeta, or its id); never raises."""
         try:
             if isinstance(run, str):

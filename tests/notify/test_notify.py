@@ -125,35 +125,10 @@ def servers():
     hooks.close()
 
 
-def test_a_test_that_aborts_sends_one_mail_and_one_webhook_with_its_reason(servers, tmp_path):
-    inbox, hooks, smtp_port, hook_port = servers
-    meta, manager = run_one(config_for(smtp_port, hook_port), tmp_path / "runs")
-    try:
-        until(lambda: inbox.mails and hooks.bodies, what="a mail and a webhook")
-        until(lambda: not manager.outbox.messages(), what="an empty outbox")
-    finally:
-        manager.close()
-    assert meta["outcome"] == "aborted" and "PLC safe state" in meta["abort_reason"]
-    [mail], [hook] = inbox.mails, hooks.bodies
-    assert mail.rcpt_tos == ["technician@lab.example"] and mail.mail_from == "rig-7@lab.example"
-    parsed = email.message_from_bytes(mail.content, policy=email.policy.default)
-    body = parsed.get_content()
-    assert parsed["Subject"].startswith("rig ") and "aborted" in parsed["Subject"]
-    assert f"test {meta['id']} aborted" in body and meta["abort_reason"] in body
-    assert hook["event"] == "test ended" and hook["run_id"] == meta["id"] and hook["outcome"] == "aborted"
-    assert hook["reason"] == meta["abort_reason"] and hook["wheel"] == "dual-steel" and hook["braking_power_w"] == 2500
-    assert hook["link"] == f"{PUBLIC}/#run={meta['id']}" and hook["link"] in hook["text"]
-    assert hook["utc"] == meta["ended_utc"] and "token" not in json.dumps(hook).lower()
-    rows = log_rows(tmp_path / "runs")
-    assert sorted((r["target"], r["outcome"]) for r in rows) == [
-        (f"http://127.0.0.1:{hook_port}/hook", "sent"), ("mailto:technician@lab.example", "sent")]
-    assert {r["run_id"] for r in rows} == {meta["id"]}
-
-
-def test_slow_and_dead_servers_delay_nothing_and_get_the_word_after_a_restart(tmp_path):
+def test_slow_and_dead_servers_delay_nothing_and_get_the_word_after_a_restart(tmp_path, cli):
     """The same test with no one to tell, and with a webhook 10 s per reply and no mail server: the
-    same samples at the same stamps and the same safe stop; the word waits in the outbox, and a
-    restarted service sends it once both servers answer."""
+    same samples at the same stamps and the same safe stop; the word waits in the outbox (`rig-daq
+    notify send` says so while the servers are down), and a restarted service sends it once both answer."""
     smtp_port, hook_port = free_port(), free_port()
     quiet, manager = run_one(parse_config({}), tmp_path / "quiet")
     manager.close()
@@ -176,6 +151,11 @@ def test_slow_and_dead_servers_delay_nothing_and_get_the_word_after_a_restart(tm
             f"http://127.0.0.1:{hook_port}/hook", "mailto:technician@lab.example"}
         [waiting] = outbox_of(tmp_path / "runs", parse_config({})).messages()
         assert waiting.fields["run_id"] == loud["id"] and len(waiting.pending) == 2
+        config = tmp_path / "rig.toml"
+        config.write_text(rig_toml(smtp_port, hook_port))
+        still = cli("notify", "send", "--config", config, "--data-dir", tmp_path / "runs")   # the servers still down
+        assert still.returncode == 1 and "1 message(s) tried; 1 still to send" in still.stdout
+        assert waiting.id in still.stderr and len(log_rows(tmp_path / "runs")) == 4
 
         hooks.delay_s = 0.0                                     # the servers are back; the service starts again
         inbox = Inbox()
@@ -228,26 +208,51 @@ def test_bad_notify_settings_are_refused_by_key(text, words):
     assert words in str(info.value)
 
 
-def test_the_model_warns_once_before_a_limit_then_the_trip_is_told(servers, tmp_path):
+def test_a_test_stopped_by_a_limit_sends_the_models_warning_then_its_end_with_the_reason(servers, tmp_path):
     """A lowered brake limit the model sees coming within `warn_before_min`: one warning while braking,
-    before the trip, then the trip's own word; both on both targets."""
+    before the trip; then one mail and one webhook of the test's end, with its reason and link."""
     inbox, hooks, smtp_port, hook_port = servers
     manager = RunManager(config_for(smtp_port, hook_port), tmp_path / "runs", sim=True, speed=None)
     try:
         meta = manager.start(TestRequest("dual-steel", 4000, 0.01, 1.0, brake_limit_c=90.0))
         manager.wait(120)
-        until(lambda: len(hooks.bodies) == 2 and len(inbox.mails) == 2, what="two webhooks and two mails")
+        until(lambda: len(hooks.bodies) == 2 and len(inbox.mails) == 2 and not manager.outbox.messages(),
+              what="two webhooks, two mails and an empty outbox")
     finally:
         manager.close()
     run = json.loads((tmp_path / "runs" / meta["id"] / "run.json").read_text())
     assert run["outcome"] == "aborted" and run["abort_reason"].startswith("brake temperature")
     warning, ended = hooks.bodies
-    assert warning["event"] == "limit predicted" and ended["event"] == "test ended"
-    assert warning["run_id"] == ended["run_id"] == meta["id"] and warning["limit"] == "brake"
+    assert warning["event"] == "limit predicted" and warning["run_id"] == meta["id"] and warning["limit"] == "brake"
     assert warning["limit_c"] == 90.0 and 0 < warning["limit_in_s"] <= 30 * 60
     assert warning["test_t_s"] < run["abort_t_s"] and "not a safety function" in warning["text"]
-    subjects = [email.message_from_bytes(m.content, policy=email.policy.default)["Subject"] for m in inbox.mails]
-    assert "expects the brake limit" in subjects[0] and "aborted" in subjects[1]
+    assert ended["event"] == "test ended" and ended["run_id"] == meta["id"] and ended["outcome"] == "aborted"
+    assert ended["reason"] == run["abort_reason"] and ended["wheel"] == "dual-steel"
+    assert ended["braking_power_w"] == 4000 and ended["utc"] == run["ended_utc"]
+    assert ended["link"] == f"{PUBLIC}/#run={meta['id']}" and ended["link"] in ended["text"]
+    assert "token" not in json.dumps(hooks.bodies).lower()
+    mails = [email.message_from_bytes(m.content, policy=email.policy.default) for m in inbox.mails]
+    assert all(m.rcpt_tos == ["technician@lab.example"] and m.mail_from == "rig-7@lab.example" for m in inbox.mails)
+    assert "expects the brake limit" in mails[0]["Subject"] and "aborted" in mails[1]["Subject"]
+    body = mails[1].get_content()
+    assert f"test {meta['id']} aborted" in body and run["abort_reason"] in body
+    rows = log_rows(tmp_path / "runs")
+    assert sorted((r["event"], r["target"], r["outcome"]) for r in rows) == sorted(
+        (event, target, "sent") for event in ("limit predicted", "test ended")
+        for target in (f"http://127.0.0.1:{hook_port}/hook", "mailto:technician@lab.example"))
+    assert {r["run_id"] for r in rows} == {meta["id"]}
+
+
+def test_the_log_is_never_written_through_a_link(tmp_path):
+    """The outbox's log.csv, a link to a lab's file: the try fails, the lab's file is as it was."""
+    outbox = outbox_of(tmp_path, parse_config({}))
+    message = outbox.put("test ended", "words", {"run_id": "r1"}, ("mailto:technician@lab.example",))
+    lab_file = tmp_path / "lab-notes.csv"
+    lab_file.write_text("the lab's own\n")
+    outbox.log_path.symlink_to(lab_file)
+    with pytest.raises(OSError):
+        outbox.tried(message, {"mailto:technician@lab.example": None})
+    assert lab_file.read_text() == "the lab's own\n" and outbox.log_path.is_symlink()
 
 
 def test_the_smtp_login_takes_its_password_from_a_file_only_the_owner_reads(tmp_path, cli):
