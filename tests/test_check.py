@@ -94,7 +94,7 @@ def test_a_missing_device_fails_the_check_with_exit_1(simulator, tmp_path):
     toml = rig_toml(tmp_path / "rig.toml", free_port(), ports["modbus"], ports["can"], camera)
     out = subprocess.run([sys.executable, "-m", "rig_daq", "check", "--config", str(toml), "--seconds", "1",
                           "--annotated", str(tmp_path / "g.png")], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 1 and out.stdout.count("✗") == 1 and "✗ PLC" in out.stdout
+    assert out.returncode == 1 and out.stdout.count("✗") == 1 and "✗ PLC" in out.stdout, out.stdout   # all of it
     assert "check the Ethernet cable" in out.stdout
 
 
