@@ -275,6 +275,9 @@ class RunMeta:
     warm_start: dict | None = _key("a start on a wheel not yet cold (`allow_warm_start`): reason, channel (the hottest "
                                    "thermocouple), temperature_c, above_ambient_c, start_within_c; the fit leaves "
                                    "such runs out unless asked", optional=True)
+    plan: dict | None = _key("the test plan and cell the run was started for (`rig-daq run --plan`): name, wheel, "
+                             "power_w, repeat, cell (its place, from 1) and cells (how many the plan has)",
+                             optional=True)
     prediction_at_brake_on: dict | None = _key("the model's estimate at brake-on (not a safety function)",
                                                optional=True)
     ambient_from: str | None = _key("how the ambient was found (imported runs)", optional=True)

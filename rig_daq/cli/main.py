@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 from rig_daq import __version__
 
-from . import analyze, camera, check, export, legacy, model, notify, plc, run, schema, serve, store, users
+from . import analyze, camera, check, export, legacy, model, notify, plan, plc, run, schema, serve, store, users
 
 # Exit codes shared by every sub-command.
 EXIT_OK = 0
@@ -42,6 +42,7 @@ def build_parser() -> Parser:
     export.register(commands)
     users.register(commands)
     notify.register(commands)
+    plan.register(commands)
     return parser
 
 

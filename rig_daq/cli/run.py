@@ -10,11 +10,15 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rig_daq.config import ProtocolConfig, RigConfig, load_config, with_rig, with_store
 from rig_daq.thermal import all_wheels
 
 from .output import emit_json, quantity, table
+
+if TYPE_CHECKING:
+    from rig_daq.plan import NextTest
 
 # The test's modules (the protocol, the drivers, pandas) load when a test runs, not for every command.
 
@@ -44,8 +48,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--sim", action="store_true", help="against the built-in simulator, on simulated time")
     where.add_argument("--config", type=Path, metavar="rig.toml", help="the lab rig described in this file")
-    p.add_argument("--wheel", required=True, choices=all_wheels(), metavar="WHEEL", help=", ".join(all_wheels()))
-    p.add_argument("--power", required=True, type=float, metavar="WATTS", help="braking power (W)")
+    p.add_argument("--wheel", choices=all_wheels(), metavar="WHEEL",
+                   help=f"{', '.join(all_wheels())}; with --plan, the wheel on the rig (it must be the cell's)")
+    p.add_argument("--power", type=float, metavar="WATTS", help="braking power (W)")
+    p.add_argument("--plan", metavar="NAME", help="run the next cell of this test plan (rig-daq plan): its wheel, "
+                                                  "power and durations; confirm the wheel when it changes")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="data folder; the run gets a folder in it")
     p.add_argument("--free-roll-h", type=float, metavar="H", help="free-roll time (default 4 h)")
     p.add_argument("--braking-h", type=float, metavar="H", help="braking time (default 4 h)")
@@ -143,9 +150,7 @@ def _run(args: argparse.Namespace) -> int:
     from rig_daq.notify.sender import Sender, drain
     from rig_daq.protocol import AlpineTest, RequestError, TestRequest
     from rig_daq.rig import checked, make_rig
-    from rig_daq.runfolder import active_run, recover_interrupted
     from rig_daq.schema import Person, RunMeta
-    from rig_daq.store import note_in_events, settle
 
     from .progress import TestProgress
 
@@ -155,8 +160,23 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(f"--speed {args.speed:g}: must be > 0 (times real time) and at most 1e6")
     if args.fault and not args.sim:
         raise ValueError("--fault drills the simulator: use it with --sim")
+    if args.plan is None and (args.wheel is None or args.power is None):
+        raise ValueError("give --wheel and --power, or --plan NAME for a test plan's next cell")
     config = with_store(with_rig(RigConfig() if args.sim else load_config(args.config), args.rig), args.store)
     store = config.store.path   # a bad value above: exit 2 before anything connects
+    upcoming = None
+    if args.plan is not None:
+        from rig_daq.plan import load_plan, next_test, runs_of
+
+        plan = load_plan(args.out, args.plan)   # no such plan: nothing written
+        if (code := _settle_earlier(args, config)) is not None:
+            return code
+        upcoming = next_test(plan, runs_of(args.out), power_w=args.power, free_roll_h=args.free_roll_h,
+                             braking_h=args.braking_h)
+        _confirm_wheel(upcoming, args.wheel)
+        cell = upcoming.cell
+        args.wheel, args.power, args.free_roll_h, args.braking_h = (cell.wheel, cell.power_w, plan.free_roll_h,
+                                                                    plan.braking_h)
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
                           args.brake_limit, args.tyre_limit, args.override_limits, args.allow_warm_start)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient,
@@ -168,15 +188,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ValueError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     outbox = outbox_of(args.out, config)
-    for run in recover_interrupted(args.out):
-        print(f"note: run {run.id} was interrupted; marked so in its run.json", file=sys.stderr)
-        settle(args.out / run.id, store, note_in_events(args.out / run.id))
-        tell_ended(args.out, config, run)
-    busy = active_run(args.out)
-    if busy is not None:
-        print(f"{args.prog}: error: run {busy[0].id} is in progress (pid {busy[1]}); one test at a time",
-              file=sys.stderr)
-        return EXIT_ERROR
+    if (code := _settle_earlier(args, config)) is not None:
+        return code
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
     # what earlier commands could not send goes during the test, from a thread of its own
     sender = Sender(outbox, config.notify).start() if config.notify.targets else None
@@ -186,7 +199,9 @@ def _run(args: argparse.Namespace) -> int:
             login = Person(_login())
             test = AlpineTest(session.io, request, args.out,
                               progress=lambda status: (progress(status), warn(status, lambda: test.folder.meta)),
-                              meta={**session.meta, "started_by": login}, hooks=session.hooks, store=store)
+                              meta={**session.meta, "started_by": login,
+                                    **({"plan": upcoming.run_json()} if upcoming else {})},
+                              hooks=session.hooks, store=store)
             test.tell = progress.event
             with signals_abort(lambda reason, person: test.abort(reason, by=login if person else None)):
                 result = test.run()
@@ -199,12 +214,66 @@ def _run(args: argparse.Namespace) -> int:
     if sender is not None:
         sender.stop()
         tell_ended(args.out, config, RunMeta.from_json(result))
-        _notified(drain(outbox, config.notify, within_s=2 * config.notify.smtp.timeout_s), args.out)
     if args.json:
         emit_json(result)
     else:
         _summary(folder)
+    if upcoming is not None:
+        _plan_after(args.out, upcoming.plan.name, config)
+    if sender is not None:
+        _notified(drain(outbox, config.notify, within_s=2 * config.notify.smtp.timeout_s), args.out)
     return EXIT_COMPLETED if result["outcome"] == "completed" else EXIT_ABORTED
+
+
+def _settle_earlier(args: argparse.Namespace, config: RigConfig) -> int | None:
+    """Earlier runs left "running" by a process that is gone: marked interrupted, settled and told;
+    EXIT_ERROR when a test is in progress in this data folder."""
+    from rig_daq.notify import tell_ended
+    from rig_daq.runfolder import active_run, recover_interrupted
+    from rig_daq.store import note_in_events, settle
+
+    for run in recover_interrupted(args.out):
+        print(f"note: run {run.id} was interrupted; marked so in its run.json", file=sys.stderr)
+        settle(args.out / run.id, config.store.path, note_in_events(args.out / run.id))
+        tell_ended(args.out, config, run)
+    busy = active_run(args.out)
+    if busy is not None:
+        print(f"{args.prog}: error: run {busy[0].id} is in progress (pid {busy[1]}); one test at a time",
+              file=sys.stderr)
+        return EXIT_ERROR
+    return None
+
+
+def _confirm_wheel(upcoming: NextTest, wheel: str | None) -> None:
+    """The wheel is a person's word: --wheel, or asked at a terminal when it changes from the last test's."""
+    from rig_daq.plan import PlanError, confirm_wheel
+
+    try:
+        confirm_wheel(upcoming, wheel)
+    except PlanError:
+        if wheel is not None or not sys.stdin.isatty():
+            raise
+        cell = upcoming.cell
+        before = f"the last test ran {upcoming.wheel_before}" if upcoming.wheel_before else "no test ran here before"
+        answer = input(f"plan {upcoming.plan.name}: the next cell is {cell.label}; {before}.\n"
+                       f"Is the {cell.wheel} wheel mounted on the rig? [y/N] ")
+        if answer.strip().lower() not in ("y", "yes"):
+            raise ValueError(f"the {cell.wheel} wheel was not confirmed; nothing was started") from None
+
+
+def _plan_after(data_dir: Path, name: str, config: RigConfig) -> None:
+    """After a plan's test: the plan's state in a line, the plan file to the store, and its fit when
+    this was the last cell (the plan's report, announced)."""
+    from rig_daq.plan import DONE, load_plan, publish_plan, runs_of, states
+    from rig_daq.plan.finish import finish_if_done
+
+    cells = states(load_plan(data_dir, name), runs_of(data_dir))
+    print(f"plan {name}: {sum(c.status == DONE for c in cells)} of {len(cells)} cells done "
+          f"(rig-daq plan show {name} --data-dir {data_dir})", file=sys.stderr)
+    problem = publish_plan(data_dir, name, config.store.path)
+    if problem:
+        print(f"warning: {problem}", file=sys.stderr)
+    finish_if_done(data_dir, name, config, say=lambda text: print(text, file=sys.stderr))
 
 
 def _notified(left: list, data_dir: Path) -> None:

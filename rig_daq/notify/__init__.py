@@ -8,16 +8,19 @@ import logging
 from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
 from rig_daq.config import RigConfig
 from rig_daq.schema import RunMeta
 
+if TYPE_CHECKING:
+    from rig_daq.plan import Plan
+
 from .outbox import Message, Outbox
 
 log = logging.getLogger(__name__)
-__all__ = ["LimitWarning", "Message", "Outbox", "outbox_of", "tell_ended"]
+__all__ = ["LimitWarning", "Message", "Outbox", "outbox_of", "tell_ended", "tell_plan_done"]
 
 
 def outbox_of(data_dir: Path, config: RigConfig) -> Outbox:
@@ -91,3 +94,16 @@ def tell_ended(data_dir: Path, config: RigConfig, meta: RunMeta) -> Message | No
         "link": _link(config, meta.id), "source": meta.source}
     text = ended_words(meta, rig) + (f"\n{fields['link']}" if fields["link"] else "")
     return outbox_of(data_dir, config).put("test ended", text, fields, config.notify.targets)
+
+
+def tell_plan_done(data_dir: Path, config: RigConfig, plan: Plan, text: str) -> Message | None:
+    """The word that a plan's last cell is done, with its fit's outcome (``text``: in words)."""
+    done = plan.done or {}
+    public = config.service.public_url.rstrip("/")
+    fields: dict[str, Any] = {
+        "event": "plan done", "rig": plan.rig or config.rig.resolved, "plan": plan.name,
+        "runs": done.get("runs", []), "outcome": done.get("outcome"), "rmse_pct": done.get("rmse_pct"),
+        "reason": done.get("reason"), "utc": done.get("utc"),
+        "link": f"{public}/#plan={quote(plan.name)}" if public else None}
+    text = text + (f"\n{fields['link']}" if fields["link"] else "")
+    return outbox_of(data_dir, config).put("plan done", text, fields, config.notify.targets)

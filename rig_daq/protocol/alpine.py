@@ -80,6 +80,10 @@ class AlpineTest:
         self.folder.on_event = self._tell_event
         if self.folder.record.started_by is not None:
             self.folder.event(0.0, "operator", f"started by {self.folder.record.started_by.label}")
+        if self.folder.record.plan:
+            plan = self.folder.record.plan
+            self.folder.event(0.0, "info", f"plan {plan['name']}: cell {plan['cell']} of {plan['cells']} "
+                                           f"({plan['wheel']} at {plan['power_w']:g} W, repeat {plan['repeat']})")
         if self.limits.raised:
             self.folder.event(0.0, "info", f"limits raised above the protocol's: brake {self.limits.brake_c:g} °C, "
                                            f"tyre {self.limits.tyre_c:g} °C; reason: {self.limits.override}")

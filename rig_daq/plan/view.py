@@ -1,0 +1,34 @@
+"""A plan as `rig-daq plan show --json` and the service's plan page read it: each cell's state, run
+and key figures, the next cell (and whether its wheel is a change), and the fit once done."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .cells import DONE, last_wheel, next_cell, runs_of, states
+from .file import Plan
+
+
+def plan_view(data_dir: Path, plan: Plan, figures: bool = True) -> dict[str, Any]:
+    """``{"name", "cells": [{"wheel", "power_w", "repeat", "status", "run_id", …}], …}``."""
+    from .cells import figures as key_figures
+
+    runs = runs_of(data_dir)
+    cells = states(plan, runs)
+    upcoming = next_cell(cells)
+    before = last_wheel(runs)
+    out = []
+    for c in cells:
+        entry = c.as_json()
+        if figures and c.run is not None:
+            entry["figures"] = key_figures(c.run, data_dir)
+        out.append(entry)
+    return {
+        "name": plan.name, "rig": plan.rig, "wheels": list(plan.wheels), "powers_w": list(plan.powers_w),
+        "repeats": plan.repeats, "free_roll_h": plan.free_roll_h, "braking_h": plan.braking_h,
+        "created_utc": plan.created_utc, "created_by": plan.created_by, "cells": out,
+        "counts": {s: sum(c.status == s for c in cells) for s in ("to do", "running", "done", "aborted")},
+        "next": None if upcoming is None else {**upcoming.cell.as_json(), "cell": cells.index(upcoming) + 1,
+                                               "wheel_before": before, "wheel_changes": before != upcoming.cell.wheel},
+        "done": plan.done, "complete": all(c.status == DONE for c in cells), "accepted": plan.accepted}
