@@ -102,7 +102,10 @@ def _sync(args: argparse.Namespace) -> int:
 
     if not args.dir.is_dir():
         raise ValueError(f"{args.dir} is not a folder")
+    from rig_daq.plan.file import publish_plans
+
     done, problems = sync(args.dir, args.store, lambda text: print(text, file=sys.stderr))
+    problems += publish_plans(args.dir, args.store)   # the test plans go with the runs
     for text in problems:
         print(f"{args.prog}: not published: {text}", file=sys.stderr)
     print(f"{len(done)} runs published to {args.store}" + (f"; {len(problems)} not" if problems else ""))

@@ -28,6 +28,7 @@ from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
 from .manager import RunManager
 from .routes import catalog as catalog_routes
+from .routes import plans as plans_routes
 from .routes import protocol as protocol_routes
 from .routes import runs as runs_routes
 from .routes import users as users_routes
@@ -113,7 +114,7 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
         """A request the rig cannot run: the reasons as ever, and each by its field for a form."""
         return JsonAnswer({"detail": str(exc), "fields": exc.fields}, status_code=422)
 
-    for area in (protocol_routes, users_routes, runs_routes, catalog_routes):
+    for area in (protocol_routes, users_routes, runs_routes, catalog_routes, plans_routes):
         area.add_routes(app, service)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     return app

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rig_daq.live_history import from_run_folder
+from rig_daq.plan.file import publish_plans
 from rig_daq.record import read_meta
 from rig_daq.runfolder import LOCK, RESERVE, recover_interrupted
 from rig_daq.schema import RunMeta
@@ -114,6 +115,7 @@ class RunLibrary:
         with self._sync_lock:
             try:
                 _, self.sync_problems = sync(self.data_dir, self.store)
+                self.sync_problems += publish_plans(self.data_dir, self.store)   # the plans go with the runs
             except OSError as exc:
                 self.sync_problems = [f"the store {self.store}: {exc}"]
 

@@ -14,6 +14,8 @@ from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
 from rig_daq.notify import LimitWarning, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
+from rig_daq.plan import publish_plan
+from rig_daq.plan.finish import finish_if_done
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
 from rig_daq.protocol.phases import MANUAL_ABORT, SET_UP_S
@@ -83,10 +85,11 @@ class RunManager:
         self._latest: dict[str, tuple[float, float]] = {}   # reading: (value, wall time)
 
     # -- the test -----------------------------------------------------------------------------
-    def start(self, request: TestRequest, faults: list[str] | None = None, by: User | None = None) -> dict[str, Any]:
+    def start(self, request: TestRequest, faults: list[str] | None = None, by: User | None = None,
+              plan: dict[str, Any] | None = None) -> dict[str, Any]:
         """Validate, open the rig and start the test; RequestError / Busy / OSError otherwise. A rig
         that does not open within ``start_timeout_s`` is a TimeoutError, and nothing starts later.
-        ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills)."""
+        ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills); ``plan``: run.json's plan key."""
         checked(self.rig, request, faults or [], self.config.protocol)
         with self._lock:
             if self.active:
@@ -96,7 +99,7 @@ class RunManager:
             start = _Start()
             self.test = None
             started_by = None if by is None else Person(by.name, by.role)
-            self._thread = threading.Thread(target=self._run, args=(request, faults or [], start, started_by),
+            self._thread = threading.Thread(target=self._run, args=(request, faults or [], start, started_by, plan),
                                             name="alpine-test", daemon=True)
             self._thread.start()
         if not start.ready.wait(timeout=self.start_timeout_s) and start.cancel():
@@ -112,12 +115,13 @@ class RunManager:
             self._worker = Worker(self._rig_spec)
         return self._worker
 
-    def _run(self, request: TestRequest, faults: list[str], start: _Start, started_by: Person | None = None) -> None:
+    def _run(self, request: TestRequest, faults: list[str], start: _Start, started_by: Person | None = None,
+             plan: dict[str, Any] | None = None) -> None:
         """Supervise one test in the worker process: hand its items to the streams, its status to /rig."""
         began = False
         try:
             worker = self._worker_ready()
-            worker.send(RunTest(request, faults, str(self.data_dir), self.store, started_by))
+            worker.send(RunTest(request, faults, str(self.data_dir), self.store, started_by, plan))
             while True:
                 match worker.receive():
                     case Items(text=text, items=items, status=status):
@@ -145,6 +149,8 @@ class RunManager:
                     case Failed(error=error, began=began):
                         raise error
             self.library.sync_store()   # what an earlier outage left unpublished goes now too
+            if plan is not None:
+                self._plan_after(plan["name"])
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
             if isinstance(exc, WorkerGone):   # its run, if any, is marked interrupted now, not at the next start
@@ -157,6 +163,19 @@ class RunManager:
                 if not began:
                     start.error = exc
             start.ready.set()
+
+    def _plan_after(self, name: str) -> None:
+        """After a plan's test: the plan file to the store, and its fit once the last cell is done, in a
+        process of its own at low priority (plan.finish), waited on by a thread that is not the test's."""
+        def finish() -> None:
+            try:
+                problem = publish_plan(self.data_dir, name, self.store)
+                if problem:
+                    log.warning(problem)
+                finish_if_done(self.data_dir, name, self.config, say=log.info)
+            except Exception as exc:   # the plan's report can be made again; the rig must not care
+                log.warning("plan %s: the fit at its end failed: %s", name, exc)
+        threading.Thread(target=finish, name=f"plan-{name}", daemon=True).start()
 
     def _tell(self, run: RunMeta | str | None) -> None:
         """The word that a run ended, into the outbox (``run``: its RunMeta, or its id); never raises."""

@@ -28,6 +28,7 @@ class RunTest:
     data_dir: str
     store: Path | None
     started_by: Person | None
+    plan: dict | None = None   # run.json's plan key: the test plan's cell this test is
 
 
 @dataclass(frozen=True)

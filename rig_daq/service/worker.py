@@ -202,7 +202,8 @@ class _Runner:
                 if not isinstance(self.answers.get(), Go):   # the service gave up waiting: close the rig, start nothing
                     self.outbox.send(Cancelled())
                     return
-                meta = {**session.meta, **({"started_by": asked.started_by} if asked.started_by else {})}
+                meta = {**session.meta, **({"started_by": asked.started_by} if asked.started_by else {}),
+                        **({"plan": asked.plan} if asked.plan else {})}
                 test = AlpineTest(session.io, asked.request, asked.data_dir, broadcaster=self.outbox,
                                   progress=self.outbox.status, meta=meta, hooks=session.hooks, store=asked.store)
                 self.test, began = test, True

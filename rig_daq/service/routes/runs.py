@@ -14,7 +14,8 @@ from pydantic import BaseModel, Field
 from rig_daq.config import ProtocolConfig
 from rig_daq.export import FORMAT_NAMES
 from rig_daq.live import sse
-from rig_daq.protocol import TestRequest
+from rig_daq.plan import NextTest, PlanError, confirm_wheel, load_plan, next_test, runs_of
+from rig_daq.protocol import RequestError, TestRequest
 from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
 
@@ -31,8 +32,11 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
     p = protocol
 
     class RunRequest(BaseModel):
-        wheel: str = Field(description=", ".join(all_wheels()))
-        braking_power_w: float = Field(description=f"braking power (W), 0 < P ≤ {p.max_braking_power_w:g} W")
+        plan: str | None = Field(None, description="a test plan's name: start its next cell (its wheel, power and "
+                                                   "durations); give wheel to confirm the wheel when it changes")
+        wheel: str | None = Field(None, description=", ".join(all_wheels()) + "; with plan, the wheel on the rig")
+        braking_power_w: float | None = Field(None, description=f"braking power (W), 0 < P ≤ "
+                                                                f"{p.max_braking_power_w:g} W (not with plan)")
         free_roll_h: float | None = Field(None, description=f"free-roll time (h), default {p.free_roll_h:g}")
         braking_h: float | None = Field(None, description=f"braking time (h), default {p.braking_h:g}")
         operator: str = Field("", description=f"who runs the test (at most {OPERATOR_MAX_CHARS} characters)")
@@ -58,6 +62,20 @@ class Created(BaseModel):
                                                               "(a model estimate, not a safety function)")
 
 
+def planned_cell(service: Service, name: str, fields: dict[str, Any]) -> NextTest:
+    """The plan's next cell, its wheel confirmed, written into ``fields`` (RequestError by field otherwise)."""
+    data_dir = service.manager.data_dir
+    try:
+        upcoming = next_test(load_plan(data_dir, name), runs_of(data_dir), power_w=fields["braking_power_w"],
+                             free_roll_h=fields["free_roll_h"], braking_h=fields["braking_h"])
+        confirm_wheel(upcoming, fields["wheel"])
+    except PlanError as exc:
+        raise PlanError(service.no_paths(str(exc)), exc.fields) from None
+    fields.update(wheel=upcoming.cell.wheel, braking_power_w=upcoming.cell.power_w,
+                  free_roll_h=upcoming.plan.free_roll_h, braking_h=upcoming.plan.braking_h)
+    return upcoming
+
+
 def add_routes(api: FastAPI, service: Service) -> None:
     """This area's routes on the app (on it, not an included router: the sign-in reads each route's path)."""
     manager, directory = service.manager, service.directory
@@ -67,10 +85,16 @@ def add_routes(api: FastAPI, service: Service) -> None:
     @api.post("/runs", status_code=201, response_model=Created,
               responses={409: {"description": "a run is active"}, 422: {"description": "invalid request"}})
     def start(body: RunRequest, request: Request) -> Created:
+        fields = body.model_dump()
+        plan = fields.pop("plan")
+        planned = None if plan is None else planned_cell(service, plan, fields)
+        if planned is None and (fields["wheel"] is None or fields["braking_power_w"] is None):
+            raise RequestError("give wheel and braking_power_w, or plan", {
+                k: "required without plan" for k in ("wheel", "braking_power_w") if fields[k] is None})
         try:
-            fields = body.model_dump()
             test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
-            meta = manager.start(test_request, fields["faults"], by=request.state.user)
+            meta = manager.start(test_request, fields["faults"], by=request.state.user,
+                                 plan=None if planned is None else planned.run_json())
         except Busy as exc:
             raise HTTPException(409, str(exc)) from None
         except OSError as exc:

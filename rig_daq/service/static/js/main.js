@@ -3,6 +3,7 @@ import { $, apiJson, AuthError, session, TOKEN_KEY } from "./core.js";
 import { abortRun, askExpected, fillForm, live, pollRig, start } from "./live.js";
 import { exportRun, RUNS_PAGE, runsState, showRun, showRuns } from "./runs.js";
 import { showCompare } from "./compare.js";
+import { planState, showPlan, showPlans, startNext } from "./plans.js";
 
 // -- log in and routes --------------------------------------------------------------------------
 export function showLogin(message) {
@@ -31,6 +32,7 @@ export async function logIn(candidate) {
   try {   // what this user may do: a viewer sees no start form, but may abort (a safe stop is everyone's)
     const me = await apiJson("/whoami");
     $("#whoami").textContent = `${me.name} (${me.role})`;
+    session.mayStart = me.may_start;
     $("#start-form").hidden = $("#start-title").hidden = !me.may_start;
     $("#viewer-note").hidden = me.may_start;
   } catch (err) {
@@ -48,7 +50,7 @@ export function takeToken() {
   return true;
 }
 
-export const VIEWS = ["#live-view", "#runs-view", "#run-view", "#compare-view"];
+export const VIEWS = ["#live-view", "#runs-view", "#run-view", "#compare-view", "#plans-view", "#plan-view"];
 export const compareIds = () => new URLSearchParams(location.search).get("compare");
 
 export async function route() {
@@ -56,13 +58,16 @@ export async function route() {
     if (!(await logIn(session.token))) return;
   }
   if (!session.token) return;
-  const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/);
-  const view = hash === "#runs" ? "#runs-view" : runMatch ? "#run-view" : compareIds() ? "#compare-view" : "#live-view";
+  const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/), planMatch = hash.match(/^#plan=(.+)$/);
+  const view = hash === "#runs" ? "#runs-view" : runMatch ? "#run-view" : hash === "#plans" ? "#plans-view"
+    : planMatch ? "#plan-view" : compareIds() ? "#compare-view" : "#live-view";
   for (const id of VIEWS) $(id).hidden = id !== view;
   try {
     if (view === "#runs-view") await showRuns();
     else if (view === "#run-view") await showRun(decodeURIComponent(runMatch[1]));
     else if (view === "#compare-view") await showCompare(compareIds());
+    else if (view === "#plans-view") await showPlans();
+    else if (view === "#plan-view") await showPlan(decodeURIComponent(planMatch[1]));
     else await pollRig();
   } catch (err) {
     if (!(err instanceof AuthError)) $("#connection").textContent = err.message;
@@ -88,7 +93,13 @@ export async function main() {
   for (const button of document.querySelectorAll("#run-exports button")) {
     button.addEventListener("click", () => exportRun($("#run-exports").dataset.run, button.dataset.export));
   }
+  $("#plan-start").addEventListener("submit", startNext);
+  $("#plan-confirm").addEventListener("change", () => {
+    $("#plan-start-button").disabled = !$("#plan-confirm").checked;
+  });
   window.addEventListener("hashchange", route);
+  // a plan's cells change as its tests run and end: the page follows them
+  setInterval(() => { if (session.token && !$("#plan-view").hidden) showPlan(planState.name).catch(() => {}); }, 3000);
   setInterval(() => { if (session.token && !$("#live-view").hidden) pollRig(); }, 1000);
   if (!session.token) { showLogin(); return; }
   if (await logIn(session.token)) route();

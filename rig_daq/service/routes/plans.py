@@ -1,0 +1,54 @@
+"""The test plans of this rig's data folder: each plan's matrix of cells, and its report once done
+(`POST /runs {"plan": NAME}` starts its next cell: routes.runs).
+
+No `from __future__ import annotations` here: FastAPI reads these annotations at run time.
+"""
+
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.responses import FileResponse
+
+from rig_daq.plan import PlanError, list_plans, load_plan, report_folder
+from rig_daq.plan.view import plan_view
+
+from .context import Service
+
+REPORT_FILES = {".md": "text/markdown; charset=utf-8", ".json": "application/json", ".png": "image/png"}
+
+
+def add_routes(api: FastAPI, service: Service) -> None:
+    """This area's routes on the app (on it, not an included router: the sign-in reads each route's path)."""
+    data_dir = service.manager.data_dir
+
+    def plan_of(name: str) -> Any:
+        try:
+            return load_plan(data_dir, name)
+        except PlanError as exc:
+            raise HTTPException(404, service.no_paths(str(exc))) from None
+
+    @api.get("/plans")
+    def plans(request: Request) -> list[dict[str, Any]]:
+        """Every plan: its counts of cells by state, the next cell, and the fit once done."""
+        with service.bounded(request.state.user.name):
+            views = [plan_view(data_dir, plan, figures=False) for plan in list_plans(data_dir)]
+        return [{k: v[k] for k in ("name", "rig", "counts", "next", "complete", "done")} for v in views]
+
+    @api.get("/plans/{name}", responses={404: {"description": "no such plan"}})
+    def plan(name: str, request: Request) -> dict[str, Any]:
+        """One plan, cell by cell: state, run, key figures (maximum shoe and tyre, trip), the next cell
+        and whether its wheel changes from the last test's (a person confirms it), the fit once done."""
+        found = plan_of(name)
+        with service.bounded(request.state.user.name):
+            return plan_view(data_dir, found)
+
+    @api.get("/plans/{name}/report/{file}", responses={404: {"description": "no such file"}})
+    def report(name: str, file: str) -> FileResponse:
+        """A file of the plan's report (report.md, summary.json, the plots), never one outside it."""
+        plan_of(name)
+        folder = report_folder(data_dir, name)
+        path = folder / file
+        kind = REPORT_FILES.get(path.suffix)
+        if kind is None or "/" in file or file.startswith(".") or path.is_symlink() or not path.is_file():
+            raise HTTPException(404, f"no file {file!r} in plan {name}'s report")
+        return FileResponse(path, media_type=kind, filename=path.name)
