@@ -81,15 +81,22 @@ export async function showPlan(name) {
     return row;
   }));
   showNext(plan);
+  const message = $("#plan-start-message");   // "started …" stands while its test runs, not after
+  if (plan.counts.running === 0 && message.dataset.run && plan.cells.some((c) => c.run_id === message.dataset.run)) {
+    message.textContent = "";
+    delete message.dataset.run;
+  }
   await showFit(plan);
   stats.plansShown = (stats.plansShown || 0) + 1;
 }
 
 function showNext(plan) {
   const next = plan.next, form = $("#plan-start"), confirm = $("#plan-confirm");
-  $("#plan-next").textContent = next ? `Next: cell ${next.cell} of ${plan.cells.length}, ${next.wheel} at ${next.power_w} W, repeat ${next.repeat}.`
-    : plan.counts.running ? "A cell is running." : "Every cell is done.";
-  form.hidden = !next || !session.mayStart;
+  const running = plan.cells.find((c) => c.status === "running");
+  $("#plan-next").textContent = (running ? `Running: ${running.wheel} at ${running.power_w} W, repeat ${running.repeat}. ` : "")
+    + (next ? `Next: cell ${next.cell} of ${plan.cells.length}, ${next.wheel} at ${next.power_w} W, repeat ${next.repeat}.`
+      : running ? "" : "Every cell is done.");
+  form.hidden = !next || running !== undefined || !session.mayStart;   // one test at a time
   if (!next) return;
   $("#plan-confirm-row").hidden = !next.wheel_changes;
   $("#plan-confirm-text").textContent = next.wheel_before
@@ -124,6 +131,7 @@ export async function startNext(event) {
   const answer = await response.json();
   if (response.status === 201) {
     message.textContent = `started ${answer.id}: `;
+    message.dataset.run = answer.id;
     const live = element("a", "watch it live");
     live.href = "/#";
     message.append(live);
