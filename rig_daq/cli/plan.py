@@ -141,8 +141,7 @@ def _show(args: argparse.Namespace) -> int:
 
 def _accept(args: argparse.Namespace) -> int:
     from rig_daq.plan import Cell, load_plan, publish_plan
-    from rig_daq.plan.cells import runs_of
-    from rig_daq.plan.file import accept
+    from rig_daq.plan.cells import accept, runs_of
 
     from .run import _login
 

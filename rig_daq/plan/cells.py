@@ -7,11 +7,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rig_daq.protocol.request import OPERATOR_MAX_CHARS
 from rig_daq.record import RunRecord, read_meta
 from rig_daq.schema import RunMeta
 from rig_daq.store.publish import run_folders
 
-from .file import Cell, Plan, PlanError
+from .file import Cell, Plan, PlanError, editing, load_plan, now_utc, save_plan
 
 TO_DO, RUNNING, DONE, ABORTED = "to do", "running", "done", "aborted"
 
@@ -159,3 +160,30 @@ def figures(meta: RunMeta, data_dir: Path) -> dict[str, Any] | None:
         return None
     return {"shoe_max_c": row.get("shoe_max_c"), "tyre_avg_max_c": row.get("tyre_avg_max_c"),
             "outcome": meta.outcome, "trip": meta.abort_reason}
+
+
+def accept(data_dir: Path, name: str, run_id: str, cell: Cell, reason: str, by: str) -> dict[str, Any]:
+    """Take an aborted run as its cell's result (the cell is done), with the reason and who said so;
+    PlanError unless ``run_id`` is that cell's run and it stopped early."""
+    if not isinstance(reason, str) or not reason.strip() or len(reason) > OPERATOR_MAX_CHARS:
+        raise PlanError(f"the reason to accept a run is text of 1 to {OPERATOR_MAX_CHARS} characters",
+                        {"reason": "required"})
+    with editing(data_dir, name):
+        plan = load_plan(data_dir, name)
+        if cell not in plan.cells():
+            raise PlanError(f"plan {name} has no cell {cell.label}", {"cell": "not in the plan"})
+        meta = next((m for m in runs_of(data_dir) if m.id == run_id), None)
+        if meta is None or not isinstance(meta.plan, dict) or meta.plan.get("name") != name \
+                or Cell.from_json(meta.plan) != cell:
+            raise PlanError(f"run {run_id} is not a run of plan {name}'s cell {cell.label}",
+                            {"run_id": "not the cell's"})
+        if meta.outcome not in ("aborted", "interrupted"):
+            raise PlanError(f"run {run_id} is {meta.outcome}: only a run that stopped early is accepted",
+                            {"run_id": meta.outcome})
+        if plan.acceptance(run_id) is not None:
+            raise PlanError(f"run {run_id} is accepted already", {"run_id": "accepted already"})
+        entry = {**cell.as_json(), "run_id": run_id, "reason": reason.strip(), "by": by, "utc": now_utc(),
+                 "outcome": meta.outcome, "abort_reason": meta.abort_reason}
+        plan.accepted.append(entry)
+        save_plan(data_dir, plan)
+    return entry

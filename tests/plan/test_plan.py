@@ -23,7 +23,8 @@ from rig_daq.plan import (
     plan_path,
     states,
 )
-from rig_daq.plan.file import accept, editing, save_plan
+from rig_daq.plan.cells import accept
+from rig_daq.plan.file import editing, save_plan
 from rig_daq.schema import RunMeta
 
 PROTOCOL = ProtocolConfig()
