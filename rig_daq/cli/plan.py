@@ -86,10 +86,11 @@ def _count(n: int, what: str) -> str:
 
 
 def _list(args: argparse.Namespace) -> int:
-    from rig_daq.plan import list_plans
+    from rig_daq.plan import list_plans, runs_of
     from rig_daq.plan.view import plan_view
 
-    views = [plan_view(args.data_dir, plan, figures=False) for plan in list_plans(args.data_dir)]
+    runs = runs_of(args.data_dir)
+    views = [plan_view(args.data_dir, plan, figures=False, runs=runs) for plan in list_plans(args.data_dir)]
     if args.json:
         emit_json([{k: v[k] for k in ("name", "rig", "counts", "complete", "done")} for v in views])
         return 0

@@ -149,8 +149,10 @@ def load_plan(data_dir: Path, name: str) -> Plan:
     """Plan ``name`` of the data folder; PlanError naming the plans there when it has none by that name."""
     path = plan_path(data_dir, name)
     try:
-        data = json.loads(path.read_text())
-        return Plan.from_json(data)
+        plan = Plan.from_json(json.loads(path.read_text()))
+        if plan.name != name or not 0 < len(plan.cells()) <= MAX_CELLS:
+            raise ValueError(f"it names plan {plan.name!r} of {len(plan.cells())} cells (at most {MAX_CELLS})")
+        return plan
     except FileNotFoundError:
         known = [p.name for p in list_plans(data_dir)]
         raise PlanError(f"no plan {name!r} in {Path(data_dir)}; "

@@ -4,17 +4,21 @@ and key figures, the next cell (and whether its wheel is a change), and the fit 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .cells import DONE, last_wheel, next_cell, runs_of, states
 from .file import Plan
 
+if TYPE_CHECKING:
+    from rig_daq.schema import RunMeta
 
-def plan_view(data_dir: Path, plan: Plan, figures: bool = True) -> dict[str, Any]:
-    """``{"name", "cells": [{"wheel", "power_w", "repeat", "status", "run_id", …}], …}``."""
+
+def plan_view(data_dir: Path, plan: Plan, figures: bool = True, runs: list[RunMeta] | None = None) -> dict[str, Any]:
+    """``{"name", "cells": [{"wheel", "power_w", "repeat", "status", "run_id", …}], …}``; ``runs``: the
+    data folder's (read here when None; one reading serves a list of plans)."""
     from .cells import figures as key_figures
 
-    runs = runs_of(data_dir)
+    runs = runs_of(data_dir) if runs is None else runs
     cells = states(plan, runs)
     upcoming = next_cell(cells)
     before = last_wheel(runs)

@@ -14,7 +14,7 @@ from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
 from rig_daq.notify import LimitWarning, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
-from rig_daq.plan import publish_plan
+from rig_daq.plan import list_plans, publish_plan
 from rig_daq.plan.finish import finish_if_done
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
@@ -78,6 +78,8 @@ class RunManager:
         for run in self.interrupted:
             self._tell(run)
         threading.Thread(target=library.sync_store, name="store-sync", daemon=True).start()
+        for plan in list_plans(self.data_dir):   # a plan done while no fit could be made (a stop mid-fit)
+            self._plan_after(plan.name)
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self.test: RemoteTest | None = None

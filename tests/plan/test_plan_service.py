@@ -3,11 +3,14 @@ by field when it changes), refusals by field that name no server path, GET /plan
 as the page reads them, the fit made by the service once the last cell is done, its report's files
 (never one outside it), and the webhook's "plan done"."""
 
+import subprocess
+import sys
 import time
 import tomllib
 
 from rig_daq.config import ProtocolConfig, parse_config
-from rig_daq.plan import new_plan
+from rig_daq.plan import load_plan, new_plan
+from rig_daq.plan.file import editing, save_plan
 from tests.conftest import free_port
 from tests.notify.test_notify import Hooks
 from tests.service.conftest import LiveServer
@@ -74,6 +77,7 @@ timeout_s = 2
 
             plan = wait_for(lambda: api.get("/plans/night").json(),
                             lambda v: (v["done"] or {}).get("outcome") not in (None, "fitting"))
+            plan_done = plan["done"]
             assert plan["complete"] and plan["done"]["outcome"] == "fitted", plan["done"]
             assert plan["done"]["runs"] == [first.json()["id"], second.json()["id"]]
             listed = api.get("/plans").json()
@@ -88,5 +92,22 @@ timeout_s = 2
             assert word[0]["plan"] == "night" and word[0]["outcome"] == "fitted" and word[0]["rig"] == "rig-a"
             assert f"{plan['done']['rmse_pct']:.2f} %" in word[0]["text"]
             assert sorted(b["event"] for b in hooks.bodies) == ["plan done", "test ended", "test ended"]
+
+        # a service stopped mid-fit: the plan says "fitting" by a process that is gone; the next start fits it
+        gone = subprocess.Popen([sys.executable, "-c", "pass"])
+        gone.wait()
+        with editing(data, "night"):
+            plan = load_plan(data, "night")
+            plan.done = {"outcome": "fitting", "pid": gone.pid, "utc": "2026-12-22T03:00:00+00:00"}
+            save_plan(data, plan)
+        new_plan(data, "evil", ["dual-steel"], [1000.0], 1, 0.1, 0.1, ProtocolConfig(), "rig-a")
+        outside = tmp_path / "outside"
+        outside.mkdir()
+        (outside / "secret.json").write_text('{"secret": 1}')
+        (data / "plans" / "evil.report").symlink_to(outside)
+        with LiveServer(data, speed=2000.0, config=config) as live, live.client() as api:
+            again = wait_for(lambda: api.get("/plans/night").json()["done"], lambda d: d["outcome"] == "fitted")
+            assert again["rmse_pct"] == plan_done["rmse_pct"] and again["utc"] >= plan_done["utc"]
+            assert api.get("/plans/evil/report/secret.json").status_code == 404   # never through a link
     finally:
         hooks.close()

@@ -9,7 +9,7 @@ from typing import Any
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import FileResponse
 
-from rig_daq.plan import PlanError, list_plans, load_plan, report_folder
+from rig_daq.plan import PlanError, list_plans, load_plan, report_folder, runs_of
 from rig_daq.plan.view import plan_view
 
 from .context import Service
@@ -31,7 +31,8 @@ def add_routes(api: FastAPI, service: Service) -> None:
     def plans(request: Request) -> list[dict[str, Any]]:
         """Every plan: its counts of cells by state, the next cell, and the fit once done."""
         with service.bounded(request.state.user.name):
-            views = [plan_view(data_dir, plan, figures=False) for plan in list_plans(data_dir)]
+            runs = runs_of(data_dir)
+            views = [plan_view(data_dir, plan, figures=False, runs=runs) for plan in list_plans(data_dir)]
         return [{k: v[k] for k in ("name", "rig", "counts", "next", "complete", "done")} for v in views]
 
     @api.get("/plans/{name}", responses={404: {"description": "no such plan"}})
@@ -49,6 +50,7 @@ def add_routes(api: FastAPI, service: Service) -> None:
         folder = report_folder(data_dir, name)
         path = folder / file
         kind = REPORT_FILES.get(path.suffix)
-        if kind is None or "/" in file or file.startswith(".") or path.is_symlink() or not path.is_file():
+        if kind is None or "/" in file or file.startswith(".") or folder.is_symlink() or path.is_symlink() \
+                or not path.is_file():
             raise HTTPException(404, f"no file {file!r} in plan {name}'s report")
         return FileResponse(path, media_type=kind, filename=path.name)
