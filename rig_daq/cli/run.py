@@ -146,7 +146,7 @@ def signals_abort(abort: Callable[[str, bool], None]) -> Iterator[None]:
 
 def _run(args: argparse.Namespace) -> int:
     from drivers.s7 import PlcError
-    from rig_daq.notify import LimitWarning, outbox_of, tell_ended
+    from rig_daq.notify import RunWarnings, outbox_of, tell_ended
     from rig_daq.notify.sender import Sender, drain
     from rig_daq.protocol import AlpineTest, RequestError, TestRequest
     from rig_daq.rig import checked, make_rig
@@ -193,7 +193,7 @@ def _run(args: argparse.Namespace) -> int:
     progress = TestProgress(filled.free_roll_h, filled.braking_h, args.quiet, braking_power_w=filled.braking_power_w)
     # what earlier commands could not send goes during the test, from a thread of its own
     sender = Sender(outbox, config.notify).start() if config.notify.targets else None
-    warn = LimitWarning(args.out, config)   # a file into the outbox, once a run, never raising
+    warn = RunWarnings(args.out, config)   # a file into the outbox, once a run, never raising
     try:
         with rig.open(filled, drills) as session:
             login = Person(_login())

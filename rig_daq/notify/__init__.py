@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 from .outbox import Message, Outbox
 
 log = logging.getLogger(__name__)
-__all__ = ["LimitWarning", "Message", "Outbox", "outbox_of", "tell_ended", "tell_plan_done"]
+__all__ = ["Message", "Outbox", "RunWarnings", "outbox_of", "tell_ended", "tell_plan_done"]
 
 
 def outbox_of(data_dir: Path, config: RigConfig) -> Outbox:
@@ -43,43 +43,65 @@ def _link(config: RigConfig, run_id: str) -> str | None:
     return f"{public}/#run={quote(run_id)}" if public else None
 
 
-class LimitWarning:
-    """Word when the model expects a limit within `[notify] warn_before_min`, once a run: fed each
-    status of the test (the service's supervisor, or `rig-daq run`'s progress), never the reason of a stop."""
+class RunWarnings:
+    """Word while a test runs, each once a run: the model expects a limit within `[notify]
+    warn_before_min`, or the data disk will not hold the rest of the test (the status's
+    ``disk_low``). Fed each status of the test (the service's supervisor, or `rig-daq run`'s
+    progress); never the reason of a stop, which is the test's end."""
 
     def __init__(self, data_dir: Path, config: RigConfig) -> None:
         self.data_dir, self.config = data_dir, config
-        self.warned: set[str] = set()
+        self.warned: set[tuple[str, str]] = set()   # (run id, event)
 
-    def __call__(self, status: dict[str, Any], meta: Callable[[], dict[str, Any]] | None = None) -> Message | None:
+    def __call__(self, status: dict[str, Any], meta: Callable[[], dict[str, Any]] | None = None) -> list[Message]:
         """``meta``: gives the run's run.json as far as it is written (its rig, wheel and source), read
-        only when the word goes. Never raises: it may run in the test's own thread (`rig-daq run`)."""
+        only when a word goes. Never raises: it may run in the test's own thread (`rig-daq run`)."""
         try:
-            return self._warn(status, meta)
+            return [m for m in (self._limit(status, meta), self._disk(status, meta)) if m is not None]
         except Exception as exc:
-            log.warning("limit warning not queued: %s", exc)
-            return None
+            log.warning("warning not queued: %s", exc)
+            return []
 
-    def _warn(self, status: dict[str, Any], run: Callable[[], dict[str, Any]] | None) -> Message | None:
-        p, run_id = status.get("prediction"), status.get("run_id")
-        notify = self.config.notify
-        if not notify.targets or not p or p.get("limit") is None or not run_id or run_id in self.warned \
-                or p["limit_in_s"] > notify.warn_before_min * 60:
+    def _once(self, status: dict[str, Any], event: str) -> bool:
+        run_id = status.get("run_id")
+        if not self.config.notify.targets or not run_id or (run_id, event) in self.warned:
+            return False
+        self.warned.add((run_id, event))
+        return True
+
+    def _fields(self, event: str, status: dict[str, Any], meta: dict[str, Any]) -> dict[str, Any]:
+        run_id = status["run_id"]
+        return {"event": event, "rig": meta.get("rig") or self.config.rig.resolved, "run_id": run_id,
+                "wheel": meta.get("wheel"), "test_t_s": status.get("t_s"),
+                "utc": datetime.now(UTC).isoformat(timespec="seconds"), "link": _link(self.config, run_id),
+                "source": meta.get("source")}
+
+    def _put(self, event: str, text: str, fields: dict[str, Any]) -> Message | None:
+        text += f"\n{fields['link']}" if fields["link"] else ""
+        return outbox_of(self.data_dir, self.config).put(event, text, fields, self.config.notify.targets)
+
+    def _limit(self, status: dict[str, Any], run: Callable[[], dict[str, Any]] | None) -> Message | None:
+        p = status.get("prediction")
+        if not p or p.get("limit") is None or p["limit_in_s"] > self.config.notify.warn_before_min * 60 \
+                or not self._once(status, "limit predicted"):
             return None
-        self.warned.add(run_id)
-        meta = run() if run is not None else {}
-        rig = meta.get("rig") or self.config.rig.resolved
-        minutes = p["limit_in_s"] / 60
-        fields: dict[str, Any] = {
-            "event": "limit predicted", "rig": rig, "run_id": run_id, "wheel": meta.get("wheel"),
-            "braking_power_w": p.get("braking_power_w"), "limit": p["limit"], "limit_c": p["limit_c"],
-            "limit_in_s": p["limit_in_s"], "test_t_s": status.get("t_s"),
-            "utc": datetime.now(UTC).isoformat(timespec="seconds"), "link": _link(self.config, run_id),
-            "source": meta.get("source")}
-        text = (f"rig {rig}: test {run_id}: the model expects the {p['limit']} limit ({p['limit_c']:g} °C) in about "
-                f"{minutes:.0f} min (a model estimate, not a safety function: the limit stops the test whatever "
-                "it says)") + (f"\n{fields['link']}" if fields["link"] else "")
-        return outbox_of(self.data_dir, self.config).put("limit predicted", text, fields, notify.targets)
+        fields = self._fields("limit predicted", status, run() if run is not None else {})
+        fields |= {"braking_power_w": p.get("braking_power_w"), "limit": p["limit"], "limit_c": p["limit_c"],
+                   "limit_in_s": p["limit_in_s"]}
+        return self._put("limit predicted", f"rig {fields['rig']}: test {fields['run_id']}: the model expects the "
+                         f"{p['limit']} limit ({p['limit_c']:g} °C) in about {p['limit_in_s'] / 60:.0f} min (a model "
+                         "estimate, not a safety function: the limit stops the test whatever it says)", fields)
+
+    def _disk(self, status: dict[str, Any], run: Callable[[], dict[str, Any]] | None) -> Message | None:
+        low = status.get("disk_low")
+        if not low or not self._once(status, "disk low"):
+            return None
+        fields = self._fields("disk low", status, run() if run is not None else {}) | {
+            k: low[k] for k in ("free_mb", "needed_mb", "fills_in_s", "left_s")}
+        return self._put("disk low", f"rig {fields['rig']}: test {fields['run_id']}: the data disk is low "
+                         f"({low['free_mb']:.1f} MB free; the rest of the test needs about {low['needed_mb']:.1f} MB): "
+                         f"it fills in about {low['fills_in_s'] / 60:.0f} min and the test then stops; make room",
+                         fields)
 
 
 def tell_ended(data_dir: Path, config: RigConfig, meta: RunMeta) -> Message | None:

@@ -34,8 +34,9 @@ from rig_daq.store import note_in_events, settle
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 from .checks import start_up_checks
+from .disk import DiskWatch
 from .losses import LOSS_FIT_SKIP_S, LossFit, free_roll_losses_w
-from .phases import MANUAL_ABORT, NEXT, Phase
+from .phases import MANUAL_ABORT, NEXT, SET_UP_S, Phase
 from .request import TestRequest, validate
 from .safety import Abort, Safety, safety_table
 
@@ -110,6 +111,7 @@ class AlpineTest:
         self._requested_abort: str | None = None
         self._aborted_by: Person | None = None
         self.prediction: dict[str, Any] | None = None
+        self.disk_watch: DiskWatch | None = None   # from the checks on
         self._predictor: Predictor | None = None
         self._predicted_at = -math.inf
         self._braking_powers: deque[float] = deque(maxlen=60)   # the last minute of braking power
@@ -174,6 +176,9 @@ class AlpineTest:
         if checked.warm_start:
             self.folder.save(warm_start=checked.warm_start)
         self.arm_disk(checked.reserve_mb)
+        # the test's planned end: now, the load and spin-up's few minutes, the free roll and the braking
+        self.disk_watch = DiskWatch(self.folder, checked.reserve_mb, self.t + SET_UP_S + planned_s,
+                                    self.config.camera.interval_s, self.t0)
         self._enter(Phase.LOADING)
         plc.write_setpoints(axle_force_n=p.axle_force_n, speed_kmh=0.0, driving_power_w=0.0)
         plc.write_commands(load_on=True, brake_loop_on=False)
@@ -298,6 +303,9 @@ class AlpineTest:
                 self.folder.save(aborted_by=self._aborted_by)
                 self.folder.event(self.t, "operator", f"safe stop asked for by {self._aborted_by.label}")
             raise Abort(self._requested_abort, "operator")
+        if self.disk_watch is not None and not self.stopping:
+            latest = self.camera.latest
+            self.disk_watch(self.t, self.folder.path / latest["file"] if latest and latest.get("file") else None)
         if self.progress is not None:
             self.progress(self.status())
 
@@ -402,4 +410,5 @@ class AlpineTest:
             "axle_force_n": m.get("axle_force_n"), "driving_power_w": m.get("driving_power_w"),
             "braking_power_w": m.get("braking_power_w"), "plc_link": self.io.plc.link.connected,
             "prediction": self.prediction,
+            "disk_low": self.disk_watch.low if self.disk_watch is not None else None,
         }

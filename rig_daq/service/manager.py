@@ -12,7 +12,7 @@ from typing import Any
 
 from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
-from rig_daq.notify import LimitWarning, outbox_of, tell_ended
+from rig_daq.notify import RunWarnings, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
 from rig_daq.plan import list_plans, publish_plan
 from rig_daq.plan.finish import finish_if_done
@@ -73,7 +73,7 @@ class RunManager:
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
         self.outbox = outbox_of(self.data_dir, config)
         self.sender = Sender(self.outbox, config.notify).start() if config.notify.targets else None
-        self.warn = LimitWarning(self.data_dir, config)
+        self.warn = RunWarnings(self.data_dir, config)
         self.interrupted = library.mark_interrupted()
         for run in self.interrupted:
             self._tell(run)

@@ -155,3 +155,44 @@ def test_the_start_counts_everything_the_test_writes(tmp_path):
     images = sum(f.stat().st_size for f in (folder / "camera").iterdir())
     assert images > 0.3 * written                                        # the images are much of it
     assert written / 1e6 <= estimate_mb <= 2.0 * written / 1e6, (estimate_mb, written / 1e6)
+
+
+def test_a_disk_that_will_not_hold_the_rest_of_the_test_is_said_before_it_stops_it(small_disk, tmp_path):
+    """Another writer leaves room for a minute or two more: a warning (events.csv, the status, word to
+    the technician) comes first, with the time the disk has left, then the disk monitor's stop."""
+    import tomllib
+
+    from rig_daq.config import parse_config
+    from rig_daq.notify import RunWarnings, outbox_of
+
+    disk = small_disk(8.0)
+    config = parse_config(tomllib.loads('[notify]\nwebhooks = ["http://127.0.0.1:9/hook"]\n'))
+    warn, statuses = RunWarnings(disk, config), []
+
+    def hook(test):
+        if test.phase.value == "braking" and test.t - test.phase_started >= 30 and not hook.done:
+            hook.done = True
+            fill(disk, int(test.disk_watch.reserve_bytes) + 600_000)
+
+    def progress(status):
+        statuses.append(status)
+        warn(status, lambda: test.folder.meta)
+
+    hook.done = False
+    with simulated_rig(wheel="dual-steel") as io:
+        test = AlpineTest(io, TestRequest("dual-steel", 2500, 0.1, 0.2), disk, hooks=[hook], progress=progress)
+        meta = test.run()
+    folder = disk / meta["id"]
+    assert meta["abort_reason"].startswith("data disk free space"), meta["abort_reason"]
+    events = pd.read_csv(folder / "events.csv")
+    [low] = events[events["message"].str.startswith("data disk low")].itertuples()
+    assert low.kind == "warning" and low.t_s < meta["abort_t_s"]
+    said = re.search(r"([\d.]+) MB free at .*it fills in about (\d+) min", low.message)
+    lasted_min = (meta["abort_t_s"] - low.t_s) / 60
+    assert float(said.group(1)) < 8 and abs(int(said.group(2)) - lasted_min) <= max(1.0, 0.5 * lasted_min), \
+        (low.message, lasted_min)
+    flagged = [s["disk_low"] for s in statuses if s.get("disk_low")]
+    assert flagged and flagged[0]["t_s"] == pytest.approx(low.t_s, abs=0.01)
+    [word] = [m for m in outbox_of(disk, config).messages() if m.event == "disk low"]
+    assert word.fields["run_id"] == meta["id"] and word.fields["free_mb"] == flagged[0]["free_mb"]
+    assert "the data disk is low" in word.text and len(outbox_of(disk, config).messages()) == 1   # once a run
