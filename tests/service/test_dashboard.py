@@ -47,6 +47,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     assert "model expects" in page.text_content("#expected")
     run_id = page.text_content("#start-message").split()[-1]
     until(page, "window.rigStats.rows > 5")
+    until(page, "document.querySelector('#start-form button[type=submit]').disabled")   # one test at a time
     first = rows(page)
     page.wait_for_selector("#phase:has-text('braking')", timeout=60_000)
     until(page, f"window.rigStats.rows > {first + 30}")   # the plot's points grow
@@ -69,6 +70,14 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     page.wait_for_selector("#outcome:has-text('aborted')", timeout=60_000)
     assert "manual abort by service-token (admin)" in page.text_content("#outcome")   # what, and who
     other.wait_for_selector("#outcome:has-text('aborted: manual abort')", timeout=60_000)
+    assert page.text_content("#start-message") == "" and page.text_content("#expected") == ""   # gone with it
+    until(page, "!document.querySelector('#start-form button[type=submit]').disabled")
+    listed = "items => items.map(i => [i.textContent, i.className])"
+    mine, theirs = (p.eval_on_selector_all("#events li", listed) for p in (page, other))
+    assert mine == theirs                          # one order in every tab: followed live, or joined mid-run
+    classes = {text.split(": ", 1)[1]: cls for text, cls in mine if text.split()[1].startswith("operator")}
+    assert classes["started by service-token (admin)"] == "operator"              # not red like a stop
+    assert classes["safe stop asked for by service-token (admin)"] == "operator stop"
 
     summary = open_run_page(page, run_id, "aborted")
     assert "aborted: manual abort by service-token" in summary and "operator browser test" in summary
@@ -96,7 +105,7 @@ def test_a_token_that_changes_under_the_page_gets_a_clear_message(served, browse
 
 
 def event_times(page, selector):
-    """The listed events' test times, as shown (newest first)."""
+    """The listed events' test times, as shown (oldest first)."""
     def seconds(text):
         h, m, s = text.split()[0].split(":")
         return int(h) * 3600 + int(m) * 60 + int(s)
@@ -126,7 +135,7 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
             box, label = cell.bounding_box(), cell.query_selector("span").bounding_box()
             assert label["x"] + label["width"] <= box["x"] + box["width"] + 0.5, cell.get_attribute("title")
         times = event_times(page, "#events")
-        assert len(times) >= 5 and times == sorted(times, reverse=True), times
+        assert len(times) >= 5 and times == sorted(times), times                # oldest first
         page.wait_for_selector("#outcome:has-text('completed')", timeout=120_000)
         page.wait_for_selector("#progress-text:has-text('No test is running')")
         readings = page.text_content("#readings")                              # nothing read between tests
@@ -137,7 +146,7 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
             open_run_page(page, run_id, "completed")
             until(page, "Number(document.querySelector('#run-plot').dataset.rows) > 30")
         assert len(event_times(page, "#run-events")) == len(logged)             # "phase: checks" too
-        assert page.text_content("#run-events li:last-child").endswith("phase: checks")
+        assert page.text_content("#run-events li:first-child").endswith("phase: checks")
         assert page.evaluate("window.rigStats.resizeListeners") == 2            # the live plot and the run plot
 
         page.goto(link)                                                         # the mailed link, same tab

@@ -143,11 +143,27 @@ export class Chart {
 }
 
 export const EVENTS_SHOWN = 500;   // the newest; the run's events.csv has them all
+// red for what stopped the test (a limit, a fault, a person's abort), amber for a warning; the rest plain
+const STOPS = new Set(["limit", "fault"]);
+export function eventClass(e) {
+  if (STOPS.has(e.kind) || (e.kind === "operator" && e.message.startsWith("safe stop asked for"))) return `${e.kind} stop`;
+  return e.kind;
+}
 
-export function addEvent(list, e) {
-  const item = element("li", `${clock(e.t_s)}  ${e.kind}: ${e.message}`, e.kind);
-  list.prepend(item);
-  while (list.children.length > EVENTS_SHOWN) list.lastChild.remove();
+// One order for every tab, oldest first: by test time, a phase first at a tie (it opens what follows),
+// then as events.csv has them (the stream relays them in that order). An item that arrives late goes
+// where that order puts it; the list follows its end while it is scrolled to the end.
+export function addEvent(list, e, order = e.kind === "phase" ? 0 : 1) {
+  const item = element("li", `${clock(e.t_s)}  ${e.kind}: ${e.message}`, eventClass(e));
+  item.dataset.t = String(e.t_s);
+  item.dataset.order = String(order);
+  const atEnd = list.scrollTop + list.clientHeight >= list.scrollHeight - 4;
+  let before = list.lastElementChild;
+  while (before && (Number(before.dataset.t) > e.t_s
+    || (Number(before.dataset.t) === e.t_s && Number(before.dataset.order) > order))) before = before.previousElementSibling;
+  if (before) before.after(item); else list.prepend(item);
+  while (list.children.length > EVENTS_SHOWN) list.firstElementChild.remove();
+  if (atEnd) list.scrollTop = list.scrollHeight;
 }
 
 // a run's phases and other events as one list in time order (phases first at a tie: they open what follows)
@@ -155,5 +171,5 @@ export function addEvents(list, phases, events) {
   phases.map((p) => ({ t_s: p.t_s, kind: "phase", message: p.phase, order: 0 }))
     .concat(events.map((e) => ({ ...e, order: 1 })))
     .sort((a, b) => a.t_s - b.t_s || a.order - b.order)
-    .forEach((e) => addEvent(list, e));
+    .forEach((e) => addEvent(list, e, e.order));
 }

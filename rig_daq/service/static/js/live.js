@@ -45,6 +45,9 @@ export async function follow(runId) {
       const reason = d.abort_reason ? `: ${d.abort_reason}${by}` : "";
       $("#outcome").textContent = `Run ${d.id} ${d.outcome}${reason}`;
       $("#outcome").className = `outcome-${d.outcome}`;
+      // the start's words were about that test: gone with it (the form's next values ask anew)
+      if ($("#start-message").textContent.includes(d.id)) $("#start-message").textContent = "";
+      $("#expected").textContent = "";
     }
     c.schedule();
   };
@@ -75,6 +78,10 @@ export function showRig(rig) {
   showProgress(rig);
   $("#prediction").textContent = rig.state === "running" ? estimateWords(rig.prediction) : "";
   $("#abort").disabled = rig.state !== "running";
+  const busy = rig.state === "running";   // one test at a time
+  const button = $("#start-form button[type=submit]");
+  button.disabled = busy;
+  button.title = busy ? "a test is running: one at a time" : "";
 }
 
 export function showProgress(rig) {
