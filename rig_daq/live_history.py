@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-THERMOCOUPLE_SERIES = ("shoe_c", "beam_c")
+THERMOCOUPLE_SERIES = ("shoe_c", "beam_c", "bolt_c")   # every thermocouple the run records
 CAMERA_SERIES = ("rim_c", "tyre_avg_c", "tyre_max_c")
 PLC_SERIES = ("braking_power_w", "driving_power_w", "speed_kmh", "axle_force_n")
 SERIES = ("t_s", *THERMOCOUPLE_SERIES, *CAMERA_SERIES, *PLC_SERIES)

@@ -86,6 +86,11 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     saved = Path(download.value.path())
     assert json.loads(saved.read_text())["id"] == run_id
     until(page, "Number(document.querySelector('#run-plot').dataset.rows) > 30")   # drawn from its files
+    legend = page.text_content("#run-plot .panel-temps .u-legend")
+    assert "bolt" in legend and "(model)" not in legend          # every channel recorded; no model line drawn
+    low, high = map(float, page.get_attribute("#run-plot", "data-power").split())
+    assert low == 0 and 4000 <= high <= 5000                      # its own panel, from 0 W
+    assert page.is_visible("#run-plot .panel-power") and page.query_selector("#plot .panel-power")   # and the live one
     assert problems == [] and other_problems == []
 
 
@@ -131,9 +136,15 @@ def test_what_a_first_week_found_on_the_dashboard(served, browser):
         page.wait_for_selector("#progress-text:has-text('of 0.30 h done')")
         text = page.text_content("#progress-text")
         assert text.startswith("braking: ") and "the whole test:" in text, text
-        for cell in page.query_selector_all("#phase-bar div"):                 # labels stay inside their parts
-            box, label = cell.bounding_box(), cell.query_selector("span").bounding_box()
-            assert label["x"] + label["width"] <= box["x"] + box["width"] + 0.5, cell.get_attribute("title")
+        # one look in the page: the bar is drawn anew each second
+        parts = page.eval_on_selector_all("#phase-bar div", """cells => cells.map(c => {
+            const s = c.querySelector("span"), box = c.getBoundingClientRect(), name = s.getBoundingClientRect();
+            return {title: c.title, shown: !s.hidden, inside: name.right <= box.right + 0.5,
+                    whole: s.scrollWidth <= s.clientWidth + 1};
+        })""")
+        for part in parts:                                  # a label whole inside its part, or none (its title)
+            assert not part["shown"] or (part["inside"] and part["whole"]), part
+        assert sum(p["shown"] for p in parts) >= 2, parts
         times = event_times(page, "#events")
         assert len(times) >= 5 and times == sorted(times), times                # oldest first
         page.wait_for_selector("#outcome:has-text('completed')", timeout=120_000)

@@ -1,6 +1,8 @@
 // rig-daq dashboard: the plot: one row a second, the marks of phases and events, the limits.
 import { clock, element, label, MAX_ROWS, resizers, SERIES, stats, timeAxis, unit } from "./core.js";
 
+const TEMPS = SERIES.map((name, i) => [name, i]).filter(([name]) => name.endsWith("_c")).map(([, i]) => i);   // the °C series
+
 // -- the plot ---------------------------------------------------------------------------------
 // One row a second (the PLC's samples), with the latest thermocouple and camera values then.
 export class Trace {
@@ -28,48 +30,65 @@ export class Trace {
   }
 }
 
-// one window resize listener per plot container: a new plot there replaces the old one's
-export function resizeWith(container, plot) {
-  const resize = () => plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: plot.height });
+// one window resize listener per plot container (its plots: a panel or two): a new plot there replaces the old one's
+export function resizeWith(container, plots) {
+  const all = Array.isArray(plots) ? plots : [plots];
+  const resize = () => all.forEach((plot) => plot.setSize({ width: Math.max(container.clientWidth - 2, 400), height: plot.height }));
   if (resizers.has(container)) window.removeEventListener("resize", resizers.get(container));
   resizers.set(container, resize);
   window.addEventListener("resize", resize);
   stats.resizeListeners = resizers.size;
 }
 
+// Two panels on one time axis: the temperatures with their limit lines above, the braking power below
+// on an axis of its own from 0 W (on one plot, autoscale put 4 kW level with the 300 °C limit line).
 export class Chart {
-  constructor(container, limits) {
+  constructor(container, limits, { model = true } = {}) {
     this.trace = new Trace();
     this.limits = limits;            // {brake_c, tyre_c}
     this.marks = [];                 // {t_s, label, fault}
     this.prediction = null;
+    this.model = model;              // the model's dashed curves (the live plot); a finished run has none
     this.pending = false;
     this.started = null;
+    this.modelPoints = 0;
     this.container = container;
-    container.replaceChildren();
-    const brake = "#d1495b", tyre = "#30638e";
-    this.plot = new uPlot({
-      width: Math.max(container.clientWidth - 2, 400), height: 420,
-      scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) }, W: { auto: true } },
-      axes: [
-        timeAxis("test time (h:mm)"),
-        { scale: "C", label: unit("shoe_c") },
-        { scale: "W", side: 1, label: `braking power (${unit("braking_power_w")})`, grid: { show: false } },
-      ],
+    const temps = element("div", undefined, "panel-temps"), power = element("div", undefined, "panel-power");
+    container.replaceChildren(temps, power);
+    const brake = "#d1495b", tyre = "#30638e", width = Math.max(container.clientWidth - 2, 400);
+    const sync = { key: `plot-${container.id}` };   // one cursor across the two panels
+    const modelSeries = model ? [
+      { label: `${label("shoe_c")} (model)`, scale: "C", stroke: brake, dash: [6, 4] },
+      { label: `${label("tyre_avg_c")} (model)`, scale: "C", stroke: tyre, dash: [6, 4] },
+    ] : [];
+    this.temps = new uPlot({
+      width, height: 340, cursor: { sync },
+      scales: { x: { time: false }, C: { range: (u, lo, hi) => this.range(lo, hi) } },
+      axes: [timeAxis(""), { scale: "C", label: unit("shoe_c") }],   // the time axis is named once, below
       series: [
         { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
         { label: label("shoe_c"), scale: "C", stroke: brake, width: 2 },
         { label: label("beam_c"), scale: "C", stroke: "#edae49" },
+        { label: label("bolt_c"), scale: "C", stroke: "#9c6644" },
         { label: label("rim_c"), scale: "C", stroke: "#00798c" },
         { label: label("tyre_avg_c"), scale: "C", stroke: tyre, width: 2 },
         { label: label("tyre_max_c"), scale: "C", stroke: "#7a9cc6" },
-        { label: label("braking_power_w"), scale: "W", stroke: "#8c8c8c", width: 1 },
-        { label: `${label("shoe_c")} (model)`, scale: "C", stroke: brake, dash: [6, 4] },
-        { label: `${label("tyre_avg_c")} (model)`, scale: "C", stroke: tyre, dash: [6, 4] },
+        ...modelSeries,
       ],
       hooks: { draw: [(u) => this.overlay(u)] },
-    }, this.data(), container);
-    resizeWith(container, this.plot);
+    }, this.tempData(), temps);
+    this.power = new uPlot({
+      width, height: 190, cursor: { sync },
+      scales: { x: { time: false }, W: { range: (u, lo, hi) => [0, Math.max(Math.ceil(((hi ?? 0) * 1.15) / 500) * 500, 500)] } },
+      axes: [timeAxis("test time (h:mm)"), { scale: "W", label: unit("braking_power_w") }],
+      series: [
+        { label: "test time", value: (u, v) => (v === null ? "—" : clock(v)) },
+        { label: label("braking_power_w"), scale: "W", stroke: "#57606a", width: 1 },
+      ],
+      hooks: { draw: [(u) => { container.dataset.power = `${u.scales.W.min} ${u.scales.W.max}`; }] },   // (tests)
+    }, this.powerData(), power);
+    this.plot = this.temps;
+    resizeWith(container, [this.temps, this.power]);
   }
 
   range(lo, hi) {
@@ -77,12 +96,13 @@ export class Chart {
     return [Math.min(lo ?? 0, 0), Math.ceil(top * 1.08 / 10) * 10];
   }
 
-  // measured rows, then the model's curve beyond the last of them
-  data() {
+  // measured rows, then (live) the model's curve beyond the last of them
+  tempData() {
     const tr = this.trace, n = tr.t.length, none = new Array(n).fill(null);
-    const x = tr.t.slice(), cols = tr.cols.map((c) => c.slice()), shoe = none.slice(), tyre = none.slice();
+    const x = tr.t.slice(), cols = TEMPS.map((i) => tr.cols[i].slice()), shoe = none.slice(), tyre = none.slice();
     const p = this.prediction, last = n ? tr.t[n - 1] : -Infinity;
-    if (p && p.curve) {
+    this.modelPoints = 0;
+    if (this.model && p && p.curve) {
       p.curve.t_from_now_s.forEach((dt, i) => {
         const t = p.t_s + dt;
         if (t <= last) return;
@@ -90,9 +110,15 @@ export class Chart {
         cols.forEach((c) => c.push(null));
         shoe.push(p.curve.shoe_c[i]);
         tyre.push(p.curve.tyre_c[i]);
+        this.modelPoints += 1;
       });
     }
-    return [x, ...cols, shoe, tyre];
+    return this.model ? [x, ...cols, shoe, tyre] : [x, ...cols];
+  }
+
+  powerData() {   // on the temperatures' time axis, the model's stretch included (no power there)
+    const temps = this.tempData(), n = this.trace.t.length, power = this.trace.cols[SERIES.indexOf("braking_power_w")];
+    return [temps[0], temps[0].map((_, i) => (i < n ? power[i] : null))];
   }
 
   schedule() {
@@ -101,12 +127,20 @@ export class Chart {
     requestAnimationFrame(() => {
       this.pending = false;
       this.started = performance.now();
-      this.plot.setData(this.data());
+      this.temps.setData(this.tempData());
+      this.power.setData(this.powerData());
+      this.legend();
     });
   }
 
+  legend() {   // a model curve is listed only while it is drawn
+    if (!this.model) return;
+    const rows = this.temps.root.querySelectorAll(".u-legend .u-series"), drawn = this.modelPoints > 1;
+    [rows.length - 2, rows.length - 1].forEach((i) => { if (rows[i]) rows[i].style.display = drawn ? "" : "none"; });
+  }
+
   overlay(u) {   // limit lines, phase changes and faults, drawn over the series
-    const { ctx, bbox } = u, dpr = devicePixelRatio || 1;
+    const { ctx, bbox } = u, dpr = devicePixelRatio || 1, right = bbox.left + bbox.width;
     ctx.save();
     ctx.font = `${11 * dpr}px sans-serif`;
     for (const [value, name, color] of [[this.limits.brake_c, "brake limit", "#d1495b"], [this.limits.tyre_c, "tyre limit", "#30638e"]]) {
@@ -114,19 +148,24 @@ export class Chart {
       const y = u.valToPos(value, "C", true);
       ctx.strokeStyle = ctx.fillStyle = color;
       ctx.setLineDash([2 * dpr, 3 * dpr]);
-      ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
-      ctx.fillText(`${name} ${value} ${unit("shoe_c")}`, bbox.left + 4 * dpr, y - 3 * dpr);
+      ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(right, y); ctx.stroke();
+      // at the right end, inside the plot (never on an axis tick); below its line when that is near the
+      // top, where the phases are named
+      const text = `${name} ${value} ${unit("shoe_c")}`, w = ctx.measureText(text).width;
+      ctx.fillText(text, right - w - 6 * dpr, y < bbox.top + 40 * dpr ? y + 14 * dpr : y - 3 * dpr);
     }
     ctx.setLineDash([]);
     let labelledTo = -Infinity;   // a label only where it does not run into the one before
     for (const mark of this.marks) {
       const x = u.valToPos(mark.t_s, "x", true);
-      if (!(x >= bbox.left && x <= bbox.left + bbox.width)) continue;
+      if (!(x >= bbox.left && x <= right)) continue;
       ctx.strokeStyle = ctx.fillStyle = mark.fault ? "#b42318" : "#6e7781";
       ctx.beginPath(); ctx.moveTo(x, bbox.top); ctx.lineTo(x, bbox.top + bbox.height); ctx.stroke();
-      if (x > labelledTo) {
-        ctx.fillText(mark.label, x + 3 * dpr, bbox.top + (mark.fault ? 26 : 12) * dpr);
-        labelledTo = x + ctx.measureText(mark.label).width + 6 * dpr;
+      const w = ctx.measureText(mark.label).width;
+      const at = x + 3 * dpr + w <= right ? x + 3 * dpr : x - 3 * dpr - w;   // near the right edge: left of its line
+      if (at > labelledTo) {
+        ctx.fillText(mark.label, at, bbox.top + (mark.fault ? 26 : 12) * dpr);
+        labelledTo = at + w + 6 * dpr;
       }
     }
     ctx.restore();

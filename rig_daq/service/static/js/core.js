@@ -7,7 +7,7 @@ import { showLogin } from "./main.js";
 export const TOKEN_KEY = "rig-daq-token";
 export const HISTORY_POINTS = 3000;    // a late joiner's first view of the run: rows a series
 export const MAX_ROWS = 8000;          // beyond this the plot keeps every other row: memory and frame time stay flat
-export const SERIES = ["shoe_c", "beam_c", "rim_c", "tyre_avg_c", "tyre_max_c", "braking_power_w"];
+export const SERIES = ["shoe_c", "beam_c", "bolt_c", "rim_c", "tyre_avg_c", "tyre_max_c", "braking_power_w"];   // every recorded channel
 export const READINGS = ["speed_kmh", "axle_force_n", "driving_power_w", "braking_power_w", "shoe_c", "beam_c",
   "tyre_avg_c", "tyre_max_c", "rim_c"];
 export const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);

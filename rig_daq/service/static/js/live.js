@@ -103,6 +103,9 @@ export function showProgress(rig) {
     cell.append(fill, element("span", name));
     return cell;
   }));
+  for (const name of bar.querySelectorAll("span")) {   // a name its part cannot hold is left out, not cut ("set-")
+    name.hidden = name.scrollWidth > name.clientWidth + 1;
+  }
   const left = Math.max(total - t, 0), speed = rig.clock.simulated ? rig.clock.speed : 1;
   const eta = new Date(Date.now() + (left / speed) * 1000).toLocaleTimeString();
   const phaseLength = { "free-roll": free, braking }[rig.phase], inPhase = rig.phase_t_s || 0;

@@ -183,7 +183,7 @@ export async function showRun(runId) {
   if (predicted) words.push(`model at brake-on: ${predicted.limit === null ? "no limit" : `${predicted.limit} limit after ${hours(predicted.limit_in_s)} of braking`}`);
   $("#run-summary").textContent = words.join(" · ");
   $("#run-summary").className = `outcome-${meta.outcome}`;
-  const chart = new Chart($("#run-plot"), meta.limits);
+  const chart = new Chart($("#run-plot"), meta.limits, { model: false });
   chart.trace.load(view.series);
   chart.marks = view.phases.map((p) => ({ t_s: p.t_s, label: p.phase }))
     .concat(view.events.filter((e) => MARKED.has(e.kind)).map((e) => ({ t_s: e.t_s, label: e.kind, fault: true })));
