@@ -284,6 +284,17 @@ def open_run_page(page, run_id: str, outcome: str) -> str:
     return page.text_content("#run-summary")
 
 
+def screenshot(page, name: str, tmp_path: Path, what: str) -> Path:
+    """The whole page as ``name``: in tmp_path, or in $RIG_DAQ_SHOTS (`RIG_DAQ_SHOTS=docs pytest …` makes
+    README's pictures anew, docs/NAME)."""
+    folder = Path(os.environ.get("RIG_DAQ_SHOTS") or tmp_path)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    page.screenshot(path=path, full_page=True)
+    print(f"screenshot of {what}: {path}")
+    return path
+
+
 def until(page, expression: str, timeout_s: float = 30.0) -> None:
     """Until ``expression`` is true in the page. Polled from here with page.evaluate: Playwright's own
     wait_for_function compiles its predicate in the page, which the page's CSP (no 'unsafe-eval') refuses."""

@@ -4,7 +4,7 @@ as its test ends, and the fit of the plan's runs with its report once the last c
 
 from rig_daq.config import ProtocolConfig
 from rig_daq.plan import new_plan
-from tests.conftest import until, watched
+from tests.conftest import screenshot, until, watched
 
 
 def start_next(page, wheel, before):
@@ -45,9 +45,7 @@ def test_a_plan_is_run_from_its_page_to_its_fit(served, browser, tmp_path):
     assert page.eval_on_selector_all("#plan-matrix .cell", "cells => cells.map(c => c.dataset.status)") == \
         ["done", "done"]
     assert page.text_content("#plan-next") == "Every cell is done."
-    shot = tmp_path / "plan.png"
-    page.screenshot(path=shot, full_page=True)
-    print(f"screenshot of the plan page: {shot}")
+    screenshot(page, "plan.png", tmp_path, "the plan page")
     first = page.get_attribute("#plan-matrix .cell a", "href")
     page.click("#plan-matrix .cell a")                               # a cell links to its run's page
     page.wait_for_selector("#run-files a[data-file='run.json']")

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from tests.conftest import free_port, open_run_page, until, watched
+from tests.conftest import free_port, open_run_page, screenshot, until, watched
 
 
 def rows(page) -> int:
@@ -55,9 +55,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     assert "braking" in page.text_content("#events")
     assert "Limits in force" in page.text_content("#readings")
     assert "brake 300 °C · tyre 80 °C" in page.text_content("#readings")        # units from the run folder's schema
-    shot = tmp_path / "dashboard-braking.png"
-    page.screenshot(path=shot, full_page=True)
-    print(f"screenshot of the dashboard during braking: {shot}")
+    screenshot(page, "dashboard.png", tmp_path, "the dashboard during braking")
 
     other, other_problems = watched(browser.new_context())        # a second PC: the same run, history first
     other.goto(link)

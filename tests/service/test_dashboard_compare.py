@@ -12,7 +12,7 @@ from pathlib import Path
 
 from rig_daq.store import settle
 from rig_testdata.synth import synthesize_run
-from tests.conftest import until, watched
+from tests.conftest import screenshot, until, watched
 from tests.service.conftest import TOKEN, LiveServer
 
 SHORT = 52   # beyond one page of 50
@@ -106,9 +106,7 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
                     assert (float(value) == want) if isinstance(want, float) else value == str(want), column
         page.select_option("#compare-channel", "tyre_avg_c")
         page.wait_for_selector("#compare-title:has-text('tyre avg (L1)')")
-        shot = tmp_path / "compare.png"
-        page.screenshot(path=shot, full_page=True)
-        print(f"screenshot of the compare view: {shot}")
+        screenshot(page, "compare.png", tmp_path, "the compare view")
 
         mailed, mailed_problems = watched(browser.new_context())      # the link as mailed, in a fresh browser
         mailed.goto(f"{server.url}/?compare=long-a,lab-b/long-b,no-such-run#token={TOKEN}")
