@@ -310,10 +310,13 @@ class RunsQuery:
 
 def catalog_filters(**given: Any) -> tuple[str, list[Any]]:
     """A WHERE clause on the runs view from named filters (None: not filtered), with its parameters:
-    rig, wheel, braking_power_w, outcome, source, drills (true: drill runs only) and since and until
-    (ISO times on started_utc)."""
+    rig (a part of its name, any case), wheel, braking_power_w, outcome, source, drills (true: drill runs
+    only) and since and until (ISO times on started_utc)."""
     clauses, params = [], []
-    for key in ("rig", "wheel", "braking_power_w", "outcome", "source", "drills"):
+    if given.get("rig") is not None:   # a part of the rig's name, any case ("rig-7" finds "Rig-7-north")
+        clauses.append("contains(lower(rig), lower(?))")
+        params.append(str(given["rig"]))
+    for key in ("wheel", "braking_power_w", "outcome", "source", "drills"):
         if given.get(key) is not None:
             clauses.append(f"{key} = ?")
             params.append(given[key])

@@ -16,6 +16,7 @@ from tests.conftest import screenshot, until, watched
 from tests.service.conftest import TOKEN, LiveServer
 
 SHORT = 52   # beyond one page of 50
+REASON = "PLC link lost for 5.0 s (no answer from 127.0.0.1:102: timed out); the safe stop ran on the PLC's watchdog"
 LONG = {"long-a": ("dual-steel", 2500.0), "long-b": ("single-aluminium", 4000.0)}
 
 
@@ -24,9 +25,10 @@ def _store(data: Path) -> None:
         wheel = ("dual-steel", "single-aluminium")[i % 2]
         folder = synthesize_run(data, wheel, 1000.0 + 500 * (i % 4), free_roll_h=0.1, braking_h=0.2, step_s=60,
                                 seed=i, rig="lab-a", run_id=f"short-{i:02d}")
-        if i in (3, 8):   # drill runs: marked on the page, filtered on request
+        if i in (3, 8):   # drill runs: marked on the page, filtered on request; one with a long reason
             meta = json.loads((folder / "run.json").read_text())
-            (folder / "run.json").write_text(json.dumps({**meta, "drills": ["plc-drop@braking+1m"]}))
+            stopped = {"outcome": "aborted", "abort_reason": REASON} if i == 3 else {}
+            (folder / "run.json").write_text(json.dumps({**meta, "drills": ["plc-drop@braking+1m"], **stopped}))
         assert settle(folder, None) is None
     for run_id, (wheel, power) in LONG.items():
         folder = synthesize_run(data, wheel, power, free_roll_h=0.5, braking_h=4.5, step_s=30, seed=7, rig="lab-b",
@@ -59,9 +61,31 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
         page.click("#runs-next")
         page.wait_for_selector("#runs-page:has-text('51–54 of 54')")
 
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 1400, width
+        heights = page.eval_on_selector_all("#runs tbody tr", "rows => rows.map(r => r.getBoundingClientRect().height)")
+        assert max(heights) < 1.5 * min(heights), heights             # the long reason is one line, whole on hover
+        assert page.get_attribute("#runs td.reason[title]", "title") == REASON
         page.select_option("#runs-filter select[name=wheel]", "single-aluminium")
         page.click("#runs-filter button[type=submit]")
         page.wait_for_selector("#runs-page:has-text('of 27')")      # 26 short ones and long-b
+        assert page.text_content("#runs-count") == "(27 of 54 stored match)"
+        linked = page.url                                             # the filter is in the address
+        assert linked.endswith("#runs?wheel=single-aluminium"), linked
+        other, _ = watched(browser.new_context())
+        other.goto(f"{server.url}/#token={TOKEN}")
+        other.wait_for_selector("#live-view:not([hidden])")
+        other.goto(linked)
+        other.wait_for_selector("#runs-page:has-text('of 27')")
+        assert other.input_value("#runs-filter select[name=wheel]") == "single-aluminium"
+        page.select_option("#runs-filter select[name=wheel]", "")
+        page.fill("#runs-filter input[name=rig]", "LAB-B")             # a part of the name, any case
+        page.click("#runs-filter button[type=submit]")
+        page.wait_for_selector("#runs-page:has-text('1–2 of 2')")
+        page.fill("#runs-filter input[name=rig]", "")
+        page.select_option("#runs-filter select[name=wheel]", "single-aluminium")
+        page.click("#runs-filter button[type=submit]")
+        page.wait_for_selector("#runs-page:has-text('of 27')")
         assert set(page.eval_on_selector_all("#runs tbody tr td:nth-child(5)", "c => c.map(x => x.textContent)")) \
             == {"single-aluminium"}
         page.select_option("#runs-filter select[name=wheel]", "")
@@ -106,11 +130,13 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
                     assert (float(value) == want) if isinstance(want, float) else value == str(want), column
         page.select_option("#compare-channel", "tyre_avg_c")
         page.wait_for_selector("#compare-title:has-text('tyre avg (L1)')")
+        assert "channel=tyre_avg_c" in page.get_attribute("#compare-link", "href") and "channel=tyre_avg_c" in page.url
         screenshot(page, "compare.png", tmp_path, "the compare view")
 
         mailed, mailed_problems = watched(browser.new_context())      # the link as mailed, in a fresh browser
-        mailed.goto(f"{server.url}/?compare=long-a,lab-b/long-b,no-such-run#token={TOKEN}")
+        mailed.goto(f"{server.url}/?compare=long-a,lab-b/long-b,no-such-run&channel=tyre_avg_c#token={TOKEN}")
         mailed.wait_for_selector("#compare-plot[data-drawn='2']")
+        mailed.wait_for_selector("#compare-title:has-text('tyre avg (L1)')")          # the link's channel
         assert "not in the store: no-such-run" in mailed.text_content("#compare-missing")
         assert "compare=long-a" in mailed.url and "token" not in mailed.url
         assert problems == [] and mailed_problems == []

@@ -58,6 +58,9 @@ def add_routes(api: FastAPI, service: Service) -> None:
         for row in answer["rows"]:
             row.pop(at)
         answer["offset"] = offset
+        filtered = any(v is not None for v in query.filters.values())   # "3 of 8 stored", not "3 stored"
+        answer["stored"] = (await service.catalog(user, *RunsQuery().count_sql(), 1))["rows"][0][0] if filtered \
+            else answer["total"]
         return answer
 
     @api.get("/compare", responses={422: {"description": "a bad channel or run id"},

@@ -22,7 +22,14 @@ export async function showCompare(ids) {
   const select = $("#compare-channel");
   if (!select.options.length) {
     select.append(...CHANNELS.map((value) => { const o = element("option", label(value)); o.value = value; return o; }));
-    select.addEventListener("change", () => showCompare(compareIds()));
+    const linked = new URLSearchParams(location.search).get("channel");   // a link names its channel
+    if (CHANNELS.includes(linked)) select.value = linked;
+    select.addEventListener("change", () => {
+      const search = new URLSearchParams(location.search);
+      search.set("channel", select.value);
+      history.replaceState(null, "", `${location.pathname}?${search}${location.hash}`);   // the address is the view
+      showCompare(compareIds());
+    });
   }
   const started = performance.now();
   const query = new URLSearchParams({ ids, channel: select.value, points: "2000" });
@@ -36,7 +43,7 @@ export async function showCompare(ids) {
   }
   const fetched = performance.now();
   $("#compare-title").textContent = `Compare ${view.runs.length} run${view.runs.length === 1 ? "" : "s"}: ${label(view.channel)}`;
-  $("#compare-link").href = `/?compare=${encodeURIComponent(ids)}`;
+  $("#compare-link").href = `/?compare=${encodeURIComponent(ids)}&channel=${encodeURIComponent(view.channel)}`;
   if (view.missing.length) {
     $("#compare-missing").textContent = `not in the store: ${view.missing.join(", ")} (a wrong id, or a run not stored yet)`;
   }

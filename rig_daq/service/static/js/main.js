@@ -1,7 +1,7 @@
 // rig-daq dashboard: signing in, and the routes between the views.
 import { $, apiJson, AuthError, session, TOKEN_KEY } from "./core.js";
 import { abortRun, askExpected, fillForm, live, pollRig, start } from "./live.js";
-import { exportRun, RUNS_PAGE, runsState, showRun, showRuns } from "./runs.js";
+import { exportRun, filtersFromAddress, filtersToAddress, RUNS_PAGE, runsState, showRun, showRuns } from "./runs.js";
 import { showCompare } from "./compare.js";
 import { planState, showPlan, showPlans, startNext } from "./plans.js";
 
@@ -59,11 +59,11 @@ export async function route() {
   }
   if (!session.token) return;
   const hash = location.hash, runMatch = hash.match(/^#run=(.+)$/), planMatch = hash.match(/^#plan=(.+)$/);
-  const view = hash === "#runs" ? "#runs-view" : runMatch ? "#run-view" : hash === "#plans" ? "#plans-view"
+  const view = /^#runs(\?.*)?$/.test(hash) ? "#runs-view" : runMatch ? "#run-view" : hash === "#plans" ? "#plans-view"
     : planMatch ? "#plan-view" : compareIds() ? "#compare-view" : "#live-view";
   for (const id of VIEWS) $(id).hidden = id !== view;
   try {
-    if (view === "#runs-view") await showRuns();
+    if (view === "#runs-view") { filtersFromAddress(); await showRuns(); }
     else if (view === "#run-view") await showRun(decodeURIComponent(runMatch[1]));
     else if (view === "#compare-view") await showCompare(compareIds());
     else if (view === "#plans-view") await showPlans();
@@ -84,7 +84,7 @@ export async function main() {
   $("#start-form").addEventListener("submit", start);
   for (const name of ["wheel", "braking_power_w", "braking_h"]) $("#start-form")[name].addEventListener("input", askExpected);
   $("#abort").addEventListener("click", abortRun);
-  $("#runs-filter").addEventListener("submit", (e) => { e.preventDefault(); runsState.offset = 0; showRuns(); });
+  $("#runs-filter").addEventListener("submit", (e) => { e.preventDefault(); runsState.offset = 0; filtersToAddress(); showRuns(); });
   $("#runs-prev").addEventListener("click", () => { runsState.offset = Math.max(0, runsState.offset - RUNS_PAGE); showRuns(); });
   $("#runs-next").addEventListener("click", () => { runsState.offset += RUNS_PAGE; showRuns(); });
   $("#compare-selected").addEventListener("click", () => {

@@ -12,7 +12,7 @@ export const RUN_COLUMNS = [   // [catalog column, heading, cell]
   ["run_id", "Run", (r) => runLink(r)],
   ["rig", "Rig"], ["source", "Source"], ["wheel", "Wheel"],
   ["braking_power_w", ["Power", "braking_power_w"], (r) => num(r.braking_power_w, 0)],
-  ["outcome", "Outcome", (r) => outcomeCell(r)], ["reason", "Reason"],
+  ["outcome", "Outcome", (r) => outcomeCell(r)], ["reason", "Reason", (r) => reasonCell(r)],
   ["started_utc", "Started (UTC)", (r) => (r.started_utc || "").slice(0, 16).replace("T", " ")],
   ["shoe_max_c", ["Shoe max", "shoe_c"], (r) => num(r.shoe_max_c, 1)],
   ["tyre_avg_max_c", ["Tyre avg max", "tyre_avg_c"], (r) => num(r.tyre_avg_max_c, 1)],
@@ -39,6 +39,11 @@ export function outcomeCell(r) {
   if (r.drills) cell.append(element("span", "drill", "badge"));
   return cell;
 }
+export function reasonCell(r) {   // one line; the whole reason on hover
+  const cell = element("td", r.reason ?? "", "reason");
+  if (r.reason) cell.title = r.reason;
+  return cell;
+}
 export const runKey = (r) => `${r.rig}/${r.run_id}`;
 
 export function runsHead() {
@@ -58,9 +63,26 @@ export function runsHead() {
   }
 }
 
+export const FILTERS = ["rig", "wheel", "braking_power_w", "outcome", "source", "drills", "since", "until"];
+
+// the filters as the address says them (#runs?wheel=dual-steel&outcome=aborted): a filtered list can be linked
+export function filtersFromAddress() {
+  const form = $("#runs-filter"), given = new URLSearchParams(location.hash.replace(/^#runs\??/, ""));
+  const wheels = form.wheel;
+  if (wheels.options.length === 1 && session.protocol) wheels.append(...session.protocol.wheels.map((w) => element("option", w)));
+  for (const name of FILTERS) form[name].value = given.get(name) ?? "";
+}
+
+export function filtersToAddress() {
+  const form = $("#runs-filter"), query = new URLSearchParams();
+  for (const name of FILTERS) if (form[name].value !== "") query.set(name, form[name].value);
+  const hash = query.toString() ? `#runs?${query}` : "#runs";
+  if (location.hash !== hash) history.replaceState(null, "", `${location.pathname}${location.search}${hash}`);
+}
+
 export function runsQuery() {
   const form = $("#runs-filter"), query = new URLSearchParams();
-  for (const name of ["rig", "wheel", "braking_power_w", "outcome", "source", "drills", "since", "until"]) {
+  for (const name of FILTERS) {
     if (form[name].value !== "") query.set(name, form[name].value);
   }
   if (form.until.value) {   // "to" a day includes that day
@@ -123,7 +145,8 @@ export async function showRuns() {
   }
   const from = answer.total ? runsState.offset + 1 : 0, to = runsState.offset + rows.length;
   $("#runs-page").textContent = `${from}–${to} of ${answer.total}`;
-  $("#runs-count").textContent = `(${answer.total} stored)`;
+  $("#runs-count").textContent = answer.stored !== answer.total ? `(${answer.total} of ${answer.stored} stored match)`
+    : `(${answer.total} stored)`;
   $("#runs-prev").disabled = runsState.offset === 0;
   $("#runs-next").disabled = to >= answer.total;
   selectionChanged();
