@@ -242,6 +242,7 @@ class RunMeta:
     source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
     rig: str = _key("the rig's name ([rig] name, --rig; default the host name): its folder in the store", "")
     operator: str = _key("the person at the rig (typed at the start)", "")
+    specimen: str = _key("the wheel's identification, its serial or specimen number (typed at the start)", "")
     started_by: Person | None = _key("who started the test: name, and role for the service's signed-in users "
                                      "(null role: the login that ran `rig-daq run`)", optional=True)
     aborted_by: Person | None = _key("who asked for the safe stop, when a person did (REST abort, Ctrl-C): name "

@@ -62,6 +62,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, metavar="X", help="--sim only: simulated time at most X times real time "
                                                              "(default: as fast as the machine goes)")
     p.add_argument("--operator", default="", help="who runs the test")
+    p.add_argument("--specimen", default="", metavar="ID", help="the wheel's serial or specimen number (the report's "
+                                                                "test item)")
     p.add_argument("--notes", default="", help="free text kept in run.json")
     p.add_argument("--brake-limit", type=float, metavar="C",
                    help=f"lower the brake limit (the protocol's {protocol.brake_limit_c:g} °C)")
@@ -178,7 +180,8 @@ def _run(args: argparse.Namespace) -> int:
         args.wheel, args.power, args.free_roll_h, args.braking_h = (cell.wheel, cell.power_w, plan.free_roll_h,
                                                                     plan.braking_h)
     request = TestRequest(args.wheel, args.power, args.free_roll_h, args.braking_h, args.operator, args.notes,
-                          args.brake_limit, args.tyre_limit, args.override_limits, args.allow_warm_start)
+                          args.brake_limit, args.tyre_limit, args.override_limits, args.allow_warm_start,
+                          args.specimen)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient,
                    speed=args.speed) if args.sim \
         else make_rig("lab", config, config_path=str(args.config))

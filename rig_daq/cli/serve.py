@@ -51,8 +51,10 @@ def register(commands: argparse._SubParsersAction) -> None:
                                                                "whose certificate it signed")
         c.set_defaults(handler=handler, prog=c.prog)
         if name == "start":
-            c.add_argument("--wheel", required=True)
-            c.add_argument("--power", required=True, type=float, metavar="WATTS")
+            c.add_argument("--wheel", help="the wheel; with --plan, the wheel on the rig (confirmed when it changes)")
+            c.add_argument("--power", type=float, metavar="WATTS")
+            c.add_argument("--plan", metavar="NAME", help="start the next cell of this test plan (rig-daq plan)")
+            c.add_argument("--specimen", default="", metavar="ID", help="the wheel's serial or specimen number")
             c.add_argument("--free-roll-h", type=float)
             c.add_argument("--braking-h", type=float)
             c.add_argument("--operator", default="")
@@ -187,9 +189,11 @@ def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | 
 
 
 def _start(args: argparse.Namespace) -> int:
+    if args.plan is None and (args.wheel is None or args.power is None):
+        raise ValueError("give --wheel and --power, or --plan NAME for a test plan's next cell")
     body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
             "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes, "faults": args.fault,
-            "allow_warm_start": args.allow_warm_start}
+            "allow_warm_start": args.allow_warm_start, "plan": args.plan, "specimen": args.specimen}
     created = _call(args, "POST", "/runs", json=body)
     if args.json:
         emit_json(created)

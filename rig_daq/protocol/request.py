@@ -40,6 +40,7 @@ class TestRequest:
     tyre_limit_c: float | None = None
     limit_override: str | None = None         # reason, required to raise a limit (logged)
     allow_warm_start: str | None = None       # reason to start on a wheel not yet cold (logged; left out of fits)
+    specimen: str = ""                        # the wheel's identification: serial or specimen number (the report)
 
     __test__ = False  # not a pytest test class
 
@@ -72,7 +73,8 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
         problems.append(("allow_warm_start", f"allow_warm_start is the reason to start warm: text of 1 to "
                                              f"{OPERATOR_MAX_CHARS} characters, got {warm!r:.60}"))
     for name, text, most in (("operator", request.operator, OPERATOR_MAX_CHARS), ("notes", request.notes,
-                                                                                NOTES_MAX_CHARS)):
+                                                                                NOTES_MAX_CHARS),
+                             ("specimen", request.specimen, OPERATOR_MAX_CHARS)):
         if not isinstance(text, str) or len(text) > most:
             problems.append((name, f"{name} must be text of at most {most} characters, got {len(str(text))}"))
     brake = protocol.brake_limit_c if request.brake_limit_c is None else request.brake_limit_c
@@ -94,5 +96,6 @@ def validate(request: TestRequest, protocol: ProtocolConfig) -> tuple[TestReques
     if problems:
         raise RequestError("; ".join(m for _, m in problems), dict(problems))
     filled = TestRequest(request.wheel, float(p), float(free_roll), float(braking), request.operator, request.notes,
-                         float(brake), float(tyre), request.limit_override, warm.strip() if warm else None)
+                         float(brake), float(tyre), request.limit_override, warm.strip() if warm else None,
+                         request.specimen)
     return filled, Limits(float(brake), float(tyre), raised, reason if raised else None)

@@ -41,6 +41,8 @@ def run_request_model(protocol: ProtocolConfig) -> type[BaseModel]:
         braking_h: float | None = Field(None, description=f"braking time (h), default {p.braking_h:g}")
         operator: str = Field("", description=f"who runs the test (at most {OPERATOR_MAX_CHARS} characters)")
         notes: str = Field("", description=f"free text kept in run.json (at most {NOTES_MAX_CHARS} characters)")
+        specimen: str = Field("", description=f"the wheel's serial or specimen number (at most {OPERATOR_MAX_CHARS} "
+                                              "characters; the report's test item)")
         brake_limit_c: float | None = Field(None, description=f"lowered brake limit (°C; the protocol's is "
                                                               f"{p.brake_limit_c:g})")
         tyre_limit_c: float | None = Field(None, description=f"lowered average tyre limit (°C; the protocol's is "

@@ -133,7 +133,7 @@ export function fillForm() {
   form.braking_power_w.placeholder = `0 < P ≤ ${session.protocol.max_braking_power_w}`;
   form.free_roll_h.placeholder = `default ${session.protocol.free_roll_h}`;
   form.braking_h.placeholder = `default ${session.protocol.braking_h}`;
-  form.operator.maxLength = session.protocol.operator_max_chars;
+  form.operator.maxLength = form.specimen.maxLength = session.protocol.operator_max_chars;
   form.notes.maxLength = session.protocol.notes_max_chars;
 }
 
@@ -146,7 +146,7 @@ export async function start(event) {
   message.className = "";
   const body = { wheel: form.wheel.value, braking_power_w: number(form.braking_power_w.value),
     free_roll_h: number(form.free_roll_h.value), braking_h: number(form.braking_h.value),
-    operator: form.operator.value, notes: form.notes.value };
+    operator: form.operator.value, specimen: form.specimen.value, notes: form.notes.value };
   let response;
   try {
     response = await api("/runs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
