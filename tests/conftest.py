@@ -284,12 +284,17 @@ def open_run_page(page, run_id: str, outcome: str) -> str:
     return page.text_content("#run-summary")
 
 
-def screenshot(page, name: str, tmp_path: Path, what: str) -> Path:
-    """The whole page as ``name``: in tmp_path, or in $RIG_DAQ_SHOTS (`RIG_DAQ_SHOTS=docs pytest …` makes
-    README's pictures anew, docs/NAME)."""
+def shots_folder(tmp_path: Path) -> Path:
+    """Where the tests' pictures go: tmp_path, or $RIG_DAQ_SHOTS (`RIG_DAQ_SHOTS=docs pytest …` makes
+    README's pictures anew in docs/)."""
     folder = Path(os.environ.get("RIG_DAQ_SHOTS") or tmp_path)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / name
+    return folder
+
+
+def screenshot(page, name: str, tmp_path: Path, what: str) -> Path:
+    """The whole page as ``name`` in `shots_folder`."""
+    path = shots_folder(tmp_path) / name
     page.screenshot(path=path, full_page=True)
     print(f"screenshot of {what}: {path}")
     return path

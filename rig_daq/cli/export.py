@@ -57,11 +57,16 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from rig_daq.export.common import export_target
-    from rig_daq.export.report import write_report
+    from rig_daq.export.common import ExportError, export_target
+    from rig_daq.export.report import manifest_path, write_report
 
     out = export_target(args.run_dir, args.out, "-report.pdf", args.force)
+    manifest = manifest_path(out)
+    if (manifest.exists() or manifest.is_symlink()) and not args.force:
+        raise ExportError(f"{manifest} exists: choose another --out, or --force to replace it")
     started = time.perf_counter()
     path = write_report(args.run_dir, out)
     print(f"report: {path} ({path.stat().st_size / 1e3:.0f} kB, {time.perf_counter() - started:.1f} s)")
+    print(f"manifest: {manifest} (every file of the run; `sha256sum -c {manifest.name}` in the folder that holds "
+          f"{Path(args.run_dir).resolve().name}/ checks them)")
     return 0

@@ -51,21 +51,59 @@ def _text(pdf: Path) -> str:
     return "\n".join(page.extract_text() for page in PdfReader(pdf).pages)
 
 
+BLOCKS = ("TEST ITEM", "Serial/specimen", "PROCEDURE AND LIMITS", "Limits: brake (shoe)", "CONDITIONS",
+          "Ambient (the cold junction): start", "INSTRUMENTS", "Thermocouples", "Thermal camera", "Load cell",
+          "Calibration", "RESULTS", "shoe maximum", "VERDICT", "REMARKS", "SIGN-OFF", "Tested by", "Checked by",
+          "Approved by", "The thermal model at brake-on", "The camera's last image: camera/")
+
+
 @pytest.mark.parametrize("which", ["completed", "aborted"])
-def test_the_report_holds_the_identity_and_every_checksum(which, request, tmp_path, cli):
+def test_the_report_is_a_lab_report_with_its_manifest(which, request, tmp_path, cli):
+    """Each block of a test lab's report, "page n of N" and the simulated banner on every page, the
+    verdict in words, the clocks explained; every file of the run in a manifest `sha256sum -c`
+    checks, the CSVs', run.json's and the manifest's sha256 in the PDF; its pages as images."""
+    import subprocess
+
+    import pypdfium2
+
+    from tests.conftest import shots_folder
+
     folder = request.getfixturevalue(which)
     meta = json.loads((folder / "run.json").read_text())
-    code, out, err = cli("report", folder, "--out", tmp_path / "report.pdf")
-    assert code == 0 and f"report: {tmp_path / 'report.pdf'}" in out, err
-    text = _text(tmp_path / "report.pdf")
-    for words in (meta["id"], f"OUTCOME          {meta['outcome']}", meta["wheel"], meta["rig"],
-                  "Prediction at brake-on", "The camera's last image: camera/", "with L1/A1/A2"):
-        assert words in text, words
+    out = tmp_path / f"{which}.pdf"
+    code, said, err = cli("report", folder, "--out", out)
+    assert code == 0 and f"report: {out}" in said, err
+    pages = [page.extract_text() for page in PdfReader(out).pages]
+    text = "\n".join(pages)
+    for n, page in enumerate(pages, 1):
+        assert f"page {n} of {len(pages)}" in page and f"TR-lab-a-{meta['id']}" in page, n
+        assert "SIMULATED — not a test of a wheel" in page, n        # a simulated run says so on every page
+    for block in BLOCKS:
+        assert block in text, block
+    assert "The simulator's clock:" in text and "of wall time" in text
+    assert "W per °C of tyre" in text and "W/°C per °C" not in text
     if which == "aborted":
-        assert meta["abort_reason"] in text and "brake limit 40 °C" in text
+        assert "Stopped by the brake limit" in text and meta["abort_reason"] in text and "brake limit 40 °C" in text
+    else:
+        assert "Completed the protocol" in text and "T. Ndlovu" in text
+    manifest = tmp_path / f"{which}.MANIFEST.sha256"
+    listed = manifest.read_text().splitlines()
+    assert sorted(line.split("  ", 1)[1] for line in listed) == \
+        sorted(f"{folder.name}/{p.relative_to(folder).as_posix()}" for p in record_files(folder))
+    assert any("/camera/" in line for line in listed)
+    checked = subprocess.run(["sha256sum", "-c", str(manifest)], cwd=folder.parent, capture_output=True, text=True)
+    assert checked.returncode == 0 and checked.stdout.count(": OK") == len(listed), checked.stdout
+    assert hashlib.sha256(manifest.read_bytes()).hexdigest() in text
     for path in record_files(folder):
-        assert f"{hashlib.sha256(path.read_bytes()).hexdigest()}" in text, path.name
-    assert PdfReader(tmp_path / "report.pdf").metadata.title.endswith(meta["id"])
+        if path.parent == folder:                                     # the CSVs, run.json, run.log
+            assert hashlib.sha256(path.read_bytes()).hexdigest() in text, path.name
+    assert len(pages) <= 8                                            # not 14 of 18 pages of checksums
+    assert PdfReader(out).metadata.title.endswith(meta["id"])
+    shots = shots_folder(tmp_path)
+    for n, page in enumerate(pypdfium2.PdfDocument(out), 1):      # every page, as an image
+        image = page.render(scale=0.9).to_pil()
+        assert image.convert("L").getextrema()[0] < 100              # something dark drawn on it
+        image.save(shots / f"report-{which}-{n}.png")
 
 
 def test_bad_input_is_refused_and_leaves_nothing(completed, tmp_path, cli):
@@ -113,5 +151,5 @@ def test_without_out_the_export_goes_to_the_current_folder_not_among_the_runs(co
         code, out, err = cli(*command)
         assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        f"{completed.name}{suffix}" for suffix in (".mf4", "-parquet", "-report.pdf"))
+        f"{completed.name}{suffix}" for suffix in (".mf4", "-parquet", "-report.pdf", "-report.MANIFEST.sha256"))
     assert sorted(completed.parent.iterdir()) == before

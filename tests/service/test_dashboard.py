@@ -79,6 +79,8 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
 
     summary = open_run_page(page, run_id, "aborted")
     assert "aborted: manual abort by service-token" in summary and "operator browser test" in summary
+    assert page.text_content("#run-simulated") == "SIMULATED — not a test of a wheel"     # never taken for a wheel's
+    assert "The simulator's clock" in page.text_content("#run-clock")
     with page.expect_download() as download:
         page.click("#run-files a[data-file='run.json']")
     saved = Path(download.value.path())

@@ -121,6 +121,7 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
         assert ticks and all(t.endswith(":00") for t in ticks) and "4:00" in ticks, ticks   # whole hours, h:mm
         expected = {r["run_id"]: r for r in _sql(data, "SELECT * FROM runs WHERE rig = 'lab-b'")}
         for row in page.query_selector_all("#compare-table tbody tr"):
+            assert "SIMULATED — not a test of a wheel" in row.text_content()   # synthetic runs, each row says so
             truth = expected[row.get_attribute("data-run")]
             for cell in row.query_selector_all("td[data-column]"):
                 column, value = cell.get_attribute("data-column"), cell.get_attribute("data-value")

@@ -1,5 +1,5 @@
 // rig-daq dashboard: runs side by side on one channel.
-import { $, apiJson, AuthError, element, fmt, hmm, label, stats, timeAxis, unit } from "./core.js";
+import { $, apiJson, AuthError, element, fmt, hmm, isSimulated, label, simulatedBadge, stats, timeAxis, unit } from "./core.js";
 import { resizeWith } from "./chart.js";
 import { compareIds } from "./main.js";
 
@@ -103,6 +103,7 @@ export function compareTable(view) {
     link.href = `#run=${encodeURIComponent(r.run_id)}`;
     link.style.color = PALETTE[i % PALETTE.length];
     first.append(link);
+    if (isSimulated(r.source)) first.append(" ", simulatedBadge());
     row.dataset.run = r.run_id;
     row.append(first, ...FIGURE_COLUMNS.map(([column, , digits]) => {
       const v = r[column];

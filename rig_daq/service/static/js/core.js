@@ -26,6 +26,11 @@ export const label = (column) => (session.protocol && session.protocol.labels &&
 
 export class AuthError extends Error {}
 
+// a run no wheel was tested in (the simulator's, or synthesised): never to be mistaken for a test on the rig
+export const SIMULATED = "SIMULATED — not a test of a wheel";
+export const isSimulated = (source) => source === "simulated" || source === "synthetic";
+export function simulatedBadge() { return element("span", SIMULATED, "simulated"); }
+
 // -- the server -------------------------------------------------------------------------------
 export async function api(path, options = {}) {
   const headers = { ...(options.headers || {}), Authorization: `Bearer ${session.token}` };

@@ -1,6 +1,7 @@
 // rig-daq dashboard: the Runs page (filters, sort, pages) and a finished run's page (files, exports, report).
 import {
-  $, api, apiJson, AuthError, clock, element, fmt, HISTORY_POINTS, hmm, hours, label, MARKED, session, stats
+  $, api, apiJson, AuthError, clock, element, fmt, HISTORY_POINTS, hmm, hours, isSimulated, label, MARKED, session,
+  simulatedBadge, stats
 } from "./core.js";
 import { addEvents, Chart } from "./chart.js";
 import { heading } from "./compare.js";
@@ -205,6 +206,9 @@ export async function showRun(runId) {
   if (meta.abort_t_s !== null && meta.abort_t_s !== undefined) words.push(`stopped at ${clock(meta.abort_t_s)} test time`);
   if (predicted) words.push(`model at brake-on: ${predicted.limit === null ? "no limit" : `${predicted.limit} limit after ${hours(predicted.limit_in_s)} of braking`}`);
   $("#run-summary").textContent = words.join(" · ");
+  $("#run-simulated").replaceChildren(...(isSimulated(meta.source) ? [simulatedBadge()] : []));
+  $("#run-clock").textContent = meta.clock === "simulated" ? "The simulator's clock: the test's hours (the plot's axis) "
+    + "ran in the minutes between the start and end on the wall clock (UTC in run.json); every time here is test time." : "";
   $("#run-summary").className = `outcome-${meta.outcome}`;
   const chart = new Chart($("#run-plot"), meta.limits, { model: false });
   chart.trace.load(view.series);
