@@ -11,6 +11,7 @@ import os
 import shutil
 import time
 from dataclasses import asdict, dataclass, field, replace
+from datetime import UTC, date, datetime
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,7 @@ class Finding:
     detail: str
     next_step: str = ""
     values: dict[str, Any] = field(default_factory=dict)
+    warning: bool = False   # passed, with something to see to (a calibration due)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -241,6 +243,20 @@ def check_wheel(config: RigConfig, thermocouples: Finding) -> Finding | None:
     return Finding("wheel temperature", True, "thermocouples", f"{words}: cold, within {within:g} °C", "", found)
 
 
+def check_calibration(config: RigConfig, today: date) -> Finding | None:
+    """Each instrument's calibration in [calibration]: a warning (not a failure) when one is due within
+    warn_days or past it. None when rig.toml records none."""
+    recorded = config.calibration.recorded()
+    if not recorded:
+        return None
+    due = config.calibration.due(today)
+    names = ", ".join(f"{name} {c['reference']} (due {c['due']})" for name, c in recorded.items())
+    if due:
+        return Finding("calibration", True, "[calibration]", "; ".join(due), "recalibrate, then update "
+                       "[calibration] in rig.toml", {"due": due, "recorded": recorded}, warning=True)
+    return Finding("calibration", True, "[calibration]", f"in date: {names}", "", {"recorded": recorded})
+
+
 # -- NI-DAQmx ------------------------------------------------------------------------------------
 def check_ni(config: RigConfig) -> Finding:
     cfg = config.ni_thermocouples
@@ -341,4 +357,7 @@ def commission(config: RigConfig, data_dir: Path, seconds: float = 3.0, annotate
     if wheel is not None:
         findings.append(wheel)
     findings += [check_camera(config, annotated), check_data_folder(config, data_dir)]
+    calibration = check_calibration(config, datetime.now(UTC).date())
+    if calibration is not None:
+        findings.append(calibration)
     return findings

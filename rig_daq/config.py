@@ -15,6 +15,7 @@ import ipaddress
 import re
 import socket
 from dataclasses import dataclass
+from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -235,6 +236,67 @@ class NotifyConfig:
         return tuple(f"mailto:{a}" for a in self.email) + self.webhooks
 
 
+CALIBRATED = ("shoe", "beam", "bolt", "camera", "loadcell")   # the instruments [calibration] may describe
+REFERENCE_MAX_CHARS = 100
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One instrument's calibration: the certificate's reference and the date the next one is due."""
+
+    reference: str = ""   # "": none recorded
+    due: str = ""         # YYYY-MM-DD
+
+    def check(self, where: str) -> None:
+        if len(self.reference) > REFERENCE_MAX_CHARS:
+            raise ConfigError(f"[{where}].reference must be at most {REFERENCE_MAX_CHARS} characters")
+        if self.due:
+            try:
+                due = date.fromisoformat(self.due)
+            except ValueError:
+                raise ConfigError(f"[{where}].due = {self.due!r}: a date as YYYY-MM-DD") from None
+            if not 2000 <= due.year <= 2100:
+                raise ConfigError(f"[{where}].due = {self.due!r}: must be within 2000–2100")
+        if bool(self.due) != bool(self.reference):
+            raise ConfigError(f"[{where}] needs both reference and due (the certificate and the next calibration)")
+
+    def days_left(self, today: date) -> int | None:
+        return None if not self.due else (date.fromisoformat(self.due) - today).days
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """[calibration.<instrument>] reference and due, for the thermocouples (shoe, beam, bolt), the
+    camera and the load cell: kept in each run's run.json, listed in its report; `rig-daq check` and
+    the start of a test warn when one is due within `warn_days` or past it."""
+
+    shoe: Calibration = Calibration()
+    beam: Calibration = Calibration()
+    bolt: Calibration = Calibration()
+    camera: Calibration = Calibration()
+    loadcell: Calibration = Calibration()
+    warn_days: int = setting(30, 0, 365, "days")
+
+    def recorded(self) -> dict[str, dict[str, str]]:
+        """run.json's calibration: each instrument that has a record."""
+        return {name: {"reference": c.reference, "due": c.due} for name in CALIBRATED
+                if (c := getattr(self, name)).reference}
+
+    def due(self, today: date) -> list[str]:
+        """Each instrument due within warn_days or past it, in words."""
+        out = []
+        for name in CALIBRATED:
+            c: Calibration = getattr(self, name)
+            left = c.days_left(today)
+            if left is None or left > self.warn_days:
+                continue
+            what = f"the {name}{' thermocouple' if name in ('shoe', 'beam', 'bolt') else ''}'s calibration " \
+                   f"{c.reference}"
+            out.append(f"{what} was due {c.due}, {-left} days ago: recalibrate it" if left < 0 else
+                       f"{what} is due {c.due}, in {left} days")
+        return out
+
+
 @dataclass(frozen=True)
 class RigConfig(WireConfig):
     """rig.toml: the wires (drivers.config) and the application's sections."""
@@ -244,6 +306,7 @@ class RigConfig(WireConfig):
     service: ServiceConfig = ServiceConfig()
     store: StoreConfig = StoreConfig()
     notify: NotifyConfig = NotifyConfig()
+    calibration: CalibrationConfig = CalibrationConfig()
 
 
 def with_rig(config: RigConfig, name: str | None) -> RigConfig:

@@ -273,6 +273,8 @@ class RunMeta:
                                optional=True)
     free_roll_losses: dict | None = _key("w_per_tyre_c, reference_tyre_c, samples: the losses' fit over the free "
                                          "roll", optional=True)
+    calibration: dict | None = _key("each instrument's calibration as rig.toml's [calibration] gave it at the start: "
+                                    "shoe, beam, bolt, camera, loadcell, each {reference, due}", optional=True)
     warm_start: dict | None = _key("a start on a wheel not yet cold (`allow_warm_start`): reason, channel (the hottest "
                                    "thermocouple), temperature_c, above_ambient_c, start_within_c; the fit leaves "
                                    "such runs out unless asked", optional=True)

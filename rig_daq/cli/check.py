@@ -39,6 +39,6 @@ def _check(args: argparse.Namespace) -> int:
         emit_json({"devices": [f.as_dict() for f in findings]})
     else:
         for f in findings:
-            print(f"{'✓' if f.ok else '✗'} {f.name:<22} {f.address}\n    {f.detail}" +
+            print(f"{'!' if f.warning else '✓' if f.ok else '✗'} {f.name:<22} {f.address}\n    {f.detail}" +
                   (f"\n    → {f.next_step}" if f.next_step else ""))
     return 0 if all(f.ok for f in findings) else 1

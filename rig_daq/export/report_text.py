@@ -133,7 +133,14 @@ def instruments(meta: RunMeta) -> list[str]:
     lines += [f"  Camera settings  emissivity {emissivity}, reflected temperature {reflected}",
               f"                   L1 {camera.get('line_l1', '—')}, A1 {camera.get('region_a1', '—')}, "
               f"A2 {camera.get('region_a2', '—')} (pixels)"]
-    lines.append("  Calibration      no calibration record is kept with this run")
+    recorded = meta.calibration or {}
+    if not recorded:
+        lines.append("  Calibration      none recorded (rig.toml's [calibration] gave none at the start)")
+    started = pd.Timestamp(meta.started_utc).date() if meta.started_utc else None
+    for i, (name, c) in enumerate(recorded.items()):
+        late = started is not None and c.get("due") and c["due"] < started.isoformat()
+        lines.append(f"  {'Calibration' if i == 0 else '':<16} {name:<9} certificate {c.get('reference')}, next due "
+                     f"{c.get('due')}" + ("  — PAST DUE at the test's start" if late else ""))
     return lines
 
 

@@ -76,7 +76,7 @@ class AlpineTest:
             setpoints=Setpoints(speed_kmh=self.protocol.speed_kmh, axle_force_n=self.protocol.axle_force_n,
                                 braking_power_w=r.braking_power_w),
             durations_h=Durations(free_roll=r.free_roll_h, braking=r.braking_h), limits=self.limits,
-            camera=camera_geometry(io.config.camera),
+            camera=camera_geometry(io.config.camera), calibration=io.config.calibration.recorded() or None,
             software_version=__version__, phase=Phase.IDLE.value, **(meta or {})))
         self.folder.on_event = self._tell_event
         if self.folder.record.started_by is not None:
@@ -85,6 +85,8 @@ class AlpineTest:
             plan = self.folder.record.plan
             self.folder.event(0.0, "info", f"plan {plan['name']}: cell {plan['cell']} of {plan['cells']} "
                                            f"({plan['wheel']} at {plan['power_w']:g} W, repeat {plan['repeat']})")
+        for due in io.config.calibration.due(datetime.now(UTC).date()):   # a test is not refused for it: said
+            self.folder.event(0.0, "warning", due)
         if self.limits.raised:
             self.folder.event(0.0, "info", f"limits raised above the protocol's: brake {self.limits.brake_c:g} °C, "
                                            f"tyre {self.limits.tyre_c:g} °C; reason: {self.limits.override}")
