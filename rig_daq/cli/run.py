@@ -19,6 +19,8 @@ from .output import emit_json, quantity, table
 
 if TYPE_CHECKING:
     from rig_daq.plan import NextTest
+    from rig_daq.protocol import AlpineTest
+    from rig_daq.schema import RunMeta
 
 # The test's modules (the protocol, the drivers, pandas) load when a test runs, not for every command.
 
@@ -84,7 +86,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_run, prog=p.prog)
 
 
-def _summary(folder: Path) -> None:
+def _summary(folder: Path, stored: str) -> None:
     """The run's key figures (`RunRecord.figures`: what the store's catalog holds of it)."""
     from rig_daq.figures import DRIFT_WINDOW_S
     from rig_daq.record import RunRecord
@@ -105,7 +107,7 @@ def _summary(folder: Path) -> None:
     rows += [("max shoe", celsius(row["shoe_max_c"], meta.limits.brake_c)),
              ("max tyre (L1)", celsius(row["tyre_avg_max_c"], meta.limits.tyre_c)),
              ("samples", f"plc {row['rows_plc']}, thermocouples {row['rows_thermocouples']}, "
-                         f"camera {row['rows_thermal']}")]
+                         f"camera {row['rows_thermal']}"), ("store", stored)]
     print(table(rows))
 
 
@@ -220,12 +222,23 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(result)
     else:
-        _summary(folder)
+        _summary(folder, _stored_words(store, test, RunMeta.from_json(result)))
     if upcoming is not None:
         _plan_after(args.out, upcoming.plan.name, config)
     if sender is not None:
         _notified(drain(outbox, config.notify, within_s=2 * config.notify.smtp.timeout_s), args.out)
     return EXIT_COMPLETED if result["outcome"] == "completed" else EXIT_ABORTED
+
+
+def _stored_words(store: Path | None, test: AlpineTest, meta: RunMeta) -> str:
+    """Whether the finished run went to the lab's store, in words."""
+    if store is None:
+        return "not published: no store ([store] root in rig.toml, or --store DIR)"
+    if test.settled is not None:
+        return test.settled
+    from rig_daq.store.publish import rig_folder
+
+    return f"published to {rig_folder(store, meta.rig) / meta.id}"
 
 
 def _settle_earlier(args: argparse.Namespace, config: RigConfig) -> int | None:

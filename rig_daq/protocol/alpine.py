@@ -105,6 +105,7 @@ class AlpineTest:
         loop.observe["plc.csv"] = [self._observe_plc]
         loop.every_second.append(self._every_second)
         self.stopping = False
+        self.settled: str | None = None
         self.free_roll_power_w: float | None = None
         self._free_roll_window: deque[tuple[float, float]] = deque()
         self._loss_fit = LossFit()
@@ -129,7 +130,8 @@ class AlpineTest:
                 meta = self._run()
         finally:
             gc.unfreeze()   # this test's objects collectable again once it is gone (a service runs many)
-        settle(self.folder.path, self.store, note_in_events(self.folder.path))   # never raises (store.publish)
+        # never raises (store.publish): None when settled (published, with a store), else what went wrong
+        self.settled = settle(self.folder.path, self.store, note_in_events(self.folder.path))
         self.broadcaster.publish("end", meta)
         return meta
 
