@@ -23,10 +23,18 @@ def _drills() -> dict[str, tuple[str, Callable[[Any], None]]]:
     from .servers import Servers
 
     return {kind: (what, lambda sim, name=name, args=args: getattr(sim, name)(*args))
-            for kind, (what, name, args) in drills_of(SimulatedRig, Servers).items()}
+            for kind, (what, name, args, _) in drills_of(SimulatedRig, Servers).items()}
+
+
+def _spoils() -> dict[str, tuple[str, ...]]:
+    from .rig import SimulatedRig
+    from .servers import Servers
+
+    return {kind: spoils for kind, (_, _, _, spoils) in drills_of(SimulatedRig, Servers).items()}
 
 
 DRILLS = _drills()
+SPOILS = _spoils()   # KIND: the recorded columns it makes wrong once fired
 PHASES = ("checks", "loading", "spin-up", "free-roll", "braking")
 _UNIT_S = {"h": 3600.0, "m": 60.0, "min": 60.0, "s": 1.0}
 _WHEN = re.compile(r"^(?:(?P<phase>[a-z-]+?)(?:\+(?P<after>[\d.]+)(?P<after_unit>h|min|m|s))?"

@@ -19,6 +19,7 @@ class DrillMark:
     kind: str            # KIND in KIND@WHEN
     what: str            # what happens at the rig, in words
     args: tuple = ()     # what the drill passes to the method
+    spoils: tuple[str, ...] = ()   # the run folder's columns whose values are wrong once it fired (the fit's word)
 
 
 def remote(method: F) -> F:
@@ -27,10 +28,11 @@ def remote(method: F) -> F:
     return method
 
 
-def drill(kind: str, what: str, *args: Any) -> Callable[[F], F]:
-    """A fault drill (`--fault KIND@WHEN`) that calls this method with ``args``; a remote call too."""
+def drill(kind: str, what: str, *args: Any, spoils: tuple[str, ...] = ()) -> Callable[[F], F]:
+    """A fault drill (`--fault KIND@WHEN`) that calls this method with ``args``; a remote call too.
+    ``spoils``: the recorded columns it makes wrong (a frozen or shifted reading), not merely missing."""
     def mark(method: F) -> F:
-        method.__drills__ = (*getattr(method, "__drills__", ()), DrillMark(kind, what, args))
+        method.__drills__ = (*getattr(method, "__drills__", ()), DrillMark(kind, what, args, spoils))
         return remote(method)
     return mark
 
@@ -40,15 +42,15 @@ def remote_calls(cls: type) -> frozenset[str]:
     return frozenset(name for name in dir(cls) if getattr(getattr(cls, name, None), "__remote__", False))
 
 
-def drills_of(*classes: type) -> dict[str, tuple[str, str, tuple]]:
-    """KIND: (what, method name, args) for every drill the classes declare, in declaration order."""
-    found: dict[str, tuple[str, str, tuple]] = {}
+def drills_of(*classes: type) -> dict[str, tuple[str, str, tuple, tuple[str, ...]]]:
+    """KIND: (what, method name, args, spoils) for every drill the classes declare, in declaration order."""
+    found: dict[str, tuple[str, str, tuple, tuple[str, ...]]] = {}
     for cls in classes:
         for name, member in vars(cls).items():
             for mark in getattr(member, "__drills__", ()):
                 if mark.kind in found:
                     raise ValueError(f"drill {mark.kind!r} is declared twice ({found[mark.kind][1]}, {name})")
-                found[mark.kind] = (mark.what, name, mark.args)
+                found[mark.kind] = (mark.what, name, mark.args, mark.spoils)
     return found
 
 

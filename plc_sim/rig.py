@@ -208,17 +208,17 @@ class SimulatedRig:
             return getattr(servers, name)
         raise AttributeError(f"{type(self).__name__} has no {name!r}")
 
-    @drill("shoe-open", "the shoe thermocouple's wire breaks (open circuit)", "shoe")
+    @drill("shoe-open", "the shoe thermocouple's wire breaks (open circuit)", "shoe", spoils=("shoe_c",))
     def open_thermocouple(self, name: str) -> None:
         self.faults.thermocouple_open = self.faults.thermocouple_open | {name}
 
-    @drill("beam-freeze", "the beam thermocouple's reading stops changing", "beam")
+    @drill("beam-freeze", "the beam thermocouple's reading stops changing", "beam", spoils=("beam_c",))
     def freeze_thermocouple(self, name: str) -> None:
         frozen = dict(self.faults.thermocouple_frozen or {})
         frozen[name] = self.thermocouples.read_c(self.plant)[name]
         self.faults.thermocouple_frozen = frozen
 
-    @drill("thermocouple-jump", "the shoe reading steps by 40 °C (loose junction)", "shoe", 40.0)
+    @drill("thermocouple-jump", "the shoe reading steps by 40 °C (loose junction)", "shoe", 40.0, spoils=("shoe_c",))
     def jump_thermocouple(self, name: str, by_c: float = 40.0) -> None:
         """A loose junction: the reading steps by ``by_c`` and stays there."""
         offset = dict(self.faults.thermocouple_offset_c or {})

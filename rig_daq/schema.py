@@ -267,7 +267,8 @@ class RunMeta:
     config: str | None = _key("the rig.toml the run used", optional=True)
     simulator: dict | None = _key("the simulator's options (simulated runs)", optional=True)
     drills: list | None = _key("fault drills KIND@WHEN asked for (simulated runs)", optional=True)
-    drills_fired: list | None = _key("each drill fired: fault, t_s", optional=True)
+    drills_fired: list | None = _key("each drill fired: fault, t_s and spoils (the columns whose values it made "
+                                     "wrong from then on; the fit leaves such a run out)", optional=True)
     camera: dict | None = _key("line_l1 [[x, y], [x, y]], region_a1 and region_a2 [x, y, width, height] (pixels), "
                                "emissivity and reflected_c (null: each file's own): what thermal.csv was read with",
                                optional=True)

@@ -155,16 +155,28 @@ def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_pa
     drill = synthesize_run(data, "dual-steel", 2500, seed=90, free_roll_h=0.5, braking_h=60 / 3600)
     half = [synthesize_run(data, w, 3000, seed=91 + i, free_roll_h=0.5, braking_h=0.5)
             for i, w in enumerate(("dual-steel", "single-steel"))]
+    sensor = synthesize_run(data, "single-steel", 2500, seed=95, free_roll_h=0.5, braking_h=0.5)
+    for folder, fired, outcome in ((sensor, {"fault": "beam-freeze@braking+5m", "t_s": 2100.0, "spoils": ["beam_c"]},
+                                    "completed"),
+                                   (half[1], {"fault": "drive-fault@braking+30m", "t_s": 3600.0, "spoils": []},
+                                    "aborted")):
+        meta = json.loads((folder / "run.json").read_text())   # as a drilled run.json says it
+        (folder / "run.json").write_text(json.dumps({**meta, "drills": [fired["fault"]], "drills_fired": [fired],
+                                                     "outcome": outcome}))
     metas = {f: json.loads((f / "run.json").read_text()) for f in folders}
     four = [f for f, m in metas.items() if m["wheel"] in ("dual-steel", "single-steel")
             and m["setpoints"]["braking_power_w"] == 2000]
     assert len(four) == 2
-    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, [drill, *half, *four]), "--out",
+    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, [drill, sensor, *half, *four]), "--out",
                           str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
-    [left] = summary["skipped"]
+    left, spoiled = summary["skipped"]
     assert left["run"] == str(drill) and "the braking phase lasts only" in left["reason"]
+    assert spoiled["run"] == str(sensor) and "the drill beam-freeze@braking+5m at 2100.0 s made its beam_c wrong" \
+        in spoiled["reason"]                                             # a sensor drill's data are not a wheel's
+    [stopped] = summary["stopped_by_drill"]                              # a drill stopped it, its data sound: fitted
+    assert stopped["run"] == half[1].name and stopped["drills"] == "drive-fault@braking+30m at 3600.0 s"
     assert f"left out: {drill}" in out.stderr
     lengths = summary["braking_h"]
     assert lengths["dual-steel, 4 h"] == pytest.approx(4.0, abs=0.01), lengths
@@ -172,5 +184,8 @@ def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_pa
     assert summary["max_tyre"]["dual-steel, 4 h"]["on_bound"] == []          # τ1 was on 50,000 s when cut
     report = (tmp_path / "out" / "report.md").read_text()
     assert "## Runs left out" in report and drill.name in report
+    assert "## Runs a drill stopped, fitted up to the stop" in report and f"| {half[1].name} | drive-fault" in report
+    behind = report.split("## The runs behind each curve")[1].split("\n## ")[0]
+    assert all(f.name in behind for f in four) and half[1].name in behind
     assert "## RMSE per braking power" in report and "| dual-steel, 4 h | " in report
     assert "## CFRP what-if" in report and "dual-cfrp: not built, needs a fit of dual-aluminium" in report

@@ -98,6 +98,8 @@ def summarise(problem: Problem, result: FitResult, weights_searched: bool) -> di
         "fit_s": result.fit_s, "evaluations": result.evaluations,
         "cfrp": cfrp_what_if(problem, result), "max_tyre": max_tyre,
         "runs": {w: [r.run_id for r in d.runs] for w, d in problem.wheels.items()},
+        "stopped_by_drill": [{"run": r.run_id, "drills": r.stopped_by, "fitted_h": round(float(r.t_s[-1]) / 3600, 3)}
+                             for d in problem.wheels.values() for r in d.runs if r.stopped_by],
         "braking_h": {w: round(float(d.t_s[-1]) / 3600, 3) for w, d in problem.wheels.items()},
     }
 
@@ -166,6 +168,12 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
             lines.append(f"| {w} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
     if summary["warnings"]:
         lines += ["", "## Warnings", ""] + [f"- {w}" for w in summary["warnings"]]
+    lines += ["", "## The runs behind each curve", "", "| curve | runs |", "|---|---|"]
+    lines += [f"| {w} | {', '.join(runs)} |" for w, runs in summary["runs"].items()]
+    if summary.get("stopped_by_drill"):
+        lines += ["", "## Runs a drill stopped, fitted up to the stop (their data sound)", "",
+                  "| run | drill | fitted (h of braking) |", "|---|---|---|"]
+        lines += [f"| {s['run']} | {s['drills']} | {s['fitted_h']:g} |" for s in summary["stopped_by_drill"]]
     if summary["skipped"]:
         lines += ["", "## Runs left out", "", "| run | why |", "|---|---|"]
         lines += [f"| {s['run']} | {s['reason']} |" for s in summary["skipped"]]

@@ -14,6 +14,7 @@ from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
 COMPONENTS = ("beam", "shoe", "rim", "tyre")
+FITTED_COLUMNS = {"beam_c", "shoe_c", "rim_c", "tyre_avg_c", "tyre_max_c"}   # what the fit reads of a run
 
 
 class AnalysisError(ValueError):
@@ -31,6 +32,7 @@ class BrakingRun:
     measured: dict[str, np.ndarray]   # beam, shoe (thermocouples), rim (A2), tyre (L1), tyre_max (A1)
     power_w: np.ndarray        # braking power held over each interval
     ambient_c: float
+    stopped_by: str = ""       # the drill that stopped it (its data sound): fitted up to the stop
 
 
 def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.ndarray:
@@ -53,6 +55,11 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
         raise AnalysisError(f"{folder}: started warm, the {warm.get('channel')} {warm.get('above_ambient_c')} °C "
                             f"above ambient ({warm.get('reason')}); the model starts from ambient "
                             "(--include-warm-starts fits it)")
+    spoiled = [d for d in meta.drills_fired or () if set(d.get("spoils") or ()) & FITTED_COLUMNS]
+    if spoiled:
+        d = spoiled[0]
+        raise AnalysisError(f"{folder}: the drill {d.get('fault')} at {d.get('t_s')} s made its "
+                            f"{', '.join(d['spoils'])} wrong from then on (a sensor drill): its data are not a wheel's")
     try:
         plc = record.stream("plc.csv", ("t_s", "phase", "braking_power_w", "driving_power_w"))
         tcs = record.stream("thermocouples.csv", ("t_s", "beam_c", "shoe_c"))
@@ -88,8 +95,10 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
     else:
         power_w = np.full(grid.size, requested)
     ambient = meta.ambient_c
+    drills = ", ".join(f"{d.get('fault')} at {d.get('t_s')} s" for d in meta.drills_fired or ())
     return BrakingRun(record.id, meta.wheel, requested, grid, measured, power_w,
-                      float(ambient) if ambient is not None else DEFAULT_AMBIENT_C)
+                      float(ambient) if ambient is not None else DEFAULT_AMBIENT_C,
+                      drills if drills and meta.outcome == "aborted" else "")
 
 
 def load_runs(folders: list[str | Path], warm_starts: bool = False) -> tuple[list[BrakingRun], list[dict[str, str]]]:

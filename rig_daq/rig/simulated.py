@@ -10,7 +10,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from plc_sim.drills import DRILLS, Drill, DrillError, drill_help, parse_drills
+from plc_sim.drills import DRILLS, SPOILS, Drill, DrillError, drill_help, parse_drills
 from plc_sim.harness import simulator
 from rig_daq.acquisition import RigIO, connect_rig
 from rig_daq.config import RigConfig
@@ -58,7 +58,7 @@ class DrillSchedule:
             self.pending.remove(drill)
             test.folder.event(test.t, "drill", f"fault drill {drill.spec}: {drill.what}")
             DRILLS[drill.kind][1](self.simulator)
-            self.fired.append({"fault": drill.spec, "t_s": round(test.t, 1)})
+            self.fired.append({"fault": drill.spec, "t_s": round(test.t, 1), "spoils": list(SPOILS[drill.kind])})
             test.folder.save(drills_fired=list(self.fired))
 
 
