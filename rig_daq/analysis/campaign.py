@@ -158,8 +158,11 @@ def _load_stored(runs: StoredRuns) -> tuple[Problem, str]:
 
     from .runs import load_runs, power_average
 
-    loaded, skipped = load_runs(list(runs.folders), runs.warm_starts)
-    problem = Problem(power_average(loaded), runs.dof, runs.weights, skipped=tuple(skipped))
+    try:
+        loaded, skipped = load_runs(list(runs.folders), runs.warm_starts)
+        problem = Problem(power_average(loaded), runs.dof, runs.weights, skipped=tuple(skipped))
+    except ValueError as exc:   # the selection cannot be fitted: a word for the client, not a worker's traceback
+        return None, str(exc)
     return problem, get_worker().address
 
 
@@ -173,10 +176,13 @@ def anneal_stored(runs: StoredRuns, seeds: Sequence[int], scheduler: str | None 
     data); the solutions, the problem and the worker that read the files."""
     with dask_client(scheduler, workers) as client:
         loaded = client.submit(_load_stored, runs, key=f"load-stored-{abs(hash(runs))}", retries=2)
+        problem, worker = loaded.result()   # the selection first: no solution starts on one that cannot be fitted
+        if problem is None:
+            from .runs import AnalysisError
+
+            raise AnalysisError(worker)
         shared = client.submit(_problem, loaded, key=f"problem-{loaded.key}")
-        results = _anneal_all(client, shared, seeds, progress, schedule)
-        problem, worker = loaded.result()
-        return results, problem, worker
+        return _anneal_all(client, shared, seeds, progress, schedule), problem, worker
 
 
 def weights_campaign(problems: dict[tuple[float, float], Problem], scheduler: str | None = None,

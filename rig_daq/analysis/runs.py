@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rig_daq.record import RunNotReadable, RunRecord
+from rig_daq.record import RunNotReadable, RunRecord, read_meta
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
@@ -99,6 +99,26 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
     return BrakingRun(record.id, meta.wheel, requested, grid, measured, power_w,
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C,
                       drills if drills and meta.outcome == "aborted" else "")
+
+
+def check_selection(folders: list[str | Path], warm_starts: bool = False) -> None:
+    """From run.json alone, before any cluster starts: AnalysisError in one line when the selection
+    cannot make a joint fit (runs of one wheel once the warm starts and the runs a sensor drill
+    spoiled are left out, as load_run leaves them out)."""
+    wheels, left = set(), []
+    for folder in folders:
+        meta = read_meta(Path(folder))
+        if meta is None:
+            left.append(f"{folder}: no readable run.json")
+        elif meta.warm_start and not warm_starts:
+            left.append(f"{meta.id}: started warm")
+        elif any(set(d.get("spoils") or ()) & FITTED_COLUMNS for d in meta.drills_fired or ()):
+            left.append(f"{meta.id}: a sensor drill spoiled its data")
+        else:
+            wheels.add(meta.wheel)
+    if len(wheels) == 1:   # none at all: load_runs says why of each, with its hints
+        raise AnalysisError(f"the selection holds runs of one wheel ({next(iter(wheels))}): a joint fit needs at "
+                            "least two wheels" + (f" (left out: {'; '.join(left)})" if left else ""))
 
 
 def load_runs(folders: list[str | Path], warm_starts: bool = False) -> tuple[list[BrakingRun], list[dict[str, str]]]:

@@ -106,6 +106,12 @@ def _analyze(args: argparse.Namespace) -> int:
         raise ValueError("give run folders, or --store DIR [--where …]")
     if args.store:
         args.runs = _stored(args.store, args.where)
+    from rig_daq.analysis.runs import check_selection
+
+    try:   # before a cluster starts or a worker reads a file: one clear line
+        check_selection(args.runs, args.include_warm_starts)
+    except AnalysisError as exc:
+        raise ValueError(str(exc)) from None
     distributed = args.scheduler is not None or args.solutions > 1 or weights is None
     on_workers = bool(args.store) and distributed and weights is not None and args.method == "anneal"
     campaign, seeds, worker = None, list(range(args.seed, args.seed + args.solutions)), None
