@@ -48,6 +48,9 @@ def verdict(meta: RunMeta, row: dict[str, Any]) -> str:
     if meta.outcome == "completed":
         return (f"Completed the protocol: {f(d.free_roll, 'h', 2)} free roll and {f(d.braking, 'h', 2)} braking at "
                 f"{f(meta.setpoints.braking_power_w, 'W', 0)}, no limit reached.")
+    if meta.outcome == "imported":
+        return ("Imported from the old rig's logs: the data as it logged them; the old rig recorded no outcome of "
+                "the protocol (run.json's imported lists the original files and their sha256).")
     if meta.outcome == "interrupted":
         return "Interrupted: the service or the machine stopped during the test; the record ends there."
     at = f" at {duration(meta.abort_t_s)} test time" if meta.abort_t_s is not None else ""

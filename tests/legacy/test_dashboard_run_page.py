@@ -36,7 +36,8 @@ def test_an_imported_test_opens_on_the_run_page_and_compares(served, browser, si
     with page.expect_download() as download:
         page.click("#run-exports button[data-export='report']")
     text = "".join(p.extract_text() for p in PdfReader(io.BytesIO(Path(download.value.path()).read_bytes())).pages)
-    assert run_id in text and "OUTCOME          imported" in text and "dual-steel" in text
+    assert run_id in text and "Imported from the old rig's logs" in text and "dual-steel" in text
+    assert "SIMULATED" not in text                                  # the old rig's wheel was tested
     for name in ("run.json", "plc.csv", "thermocouples.csv", "thermal.csv"):
         assert hashlib.sha256((data_dir / run_id / name).read_bytes()).hexdigest() in text, name
 
