@@ -177,13 +177,14 @@ def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_pa
         in spoiled["reason"]                                             # a sensor drill's data are not a wheel's
     [stopped] = summary["stopped_by_drill"]                              # a drill stopped it, its data sound: fitted
     assert stopped["run"] == half[1].name and stopped["drills"] == "drive-fault@braking+30m at 3600.0 s"
-    assert f"left out: {drill}" in out.stderr
+    assert f"left out: {drill}" in out.stderr and out.stderr.count(str(drill)) == 1   # the path once
     lengths = summary["braking_h"]
     assert lengths["dual-steel, 4 h"] == pytest.approx(4.0, abs=0.01), lengths
     assert lengths["dual-steel, 0.5 h"] == pytest.approx(0.5, abs=0.01), lengths
     assert summary["max_tyre"]["dual-steel, 4 h"]["on_bound"] == []          # τ1 was on 50,000 s when cut
     report = (tmp_path / "out" / "report.md").read_text()
     assert "## Runs left out" in report and drill.name in report
+    assert "| U_ba | W/°C |" in report and "| C_s | J/°C |" in report and "| Q_hysteresis | W |" in report
     assert "## Runs a drill stopped, fitted up to the stop" in report and f"| {half[1].name} | drive-fault" in report
     behind = report.split("## The runs behind each curve")[1].split("\n## ")[0]
     assert all(f.name in behind for f in four) and half[1].name in behind

@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 from rig_daq.thermal import WheelModel, material, wheel_spec
 from rig_daq.thermal.cfrp import rim_variant
 from rig_daq.thermal.max_tyre import MaxTyreModel
-from rig_daq.thermal.parameters import derivation, derived_wheels
+from rig_daq.thermal.parameters import derivation, derived_wheels, unit_of
 from rig_daq.timeaxis import hour_axis
 
 from .fit import FitResult, Problem, on_bounds, run_errors, wheel_errors
@@ -125,7 +125,8 @@ def plots(problem: Problem, result: FitResult, out: Path) -> list[Path]:
             bottom.plot(seconds, err, color=colours[c], lw=1.2)
         top.set_ylabel("temperature (°C)")
         top.set_title(f"{w}: power-averaged braking ({np.mean(data.power_w):.0f} W mean), {result.method} fit")
-        top.legend(ncol=4, fontsize=8, loc="upper left")
+        # below the plot: a legend inside it hid the first hour's curves
+        top.legend(ncol=4, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.04), frameon=False)
         top.grid(alpha=0.3)
         bottom.axhline(0, color="k", lw=0.8)
         bottom.set_ylabel("error (%)")
@@ -184,10 +185,11 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
             lines.append(f"| {w} | {power} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
     lines += ["", "## Fitted parameters", ""]
     keys = list(next(iter(summary["parameters"].values())))
-    lines += ["| parameter | " + " | ".join(summary["parameters"]) + " |", "|---" * (len(summary["parameters"]) + 1)
-              + "|"]
+    lines += ["| parameter | unit | " + " | ".join(summary["parameters"]) + " |",
+              "|---|---" + "|---" * len(summary["parameters"]) + "|"]
     for k in keys:
-        lines.append(f"| {k} | " + " | ".join(f"{p[k]:.5g}" for p in summary["parameters"].values()) + " |")
+        lines.append(f"| {k} | {unit_of(k)} | " + " | ".join(f"{p[k]:.5g}" for p in summary["parameters"].values())
+                     + " |")
     lines += ["", "## Steady state at 2.5 kW (°C)", "", "| wheel | " + " | ".join(COMPONENTS) + " |",
               "|---" * (len(COMPONENTS) + 1) + "|"]
     for w, s in summary["steady_state_2500w"].items():

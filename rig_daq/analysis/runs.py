@@ -121,6 +121,12 @@ def check_selection(folders: list[str | Path], warm_starts: bool = False) -> Non
                             "least two wheels" + (f" (left out: {'; '.join(left)})" if left else ""))
 
 
+def left_out_words(skipped: dict[str, str]) -> str:
+    """A run left out and why, the run named once."""
+    run, reason = skipped["run"], skipped["reason"]
+    return reason if reason.startswith(run) else f"{run}: {reason}"
+
+
 def load_runs(folders: list[str | Path], warm_starts: bool = False) -> tuple[list[BrakingRun], list[dict[str, str]]]:
     """The runs that can be fitted, and each one left out with its reason (a drill run whose braking
     lasted a minute, a run that never braked, a warm start unless ``warm_starts``, an unreadable
@@ -132,9 +138,10 @@ def load_runs(folders: list[str | Path], warm_starts: bool = False) -> tuple[lis
         except AnalysisError as exc:
             inside = list(Path(folder).glob("*/run.json")) if Path(folder).is_dir() else []
             hint = f"; it holds {len(inside)} run folders: pass them ({folder}/*)" if inside else ""
-            skipped.append({"run": str(folder), "reason": f"{exc}{hint}"})
+            reason = str(exc).removeprefix(f"{folder}: ")   # the run is named beside it: once
+            skipped.append({"run": str(folder), "reason": f"{reason}{hint}"})
     if not runs:
-        raise AnalysisError("no run can be fitted: " + "; ".join(s["reason"] for s in skipped))
+        raise AnalysisError("no run can be fitted: " + "; ".join(left_out_words(s) for s in skipped))
     return runs, skipped
 
 

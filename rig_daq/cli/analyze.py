@@ -91,7 +91,7 @@ def _analyze(args: argparse.Namespace) -> int:
     )
     from rig_daq.analysis.fit import Problem, Weights, default_weights, fit_anneal, fit_lsq
     from rig_daq.analysis.report import summarise, write_report
-    from rig_daq.analysis.runs import COMPONENTS, AnalysisError, load_runs, power_average
+    from rig_daq.analysis.runs import COMPONENTS, AnalysisError, left_out_words, load_runs, power_average
 
     weights = _weights(args.weights)
     if args.solutions < 1:
@@ -135,7 +135,8 @@ def _analyze(args: argparse.Namespace) -> int:
         try:   # one wheel only: nothing written
             Problem(wheels, args.dof, weights or default_weights())
         except ValueError as exc:
-            left = f" ({len(skipped)} run(s) left out: {'; '.join(s['reason'] for s in skipped)})" if skipped else ""
+            said = "; ".join(left_out_words(s) for s in skipped)
+            left = f" ({len(skipped)} run(s) left out: {said})" if skipped else ""
             raise ValueError(f"{exc}{left}") from None
         if weights is None:
             print(f"grid search of the weightings over {len(wheels)} wheels, one fit per pair on Dask…",
@@ -163,7 +164,7 @@ def _analyze(args: argparse.Namespace) -> int:
                             "runs": [str(f) for f in args.runs], "read_by_worker": worker}
     write_report(args.out, summary, problem, result, campaign)
     for left in summary["skipped"]:
-        print(f"left out: {left['run']}: {left['reason']}", file=sys.stderr)
+        print(f"left out: {left_out_words(left)}", file=sys.stderr)
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     if args.json:

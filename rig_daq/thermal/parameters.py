@@ -31,6 +31,11 @@ class Material:
     max_service_c: float | None = None
 
 
+def unit_of(name: str) -> str:
+    """A coefficient's unit by its name: U_* W/°C, C_* J/°C, Q_* W."""
+    return {"U": "W/°C", "C": "J/°C", "Q": "W"}[name.split("_")[0]]
+
+
 @dataclass(frozen=True)
 class ThermalParameters:
     """Coefficients of the lumped model: U in W/°C, C in J/°C, Q in W.
