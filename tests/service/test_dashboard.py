@@ -75,7 +75,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     assert mine == theirs                          # one order in every tab: followed live, or joined mid-run
     classes = {text.split(": ", 1)[1]: cls for text, cls in mine if text.split()[1].startswith("operator")}
     assert classes["started by service-token (admin)"] == "operator"              # not red like a stop
-    assert classes["safe stop asked for by service-token (admin)"] == "operator stop"
+    assert classes["safe stop asked for by service-token (admin)"] == classes["abort: manual abort"] == "operator stop"
 
     summary = open_run_page(page, run_id, "aborted")
     assert "aborted: manual abort by service-token" in summary and "operator browser test" in summary
@@ -91,6 +91,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     low, high = map(float, page.get_attribute("#run-plot", "data-power").split())
     assert low == 0 and 4000 <= high <= 5000                      # its own panel, from 0 W
     assert page.is_visible("#run-plot .panel-power") and page.query_selector("#plot .panel-power")   # and the live one
+    screenshot(page, "run.png", tmp_path, "a finished run's page")
     assert problems == [] and other_problems == []
 
 

@@ -66,6 +66,7 @@ def test_runs_page_filters_sorts_pages_and_compares(browser, tmp_path):  # noqa:
         heights = page.eval_on_selector_all("#runs tbody tr", "rows => rows.map(r => r.getBoundingClientRect().height)")
         assert max(heights) < 1.5 * min(heights), heights             # the long reason is one line, whole on hover
         assert page.get_attribute("#runs td.reason[title]", "title") == REASON
+        screenshot(page, "runs.png", tmp_path, "the Runs page")
         page.select_option("#runs-filter select[name=wheel]", "single-aluminium")
         page.click("#runs-filter button[type=submit]")
         page.wait_for_selector("#runs-page:has-text('of 27')")      # 26 short ones and long-b

@@ -185,7 +185,8 @@ export const EVENTS_SHOWN = 500;   // the newest; the run's events.csv has them 
 // red for what stopped the test (a limit, a fault, a person's abort), amber for a warning; the rest plain
 const STOPS = new Set(["limit", "fault"]);
 export function eventClass(e) {
-  if (STOPS.has(e.kind) || (e.kind === "operator" && e.message.startsWith("safe stop asked for"))) return `${e.kind} stop`;
+  const stopped = e.kind === "operator" && (e.message.startsWith("safe stop asked for") || e.message.startsWith("abort:"));
+  if (STOPS.has(e.kind) || stopped) return `${e.kind} stop`;
   return e.kind;
 }
 
