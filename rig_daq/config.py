@@ -154,15 +154,21 @@ def check_rig_name(name: str, where: str = "[rig].name") -> str:
     return name
 
 
+REFERENCE_MAX_CHARS = 100   # a calibration certificate's reference, the lab's name
+
+
 @dataclass(frozen=True)
 class RigSection:
     """Which rig this is: its name goes into every run id and run.json, and its folder in the store."""
 
     name: str = ""                           # "" : this machine's host name
+    lab: str = ""                            # the laboratory, as its test reports name it
 
     def check(self, where: str) -> None:
         if self.name:
             check_rig_name(self.name, f"[{where}].name")
+        if len(self.lab) > REFERENCE_MAX_CHARS or "\n" in self.lab:
+            raise ConfigError(f"[{where}].lab must be one line of at most {REFERENCE_MAX_CHARS} characters")
 
     @property
     def resolved(self) -> str:
@@ -237,7 +243,6 @@ class NotifyConfig:
 
 
 CALIBRATED = ("shoe", "beam", "bolt", "camera", "loadcell")   # the instruments [calibration] may describe
-REFERENCE_MAX_CHARS = 100
 
 
 @dataclass(frozen=True)
@@ -313,7 +318,7 @@ def with_rig(config: RigConfig, name: str | None) -> RigConfig:
     """``config`` with the rig named ``name`` (--rig), checked; unchanged for None."""
     if name is None:
         return config
-    return dataclasses.replace(config, rig=RigSection(check_rig_name(name, "--rig")))
+    return dataclasses.replace(config, rig=dataclasses.replace(config.rig, name=check_rig_name(name, "--rig")))
 
 
 def with_store(config: RigConfig, root: Path | None) -> RigConfig:

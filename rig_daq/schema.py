@@ -241,6 +241,7 @@ class RunMeta:
     schema_version: int = _key("version of this description the folder was written to (none: 1)", SCHEMA_VERSION)
     source: str = _key("where the data comes from: rig, simulated, imported or synthetic", "rig")
     rig: str = _key("the rig's name ([rig] name, --rig; default the host name): its folder in the store", "")
+    lab: str | None = _key("the laboratory ([rig] lab), as the test report names it", optional=True)
     operator: str = _key("the person at the rig (typed at the start)", "")
     specimen: str = _key("the wheel's identification, its serial or specimen number (typed at the start)", "")
     started_by: Person | None = _key("who started the test: name, and role for the service's signed-in users "

@@ -135,6 +135,7 @@ def test_the_example_documents_every_key_of_every_section():
     ("[service]\ntoken = \"x\"\n", "[service].token is 1 characters: a service token must be at least 16"),
     ("[calibration.shoe]\nreference = \"CAL-1\"\ndue = \"2026-02-30\"\n", "[calibration.shoe].due = '2026-02-30'"),
     ("[calibration.camera]\ndue = \"2027-01-01\"\n", "[calibration.camera] needs both reference and due"),
+    ("[rig]\nlab = \"Lab 4\\nand more\"\n", "[rig].lab must be one line"),
     ("[calibration]\nwarn_days = -1\n", "[calibration].warn_days = -1 days: must be [0, 365] days"),
     ("[calibration.wheel]\nreference = \"x\"\n", "unknown key(s) wheel in [calibration]"),
     ("[service]\ntrusted_proxies = \"10.0.0.1, not-an-address\"\n", "'not-an-address' is not an IP address"),

@@ -92,8 +92,8 @@ def _plot_figure(meta: RunMeta, frames: dict[str, pd.DataFrame], row: dict[str, 
     tcs, thermal, plc = (frames[n].iloc[stride(len(frames[n]), PLOT_POINTS)]
                          for n in ("thermocouples.csv", "thermal.csv", "plc.csv"))
     limits = meta.limits
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=A4, height_ratios=[3, 2], sharex=True)
-    fig.subplots_adjust(top=0.9, bottom=0.12, hspace=0.35)
+    fig, (top, bottom, speed, load) = plt.subplots(4, 1, figsize=A4, height_ratios=[3, 1.6, 0.7, 0.7], sharex=True)
+    fig.subplots_adjust(top=0.9, bottom=0.07, hspace=0.6)
     shown = labels()
     for frame, column, colour in ((tcs, "shoe_c", "#d1495b"), (tcs, "beam_c", "#edae49"), (tcs, "bolt_c", "#9c6644"),
                                   (thermal, "rim_c", "#00798c"), (thermal, "tyre_avg_c", "#30638e"),
@@ -114,7 +114,7 @@ def _plot_figure(meta: RunMeta, frames: dict[str, pd.DataFrame], row: dict[str, 
     top.set_title("Temperatures: measured (solid); the model at this power from its free-roll steady state, from "
                   "brake-on (dashed); limits (dotted)", fontsize=8)
     # below the axes, never over a curve
-    top.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4, frameon=False)
+    top.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.03), ncol=5, frameon=False)
     top.grid(alpha=0.3)
     braking = plc[plc["phase"] == "braking"]
     bottom.plot(braking["t_s"], braking["braking_power_w"], color="#555", lw=0.8, label="braking power")
@@ -128,10 +128,17 @@ def _plot_figure(meta: RunMeta, frames: dict[str, pd.DataFrame], row: dict[str, 
                          fontsize=9)
     bottom.set_ylabel("power (W)")
     bottom.set_ylim(bottom=0)
-    bottom.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3, frameon=False)
+    bottom.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, frameon=False)
     bottom.grid(alpha=0.3)
-    hour_axis(bottom, float(plc["t_s"].max()) if len(plc) else 3600.0)
-    bottom.set_xlabel("test time (h:mm)")
+    # the rig's own channels, one a panel: the speed and the axle load it held
+    for ax, column, scale, colour, name in ((speed, "speed_kmh", 1.0, "#6e7781", "speed (km/h)"),
+                                            (load, "axle_force_n", 1e-3, "#8250df", "axle load (kN)")):
+        ax.plot(plc["t_s"], plc[column] * scale, color=colour, lw=0.8)
+        ax.set_ylabel(name, fontsize=8)
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+    hour_axis(load, float(plc["t_s"].max()) if len(plc) else 3600.0)
+    load.set_xlabel("test time (h:mm)")
     return fig
 
 

@@ -66,7 +66,8 @@ def verdict(meta: RunMeta, row: dict[str, Any]) -> str:
 
 
 def title_block(meta: RunMeta, issued_utc: str) -> list[str]:
-    return [f"Report number    {report_number(meta)}",
+    return [f"Laboratory       {meta.lab or '— ([rig] lab in rig.toml names it)'}",
+            f"Report number    {report_number(meta)}",
             f"Rig              {meta.rig or 'unnamed'}    source of the data: {meta.source}",
             f"Issued (UTC)     {issued_utc}    by rig-daq {__version__}",
             f"Run              {meta.id}"]

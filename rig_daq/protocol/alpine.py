@@ -72,7 +72,8 @@ class AlpineTest:
         run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-{request.braking_power_w:g}W"
         r = self.request
         self.folder = RunFolder.create(data_dir, RunMeta(
-            id=run_id, rig=rig, operator=r.operator, specimen=r.specimen, notes=r.notes, wheel=r.wheel,
+            id=run_id, rig=rig, lab=io.config.rig.lab or None, operator=r.operator, specimen=r.specimen,
+            notes=r.notes, wheel=r.wheel,
             setpoints=Setpoints(speed_kmh=self.protocol.speed_kmh, axle_force_n=self.protocol.axle_force_n,
                                 braking_power_w=r.braking_power_w),
             durations_h=Durations(free_roll=r.free_roll_h, braking=r.braking_h), limits=self.limits,

@@ -19,9 +19,10 @@ PAST, SOON, LATER = (TODAY + timedelta(days=d) for d in (-21, 10, 200))
 
 
 def calibrated(**due: date) -> RigConfig:
+    lab = '[rig]\nlab = "Vehicle Dynamics Lab, Building 4"\n'
     tables = "".join(f'[calibration.{name}]\nreference = "CAL-{name}"\ndue = "{day.isoformat()}"\n'
                      for name, day in due.items())
-    return parse_config(tomllib.loads(tables))
+    return parse_config(tomllib.loads(lab + tables))
 
 
 def test_the_check_warns_of_a_calibration_due_and_passes_one_in_date():
@@ -53,3 +54,4 @@ def test_a_run_keeps_its_calibrations_and_its_report_lists_them(tmp_path, cli):
     text = "\n".join(page.extract_text() for page in PdfReader(tmp_path / "r.pdf").pages)
     assert f"shoe      certificate CAL-shoe, next due {PAST}  — PAST DUE at the test's start" in text
     assert f"beam      certificate CAL-beam, next due {LATER}" in text and "W-0042" in text
+    assert "Laboratory       Vehicle Dynamics Lab, Building 4" in text                  # the title block's lab
