@@ -1,8 +1,9 @@
 """Every command in README's examples, run as a shell runs it, in README's order, in one folder (so
 `runs/` holds what the examples before made): a README example that fails, or one this test does not
 know, fails here. The rules, each said once below: a synopsis's optional `[…]` parts are left out; a
-test of the protocol's 8 h runs on short phases (the suite's one 8 h test is tests/test_protocol.py);
-a placeholder (RUN_ID, FILE, SCHEDULER, /var/lib/rig-daq) is filled in; what needs the lab (the rig,
+`run --sim` of the protocol's 8 h runs on short phases (the suite's one 8 h test is
+tests/test_protocol.py), the client's `start` on 0.5 + 0.5 h, which the example's `abort` ends; a
+placeholder (RUN_ID, FILE, SCHEDULER, /var/lib/rig-daq) is filled in; what needs the lab (the rig,
 a machine of the cluster, the old rig's files) is named with the test that covers it instead."""
 
 import os
@@ -64,8 +65,10 @@ def examples() -> list[tuple[str, str]]:
 def as_run(command: str, run_id: str | None, scheduler: str) -> str:
     """The command as this test runs it, by the rules above."""
     command = re.sub(r" \[--[^\]]*\]", "", command)   # a synopsis: its options left out
-    if re.search(r"rig-daq (run --sim|start) ", command) and "--plan" not in command and "--braking-h" not in command:
+    if re.search(r"rig-daq run --sim ", command) and "--plan" not in command and "--braking-h" not in command:
         command += SHORT
+    if command.startswith("rig-daq start "):   # long enough to be watched and aborted, however slow the machine
+        command += " --free-roll-h 0.5 --braking-h 0.5"
     command = command.replace("/var/lib/rig-daq/", "var/").replace("--csv FILE", "--csv model.csv")
     command = command.replace("tcp://SCHEDULER:8786", scheduler).replace("--solutions 100", "--solutions 2")
     return command.replace("RUN_ID", run_id) if run_id else command

@@ -106,13 +106,14 @@ def _analyze(args: argparse.Namespace) -> int:
         raise ValueError("give run folders, or --store DIR [--where …]")
     if args.store:
         args.runs = _stored(args.store, args.where)
-    from rig_daq.analysis.runs import check_selection
-
-    try:   # before a cluster starts or a worker reads a file: one clear line
-        check_selection(args.runs, args.include_warm_starts)
-    except AnalysisError as exc:
-        raise ValueError(str(exc)) from None
     distributed = args.scheduler is not None or args.solutions > 1 or weights is None
+    if distributed:   # before a cluster starts or a worker reads a file: one clear line (here, load_runs says why)
+        from rig_daq.analysis.runs import check_selection
+
+        try:
+            check_selection(args.runs, args.include_warm_starts)
+        except AnalysisError as exc:
+            raise ValueError(str(exc)) from None
     on_workers = bool(args.store) and distributed and weights is not None and args.method == "anneal"
     campaign, seeds, worker = None, list(range(args.seed, args.seed + args.solutions)), None
     if on_workers:   # the workers read the stored runs themselves: the client sends their folders, not data
