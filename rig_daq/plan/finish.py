@@ -66,8 +66,9 @@ def finish_if_done(data_dir: Path, name: str, config: RigConfig,
     work = report.with_name(f".{report.name}.{os.getpid()}.tmp")
     shutil.rmtree(work, ignore_errors=True)
     try:
-        answer = subprocess.run(analyze_command(folders, work), capture_output=True, text=True,
-                                timeout=FIT_TIMEOUT_S, check=False)
+        # in the data folder, by the runs' names: what it says names runs, never the server's paths
+        answer = subprocess.run(analyze_command([Path(f.name) for f in folders], work.resolve()), capture_output=True,
+                                text=True, timeout=FIT_TIMEOUT_S, check=False, cwd=data_dir)
         summary = json.loads(answer.stdout) if answer.returncode == 0 else None
         failed = None if summary is not None else (answer.stderr.strip().splitlines() or ["no word"])[-1]
     except (OSError, subprocess.TimeoutExpired, ValueError) as exc:

@@ -37,6 +37,7 @@ ACCESS: tuple[tuple[str, str, str, str], ...] = (
     ("GET", "/plans", "viewer", "the test plans"),
     ("GET", "/plans/{name}", "viewer", "one test plan, cell by cell"),
     ("GET", "/plans/{name}/report/{file}", "viewer", "a file of a done plan's report"),
+    ("POST", "/plans/{name}/accept", "operator", "take an aborted cell's run as its result, with a reason"),
     ("POST", "/runs", "operator", "start a test, or a test plan's next cell (and fault drills on the simulator)"),
     ("POST", "/runs/{run_id}/abort", "viewer", "safe stop of a test"),
     ("GET", "/users", "admin", "the users"),

@@ -79,7 +79,7 @@ class RunManager:
             self._tell(run)
         threading.Thread(target=library.sync_store, name="store-sync", daemon=True).start()
         for plan in list_plans(self.data_dir):   # a plan done while no fit could be made (a stop mid-fit)
-            self._plan_after(plan.name)
+            self.plan_after(plan.name)
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self.test: RemoteTest | None = None
@@ -152,7 +152,7 @@ class RunManager:
                         raise error
             self.library.sync_store()   # what an earlier outage left unpublished goes now too
             if plan is not None:
-                self._plan_after(plan["name"])
+                self.plan_after(plan["name"])
         except Exception as exc:  # reported to the caller, or kept for /rig if the test had started
             self.error = f"{type(exc).__name__}: {exc}"
             if isinstance(exc, WorkerGone):   # its run, if any, is marked interrupted now, not at the next start
@@ -166,7 +166,7 @@ class RunManager:
                     start.error = exc
             start.ready.set()
 
-    def _plan_after(self, name: str) -> None:
+    def plan_after(self, name: str) -> None:
         """After a plan's test: the plan file to the store, and its fit once the last cell is done, in a
         process of its own at low priority (plan.finish), waited on by a thread that is not the test's."""
         def finish() -> None:

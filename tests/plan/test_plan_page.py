@@ -2,6 +2,8 @@
 next" held until the operator confirms the wheel on the rig, each cell's state, run and key figures
 as its test ends, and the fit of the plan's runs with its report once the last cell is done."""
 
+import time
+
 from rig_daq.config import ProtocolConfig
 from rig_daq.plan import new_plan
 from tests.conftest import screenshot, until, watched
@@ -46,6 +48,32 @@ def test_a_plan_is_run_from_its_page_to_its_fit(served, browser, tmp_path):
         ["done", "done"]
     assert page.text_content("#plan-next") == "Every cell is done."
     screenshot(page, "plan.png", tmp_path, "the plan page")
+    # a cell stopped early: an operator takes its run as the result from the page, saying why
+    import httpx
+
+    new_plan(tmp_path / "runs", "trial", ["dual-steel"], [2000.0], 1, 0.05, 0.1, ProtocolConfig(), "rig-a")
+    token = link.split("#token=")[1]
+    with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=30) as api:
+        started = api.post("/runs", json={"plan": "trial", "wheel": "dual-steel", "brake_limit_c": 30})
+        assert started.status_code == 201, started.text
+        until(page, "true")
+        deadline = time.monotonic() + 60
+        while api.get(f"/runs/{started.json()['id']}").json()["outcome"] == "running":
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+    page.goto(f"{base}/#plan=trial")
+    page.wait_for_selector("#plan-matrix .cell[data-status=aborted] form.accept")
+    page.fill("#plan-matrix form.accept input[name=reason]", "the brake limit, lowered to 30 °C, is the result")
+    page.wait_for_timeout(3500)                                      # a poll of the page meanwhile keeps the words
+    assert page.input_value("#plan-matrix form.accept input[name=reason]").startswith("the brake limit")
+    page.click("#plan-matrix form.accept button")
+    page.wait_for_selector("#plan-matrix .cell[data-status=done]")
+    assert "accepted by service-token (admin): the brake limit, lowered to 30 °C" in page.text_content("#plan-matrix")
+    page.wait_for_selector("#plan-fit:has-text('not fitted')", timeout=60_000)   # too short a braking: said
+    said = page.text_content("#plan-fit")
+    assert "the braking phase lasts only" in said and str(tmp_path) not in said    # runs named, not the server's paths
+    page.goto(f"{base}/#plan=night")
+    page.wait_for_selector("#plan-report:not([hidden])")
     first = page.get_attribute("#plan-matrix .cell a", "href")
     page.click("#plan-matrix .cell a")                               # a cell links to its run's page
     page.wait_for_selector("#run-files a[data-file='run.json']")

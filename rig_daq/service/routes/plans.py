@@ -8,11 +8,20 @@ from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import FileResponse
+from pydantic import BaseModel, Field
 
-from rig_daq.plan import PlanError, list_plans, load_plan, report_folder, runs_of
+from rig_daq.plan import Cell, PlanError, list_plans, load_plan, report_folder, runs_of
+from rig_daq.plan.cells import accept
 from rig_daq.plan.view import plan_view
+from rig_daq.protocol.request import OPERATOR_MAX_CHARS
 
 from .context import Service
+
+
+class Acceptance(BaseModel):
+    run_id: str = Field(max_length=300, description="the cell's run that stopped early")
+    reason: str = Field(max_length=OPERATOR_MAX_CHARS, description="why the run stands as the cell's result")
+
 
 REPORT_FILES = {".md": "text/markdown; charset=utf-8", ".json": "application/json", ".png": "image/png"}
 
@@ -42,6 +51,21 @@ def add_routes(api: FastAPI, service: Service) -> None:
         found = plan_of(name)
         with service.bounded(request.state.user.name):
             return plan_view(data_dir, found)
+
+    @api.post("/plans/{name}/accept", responses={404: {"description": "no such plan"},
+                                                 422: {"description": "not an aborted run of the plan"}})
+    def accept_run(name: str, body: Acceptance, request: Request) -> dict[str, Any]:
+        """Take an aborted cell's run as its result, with the reason and who said so (the plan keeps
+        both); the fit follows when that was the last cell."""
+        plan_of(name)
+        meta = next((m for m in runs_of(data_dir) if m.id == body.run_id), None)
+        if meta is None or not isinstance(meta.plan, dict):
+            raise PlanError(f"no run {body.run_id!r} of a plan in this rig's data folder", {"run_id": "no such run"})
+        user = request.state.user
+        entry = accept(data_dir, name, body.run_id, Cell.from_json(meta.plan), body.reason,
+                       f"{user.name} ({user.role})")
+        service.manager.plan_after(name)
+        return entry
 
     @api.get("/plans/{name}/report/{file}", responses={404: {"description": "no such file"}})
     def report(name: str, file: str) -> FileResponse:

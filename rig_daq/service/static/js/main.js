@@ -99,7 +99,11 @@ export async function main() {
   });
   window.addEventListener("hashchange", route);
   // a plan's cells change as its tests run and end: the page follows them
-  setInterval(() => { if (session.token && !$("#plan-view").hidden) showPlan(planState.name).catch(() => {}); }, 3000);
+  setInterval(() => {   // not while an operator types a reason into the matrix: drawn anew, it would be lost
+    const typing = document.activeElement?.closest("#plan-matrix")
+      || [...document.querySelectorAll("#plan-matrix form.accept input")].some((i) => i.value);
+    if (session.token && !$("#plan-view").hidden && !typing) showPlan(planState.name).catch(() => {});
+  }, 3000);
   setInterval(() => { if (session.token && !$("#live-view").hidden) pollRig(); }, 1000);
   if (!session.token) { showLogin(); return; }
   if (await logIn(session.token)) route();

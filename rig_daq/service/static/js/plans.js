@@ -49,8 +49,32 @@ function cellEntry(c, next) {
     if (f.trip) entry.append(element("div", `trip: ${f.trip}`, "trip"));
   }
   if (c.accepted) entry.append(element("div", `accepted by ${c.accepted.by}: ${c.accepted.reason}`, "muted"));
-  if (c.status === "aborted") entry.append(element("div", "runs again next unless accepted (rig-daq plan accept)", "muted"));
+  if (c.status === "aborted") {
+    entry.append(element("div", "runs again next unless its run is accepted as the cell's result", "muted"));
+    if (session.mayStart) entry.append(acceptForm(c));
+  }
   return entry;
+}
+
+// an operator takes an aborted cell's run as its result, saying why (the plan keeps the reason and who)
+function acceptForm(c) {
+  const form = element("form", undefined, "accept"), reason = element("input"), button = element("button", "Accept");
+  reason.name = "reason";
+  reason.placeholder = "why the run stands";
+  reason.required = true;
+  reason.maxLength = session.protocol.operator_max_chars;
+  button.type = "submit";
+  const said = element("span", "", "error");
+  form.append(reason, " ", button, " ", said);
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    const response = await api(`/plans/${encodeURIComponent(planState.name)}/accept`, { method: "POST",
+      headers: { "Content-Type": "application/json" }, body: JSON.stringify({ run_id: c.run_id, reason: reason.value }) });
+    if (response.ok) { showPlan(planState.name); return; }
+    const answer = await response.json().catch(() => ({}));
+    said.textContent = typeof answer.detail === "string" ? answer.detail : `not accepted (${response.status})`;
+  });
+  return form;
 }
 
 export async function showPlan(name) {
@@ -111,7 +135,10 @@ async function showFit(plan) {
   const fit = $("#plan-fit"), report = $("#plan-report");
   fit.textContent = plan.complete ? `Fit of the plan's runs: ${fitWords(plan.done)}` : "";
   if (!(plan.done && plan.done.outcome === "fitted")) { report.hidden = true; return; }
-  if (report.dataset.plan === plan.name && report.dataset.utc === plan.done.utc) return;   // shown already
+  if (report.dataset.plan === plan.name && report.dataset.utc === plan.done.utc) {   // read already
+    report.hidden = false;
+    return;
+  }
   const response = await api(`/plans/${encodeURIComponent(plan.name)}/report/report.md`);
   report.textContent = response.ok ? await response.text() : `the report cannot be read (${response.status})`;
   report.dataset.plan = plan.name;
