@@ -16,25 +16,19 @@ from typing import Any
 from .faults import drills_of
 
 
-def _drills() -> dict[str, tuple[str, Callable[[Any], None]]]:
-    """KIND: (what happens at the rig, how the simulator makes it happen), read from the faults'
-    declarations (plc_sim.faults) on the scan loop's rig and on the servers."""
+def _declared() -> dict[str, tuple[str, str, tuple, tuple[str, ...]]]:
+    """The faults' declarations (plc_sim.faults) on the scan loop's rig and on the servers."""
     from .rig import SimulatedRig
     from .servers import Servers
 
-    return {kind: (what, lambda sim, name=name, args=args: getattr(sim, name)(*args))
-            for kind, (what, name, args, _) in drills_of(SimulatedRig, Servers).items()}
+    return drills_of(SimulatedRig, Servers)
 
 
-def _spoils() -> dict[str, tuple[str, ...]]:
-    from .rig import SimulatedRig
-    from .servers import Servers
-
-    return {kind: spoils for kind, (_, _, _, spoils) in drills_of(SimulatedRig, Servers).items()}
-
-
-DRILLS = _drills()
-SPOILS = _spoils()   # KIND: the recorded columns it makes wrong once fired
+# KIND: (what happens at the rig, how the simulator makes it happen); and the recorded columns it spoils
+DRILLS: dict[str, tuple[str, Callable[[Any], None]]] = {
+    kind: (what, lambda sim, name=name, args=args: getattr(sim, name)(*args))
+    for kind, (what, name, args, _) in _declared().items()}
+SPOILS = {kind: spoils for kind, (_, _, _, spoils) in _declared().items()}
 PHASES = ("checks", "loading", "spin-up", "free-roll", "braking")
 _UNIT_S = {"h": 3600.0, "m": 60.0, "min": 60.0, "s": 1.0}
 _WHEN = re.compile(r"^(?:(?P<phase>[a-z-]+?)(?:\+(?P<after>[\d.]+)(?P<after_unit>h|min|m|s))?"

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from rig_daq.record import RunNotReadable, RunRecord, read_meta
+from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C
 
 GRID_S = 30.0
@@ -55,7 +56,7 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
         raise AnalysisError(f"{folder}: started warm, the {warm.get('channel')} {warm.get('above_ambient_c')} °C "
                             f"above ambient ({warm.get('reason')}); the model starts from ambient "
                             "(--include-warm-starts fits it)")
-    spoiled = [d for d in meta.drills_fired or () if set(d.get("spoils") or ()) & FITTED_COLUMNS]
+    spoiled = spoiled_by(meta)
     if spoiled:
         d = spoiled[0]
         raise AnalysisError(f"{folder}: the drill {d.get('fault')} at {d.get('t_s')} s made its "
@@ -101,6 +102,11 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
                       drills if drills and meta.outcome == "aborted" else "")
 
 
+def spoiled_by(meta: RunMeta) -> list[dict]:
+    """The drills fired in the run that made a column the fit reads wrong (run.json's drills_fired)."""
+    return [d for d in meta.drills_fired or () if set(d.get("spoils") or ()) & FITTED_COLUMNS]
+
+
 def check_selection(folders: list[str | Path], warm_starts: bool = False) -> None:
     """From run.json alone, before any cluster starts: AnalysisError in one line when the selection
     cannot make a joint fit (runs of one wheel once the warm starts and the runs a sensor drill
@@ -112,7 +118,7 @@ def check_selection(folders: list[str | Path], warm_starts: bool = False) -> Non
             left.append(f"{folder}: no readable run.json")
         elif meta.warm_start and not warm_starts:
             left.append(f"{meta.id}: started warm")
-        elif any(set(d.get("spoils") or ()) & FITTED_COLUMNS for d in meta.drills_fired or ()):
+        elif spoiled_by(meta):
             left.append(f"{meta.id}: a sensor drill spoiled its data")
         else:
             wheels.add(meta.wheel)

@@ -141,25 +141,17 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _accept(args: argparse.Namespace) -> int:
-    from rig_daq.plan import Cell, load_plan, publish_plan
-    from rig_daq.plan.cells import accept, runs_of
+    from rig_daq.plan import Cell
+    from rig_daq.plan.cells import accept
+    from rig_daq.plan.finish import after_test
 
     from .run import _login
 
-    meta = next((m for m in runs_of(args.data_dir) if m.id == args.run), None)
-    if meta is None or not isinstance(meta.plan, dict):
-        raise ValueError(f"no run {args.run!r} of a plan in {args.data_dir}")
-    entry = accept(args.data_dir, args.name, args.run, Cell.from_json(meta.plan), args.reason, _login())
-    plan = load_plan(args.data_dir, args.name)
     config = load_config(args.config) if args.config else RigConfig()
-    problem = publish_plan(args.data_dir, args.name, config.store.path)
-    if problem:
-        print(f"warning: {problem}", file=sys.stderr)
+    entry = accept(args.data_dir, args.name, args.run, args.reason, _login())
     if args.json:
         emit_json(entry)
     else:
-        print(f"plan {plan.name}: run {args.run} accepted for {Cell.from_json(entry).label} ({args.reason})")
-    from rig_daq.plan.finish import finish_if_done
-
-    finish_if_done(args.data_dir, args.name, config, say=lambda text: print(text, file=sys.stderr))
+        print(f"plan {args.name}: run {args.run} accepted for {Cell.from_json(entry).label} ({args.reason})")
+    after_test(args.data_dir, args.name, config, say=lambda text: print(text, file=sys.stderr))
     return 0

@@ -270,8 +270,7 @@ def _confirm_wheel(upcoming: NextTest, wheel: str | None) -> None:
         if wheel is not None or not sys.stdin.isatty():
             raise
         cell = upcoming.cell
-        before = f"the last test ran {upcoming.wheel_before}" if upcoming.wheel_before else "no test ran here before"
-        answer = input(f"plan {upcoming.plan.name}: the next cell is {cell.label}; {before}.\n"
+        answer = input(f"plan {upcoming.plan.name}: the next cell is {cell.label}; {upcoming.before_words}.\n"
                        f"Is the {cell.wheel} wheel mounted on the rig? [y/N] ")
         if answer.strip().lower() not in ("y", "yes"):
             raise ValueError(f"the {cell.wheel} wheel was not confirmed; nothing was started") from None
@@ -280,16 +279,13 @@ def _confirm_wheel(upcoming: NextTest, wheel: str | None) -> None:
 def _plan_after(data_dir: Path, name: str, config: RigConfig) -> None:
     """After a plan's test: the plan's state in a line, the plan file to the store, and its fit when
     this was the last cell (the plan's report, announced)."""
-    from rig_daq.plan import DONE, load_plan, publish_plan, runs_of, states
-    from rig_daq.plan.finish import finish_if_done
+    from rig_daq.plan import DONE, load_plan, runs_of, states
+    from rig_daq.plan.finish import after_test
 
     cells = states(load_plan(data_dir, name), runs_of(data_dir))
     print(f"plan {name}: {sum(c.status == DONE for c in cells)} of {len(cells)} cells done "
           f"(rig-daq plan show {name} --data-dir {data_dir})", file=sys.stderr)
-    problem = publish_plan(data_dir, name, config.store.path)
-    if problem:
-        print(f"warning: {problem}", file=sys.stderr)
-    finish_if_done(data_dir, name, config, say=lambda text: print(text, file=sys.stderr))
+    after_test(data_dir, name, config, say=lambda text: print(text, file=sys.stderr))
 
 
 def _notified(left: list, data_dir: Path) -> None:

@@ -38,9 +38,10 @@ def ended_words(meta: RunMeta, rig: str) -> str:
     return f"rig {rig}: test {meta.id} aborted{by} ({what}): {meta.abort_reason or 'no reason recorded'}"
 
 
-def _link(config: RigConfig, run_id: str) -> str | None:
+def _link(config: RigConfig, run_id: str, page: str = "run") -> str | None:
+    """The dashboard's page of a run (or, ``page="plan"``, of a plan) under `[service] public_url`."""
     public = config.service.public_url.rstrip("/")
-    return f"{public}/#run={quote(run_id)}" if public else None
+    return f"{public}/#{page}={quote(run_id)}" if public else None
 
 
 class RunWarnings:
@@ -121,11 +122,10 @@ def tell_ended(data_dir: Path, config: RigConfig, meta: RunMeta) -> Message | No
 def tell_plan_done(data_dir: Path, config: RigConfig, plan: Plan, text: str) -> Message | None:
     """The word that a plan's last cell is done, with its fit's outcome (``text``: in words)."""
     done = plan.done or {}
-    public = config.service.public_url.rstrip("/")
     fields: dict[str, Any] = {
         "event": "plan done", "rig": plan.rig or config.rig.resolved, "plan": plan.name,
         "runs": done.get("runs", []), "outcome": done.get("outcome"), "rmse_pct": done.get("rmse_pct"),
         "reason": done.get("reason"), "utc": done.get("utc"),
-        "link": f"{public}/#plan={quote(plan.name)}" if public else None}
+        "link": _link(config, plan.name, "plan")}
     text = text + (f"\n{fields['link']}" if fields["link"] else "")
     return outbox_of(data_dir, config).put("plan done", text, fields, config.notify.targets)

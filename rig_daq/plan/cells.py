@@ -105,6 +105,10 @@ class NextTest:
     def wheel_changes(self) -> bool:
         return self.wheel_before != self.cell.wheel
 
+    @property
+    def before_words(self) -> str:
+        return f"the last test ran {self.wheel_before}" if self.wheel_before else "no test ran here before"
+
     def run_json(self) -> dict[str, Any]:
         """run.json's plan key."""
         return {"name": self.plan.name, **self.cell.as_json(), "cell": self.index, "cells": len(self.plan.cells())}
@@ -144,9 +148,8 @@ def confirm_wheel(upcoming: NextTest, wheel: str | None) -> None:
         raise PlanError(f"the plan's next cell is {cell.label}: the wheel is {cell.wheel}, not {wheel}",
                         {"wheel": f"the cell's wheel is {cell.wheel}"})
     if wheel is None and upcoming.wheel_changes:
-        before = f"the last test ran {upcoming.wheel_before}" if upcoming.wheel_before else "no test ran here before"
-        raise PlanError(f"the plan's next cell is {cell.label}; {before}: mount the {cell.wheel} wheel and confirm "
-                        f"it (rig-daq run --wheel {cell.wheel}; wheel in POST /runs)",
+        raise PlanError(f"the plan's next cell is {cell.label}; {upcoming.before_words}: mount the {cell.wheel} "
+                        f"wheel and confirm it (rig-daq run --wheel {cell.wheel}; wheel in POST /runs)",
                         {"wheel": f"confirm that the {cell.wheel} wheel is on the rig"})
 
 
@@ -162,21 +165,19 @@ def figures(meta: RunMeta, data_dir: Path) -> dict[str, Any] | None:
             "outcome": meta.outcome, "trip": meta.abort_reason}
 
 
-def accept(data_dir: Path, name: str, run_id: str, cell: Cell, reason: str, by: str) -> dict[str, Any]:
+def accept(data_dir: Path, name: str, run_id: str, reason: str, by: str) -> dict[str, Any]:
     """Take an aborted run as its cell's result (the cell is done), with the reason and who said so;
-    PlanError unless ``run_id`` is that cell's run and it stopped early."""
+    PlanError unless ``run_id`` is a run of one of the plan's cells and it stopped early."""
     if not isinstance(reason, str) or not reason.strip() or len(reason) > OPERATOR_MAX_CHARS:
         raise PlanError(f"the reason to accept a run is text of 1 to {OPERATOR_MAX_CHARS} characters",
                         {"reason": "required"})
     with editing(data_dir, name):
         plan = load_plan(data_dir, name)
-        if cell not in plan.cells():
-            raise PlanError(f"plan {name} has no cell {cell.label}", {"cell": "not in the plan"})
         meta = next((m for m in runs_of(data_dir) if m.id == run_id), None)
-        if meta is None or not isinstance(meta.plan, dict) or meta.plan.get("name") != name \
-                or Cell.from_json(meta.plan) != cell:
-            raise PlanError(f"run {run_id} is not a run of plan {name}'s cell {cell.label}",
-                            {"run_id": "not the cell's"})
+        key = None if meta is None else plan_key(meta)
+        if key is None or key[0] != name or key[1] not in plan.cells():
+            raise PlanError(f"run {run_id} is not a run of a cell of plan {name}", {"run_id": "not the plan's"})
+        cell = key[1]
         if meta.outcome not in ("aborted", "interrupted"):
             raise PlanError(f"run {run_id} is {meta.outcome}: only a run that stopped early is accepted",
                             {"run_id": meta.outcome})

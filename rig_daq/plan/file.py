@@ -8,6 +8,7 @@ import fcntl
 import json
 import os
 import re
+import shutil
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
@@ -17,6 +18,7 @@ from typing import Any
 from rig_daq.config import ProtocolConfig
 from rig_daq.protocol.request import OPERATOR_MAX_CHARS, RequestError, TestRequest, validate
 from rig_daq.runfolder import NotOurs, replace_atomically, write_json
+from rig_daq.store.publish import rig_folder
 
 PLANS = "plans"                  # the data folder's (and each rig's folder in the store's) folder of plans
 PLAN_VERSION = 1
@@ -197,10 +199,6 @@ def publish_plan(data_dir: Path, name: str, store: Path | None) -> str | None:
     raises: a failure is returned in words (`rig-daq store sync` publishes it again)."""
     if store is None:
         return None
-    import shutil
-
-    from rig_daq.store.publish import rig_folder
-
     try:
         plan = load_plan(data_dir, name)
         target = rig_folder(store, plan.rig) / PLANS

@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from rig_daq.config import RigConfig
+from rig_daq.notify import tell_plan_done
+from rig_daq.runfolder import replace_atomically
 
 from .cells import DONE, runs_of, states
 from .file import editing, load_plan, now_utc, publish_plan, report_folder, save_plan
@@ -75,8 +77,6 @@ def finish_if_done(data_dir: Path, name: str, config: RigConfig,
         summary, failed = None, f"the fit did not finish: {exc}"
     done: dict[str, Any] = {"utc": now_utc(), "runs": [f.name for f in folders]}
     if summary is not None:
-        from rig_daq.runfolder import replace_atomically
-
         replace_atomically(report, lambda tmp: shutil.move(work, tmp), folder=True)
         done |= {"outcome": FITTED, "report": f"{report.parent.name}/{report.name}",
                  "rmse_pct": summary["rmse_pct"]["overall"], "method": summary.get("method"),
@@ -91,17 +91,26 @@ def finish_if_done(data_dir: Path, name: str, config: RigConfig,
     problem = publish_plan(data_dir, name, config.store.path)
     if problem:
         say(f"warning: {problem}")
-    text = done_words(name, plan.rig or config.rig.resolved, done, report)
+    text = done_words(name, plan.rig or config.rig.resolved, done)
     say(text)
-    from rig_daq.notify import tell_plan_done
-
     tell_plan_done(data_dir, config, plan, text)
     return done
 
 
-def done_words(name: str, rig: str, done: dict[str, Any], report: Path) -> str:
+def after_test(data_dir: Path, name: str, config: RigConfig, say: Callable[[str], None]) -> None:
+    """After a test of the plan (or an acceptance): the plan file to the store, and its fit once the
+    last cell is done. Problems are said (``say``), never raised."""
+    problem = publish_plan(data_dir, name, config.store.path)
+    if problem:
+        say(f"warning: {problem}")
+    finish_if_done(data_dir, name, config, say)
+
+
+def done_words(name: str, rig: str, done: dict[str, Any]) -> str:
+    """In words, for a person and for the word to the technician (the report in the data folder, not
+    the server's path)."""
     runs = len(done.get("runs", []))
     if done["outcome"] == FITTED:
         return (f"rig {rig}: plan {name} is done ({runs} runs); the fit's overall RMSE is {done['rmse_pct']:.2f} %; "
-                f"report: {report / 'report.md'}")
+                f"report: {done['report']}/report.md in the data folder")
     return f"rig {rig}: plan {name} is done ({runs} runs); its runs could not be fitted: {done['reason']}"

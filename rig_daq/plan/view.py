@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .cells import DONE, last_wheel, next_cell, runs_of, states
+from .cells import ABORTED, DONE, RUNNING, TO_DO, last_wheel, next_cell, runs_of, states
 from .file import Plan
 
 if TYPE_CHECKING:
@@ -32,7 +32,7 @@ def plan_view(data_dir: Path, plan: Plan, figures: bool = True, runs: list[RunMe
         "name": plan.name, "rig": plan.rig, "wheels": list(plan.wheels), "powers_w": list(plan.powers_w),
         "repeats": plan.repeats, "free_roll_h": plan.free_roll_h, "braking_h": plan.braking_h,
         "created_utc": plan.created_utc, "created_by": plan.created_by, "cells": out,
-        "counts": {s: sum(c.status == s for c in cells) for s in ("to do", "running", "done", "aborted")},
+        "counts": {s: sum(c.status == s for c in cells) for s in (TO_DO, RUNNING, DONE, ABORTED)},
         "next": None if upcoming is None else {**upcoming.cell.as_json(), "cell": cells.index(upcoming) + 1,
                                                "wheel_before": before, "wheel_changes": before != upcoming.cell.wheel},
         "done": plan.done, "complete": all(c.status == DONE for c in cells), "accepted": plan.accepted}

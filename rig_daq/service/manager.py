@@ -14,8 +14,8 @@ from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster
 from rig_daq.notify import RunWarnings, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
-from rig_daq.plan import list_plans, publish_plan
-from rig_daq.plan.finish import finish_if_done
+from rig_daq.plan import list_plans
+from rig_daq.plan.finish import after_test
 from rig_daq.prediction import expected
 from rig_daq.protocol import TestRequest, validate
 from rig_daq.protocol.phases import MANUAL_ABORT, SET_UP_S
@@ -171,10 +171,7 @@ class RunManager:
         process of its own at low priority (plan.finish), waited on by a thread that is not the test's."""
         def finish() -> None:
             try:
-                problem = publish_plan(self.data_dir, name, self.store)
-                if problem:
-                    log.warning(problem)
-                finish_if_done(self.data_dir, name, self.config, say=log.info)
+                after_test(self.data_dir, name, self.config, say=log.info)
             except Exception as exc:   # the plan's report can be made again; the rig must not care
                 log.warning("plan %s: the fit at its end failed: %s", name, exc)
         threading.Thread(target=finish, name=f"plan-{name}", daemon=True).start()

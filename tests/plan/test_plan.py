@@ -128,19 +128,26 @@ def test_a_plan_file_is_never_written_through_what_rig_daq_did_not_write(tmp_pat
 def test_only_an_aborted_run_of_the_cell_is_accepted_with_a_reason(tmp_path):
     plan = plan_of(tmp_path)
     first, second = plan.cells()
-    folder = tmp_path / "r1"
-    folder.mkdir()
-    meta = run("r1", first, "aborted", "2026-01-01T01", reason="brake limit: shoe 300.2 °C")
-    (folder / "run.json").write_text(json.dumps(meta.as_json()))
+    metas = {}
+    for name, cell, outcome, plan_name in (("r1", first, "aborted", "night"), ("r2", second, "completed", "night"),
+                                           ("r3", first, "aborted", "another plan")):
+        (tmp_path / name).mkdir()
+        stopped = run(name, cell, outcome, "2026-01-01T01", reason="brake limit: shoe 300.2 °C", plan=plan_name)
+        (tmp_path / name / "run.json").write_text(json.dumps(stopped.as_json()))
+        metas[name] = stopped
     with pytest.raises(PlanError, match="the reason to accept a run is text of 1 to"):
-        accept(tmp_path, "night", "r1", first, "  ", "lab")   # no reason
-    with pytest.raises(PlanError, match="is not a run of plan night's cell single-aluminium"):
-        accept(tmp_path, "night", "r1", second, "the brake hit its limit, as expected at 4 kW", "lab")
-    entry = accept(tmp_path, "night", "r1", first, "the brake hit its limit, as expected", "lab")
+        accept(tmp_path, "night", "r1", "  ", "lab")   # no reason
+    for other in ("r3", "no-such-run"):                 # another plan's run, a run the data folder lacks
+        with pytest.raises(PlanError, match=f"run {other} is not a run of a cell of plan night"):
+            accept(tmp_path, "night", other, "the brake hit its limit, as expected at 4 kW", "lab")
+    with pytest.raises(PlanError, match="run r2 is completed: only a run that stopped early is accepted"):
+        accept(tmp_path, "night", "r2", "it completed", "lab")
+    entry = accept(tmp_path, "night", "r1", "the brake hit its limit, as expected", "lab")
     assert entry["abort_reason"] == "brake limit: shoe 300.2 °C" and entry["by"] == "lab"
+    assert (entry["wheel"], entry["power_w"], entry["repeat"]) == (first.wheel, first.power_w, 1)   # the run's cell
     with pytest.raises(PlanError, match="accepted already"):
-        accept(tmp_path, "night", "r1", first, "again", "lab")
-    got = states(load_plan(tmp_path, "night"), [meta])
+        accept(tmp_path, "night", "r1", "again", "lab")
+    got = states(load_plan(tmp_path, "night"), [metas["r1"]])
     assert got[0].status == DONE and got[0].accepted["reason"] == "the brake hit its limit, as expected"
     with editing(tmp_path, "night"):   # the lock is the plan's own: another plan is not held by it
         with editing(tmp_path, "other"):

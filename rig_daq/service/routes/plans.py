@@ -10,7 +10,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 
-from rig_daq.plan import Cell, PlanError, list_plans, load_plan, report_folder, runs_of
+from rig_daq.plan import PlanError, list_plans, load_plan, report_folder, runs_of
 from rig_daq.plan.cells import accept
 from rig_daq.plan.view import plan_view
 from rig_daq.protocol.request import OPERATOR_MAX_CHARS
@@ -58,12 +58,8 @@ def add_routes(api: FastAPI, service: Service) -> None:
         """Take an aborted cell's run as its result, with the reason and who said so (the plan keeps
         both); the fit follows when that was the last cell."""
         plan_of(name)
-        meta = next((m for m in runs_of(data_dir) if m.id == body.run_id), None)
-        if meta is None or not isinstance(meta.plan, dict):
-            raise PlanError(f"no run {body.run_id!r} of a plan in this rig's data folder", {"run_id": "no such run"})
         user = request.state.user
-        entry = accept(data_dir, name, body.run_id, Cell.from_json(meta.plan), body.reason,
-                       f"{user.name} ({user.role})")
+        entry = accept(data_dir, name, body.run_id, body.reason, f"{user.name} ({user.role})")
         service.manager.plan_after(name)
         return entry
 

@@ -1,6 +1,6 @@
 // rig-daq dashboard: the test plans (GET /plans) and one plan's matrix of cells (GET /plans/NAME): each cell's
 // state and key figures linking to its run, "start next" for an operator (POST /runs {plan}), the fit once done.
-import { $, api, apiJson, AuthError, element, fmt, session, stats, unit } from "./core.js";
+import { $, api, apiJson, AuthError, element, fmt, session, unit } from "./core.js";
 
 export const planState = { name: null };
 
@@ -111,7 +111,6 @@ export async function showPlan(name) {
     delete message.dataset.run;
   }
   await showFit(plan);
-  stats.plansShown = (stats.plansShown || 0) + 1;
 }
 
 function showNext(plan) {
