@@ -22,6 +22,7 @@ from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, WireConfig
 from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels
 
 from .clock import ScaledClock
+from .plant import PLANTS
 from .rig import SimOptions, SimulatedRig, scaled_camera
 from .rig_toml import rig_toml
 
@@ -30,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m plc_sim", description="the simulated brake test rig")
     parser.add_argument("--wheel", choices=all_wheels(), default="dual-steel")
     parser.add_argument("--dof", type=int, choices=(4, 5), default=4)
+    parser.add_argument("--plant", choices=PLANTS, default="lumped",
+                        help="the wheel's thermal physics: the lumped model (default) or the physical plant")
+    parser.add_argument("--nominal", action="store_true", help="the physical plant's lab without drift or variation")
     parser.add_argument("--ambient", type=float, default=DEFAULT_AMBIENT_C, metavar="C")
     parser.add_argument("--bind", default="127.0.0.1", metavar="ADDRESS",
                         help="address the S7 and Modbus servers listen on (default loopback only)")
@@ -61,7 +65,12 @@ def main(argv: list[str] | None = None) -> int:
     config = WireConfig(plc=PlcConfig(host=args.bind, port=args.s7_port),
                        loadcell=LoadCellConfig(host=args.bind, port=args.modbus_port),
                        camera=camera)
+    if args.plant == "physical" and args.dof != 4:
+        parser.error("--dof chooses the lumped plant's model; the physical plant has bodies of its own")
+    if args.nominal and args.plant != "physical":
+        parser.error("--nominal: use it with --plant physical")
     options = SimOptions(wheel=args.wheel, dof=args.dof, ambient_c=args.ambient, seed=args.seed,
+                         plant=args.plant, nominal=args.nominal,
                          camera_size=(width, height), can_interface=args.can_interface, can_channel=args.can_channel)
     try:
         rig = SimulatedRig(config, options)
@@ -72,8 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     clock = ScaledClock(rig, args.speed).start()
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
-    print(f"plc_sim: {args.wheel} rig at {args.speed:g}× real time — S7 on 127.0.0.1:{args.s7_port}, "
-          f"Modbus on 127.0.0.1:{args.modbus_port}, exports in {args.export_dir}, "
+    print(f"plc_sim: {args.wheel} rig ({args.plant} plant) at {args.speed:g}× real time — "
+          f"S7 on 127.0.0.1:{args.s7_port}, Modbus on 127.0.0.1:{args.modbus_port}, exports in {args.export_dir}, "
           f"CAN {args.can_interface}:{args.can_channel}. Ctrl-C stops.", flush=True)
     print(f"plc_sim: camera geometry {dataclasses.asdict(camera)}", flush=True)
     if args.rig_toml:

@@ -1,5 +1,5 @@
 """The rig's physics: drive and rollers, brake booster and friction, hydraulic cylinder, and the
-lumped thermal model of the wheel (rig_daq.thermal) stepped exactly.
+wheel's temperatures: the lumped model (rig_daq.thermal) stepped exactly, or the physical plant.
 
 Inputs per step come from the PLC (drive command, PPR pressure, DCV/PCV); outputs are the true
 values that the sensors then measure.
@@ -21,6 +21,8 @@ import numpy as np
 from rig_daq.thermal import DEFAULT_AMBIENT_C, max_tyre_model, profiles, wheel_model, wheel_spec
 from rig_daq.thermal.max_tyre import MaxTyreModel
 from rig_daq.thermal.parameters import derivation, tested_wheels
+
+from .physical import PhysicalThermal
 
 HOUR = 3600.0
 
@@ -82,20 +84,92 @@ class PlantInputs:
     pcv_pct: float = 0.0
 
 
-class Plant:
-    """True state of the rig; `step(dt, inputs)` advances it."""
+PLANTS = ("lumped", "physical")
 
-    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C,
-                 warm: bool = False) -> None:
-        """``warm``: start at the model's free-roll steady state (else cold, at ambient)."""
-        c = constants()
-        self.wheel = wheel
+
+class LumpedThermal:
+    """The wheel as rig_daq.thermal's lumped model, stepped exactly; the maximum tyre (A1) from spec §5."""
+
+    kind = "lumped"
+
+    def __init__(self, wheel: str, dof: int, ambient_c: float, warm: bool) -> None:
         self.model = wheel_model(wheel, dof=dof)
         self.ambient_c = ambient_c
         self.temperatures_c = self.model.steady_temperatures(0.0, ambient_c) if warm else \
             np.full(len(self.model.states), float(ambient_c))
         self._index = {s: i for i, s in enumerate(self.model.states)}
         self._friction_body = self._index["virtual" if dof == 5 else "shoe"]
+        self.free_roll_tyre_c = self.model.steady_state(0.0, ambient_c)["temperature_c"]["tyre"]
+        p = self.model.parameters
+        self.wheel_heat_w = p.Q_hysteresis + p.Q_friction
+        self.max_tyre = max_tyre_for(wheel)
+        self._max_tyre_state = np.zeros(2)
+        self._max_tyre_base_c: float | None = None
+
+    def temperature(self, body: str) -> float:
+        return float(self.temperatures_c[self._index[body]])
+
+    @property
+    def friction_surface_c(self) -> float:
+        return float(self.temperatures_c[self._friction_body])
+
+    def heat(self, body: str, by_c: float) -> None:
+        self.temperatures_c[self._index[body]] += by_c
+
+    @property
+    def max_tyre_c(self) -> float:
+        """Region A1: the tyre average until the brakes first act, then base + spec §5 rise."""
+        if self._max_tyre_base_c is None:
+            return self.temperature("tyre")
+        return self._max_tyre_base_c + float(self._max_tyre_state[1])
+
+    def step(self, dt_s: float, braking_power_w: float, load_speed_ratio: float) -> None:
+        p = self.model.parameters
+        self.temperatures_c = self.model.step(
+            self.temperatures_c, dt_s, braking_power_w, self.ambient_c,
+            heat_w={"tyre": p.Q_hysteresis * load_speed_ratio, "beam": p.Q_friction * load_speed_ratio})
+        self._step_max_tyre(dt_s, braking_power_w)
+
+    def _step_max_tyre(self, dt_s: float, braking_power_w: float) -> None:
+        if self._max_tyre_base_c is None:
+            if braking_power_w <= 0.0:
+                return
+            self._max_tyre_base_c = self.temperature("tyre")
+        m = self.max_tyre
+        # the two cascaded lags of spec §5, exact for the held input (x1 → x2, both from rest)
+        a1, a2 = math.exp(-dt_s / m.tau1_s), math.exp(-dt_s / m.tau2_s)
+        x1, x2 = self._max_tyre_state
+        u = braking_power_w / m.K_w_per_c
+        x1_new = u + (x1 - u) * a1
+        if abs(m.tau1_s - m.tau2_s) < 1e-9 * m.tau1_s:
+            x2_new = u + (x2 - u) * a2 + (x1 - u) * (dt_s / m.tau2_s) * a2
+        else:
+            x2_new = u + (x2 - u) * a2 + (x1 - u) * m.tau1_s / (m.tau1_s - m.tau2_s) * (a1 - a2)
+        self._max_tyre_state[:] = (x1_new, x2_new)
+
+
+def thermal_plant(plant: str, wheel: str, dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C, warm: bool = False,
+                  seed: int = 0, nominal: bool = False) -> LumpedThermal | PhysicalThermal:
+    """The wheel's temperatures by name: ``lumped`` (rig_daq.thermal's model, exact) or ``physical``."""
+    if plant == "lumped":
+        return LumpedThermal(wheel, dof, ambient_c, warm)
+    if plant == "physical":
+        if dof != 4:
+            raise ValueError("--dof chooses the lumped plant's model; the physical plant has bodies of its own")
+        return PhysicalThermal(wheel, ambient_c, warm, seed, nominal)
+    raise ValueError(f"unknown plant {plant!r}; choose from {', '.join(PLANTS)}")
+
+
+class Plant:
+    """True state of the rig; `step(dt, inputs)` advances it."""
+
+    def __init__(self, wheel: str = "dual-steel", dof: int = 4, ambient_c: float = DEFAULT_AMBIENT_C,
+                 warm: bool = False, plant: str = "lumped", seed: int = 0, nominal: bool = False) -> None:
+        """``warm``: start at the free-roll steady state (else cold, at ambient). ``plant``: the wheel's
+        thermal physics (thermal_plant); ``seed`` and ``nominal`` the physical plant's lab (plc_sim.lab)."""
+        c = constants()
+        self.wheel = wheel
+        self.thermal = thermal_plant(plant, wheel, dof, ambient_c, warm, seed, nominal)
         self.wheel_radius_m = wheel_radius_m(wheel)
         self.rated_force_n = c["rated"]["axle_force_n"]
         self.rated_speed_kmh = c["rated"]["speed_kmh"]
@@ -106,13 +180,9 @@ class Plant:
         self.running_band_kmh = drive["running_band_kmh"]
         # Driveline losses: the configured value at the free-roll steady state, falling as the tyre warms.
         self.driveline_slope = driveline_slope_w_per_c(wheel)
-        self.tyre_free_roll_c = self.model.steady_state(0.0, ambient_c)["temperature_c"]["tyre"]
         self.driveline_at_free_roll_w = c["driveline"]["loss_at_free_roll_w"]
-        self.max_tyre = max_tyre_for(wheel)
-        self._max_tyre_state = np.zeros(2)
         self.thermal_step_s = c["scan"]["thermal_step_s"]
         self._held = [0.0, 0.0, 0.0]  # seconds, braking energy (J), load·speed ratio × seconds
-        self._max_tyre_base_c: float | None = None
         # true values
         self.speed_kmh = 0.0
         self.pressure_bar = 0.0
@@ -122,6 +192,15 @@ class Plant:
         self.motor_torque_nm = 0.0
         self.brake_override_w: float | None = None
         self.leak_m_per_s = 0.0           # fault: the cylinder loses this much travel a second
+
+    @property
+    def ambient_c(self) -> float:
+        return self.thermal.ambient_c
+
+    @property
+    def temperatures_c(self) -> np.ndarray:
+        """The lumped plant's state vector (rig_daq.thermal's order)."""
+        return self.thermal.temperatures_c
 
     # -- derived quantities ---------------------------------------------------------------
     @property
@@ -135,29 +214,26 @@ class Plant:
 
     def friction_ratio(self) -> float:
         b = self.brake
-        over = self.temperatures_c[self._friction_body] - b["fade_start_c"]
+        over = self.thermal.friction_surface_c - b["fade_start_c"]
         return max(b["fade_floor"], 1.0 - b["fade_per_c"] * over) if over > 0 else 1.0
 
     def free_roll_power_w(self) -> float:
-        p = self.model.parameters
-        wheel_heat = (p.Q_hysteresis + p.Q_friction) * self.load_speed_ratio
-        tyre = self.temperatures_c[self._index["tyre"]]
-        driveline = self.driveline_at_free_roll_w + self.driveline_slope * (self.tyre_free_roll_c - tyre)
+        wheel_heat = self.thermal.wheel_heat_w * self.load_speed_ratio
+        tyre = self.thermal.temperature("tyre")
+        driveline = self.driveline_at_free_roll_w + self.driveline_slope * (self.thermal.free_roll_tyre_c - tyre)
         return wheel_heat + max(driveline, 0.0) * self.speed_kmh / self.rated_speed_kmh
 
     def temperature(self, body: str) -> float:
-        return float(self.temperatures_c[self._index[body]])
+        return self.thermal.temperature(body)
 
     def heat(self, body: str, by_c: float) -> None:
         """Raise one body's temperature at once (a fault drill: a hot tyre)."""
-        self.temperatures_c[self._index[body]] += by_c
+        self.thermal.heat(body, by_c)
 
     @property
     def max_tyre_c(self) -> float:
-        """Region A1: the tyre average until the brakes first act, then base + spec §5 rise."""
-        if self._max_tyre_base_c is None:
-            return self.temperature("tyre")
-        return self._max_tyre_base_c + float(self._max_tyre_state[1])
+        """Region A1, as the camera sees it."""
+        return self.thermal.max_tyre_c
 
     # -- time step -------------------------------------------------------------------------
     def step(self, dt_s: float, inputs: PlantInputs) -> None:
@@ -183,36 +259,12 @@ class Plant:
         held[1] += self.braking_power_w * dt_s
         held[2] += self.load_speed_ratio * dt_s
         if held[0] >= self.thermal_step_s - 1e-9:
-            self._step_thermal(held[0], held[1] / held[0], held[2] / held[0])
+            self.thermal.step(held[0], held[1] / held[0], held[2] / held[0])
             held[:] = (0.0, 0.0, 0.0)
         # drive holds the speed: it supplies the free-roll losses plus the braking power
         self.driving_power_w = self.free_roll_power_w() + self.braking_power_w if self.speed_kmh > 0 else 0.0
         motor_rad_s = self.speed_kmh / 3.6 * self.motor_rad_per_m
         self.motor_torque_nm = self.driving_power_w / motor_rad_s if motor_rad_s > 0 else 0.0
-
-    def _step_thermal(self, dt_s: float, braking_power_w: float, load_speed_ratio: float) -> None:
-        p = self.model.parameters
-        self.temperatures_c = self.model.step(
-            self.temperatures_c, dt_s, braking_power_w, self.ambient_c,
-            heat_w={"tyre": p.Q_hysteresis * load_speed_ratio, "beam": p.Q_friction * load_speed_ratio})
-        self._step_max_tyre(dt_s, braking_power_w)
-
-    def _step_max_tyre(self, dt_s: float, braking_power_w: float) -> None:
-        if self._max_tyre_base_c is None:
-            if braking_power_w <= 0.0:
-                return
-            self._max_tyre_base_c = self.temperature("tyre")
-        m = self.max_tyre
-        # the two cascaded lags of spec §5, exact for the held input (x1 → x2, both from rest)
-        a1, a2 = math.exp(-dt_s / m.tau1_s), math.exp(-dt_s / m.tau2_s)
-        x1, x2 = self._max_tyre_state
-        u = braking_power_w / m.K_w_per_c
-        x1_new = u + (x1 - u) * a1
-        if abs(m.tau1_s - m.tau2_s) < 1e-9 * m.tau1_s:
-            x2_new = u + (x2 - u) * a2 + (x1 - u) * (dt_s / m.tau2_s) * a2
-        else:
-            x2_new = u + (x2 - u) * a2 + (x1 - u) * m.tau1_s / (m.tau1_s - m.tau2_s) * (a1 - a2)
-        self._max_tyre_state[:] = (x1_new, x2_new)
 
     @property
     def drive_running(self) -> bool:

@@ -48,6 +48,12 @@ class SimOptions:
     wire_log: bool = False                    # log the wires' traffic on the monotonic clock (plc_sim.wire_log)
     warm: bool = False                        # the wheel starts at the model's free-roll steady state, not at
     #                                           ambient: a limit-trip test then needs minutes of free roll, not hours
+    plant: str = "lumped"                     # the wheel's thermal physics: "lumped" or "physical" (plc_sim.plant)
+    nominal: bool = False                     # the physical plant's lab without drift or day-to-day variation
+
+    def new_plant(self) -> Plant:
+        return Plant(self.wheel, dof=self.dof, ambient_c=self.ambient_c, warm=self.warm, plant=self.plant,
+                     seed=self.seed, nominal=self.nominal)
 
 
 def scaled_camera(config: CameraConfig, width: int, height: int) -> CameraConfig:
@@ -77,7 +83,7 @@ class SimulatedRig:
         opts = self.options
         self.scan_s = opts.scan_s or constants()["scan"]["period_s"]
         self.rng = np.random.default_rng(opts.seed)
-        self.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c, warm=opts.warm)
+        self.plant = opts.new_plant()
         self.servers = Servers(config) if memory is None else None
         self.plc = SoftPlc(memory if self.servers is None else self.servers.s7.memory, self.plant, self.rng,
                            config.limits)
@@ -244,7 +250,7 @@ class SimulatedRig:
         self.faults = RigFaults()
         self.plc.faults = PlcFaults()
         opts = self.options
-        self.plant = self.plc.plant = Plant(opts.wheel, dof=opts.dof, ambient_c=opts.ambient_c, warm=opts.warm)
+        self.plant = self.plc.plant = opts.new_plant()
         self.plc.restart()
 
     @remote

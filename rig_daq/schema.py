@@ -267,6 +267,9 @@ class RunMeta:
     clock: str | None = _key("real, simulated or synthetic", optional=True)
     config: str | None = _key("the rig.toml the run used", optional=True)
     simulator: dict | None = _key("the simulator's options (simulated runs)", optional=True)
+    plant: str | None = _key("the simulator's thermal physics a simulated or synthetic run came from: "
+                             "lumped (the model itself) or physical (a plant that is not the model, "
+                             "docs/physical-plant.md)", optional=True)
     drills: list | None = _key("fault drills KIND@WHEN asked for (simulated runs)", optional=True)
     drills_fired: list | None = _key("each drill fired: fault, t_s and spoils (the columns whose values it made "
                                      "wrong from then on; the fit leaves such a run out)", optional=True)

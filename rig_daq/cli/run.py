@@ -60,7 +60,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--braking-h", type=float, metavar="H", help="braking time (default 4 h)")
     p.add_argument("--ambient", type=float, metavar="C", help="simulated ambient (°C, --sim only; default 25)")
     p.add_argument("--dof", type=int, choices=(4, 5), default=4, help="simulated plant model (--sim only)")
-    p.add_argument("--seed", type=int, default=0, help="simulator noise seed (--sim only)")
+    p.add_argument("--plant", choices=("lumped", "physical"), default="lumped",
+                   help="--sim only: the simulator's thermal physics: the lumped model itself (default) or the "
+                        "physical plant, which is not the model (docs/physical-plant.md)")
+    p.add_argument("--nominal", action="store_true", help="--sim --plant physical: the lab without its drift of "
+                                                         "the air and day-to-day variation")
+    p.add_argument("--seed", type=int, default=0, help="simulator noise seed, and the physical plant's lab day "
+                                                       "(--sim only)")
     p.add_argument("--speed", type=float, metavar="X", help="--sim only: simulated time at most X times real time "
                                                              "(default: as fast as the machine goes)")
     p.add_argument("--operator", default="", help="who runs the test")
@@ -158,8 +164,11 @@ def _run(args: argparse.Namespace) -> int:
 
     from .progress import TestProgress
 
-    if not args.sim and (args.ambient is not None or args.dof != 4 or args.speed is not None):
-        raise ValueError("--ambient, --dof and --speed describe the simulator: use them with --sim")
+    if not args.sim and (args.ambient is not None or args.dof != 4 or args.speed is not None
+                         or args.plant != "lumped" or args.nominal):
+        raise ValueError("--ambient, --dof, --plant, --nominal and --speed describe the simulator: use them with --sim")
+    if args.nominal and args.plant != "physical":
+        raise ValueError("--nominal turns the physical plant's lab off: use it with --plant physical")
     if args.speed is not None and not 0 < args.speed <= 1e6:
         raise ValueError(f"--speed {args.speed:g}: must be > 0 (times real time) and at most 1e6")
     if args.fault and not args.sim:
@@ -185,7 +194,7 @@ def _run(args: argparse.Namespace) -> int:
                           args.brake_limit, args.tyre_limit, args.override_limits, args.allow_warm_start,
                           args.specimen)
     rig = make_rig("sim", config, process=True, dof=args.dof, seed=args.seed, ambient_c=args.ambient,
-                   speed=args.speed) if args.sim \
+                   speed=args.speed, plant=args.plant, nominal=args.nominal) if args.sim \
         else make_rig("lab", config, config_path=str(args.config))
     try:
         filled, _, drills = checked(rig, request, args.fault, config.protocol)

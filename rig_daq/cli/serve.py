@@ -28,6 +28,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--host", help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, help="TCP port (default 8000)")
     p.add_argument("--speed", type=float, default=1.0, help="simulated time per real second (--sim; default 1)")
+    p.add_argument("--plant", choices=("lumped", "physical"), default="lumped",
+                   help="--sim: the simulator's thermal physics (default lumped; docs/physical-plant.md)")
     p.add_argument("--rig", metavar="NAME", help="this rig's name in run ids and the store (default: [rig] name, "
                                                  "else the host name)")
     p.add_argument("--store", type=Path, metavar="DIR", help="the lab's store finished runs are published to "
@@ -95,6 +97,8 @@ def _serve(args: argparse.Namespace) -> int:
         raise ValueError("give --config rig.toml for the lab rig, or --sim for the simulator")
     if args.speed <= 0:
         raise ValueError(f"--speed must be > 0, got {args.speed}")
+    if args.plant != "lumped" and not args.sim:
+        raise ValueError("--plant chooses the simulator's physics: use it with --sim")
     service = config.service
     host, port = args.host or service.host, args.port or service.port
     data_dir = args.data_dir or Path(service.data_dir)
@@ -124,10 +128,10 @@ def _serve(args: argparse.Namespace) -> int:
     for warning in warnings:
         print(f"rig-daq serve: warning: {warning}", flush=True)
     manager = RunManager(config, data_dir, sim=args.sim, speed=args.speed if args.sim else None,
-                         config_path=None if args.config is None else str(args.config))
+                         config_path=None if args.config is None else str(args.config), plant=args.plant)
     for run in manager.interrupted:
         print(f"rig-daq serve: run {run.id} was interrupted; marked so", flush=True)
-    rig = f"simulator at {args.speed:g}× real time" if args.sim else "lab rig"
+    rig = f"simulator ({args.plant} plant) at {args.speed:g}× real time" if args.sim else "lab rig"
     scheme = "https" if cert is not None else "http"
     print(f"rig-daq serve: {scheme}://{host}:{port} ({rig}), runs in {data_dir}, users in {users_file}", flush=True)
     if args.sim and directory.service_token:   # the fragment stays in the browser: never in the server's logs

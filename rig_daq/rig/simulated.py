@@ -66,9 +66,18 @@ class SimRig:
     """plc_sim in processes of its own (the test uses both cores), or in this one (``process=False``)."""
 
     def __init__(self, config: RigConfig, speed: float | None = None, process: bool = True, dof: int = 4,
-                 seed: int = 0, ambient_c: float | None = None) -> None:
+                 seed: int = 0, ambient_c: float | None = None, plant: str = "lumped", nominal: bool = False) -> None:
+        """``plant``: the simulator's thermal physics (plc_sim.plant: "lumped", the default, or "physical");
+        ``nominal``: the physical plant's lab without drift or day-to-day variation."""
+        from plc_sim.plant import PLANTS
+
+        if plant not in PLANTS:
+            raise ValueError(f"unknown plant {plant!r}: choose from {', '.join(PLANTS)}")
+        if plant == "physical" and dof != 4:
+            raise ValueError("--dof chooses the lumped plant's model; the physical plant has bodies of its own")
         self.config, self.speed, self.process = config, speed, process
-        self.options = {"dof": dof, "seed": seed, "ambient_c": DEFAULT_AMBIENT_C if ambient_c is None else ambient_c}
+        self.options = {"dof": dof, "seed": seed, "ambient_c": DEFAULT_AMBIENT_C if ambient_c is None else ambient_c,
+                        "plant": plant, "nominal": nominal}
 
     def faults(self, specs: Sequence[str], request: TestRequest) -> list[Drill]:
         try:
@@ -80,7 +89,7 @@ class SimRig:
     def open(self, request: TestRequest, drills: Sequence[Drill] = ()) -> Iterator[Session]:
         options = {"wheel": request.wheel, **self.options}
         with simulated_rig(self.config, speed=self.speed, process=self.process, **options) as io:
-            meta = {"source": "simulated", "clock": "simulated",
+            meta = {"source": "simulated", "clock": "simulated", "plant": options["plant"],
                     "simulator": {**options, "speed": self.speed, "processes": self.process},
                     "drills": [d.spec for d in drills]}
             yield Session(io, meta, [DrillSchedule(drills, io.simulator)] if drills else [])

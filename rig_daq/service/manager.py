@@ -59,10 +59,11 @@ class RunManager:
     start_timeout_s = 60.0   # a start waits this long for the rig to open
 
     def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None,
-                 config_path: str | None = None) -> None:
+                 config_path: str | None = None, plant: str = "lumped") -> None:
+        """``plant``: the simulator's thermal physics (SimRig)."""
         self.config = config
         # the tests run in a worker process (rig_daq.service.worker); this rig only checks requests
-        self._rig_spec = OpenRig("sim", config, {"speed": speed, "process": True}) if sim else \
+        self._rig_spec = OpenRig("sim", config, {"speed": speed, "process": True, "plant": plant}) if sim else \
             OpenRig("lab", config, {"config_path": config_path})
         self.rig = make_rig(self._rig_spec.kind, config, **self._rig_spec.options)
         self._worker: Worker | None = None

@@ -142,7 +142,7 @@ def test_images_decode_with_flyr_to_what_the_plant_wrote(rig, plc, clock, sim_co
     stats = tyre_statistics(image.celsius, TyreGeometry.from_config(sim_config.camera))
     for key, value in targets.items():
         assert stats[key] == pytest.approx(value, abs=0.1), key
-    assert targets["tyre_max_c"] > rig.plant._max_tyre_base_c + 0.5   # A1 rises under braking (spec §5)
+    assert targets["tyre_max_c"] > rig.plant.thermal._max_tyre_base_c + 0.5   # A1 rises under braking (spec §5)
 
 
 def test_hydraulic_leak_drifts_the_load_off_and_a_spike_trips_the_overload(rig, plc, clock):

@@ -51,7 +51,7 @@ def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
         proc.terminate()
         out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
-    assert "single-steel rig at 4× real time" in out and "t=" in out
+    assert "single-steel rig (lumped plant) at 4× real time" in out and "t=" in out
 
 
 def test_the_rig_toml_it_writes_passes_rig_daqs_check(tmp_path):
