@@ -6,7 +6,8 @@ by --can-interface/--can-channel (the default virtual bus only reaches this proc
 `--can-interface socketcand --can-channel PORT` they are served over loopback TCP). At
 `--speed N` the plant runs N times faster than real time while a service pointed at it keeps
 real time: its phases take their real length, the temperatures move N times faster, and the
-PLC's heartbeat watchdog counts real seconds, as beside a real rig.
+PLC's heartbeat watchdog counts real seconds, as beside a real rig. `python -m plc_sim synth …`
+writes a run folder from a plant alone (plc_sim.synth).
 """
 
 from __future__ import annotations
@@ -28,7 +29,13 @@ from .rig_toml import rig_toml
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m plc_sim", description="the simulated brake test rig")
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["synth"]:
+        from .synth import main as synth
+
+        return synth(argv[1:])
+    parser = argparse.ArgumentParser(prog="python -m plc_sim", description="the simulated brake test rig",
+                                     epilog="python -m plc_sim synth --help: a run folder from a plant alone")
     parser.add_argument("--wheel", choices=all_wheels(), default="dual-steel")
     parser.add_argument("--dof", type=int, choices=(4, 5), default=4)
     parser.add_argument("--plant", choices=PLANTS, default="lumped",

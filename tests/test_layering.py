@@ -1,6 +1,6 @@
 """The layers: rig_daq imports plc_sim only where it composes the simulated rig (rig_daq/rig/
-simulated.py); plc_sim depends on the drivers' wire maps and the thermal model, not on the product;
-and no import circle runs among the product's modules."""
+simulated.py); plc_sim depends on the drivers' wire maps and the thermal model, not on the product (but for
+plc_sim.synth, which writes with the product's run-folder writer); and no import circle runs among the product's modules."""
 
 import ast
 import pathlib
@@ -44,11 +44,18 @@ def test_rig_daq_imports_plc_sim_only_where_it_composes_the_simulated_rig():
     assert offenders == []
 
 
+# plc_sim.synth writes run folders with the product's own writer, so the two formats cannot disagree
+SYNTH_USES = ("rig_daq.runfolder", "rig_daq.schema", "rig_daq.config")
+
+
 def test_plc_sim_depends_on_the_wires_and_the_thermal_model_only():
+    def allowed(path: pathlib.Path, n: str) -> bool:
+        if n == "rig_daq.thermal" or n.startswith("rig_daq.thermal."):
+            return True
+        return path.name == "synth.py" and any(n == u or n.startswith(u + ".") for u in SYNTH_USES)
+
     offenders = sorted(f"{path.relative_to(ROOT)}: {n}" for path in (ROOT / "plc_sim").rglob("*.py")
-                       for n in _imports(path)
-                       if n.split(".")[0] == "rig_daq" and not (n == "rig_daq.thermal" or
-                                                                n.startswith("rig_daq.thermal.")))
+                       for n in _imports(path) if n.split(".")[0] == "rig_daq" and not allowed(path, n))
     assert offenders == []
 
 

@@ -1,4 +1,5 @@
-"""The joint fit of spec §4.2: shared axle and brake parameters, per-wheel rim and tyre paths.
+"""The joint fit of spec §4.2: shared axle and brake parameters, per-wheel rim and tyre paths (one
+wheel's runs alone: every parameter that wheel's own).
 
 Minimises the overall percentage RMSE, e = 100·(T_exp − T_mod)/T_exp over every component of
 every wheel on the 30 s grid, within the published bounds. Parameters are searched in [0, 1]
@@ -53,8 +54,8 @@ class Problem:
         """``wheels``: the power-averaged curves (runs.power_average), several per wheel when its runs
         differ in length; the parameters are per wheel. ``skipped``: the runs left out, and why."""
         self.wheel_names = list(dict.fromkeys(d.wheel for d in wheels.values()))
-        if len(self.wheel_names) < 2:
-            raise ValueError(f"a joint fit needs at least two wheels, got {', '.join(self.wheel_names) or 'none'}")
+        if not self.wheel_names:
+            raise ValueError("a fit needs the runs of at least one wheel, got none")
         self.wheels, self.dof, self.skipped = wheels, dof, tuple(skipped)
         self.weights = weights or default_weights()
         self.shared, self.per_wheel = (SHARED_4, PER_WHEEL_4) if dof == 4 else (SHARED_5, PER_WHEEL_5)
@@ -66,6 +67,11 @@ class Problem:
         self.high = np.array([bounds[n.split(":")[-1]][1] for n in self.names])
         self.base = {w: wheel_parameters(w, dof=dof) for w in self.wheel_names}   # C_b, C_r, C_t stay as derived
         self.targets = {w: self.weights.averages(d.measured) for w, d in wheels.items()}
+
+    @property
+    def single_wheel(self) -> bool:
+        """One wheel's runs: the "shared" parameters are that wheel's, not shared across wheels."""
+        return len(self.wheel_names) == 1
 
     def unscale(self, u: np.ndarray) -> np.ndarray:
         return self.low + np.clip(u, 0.0, 1.0) * (self.high - self.low)

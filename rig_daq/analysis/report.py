@@ -98,6 +98,9 @@ def summarise(problem: Problem, result: FitResult, weights_searched: bool) -> di
         "fit_s": result.fit_s, "evaluations": result.evaluations,
         "cfrp": cfrp_what_if(problem, result), "max_tyre": max_tyre,
         "runs": {w: [r.run_id for r in d.runs] for w, d in problem.wheels.items()},
+        "plants": {r.run_id: r.plant for d in problem.wheels.values() for r in d.runs if r.plant},
+        "single_wheel": problem.wheel_names[0] if problem.single_wheel else None,
+        "shared": list(problem.shared),
         "stopped_by_drill": [{"run": r.run_id, "drills": r.stopped_by, "fitted_h": round(float(r.t_s[-1]) / 3600, 3)}
                              for d in problem.wheels.values() for r in d.runs if r.stopped_by],
         "braking_h": {w: round(float(d.t_s[-1]) / 3600, 3) for w, d in problem.wheels.items()},
@@ -169,8 +172,16 @@ def report_md(summary: dict[str, Any], images: list[Path]) -> str:
             lines.append(f"| {w} | " + " | ".join(f"{errors[c]:.3f}" for c in COMPONENTS) + " |")
     if summary["warnings"]:
         lines += ["", "## Warnings", ""] + [f"- {w}" for w in summary["warnings"]]
+    if summary.get("single_wheel"):
+        lines += ["", f"One wheel's runs ({summary['single_wheel']}): the parameters spec §4.2 shares across "
+                  f"wheels ({', '.join(summary['shared'])}) are fitted from this wheel alone.", ""]
+    plants = summary.get("plants", {})
+    named = lambda run: f"{run} ({plants[run]} plant)" if run in plants else run  # noqa: E731
     lines += ["", "## The runs behind each curve", "", "| curve | runs |", "|---|---|"]
-    lines += [f"| {w} | {', '.join(runs)} |" for w, runs in summary["runs"].items()]
+    lines += [f"| {w} | {', '.join(map(named, runs))} |" for w, runs in summary["runs"].items()]
+    if plants:
+        lines += ["", "Simulated runs are named with the simulator's plant that made them: lumped (the model "
+                  "itself: a fit recovers it) or physical (a plant that is not the model)."]
     if summary.get("stopped_by_drill"):
         lines += ["", "## Runs a drill stopped, fitted up to the stop (their data sound)", "",
                   "| run | drill | fitted (h of braking) |", "|---|---|---|"]

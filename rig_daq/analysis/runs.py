@@ -34,6 +34,7 @@ class BrakingRun:
     power_w: np.ndarray        # braking power held over each interval
     ambient_c: float
     stopped_by: str = ""       # the drill that stopped it (its data sound): fitted up to the stop
+    plant: str = ""            # the simulator's plant that made it (lumped, physical); "" for a rig's run
 
 
 def _interp(frame: pd.DataFrame, column: str, t: np.ndarray, what: str) -> np.ndarray:
@@ -99,7 +100,15 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
     drills = ", ".join(f"{d.get('fault')} at {d.get('t_s')} s" for d in meta.drills_fired or ())
     return BrakingRun(record.id, meta.wheel, requested, grid, measured, power_w,
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C,
-                      drills if drills and meta.outcome == "aborted" else "")
+                      drills if drills and meta.outcome == "aborted" else "", plant_of(meta))
+
+
+def plant_of(meta: RunMeta) -> str:
+    """The simulator's plant behind a run ("" for a real or imported run); runs from before run.json
+    named it were the lumped plant's, the only one then."""
+    if meta.plant:
+        return meta.plant
+    return "lumped" if meta.clock in ("simulated", "synthetic") else ""
 
 
 def spoiled_by(meta: RunMeta) -> list[dict]:
@@ -109,8 +118,8 @@ def spoiled_by(meta: RunMeta) -> list[dict]:
 
 def check_selection(folders: list[str | Path], warm_starts: bool = False) -> None:
     """From run.json alone, before any cluster starts: AnalysisError in one line when the selection
-    cannot make a joint fit (runs of one wheel once the warm starts and the runs a sensor drill
-    spoiled are left out, as load_run leaves them out)."""
+    leaves nothing to fit (once the warm starts and the runs a sensor drill spoiled are left out, as
+    load_run leaves them out)."""
     wheels, left = set(), []
     for folder in folders:
         meta = read_meta(Path(folder))
@@ -122,9 +131,8 @@ def check_selection(folders: list[str | Path], warm_starts: bool = False) -> Non
             left.append(f"{meta.id}: a sensor drill spoiled its data")
         else:
             wheels.add(meta.wheel)
-    if len(wheels) == 1:   # none at all: load_runs says why of each, with its hints
-        raise AnalysisError(f"the selection holds runs of one wheel ({next(iter(wheels))}): a joint fit needs at "
-                            "least two wheels" + (f" (left out: {'; '.join(left)})" if left else ""))
+    if not wheels:
+        raise AnalysisError("no run can be fitted: " + "; ".join(left))
 
 
 def left_out_words(skipped: dict[str, str]) -> str:

@@ -17,7 +17,8 @@ if TYPE_CHECKING:   # the fit's modules (scipy, numba) are imported when `analyz
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("analyze", help="fit the lumped model to run folders; tables, plots, report.md",
                             description="Braking phases aligned to brake-on on a 30 s grid, power-averaged per "
-                                        "wheel, one joint fit across wheels (spec §4.2).")
+                                        "wheel, one joint fit across wheels (spec §4.2); one wheel's runs: that wheel's "
+                                        "own fit, the shared parameters from it.")
     p.add_argument("runs", nargs="*", type=Path, metavar="RUN_DIR", help="run folders (or --store and --where)")
     p.add_argument("--store", type=Path, action="append", default=[], metavar="DIR",
                    help="pick the runs from this store's catalog (repeatable); with a campaign on Dask the "
@@ -133,7 +134,7 @@ def _analyze(args: argparse.Namespace) -> int:
         except AnalysisError as exc:
             raise ValueError(str(exc)) from None
         wheels = power_average(runs)
-        try:   # one wheel only: nothing written
+        try:   # nothing to fit: nothing written
             Problem(wheels, args.dof, weights or default_weights())
         except ValueError as exc:
             said = "; ".join(left_out_words(s) for s in skipped)
@@ -172,7 +173,9 @@ def _analyze(args: argparse.Namespace) -> int:
         emit_json(summary)
         return 0
     fitted = sum(len(d.runs) for d in problem.wheels.values())
-    print(f"{result.method} fit of {fitted} runs, {len(problem.wheel_names)} wheels: overall RMSE "
+    wheels_words = (f"one wheel ({problem.wheel_names[0]}: the shared parameters from it)" if problem.single_wheel
+                    else f"{len(problem.wheel_names)} wheels")
+    print(f"{result.method} fit of {fitted} runs, {wheels_words}: overall RMSE "
           f"{result.rmse_pct:.3f} % in {result.fit_s:.2f} s")
     print(table([(w, *(e[c] for c in COMPONENTS)) for w, e in summary["rmse_pct"].items() if w != "overall"],
                 header=("RMSE %", *COMPONENTS)))
