@@ -1,6 +1,7 @@
 """The layers: rig_daq imports plc_sim only where it composes the simulated rig (rig_daq/rig/
-simulated.py); plc_sim depends on the drivers' wire maps and the thermal model, not on the product (but for
-plc_sim.synth, which writes with the product's run-folder writer); and no import circle runs among the product's modules."""
+simulated.py); plc_sim depends on the drivers' wire maps and the thermal model, not on the product
+(but for plc_sim.synth, which writes with the product's run-folder writer); and no import circle
+runs among the product's modules."""
 
 import ast
 import pathlib

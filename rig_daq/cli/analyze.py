@@ -17,8 +17,8 @@ if TYPE_CHECKING:   # the fit's modules (scipy, numba) are imported when `analyz
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("analyze", help="fit the lumped model to run folders; tables, plots, report.md",
                             description="Braking phases aligned to brake-on on a 30 s grid, power-averaged per "
-                                        "wheel, one joint fit across wheels (spec §4.2); one wheel's runs: that wheel's "
-                                        "own fit, the shared parameters from it.")
+                                        "wheel, one joint fit across wheels (spec §4.2); one wheel's runs: that "
+                                        "wheel's own fit, the shared parameters from it.")
     p.add_argument("runs", nargs="*", type=Path, metavar="RUN_DIR", help="run folders (or --store and --where)")
     p.add_argument("--store", type=Path, action="append", default=[], metavar="DIR",
                    help="pick the runs from this store's catalog (repeatable); with a campaign on Dask the "
