@@ -20,8 +20,11 @@ POWERS = (1000, 2000, 3000, 4000)
 
 @pytest.fixture(scope="module")
 def folders(tmp_path_factory):
+    """The 16 tests on the lumped plant, by name: the fit recovers the plant exactly (model-exact checks;
+    tests/plc_sim/test_physical.py fits the physical plant's)."""
     data = tmp_path_factory.mktemp("runs")
-    return [synthesize_run(data, w, p, seed=i) for i, (w, p) in enumerate((w, p) for w in WHEELS for p in POWERS)]
+    return [synthesize_run(data, w, p, seed=i, plant="lumped")
+            for i, (w, p) in enumerate((w, p) for w in WHEELS for p in POWERS)]
 
 
 @pytest.fixture(scope="module")
@@ -114,9 +117,9 @@ def test_bad_input_is_refused_and_nothing_written(folders, tmp_path):
     assert r.returncode == 2 and "no run can be fitted" in r.stderr and "not a run folder" in r.stderr
     r = analyze(folders[0].parent)
     assert r.returncode == 2 and "run folders: pass them" in r.stderr
-    one_wheel = [f for f in folders if "dual-steel" in f.name]
-    r = analyze(*one_wheel)
-    assert r.returncode == 2 and "at least two wheels" in r.stderr
+    r = analyze(not_a_run, "--method", "anneal", "--solutions", "2")   # refused before a cluster starts
+    assert r.returncode == 2 and "no run can be fitted" in r.stderr and "no readable run.json" in r.stderr
+    assert "cluster" not in r.stderr.lower()
     assert not (tmp_path / "out").exists()
     free_roll_only = synthesize_run(tmp_path / "short", "dual-steel", 1000, free_roll_h=0.5, braking_h=0.001)
     with pytest.raises(AnalysisError, match="braking phase"):

@@ -25,18 +25,19 @@ def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **requ
 
 
 WARM_FREE_ROLL_H = 0.25   # the free-roll power's 10 min mean after the loss fit's first 5 min
-WARM = "the simulator starts at the model's free-roll steady state"   # single-aluminium's shoe: 9 °C above ambient
+WARM = "the simulator starts at the plant's free-roll steady state"   # single-aluminium's shoe: ~9 °C above ambient
 
 
 def run_to_the_limit(tmp_path, wheel, power, seen=None):
-    """A 4 h braking as `rig-daq run --sim` runs it (simulator in its own processes), the wheel
-    starting at the model's free-roll steady state (`warm`), so a short free roll stands for the
-    protocol's 4 h; returns the plant's and PLC's state at the end with it. ``seen``: a list that
+    """A 4 h braking as `rig-daq run --sim --plant physical` runs it (simulator in its own processes;
+    a plant that is not the model, so the prediction is checked on data the model did not make), the
+    wheel starting at the plant's free-roll steady state (`warm`), so a short free roll stands for
+    the protocol's 4 h; returns the plant's and PLC's state at the end with it. ``seen``: a list that
     gets the test's status 30 min into braking."""
     def progress(status):
         if seen is not None and not seen and status["phase"] == "braking" and status["phase_t_s"] >= 1800:
             seen.append(status)
-    with simulated_rig(wheel=wheel, process=True, warm=True) as io:
+    with simulated_rig(wheel=wheel, process=True, warm=True, plant="physical") as io:
         request = TestRequest(wheel, power, WARM_FREE_ROLL_H, 4.0, allow_warm_start=WARM)
         meta = AlpineTest(io, request, tmp_path, progress=progress).run()
         return meta, tmp_path / meta["id"], io.simulator.snapshot()
@@ -104,13 +105,17 @@ def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     seen = []
     meta, folder, end = run_to_the_limit(tmp_path, "single-aluminium", 4000, seen)
     brake_on = braking_started_s(folder)
-    # the model's estimate 30 min into braking, against when the limit actually tripped
+    # the model's estimate 30 min into braking, against when the physical plant's tyre tripped: late,
+    # as bench/fidelity.py finds (a hot tyre's film carries less per °C than the model's linear path),
+    # by +10 % of the time from brake-on on the nominal plant and up to about +22 % with the lab's days
     prediction = seen[0]["prediction"]
     assert prediction["limit"] == "tyre" and prediction["t_s"] >= brake_on + 1740
     actual_in_s = meta["abort_t_s"] - prediction["t_s"]
+    predicted_at_s, crossed_s = prediction["t_s"] - brake_on + prediction["limit_in_s"], meta["abort_t_s"] - brake_on
+    error_pct = 100 * (predicted_at_s - crossed_s) / crossed_s
     print(f"tyre limit predicted 30 min into braking: in {prediction['limit_in_s']:.0f} s; "
-          f"tripped {actual_in_s:.0f} s later")
-    assert abs(prediction["limit_in_s"] - actual_in_s) <= 0.1 * actual_in_s, (prediction["limit_in_s"], actual_in_s)
+          f"tripped {actual_in_s:.0f} s later ({error_pct:+.1f} % of the time from brake-on)")
+    assert 0 < error_pct < 25, error_pct
     assert meta["prediction_at_brake_on"]["limit"] == "tyre" and "curve" not in meta["prediction_at_brake_on"]
     assert meta["outcome"] == "aborted" and "average tyre temperature" in meta["abort_reason"]
     thermal = read(folder, "thermal.csv")

@@ -38,8 +38,10 @@ def test_every_drill_kind_has_an_expected_reason():
 
 @pytest.fixture(scope="module")
 def rig():
-    """One simulator (in this process, on the lockstep clock) for every drill of the module."""
-    with simulated_rig(wheel="dual-steel") as io:
+    """One simulator (in this process, on the lockstep clock) for every drill of the module, on the
+    physical plant (a plant that is not the model: the safety chain must not lean on the model);
+    the two drills through the command run on the default, lumped plant."""
+    with simulated_rig(wheel="dual-steel", plant="physical") as io:
         yield io
 
 

@@ -38,11 +38,6 @@ def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path
     shutil.rmtree(store / "rig=L1" / "x-not-a-run")
     none = rig_daq("analyze", "--store", store, "--where", "wheel = 'dual-cfrp'", "--out", tmp_path / "none")
     assert none.returncode == 2 and "no stored run" in none.stderr and not (tmp_path / "none").exists()
-    one = rig_daq("analyze", "--store", store, "--where", "wheel = 'dual-steel'", "--method", "anneal",
-                  "--solutions", "4", "--out", tmp_path / "one")   # would start a local cluster: it does not
-    assert one.returncode == 2 and not (tmp_path / "one").exists()
-    assert one.stderr.strip().splitlines() == ["rig-daq analyze: error: the selection holds runs of one wheel "
-                                               "(dual-steel): a joint fit needs at least two wheels"], one.stderr
 
 
 def _workers(address: str) -> set[str]:
