@@ -106,6 +106,31 @@ def wheel_sse(pw: np.ndarray, dof: int, ambient_c: float, h_s: float, power_w: n
     return sse
 
 
+@numba.njit(cache=True)
+def curves_sse(u: np.ndarray, low: np.ndarray, high: np.ndarray, curves: np.ndarray, index: np.ndarray,
+               const: np.ndarray, dof: int, ambient: np.ndarray, h: np.ndarray, power: np.ndarray,
+               target: np.ndarray, offsets: np.ndarray, sse: np.ndarray) -> np.ndarray:
+    """``sse`` with the curves listed in ``curves`` evaluated anew at ``u`` (the fit's [0, 1]
+    coordinates, unscaled here): one compiled call a move, so that what a move costs in Python is
+    one call, not one a curve (the per-curve calls and numpy's small-array work had made a solution
+    1.4× slower once the fit went over curves of their own length). The curves' data are laid end
+    to end: curve c's points are ``offsets[c]:offsets[c + 1]``."""
+    out = sse.copy()
+    slots = index.shape[1]
+    pw = np.empty(slots)
+    for c in curves:
+        for s in range(slots):
+            i = index[c, s]
+            if i >= 0:
+                v = min(1.0, max(0.0, u[i]))
+                pw[s] = low[i] + v * (high[i] - low[i])
+            else:
+                pw[s] = const[c, s]
+        a, b = offsets[c], offsets[c + 1]
+        out[c] = wheel_sse(pw, dof, ambient[c], h[c], power[a:b], target[:, a:b])
+    return out
+
+
 _ready = False
 
 
@@ -129,9 +154,15 @@ def ready(say: Callable[[str], None] | None = _on_stderr) -> float:
     started = time.perf_counter()
     for dof in SLOTS:
         wheel_sse(*warm_up_arguments(dof))
+        pw, _, ambient, h, power, target = warm_up_arguments(dof)
+        n = pw.size
+        curves_sse(np.full(n, 0.5), np.zeros(n), pw, np.zeros(1, np.int64), np.arange(n).reshape(1, n),
+                   np.zeros((1, n)), dof, np.full(1, ambient), np.full(1, h), power, target,
+                   np.array([0, power.size]), np.zeros(1))
     took = time.perf_counter() - started
     _ready = True
-    if sum(wheel_sse.stats.cache_misses.values()) and say is not None:
+    misses = sum(wheel_sse.stats.cache_misses.values()) + sum(curves_sse.stats.cache_misses.values())
+    if misses and say is not None:
         say(f"compiling the fit, once: {took:.1f} s (kept in {compiled.CACHE_DIR} for the next ones)")
     return took
 
@@ -168,6 +199,17 @@ class FastCost:
                         [c for c, w in enumerate(of_wheel) if w == problem.wheel_names[(k - shared) // per]]
                         for k in range(len(problem.names))]
         self.sse = np.zeros(len(self.wheels))
+        # the same, laid out for curves_sse
+        self._low, self._high = problem.low.astype(float), problem.high.astype(float)
+        self._index_all = np.ascontiguousarray(np.vstack(self._index), dtype=np.int64)
+        self._const_all = np.ascontiguousarray(np.vstack(self._const), dtype=float)
+        self._ambient = np.array([d[0] for d in self._data])
+        self._h = np.array([d[1] for d in self._data])
+        self._power = np.ascontiguousarray(np.concatenate([d[2] for d in self._data]))
+        self._target = np.ascontiguousarray(np.hstack([d[3] for d in self._data]))
+        self._offsets = np.cumsum([0] + [d[2].size for d in self._data]).astype(np.int64)
+        self._touches = [np.array(t, dtype=np.int64) for t in self.touches]
+        self._every = np.arange(len(self.wheels), dtype=np.int64)
 
     def wheel_sse(self, x: np.ndarray, wheel: int) -> float:
         index, const = self._index[wheel], self._const[wheel]
@@ -175,19 +217,18 @@ class FastCost:
         ambient, h, power, target = self._data[wheel]
         return wheel_sse(pw, self.dof, ambient, h, power, target)
 
+    def _sse(self, u: np.ndarray, curves: np.ndarray) -> np.ndarray:
+        return curves_sse(u, self._low, self._high, curves, self._index_all, self._const_all, self.dof,
+                          self._ambient, self._h, self._power, self._target, self._offsets, self.sse)
+
     def rmse(self, u: np.ndarray) -> float:
         """The cost of ``u`` from scratch; remembers each wheel's part."""
-        x = self.problem.unscale(u)
-        for w in range(len(self.wheels)):
-            self.sse[w] = self.wheel_sse(x, w)
+        self.sse = self._sse(u, self._every)
         return math.sqrt(self.sse.sum() / self.count)
 
     def trial(self, u: np.ndarray, k: int) -> tuple[float, np.ndarray]:
         """The cost of ``u`` (differing from the remembered one in parameter k) and its wheel parts."""
-        x = self.problem.unscale(u)
-        sse = self.sse.copy()
-        for w in self.touches[k]:
-            sse[w] = self.wheel_sse(x, w)
+        sse = self._sse(u, self._touches[k])
         return math.sqrt(sse.sum() / self.count), sse
 
 
