@@ -1,5 +1,6 @@
 """How good the lumped model is on data it did not make: spec §4.2 and the dissertation's chapter 6,
-on the simulator's physical plant (plc_sim.physical) instead of the real wheel.
+on the simulator's physical plant (plc_sim.physical) instead of the real wheel; and the plant's
+calibration table (its nominal plant against the published model at 2.5 kW, every wheel).
 
 The 16 tests (the four tested wheels × 1, 2, 3, 4 kW, the full protocol) are synthesised on the
 physical plant with the lab's drift and day-to-day variation, each with its own seed; they are
@@ -28,17 +29,39 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._timing import machine  # noqa: E402
+from plc_sim.physical import physical_parameters, protocol_end  # noqa: E402
 from plc_sim.synth import synthesize_run  # noqa: E402
 from rig_daq.analysis.fit import Problem, fit_anneal, fit_lsq, run_errors, wheel_errors  # noqa: E402
 from rig_daq.analysis.runs import COMPONENTS, BrakingRun, load_run, power_average  # noqa: E402
 from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C  # noqa: E402
 from rig_daq.prediction import Predictor  # noqa: E402
+from rig_daq.thermal import all_wheels, wheel_model  # noqa: E402
 from rig_daq.thermal.parameters import derived_wheels, tested_wheels  # noqa: E402
 
 POWERS_W = (1000.0, 2000.0, 3000.0, 4000.0)
 PROTOCOL_H = 4.0            # spec §2: 4 h of free roll, then 4 h of braking
 PREDICTED_AT_S = 1800.0     # the live prediction read 30 min into braking
 LIMITS_C = {"shoe": PROTOCOL_BRAKE_LIMIT_C, "tyre": PROTOCOL_TYRE_LIMIT_C}
+
+
+def calibration(power_w: float = 2500.0, ambient_c: float = 25.0) -> dict[str, dict]:
+    """Item 3's table: each wheel's nominal physical plant and the published model through the
+    protocol from ambient (4 h free roll, 4 h at the operating power), the rise above ambient at the
+    end of braking, and the plant's implied drum emissivity."""
+    out = {}
+    for wheel in all_wheels():
+        model = wheel_model(wheel)
+        t = [0.0, PROTOCOL_H * 3600, 2 * PROTOCOL_H * 3600]
+        end = model.simulate_array(t, [0.0, power_w, power_w], initial_c=[ambient_c] * len(model.states),
+                                   ambient_c=ambient_c)[-1]
+        pp = physical_parameters(wheel)
+        plant = dict(zip(COMPONENTS, protocol_end(pp), strict=True))
+        rows = {}
+        for c in COMPONENTS:
+            want, got = float(end[model.states.index(c)]) - ambient_c, plant[c] - ambient_c
+            rows[c] = {"model_rise_c": want, "plant_rise_c": got, "error_pct": 100 * (got - want) / want}
+        out[wheel] = {"components": rows, "drum_emissivity": pp.drum_emissivity}
+    return out
 
 
 def synthesise(out: Path, step_s: float) -> tuple[list[BrakingRun], list[BrakingRun]]:
@@ -103,7 +126,25 @@ def trip_predictions(runs: list[BrakingRun]) -> dict[str, dict]:
     return out
 
 
-def evaluate(tests: list[BrakingRun], extra: list[BrakingRun], method: str) -> tuple[dict, Problem, object]:
+def trip_spread(out: Path, step_s: float, days: int = 8) -> dict[str, dict]:
+    """The live prediction's error on one tyre trip and one brake trip (4 kW) on the nominal plant and
+    over ``days`` of the lab (seeds 100, 101, …)."""
+    spread = {}
+    for wheel in ("single-aluminium", "dual-cfrp"):
+        def error(seed: int, nominal: bool, wheel: str = wheel) -> float | None:
+            run = load_run(synthesize_run(out, wheel, POWERS_W[-1], plant="physical", seed=seed, nominal=nominal,
+                                          step_s=step_s, free_roll_h=PROTOCOL_H, braking_h=PROTOCOL_H,
+                                          run_id=f"spread-{wheel}-{seed}-{'nominal' if nominal else 'lab'}"))
+            [trip] = trip_predictions([run]).values() or [{"error_pct": None}]
+            return trip["error_pct"]
+        errors = [e for e in (error(100 + k, False) for k in range(days)) if e is not None]
+        spread[wheel] = {"nominal_pct": error(100, True), "days": days, "crossed": len(errors),
+                         "min_pct": min(errors, default=None), "max_pct": max(errors, default=None)}
+    return spread
+
+
+def evaluate(tests: list[BrakingRun], extra: list[BrakingRun], method: str,
+             spread: dict[str, dict]) -> tuple[dict, Problem, object]:
     averaged = power_average(tests)
     problem = Problem(averaged)
     result = fit_lsq(problem) if method == "lsq" else fit_anneal(problem, seed=0)
@@ -142,7 +183,9 @@ def evaluate(tests: list[BrakingRun], extra: list[BrakingRun], method: str) -> t
         "five_dof_fit_rmse_pct": five_result.rmse_pct,
         "trip_prediction_error_pct": {run: t["error_pct"] for run, t in trips.items()},
         "trips": trips,
+        "trip_prediction_spread": spread,
         "fitted_parameters": {w: p.as_dict() for w, p in result.parameters.items()},
+        "calibration": calibration(),
     }
     return summary, problem, result
 
@@ -196,8 +239,9 @@ def main() -> int:
         print(f"synthesising {len(tested_wheels()) * len(POWERS_W)} + {len(derived_wheels())} tests of "
               f"{2 * PROTOCOL_H:g} h on the physical plant…", file=sys.stderr)
         tests, extra = synthesise(Path(scratch), args.step_s)
+        spread = trip_spread(Path(scratch), args.step_s)
     print("fitting…", file=sys.stderr)
-    summary, problem, result = evaluate(tests, extra, args.method)
+    summary, problem, result = evaluate(tests, extra, args.method, spread)
     if args.plot:
         plot(problem, result, args.wheel, args.plot)
     summary["machine"] = machine()
@@ -222,6 +266,15 @@ def main() -> int:
         error = "—" if t["error_pct"] is None else f"{t['error_pct']:+.1f} %"
         print(f"trip: {run}: {t['limit']} limit crossed {t['crossed_h']:.2f} h into braking; predicted at "
               f"{t['made_at_h']:.1f} h: {said} ({error})")
+    for wheel, sp in summary["trip_prediction_spread"].items():
+        print(f"trip prediction on {wheel} at 4 kW: nominal plant {sp['nominal_pct']:+.1f} %; over {sp['days']} of the "
+              f"lab's days ({sp['crossed']} crossed) {sp['min_pct']:+.1f} … {sp['max_pct']:+.1f} %")
+    print("\ncalibration: the nominal plant against the published model, rise above ambient at the end of "
+          "4 h at 2.5 kW (°C, plant/model, error %)")
+    for wheel, cal in summary["calibration"].items():
+        cells = "  ".join(f"{c} {r['plant_rise_c']:.1f}/{r['model_rise_c']:.1f} ({r['error_pct']:+.2f})"
+                          for c, r in cal["components"].items())
+        print(f"  {wheel:<18}{cells}  drum ε {cal['drum_emissivity']:.2f}")
     print(f"\n{summary['machine']}; {summary['wall_s']:.1f} s wall", flush=True)
     return 0
 

@@ -107,7 +107,7 @@ def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     brake_on = braking_started_s(folder)
     # the model's estimate 30 min into braking, against when the physical plant's tyre tripped: late,
     # as bench/fidelity.py finds (a hot tyre's film carries less per °C than the model's linear path),
-    # by +10 % of the time from brake-on on the nominal plant and up to about +22 % with the lab's days
+    # by +9.8 % of the time from brake-on on the nominal plant and +9.8 to +19.4 % over eight of the lab's days
     prediction = seen[0]["prediction"]
     assert prediction["limit"] == "tyre" and prediction["t_s"] >= brake_on + 1740
     actual_in_s = meta["abort_t_s"] - prediction["t_s"]
