@@ -110,6 +110,10 @@ def test_every_readme_example_runs_as_written(tmp_path):
             if command == "rig-daq watch":                              # a second terminal: until the abort ends it
                 watched = tmp_path / "watch.log"
                 watch = start(line, tmp_path, env, watched)
+                deadline = time.monotonic() + 120   # a second terminal watching before this one goes on
+                while not watched.read_text() and watch.poll() is None and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                assert watched.read_text() and watch.poll() is None, watched.read_text()
                 ran.append(line)
                 continue
             done = subprocess.run(line, shell=True, executable="/bin/bash", cwd=tmp_path, env=env,
