@@ -112,19 +112,20 @@ def test_stopping_the_service_stops_the_test_safely(tmp_path):
     events = pd.read_csv(tmp_path / "runs" / run_id / "events.csv")["message"].tolist()
     assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
                            "aborted"]
-    assert f"run {run_id} stopped safely: aborted" in out
+    assert f"run {run_id} stopped safely: aborted" in out and "simulator (physical plant)" in out
 
 
 TOKEN = "stop-token-0123456789"
 
 
 def _serve(tmp_path, stdout):
-    """`rig-daq serve --sim` at ×300, on a port of its own; its client as ``.client``."""
+    """`rig-daq serve --sim --plant physical` at ×300 (the service's way to the second plant), on a port
+    of its own; its client as ``.client``."""
     import httpx
 
     port = free_port()
-    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--speed", "300", "--port",
-                                str(port), "--data-dir", str(tmp_path / "runs")],
+    service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--plant", "physical", "--speed",
+                                "300", "--port", str(port), "--data-dir", str(tmp_path / "runs")],
                                env={**os.environ, "RIG_DAQ_TOKEN": TOKEN}, stdout=stdout, stderr=subprocess.PIPE,
                                text=True)
     service.client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {TOKEN}"},
@@ -172,6 +173,7 @@ def test_killing_the_service_leaves_its_test_to_stop_safely(tmp_path):
             os.kill(worker, signal.SIGKILL)
     meta = json.loads((folder / "run.json").read_text())
     assert meta["outcome"] == "aborted" and meta["abort_reason"] == PARENT_GONE
+    assert meta["plant"] == "physical" and meta["simulator"]["plant"] == "physical"
     events = pd.read_csv(folder / "events.csv")["message"].tolist()
     assert events[-4:] == ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded",
                            "aborted"]
