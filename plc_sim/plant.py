@@ -32,6 +32,14 @@ def constants() -> dict[str, Any]:
     return tomllib.loads(resources.files("plc_sim").joinpath("data/plant.toml").read_text())
 
 
+def check_ambient(ambient_c: float) -> None:
+    """ValueError unless ``ambient_c`` is a lab's air ([lab] of plant.toml)."""
+    lab = constants()["lab"]
+    if not lab["ambient_min_c"] <= ambient_c <= lab["ambient_max_c"]:   # NaN fails both
+        raise ValueError(f"ambient {ambient_c:g} °C: the simulated lab's air must be within "
+                         f"{lab['ambient_min_c']:g}…{lab['ambient_max_c']:g} °C")
+
+
 def reference_wheels(wheel: str) -> list[str]:
     return [wheel] if wheel in tested_wheels() else list(derivation(wheel)["references"])
 
@@ -168,6 +176,7 @@ class Plant:
         """``warm``: start at the free-roll steady state (else cold, at ambient). ``plant``: the wheel's
         thermal physics (thermal_plant); ``seed`` and ``nominal`` the physical plant's lab (plc_sim.lab)."""
         c = constants()
+        check_ambient(ambient_c)
         self.wheel = wheel
         self.thermal = thermal_plant(plant, wheel, dof, ambient_c, warm, seed, nominal)
         self.wheel_radius_m = wheel_radius_m(wheel)

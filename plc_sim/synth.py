@@ -11,6 +11,7 @@ rig_daq.runfolder itself, so the format a synthetic run has cannot drift from a 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels, wheel_spec
 
-from .plant import PLANTS, Plant, PlantInputs, constants, reference_wheels
+from .plant import PLANTS, Plant, PlantInputs, check_ambient, constants, reference_wheels
 from .sensors import THERMOCOUPLES, Thermocouples
 
 PLC_COLUMNS = COLUMNS["plc.csv"][2:]
@@ -117,12 +118,23 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--step-s must be within 1–60 s, got {args.step_s:g}")
     if args.nominal and args.plant != "physical":
         p.error("--nominal: use it with --plant physical")
+    try:
+        check_ambient(args.ambient)
+    except ValueError as exc:
+        p.error(f"--ambient: {exc}")
     run_id = args.id or f"synthetic-{args.wheel}-{args.plant}-{args.power:g}W-{args.seed}"
-    if "/" in run_id or run_id in ("", ".", ".."):
-        p.error(f"--id must be a plain name, got {run_id!r}")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", run_id):
+        p.error(f"--id must be a plain name (letters, digits, . _ -, not starting with a dot), got {run_id!r}")
+    if args.out.exists() and not args.out.is_dir():
+        p.error(f"--out {args.out}: not a folder")
     if (args.out / run_id).exists():
         print(f"plc_sim synth: error: {args.out / run_id} exists; nothing written (choose --id or --out)",
               file=sys.stderr)
+        return 1
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"plc_sim synth: error: --out {args.out}: {exc.strerror or exc}; nothing written", file=sys.stderr)
         return 1
     path = synthesize_run(args.out, args.wheel, args.power, free_roll_h=args.free_roll_h, braking_h=args.braking_h,
                           seed=args.seed, ambient_c=args.ambient, step_s=args.step_s, run_id=run_id,
