@@ -21,7 +21,7 @@ def rows_column(csv: str) -> str:
 
 RUN_SCHEMA = pa.schema([
     ("rig", pa.string()), ("run_id", pa.string()), ("wheel", pa.string()), ("braking_power_w", pa.float64()),
-    ("source", pa.string()), ("outcome", pa.string()), ("reason", pa.string()),
+    ("source", pa.string()), ("plant", pa.string()), ("outcome", pa.string()), ("reason", pa.string()),
     ("started_utc", pa.timestamp("ms", tz="UTC")), ("ended_utc", pa.timestamp("ms", tz="UTC")),
     ("operator", pa.string()), ("started_by", pa.string()), ("started_by_role", pa.string()),
     ("aborted_by", pa.string()), ("aborted_by_role", pa.string()), ("drills", pa.bool_()),
@@ -92,6 +92,7 @@ def run_row(meta: RunMeta, frames: dict[str, pd.DataFrame], digest: str) -> dict
     return {
         "rig": meta.rig or "unnamed", "run_id": meta.id, "wheel": meta.wheel,
         "braking_power_w": _finite(setpoints.braking_power_w), "source": meta.source,
+        "plant": meta.simulated_plant(),
         "outcome": meta.outcome, "reason": meta.abort_reason,
         "started_utc": _timestamp(meta.started_utc), "ended_utc": _timestamp(meta.ended_utc),
         "operator": meta.operator or "",

@@ -323,6 +323,13 @@ class RunMeta:
         return cls(**{k: v for k, v in data.items() if k in known},
                    extra={k: v for k, v in data.items() if k not in known})
 
+    def simulated_plant(self) -> str | None:
+        """The simulator's plant behind the run (None for a rig's or an imported run); runs from
+        before run.json named it were the lumped plant's, the only one then."""
+        if self.plant:
+            return self.plant
+        return "lumped" if self.clock in ("simulated", "synthetic") else None
+
     def change(self, **changes: Any) -> None:
         """Set run.json's keys (KeyError for a key RunMeta lacks); tables may be given as dicts."""
         self.check_keys(changes)

@@ -100,15 +100,7 @@ def load_run(folder: str | Path, warm_starts: bool = False) -> BrakingRun:
     drills = ", ".join(f"{d.get('fault')} at {d.get('t_s')} s" for d in meta.drills_fired or ())
     return BrakingRun(record.id, meta.wheel, requested, grid, measured, power_w,
                       float(ambient) if ambient is not None else DEFAULT_AMBIENT_C,
-                      drills if drills and meta.outcome == "aborted" else "", plant_of(meta))
-
-
-def plant_of(meta: RunMeta) -> str:
-    """The simulator's plant behind a run ("" for a real or imported run); runs from before run.json
-    named it were the lumped plant's, the only one then."""
-    if meta.plant:
-        return meta.plant
-    return "lumped" if meta.clock in ("simulated", "synthetic") else ""
+                      drills if drills and meta.outcome == "aborted" else "", meta.simulated_plant() or "")
 
 
 def spoiled_by(meta: RunMeta) -> list[dict]:

@@ -51,6 +51,7 @@ def test_the_run_row_holds_the_key_figures_the_csvs_give(tripped):
     meta = read_meta(tripped).as_json()
     tcs, thermal, plc = (pd.read_csv(tripped / n) for n in ("thermocouples.csv", "thermal.csv", "plc.csv"))
     assert row["rig"] == "R7" and row["run_id"] == tripped.name and row["outcome"] == "aborted"
+    assert row["plant"] == "lumped" == meta["plant"]    # a simulated run's plant, to query by
     assert row["limit_tripped"] == "brake" and "brake temperature" in meta["abort_reason"]
     assert row["shoe_max_c"] == tcs["shoe_c"].max() and row["tyre_avg_max_c"] == thermal["tyre_avg_c"].max()
     brake_on = plc.loc[plc["phase"] == "braking", "t_s"].iloc[0]
