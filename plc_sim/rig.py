@@ -46,7 +46,7 @@ class SimOptions:
     can_sim_timestamps: bool = False          # stamp frames with simulated time (a reader on the sim's clock)
     camera_interval_s: float | None = None    # default: plant.toml [sensors] camera_interval_s (spec §1: 30 s)
     wire_log: bool = False                    # log the wires' traffic on the monotonic clock (plc_sim.wire_log)
-    warm: bool = False                        # the wheel starts at the model's free-roll steady state, not at
+    warm: bool = False                        # the wheel starts at its plant's free-roll steady state, not at
     #                                           ambient: a limit-trip test then needs minutes of free roll, not hours
     plant: str = "lumped"                     # the wheel's thermal physics: "lumped" or "physical" (plc_sim.plant)
     nominal: bool = False                     # the physical plant's lab without drift or day-to-day variation
