@@ -23,7 +23,7 @@ from drivers.config import CameraConfig, LoadCellConfig, PlcConfig, WireConfig
 from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels
 
 from .clock import ScaledClock
-from .plant import PLANTS
+from .plant import PLANTS, check_seed
 from .rig import SimOptions, SimulatedRig, scaled_camera
 from .rig_toml import rig_toml
 
@@ -76,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--dof chooses the lumped plant's model; the physical plant has bodies of its own")
     if args.nominal and args.plant != "physical":
         parser.error("--nominal: use it with --plant physical")
+    try:
+        check_seed(args.seed)
+    except ValueError as exc:
+        parser.error(f"--seed: {exc}")
     options = SimOptions(wheel=args.wheel, dof=args.dof, ambient_c=args.ambient, seed=args.seed,
                          plant=args.plant, nominal=args.nominal,
                          camera_size=(width, height), can_interface=args.can_interface, can_channel=args.can_channel)

@@ -40,6 +40,12 @@ def check_ambient(ambient_c: float) -> None:
                          f"{lab['ambient_min_c']:g}…{lab['ambient_max_c']:g} °C")
 
 
+def check_seed(seed: int) -> None:
+    """ValueError unless ``seed`` can seed the noise and the lab (numpy's generators take 0 … 2**63)."""
+    if not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ValueError(f"seed {seed!r}: the simulator's seed is a whole number from 0 to {2**63 - 1}")
+
+
 def reference_wheels(wheel: str) -> list[str]:
     return [wheel] if wheel in tested_wheels() else list(derivation(wheel)["references"])
 

@@ -22,7 +22,7 @@ from rig_daq.runfolder import COLUMNS, RunFolder
 from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C, all_wheels, wheel_spec
 
-from .plant import PLANTS, Plant, PlantInputs, check_ambient, constants, reference_wheels
+from .plant import PLANTS, Plant, PlantInputs, check_ambient, check_seed, constants, reference_wheels
 from .sensors import THERMOCOUPLES, Thermocouples
 
 PLC_COLUMNS = COLUMNS["plc.csv"][2:]
@@ -118,10 +118,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--step-s must be within 1–60 s, got {args.step_s:g}")
     if args.nominal and args.plant != "physical":
         p.error("--nominal: use it with --plant physical")
-    try:
-        check_ambient(args.ambient)
-    except ValueError as exc:
-        p.error(f"--ambient: {exc}")
+    for name, check in (("ambient", check_ambient), ("seed", check_seed)):
+        try:
+            check(getattr(args, name))
+        except ValueError as exc:
+            p.error(f"--{name}: {exc}")
     run_id = args.id or f"synthetic-{args.wheel}-{args.plant}-{args.power:g}W-{args.seed}"
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", run_id):
         p.error(f"--id must be a plain name (letters, digits, . _ -, not starting with a dot), got {run_id!r}")

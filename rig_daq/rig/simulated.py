@@ -69,8 +69,9 @@ class SimRig:
                  seed: int = 0, ambient_c: float | None = None, plant: str = "lumped", nominal: bool = False) -> None:
         """``plant``: the simulator's thermal physics (plc_sim.plant: "lumped", the default, or "physical");
         ``nominal``: the physical plant's lab without drift or day-to-day variation."""
-        from plc_sim.plant import PLANTS, check_ambient
+        from plc_sim.plant import PLANTS, check_ambient, check_seed
 
+        check_seed(seed)
         if ambient_c is not None:
             check_ambient(ambient_c)   # before a folder or a process: the one word, not a scan loop's traceback
         if plant not in PLANTS:

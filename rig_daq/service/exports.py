@@ -3,6 +3,7 @@ file, and removed when the answer has gone out."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 import zipfile
@@ -26,7 +27,9 @@ def without_paths(text: str, folders: Iterable[Path]) -> str:
     folder itself by its name (no answer names a path of the server's)."""
     for folder in folders:
         for form in dict.fromkeys((str(Path(folder).resolve()), str(folder))):
-            text = text.replace(form + "/", "").replace(form, f"<{Path(folder).name}>")
+            # a whole path only: a folder given as "runs" leaves "POST /runs" and "dry-runs" as they are
+            text = re.sub(rf"(?<![\w./-]){re.escape(form)}/", "", text)
+            text = re.sub(rf"(?<![\w./-]){re.escape(form)}(?![\w.-])", f"<{Path(folder).name}>", text)
     return text
 
 

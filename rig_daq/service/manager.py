@@ -95,10 +95,7 @@ class RunManager:
         ``faults``: drills KIND@WHEN on the simulator (plc_sim.drills); ``plan``: run.json's plan key."""
         checked(self.rig, request, faults or [], self.config.protocol)
         with self._lock:
-            if self.active:
-                test = self.test
-                raise Busy(f"run {test.folder.meta['id']} is in progress; one test at a time" if test is not None
-                           else "the rig is still busy with the start before (opening or closing)")
+            self.check_idle()
             start = _Start()
             self.test = None
             started_by = None if by is None else Person(by.name, by.role)
@@ -217,6 +214,13 @@ class RunManager:
                 self._latest[key] = (status[key], now)
             else:
                 self._latest.pop(key, None)
+
+    def check_idle(self) -> None:
+        """Busy while a test runs, or while the rig opens or closes for one."""
+        if self.active:
+            test = self.test
+            raise Busy(f"run {test.folder.meta['id']} is in progress; one test at a time" if test is not None
+                       else "the rig is still busy with the start before (opening or closing)")
 
     @property
     def active(self) -> bool:

@@ -112,6 +112,7 @@ def test_synth_writes_a_run_folder_of_the_schema_naming_its_plant(tmp_path):
                        (["--power", "2000", "--braking-h", "0"], "--braking-h must be > 0"),
                        (["--power", "2000", "--plant", "exact"], "invalid choice: 'exact'"),
                        (["--power", "2000", "--ambient", "1000"], "the simulated lab's air must be within"),
+                       (["--power", "2000", "--seed", "-1"], "the simulator's seed is a whole number"),
                        (["--power", "2000", "--id", "../up"], "--id must be a plain name")):
         r = synth("--wheel", "dual-steel", "--out", tmp_path / "bad", *bad)
         assert r.returncode == 2 and words in r.stderr, (bad, r.stderr)
@@ -121,9 +122,11 @@ def test_synth_writes_a_run_folder_of_the_schema_naming_its_plant(tmp_path):
     assert r.returncode == 2 and "not a folder" in r.stderr and (tmp_path / "a-file").read_text() == "kept"
 
 
-def test_a_simulated_run_refuses_an_ambient_no_lab_has_before_anything_is_made(cli, tmp_path):
-    done = cli("run", "--sim", "--ambient", "99", "--wheel", "dual-steel", "--power", "2000", "--out", tmp_path / "x")
-    assert done.returncode == 2 and "the simulated lab's air must be within" in done.stderr
+@pytest.mark.parametrize("bad, words", [(("--ambient", "99"), "the simulated lab's air must be within"),
+                                        (("--seed", "-1"), "the simulator's seed is a whole number")])
+def test_a_simulated_run_refuses_a_lab_it_cannot_simulate_before_anything_is_made(cli, tmp_path, bad, words):
+    done = cli("run", "--sim", *bad, "--wheel", "dual-steel", "--power", "2000", "--out", tmp_path / "x")
+    assert done.returncode == 2 and words in done.stderr   # not a scan loop's traceback
     assert "Traceback" not in done.stderr
     assert not (tmp_path / "x").exists()
 

@@ -58,6 +58,8 @@ def test_abort_is_a_safe_stop_and_idempotent(api, live):
     progress = api.get(f"/runs/{run_id}").json()
     assert progress["outcome"] == "running" and "progress" in progress
     assert api.get("/rig").json()["state"] == "running"
+    busy = api.post("/runs", json={"plan": "no-such-plan"})   # a plan's cell is a second test too
+    assert busy.status_code == 409 and run_id in busy.json()["detail"], busy.text
     first = api.post(f"/runs/{run_id}/abort")
     assert first.status_code == 200 and first.json()["abort_requested"]
     live.manager.wait(60)

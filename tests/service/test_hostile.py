@@ -8,10 +8,12 @@ import dataclasses
 import json
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
 from rig_daq.config import RigConfig, StoreConfig
+from rig_daq.service.exports import without_paths
 from rig_daq.service.users import Directory, UsersFile
 
 from .conftest import TOKEN, LiveServer
@@ -147,3 +149,14 @@ def test_a_damaged_stored_run_costs_only_itself_and_health_says_so(tmp_path):
         assert str(store) not in json.dumps(listed["warnings"])                # the store by its name only
         health = client.get("/health").json()
         assert any("1 stored runs are left out" in w for w in health["warnings"])
+
+
+def test_a_refusal_names_no_server_folder_and_keeps_every_other_word(tmp_path):
+    """The data folder as `rig-daq serve --data-dir runs` gives it: "runs" the path, not the word in a
+    route or another folder's name (once "POST /runs" came back as "POST /<runs>")."""
+    said = ("no plan 'x' in runs; confirm the wheel (POST /runs {wheel}); see runs/a/run.json, "
+            "/srv/runs-2 and dry-runs; and " + str(Path("runs").resolve()) + "/b.csv")
+    assert without_paths(said, [Path("runs")]) == ("no plan 'x' in <runs>; confirm the wheel (POST /runs {wheel}); "
+                                                   "see a/run.json, /srv/runs-2 and dry-runs; and b.csv")
+    absolute = tmp_path / "runs"
+    assert without_paths(f"no run in {absolute}, nor in {absolute}/x", [absolute]) == "no run in <runs>, nor in x"

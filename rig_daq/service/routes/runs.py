@@ -89,11 +89,13 @@ def add_routes(api: FastAPI, service: Service) -> None:
     def start(body: RunRequest, request: Request) -> Created:
         fields = body.model_dump()
         plan = fields.pop("plan")
-        planned = None if plan is None else planned_cell(service, plan, fields)
-        if planned is None and (fields["wheel"] is None or fields["braking_power_w"] is None):
-            raise RequestError("give wheel and braking_power_w, or plan", {
-                k: "required without plan" for k in ("wheel", "braking_power_w") if fields[k] is None})
         try:
+            if plan is not None:
+                manager.check_idle()   # a second test is refused as one: 409, before the plan is read
+            planned = None if plan is None else planned_cell(service, plan, fields)
+            if planned is None and (fields["wheel"] is None or fields["braking_power_w"] is None):
+                raise RequestError("give wheel and braking_power_w, or plan", {
+                    k: "required without plan" for k in ("wheel", "braking_power_w") if fields[k] is None})
             test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
             meta = manager.start(test_request, fields["faults"], by=request.state.user,
                                  plan=None if planned is None else planned.run_json())
