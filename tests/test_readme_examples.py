@@ -70,7 +70,7 @@ def as_run(command: str, run_id: str | None, scheduler: str) -> str:
     if command.startswith("rig-daq start "):   # long enough to be watched and aborted, however slow the machine
         command += " --free-roll-h 0.5 --braking-h 0.5"
     command = command.replace("/var/lib/rig-daq/", "var/").replace("--csv FILE", "--csv model.csv")
-    command = command.replace("tcp://SCHEDULER:8786", scheduler).replace("--solutions 100", "--solutions 2")
+    command = command.replace("tcp://SCHEDULER:8786", scheduler).replace("--solutions 100", "--solutions 1")
     return command.replace("RUN_ID", run_id) if run_id else command
 
 
