@@ -140,6 +140,7 @@ def _braking(service):
     run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
                                         "braking_h": 4}).json()["id"]
     wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
+    assert client.get("/rig").json()["clock"]["plant"] == "physical"   # the page says which simulator
     return run_id
 
 

@@ -71,6 +71,7 @@ class RunManager:
         self.data_dir, self.store = library.data_dir, library.store
         self.sim = sim
         self.speed = speed
+        self.plant = plant if sim else None
         self.broadcaster = Broadcaster(keep=True)   # every item of the run: late subscribers get it all
         self.outbox = outbox_of(self.data_dir, config)
         self.sender = Sender(self.outbox, config.notify).start() if config.notify.targets else None
@@ -275,7 +276,7 @@ class RunManager:
             "state": "running" if self.active else "idle",
             "phase": test.phase.value if test is not None else "idle",
             "run_id": test.folder.meta["id"] if test is not None else None,
-            "simulated": self.sim, "clock": {"simulated": self.sim, "speed": self.speed},
+            "simulated": self.sim, "clock": {"simulated": self.sim, "speed": self.speed, "plant": self.plant},
             "readings": readings, "last_error": self.error,
             "plc_link": status["plc_link"] if status else None,
             "t_s": status["t_s"] if status else None, "phase_t_s": status["phase_t_s"] if status else None,

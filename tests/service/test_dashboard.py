@@ -53,6 +53,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
     until(page, f"window.rigStats.rows > {first + 30}")   # the plot's points grow
     page.wait_for_selector("#prediction:has-text('not a safety function')", timeout=30_000)
     assert "braking" in page.text_content("#events")
+    assert page.text_content("#clock").endswith(", lumped plant")   # which simulator: the model's own physics
     assert "Limits in force" in page.text_content("#readings")
     assert "brake 300 °C · tyre 80 °C" in page.text_content("#readings")        # units from the run folder's schema
     screenshot(page, "dashboard.png", tmp_path, "the dashboard during braking")
@@ -79,7 +80,7 @@ def test_a_technician_runs_and_aborts_a_test_from_the_browser(served, browser, t
 
     summary = open_run_page(page, run_id, "aborted")
     assert "aborted: manual abort by service-token" in summary and "operator browser test" in summary
-    assert page.text_content("#run-simulated") == "SIMULATED — not a test of a wheel"     # never taken for a wheel's
+    assert page.text_content("#run-simulated") == "SIMULATED — not a test of a wheel · lumped plant"   # not a wheel's
     assert "The simulator's clock" in page.text_content("#run-clock")
     with page.expect_download() as download:
         page.click("#run-files a[data-file='run.json']")

@@ -61,7 +61,8 @@ export async function follow(runId) {
 export function showRig(rig) {
   live.rig = rig;
   $("#plc-link").textContent = rig.plc_link === null ? "—" : rig.plc_link ? "connected" : "LOST";
-  $("#clock").textContent = rig.clock.simulated ? `simulated ×${rig.clock.speed}` : "real time";
+  $("#clock").textContent = rig.clock.simulated
+    ? `simulated ×${rig.clock.speed}${rig.clock.plant ? `, ${rig.clock.plant} plant` : ""}` : "real time";
   $("#phase").textContent = rig.phase;
   $("#run-id").textContent = rig.run_id || "—";
   const over = { shoe_c: rig.limits.brake_c, tyre_avg_c: rig.limits.tyre_c };

@@ -206,7 +206,8 @@ export async function showRun(runId) {
   if (meta.abort_t_s !== null && meta.abort_t_s !== undefined) words.push(`stopped at ${clock(meta.abort_t_s)} test time`);
   if (predicted) words.push(`model at brake-on: ${predicted.limit === null ? "no limit" : `${predicted.limit} limit after ${hours(predicted.limit_in_s)} of braking`}`);
   $("#run-summary").textContent = words.join(" · ");
-  $("#run-simulated").replaceChildren(...(isSimulated(meta.source) ? [simulatedBadge()] : []));
+  $("#run-simulated").replaceChildren(...(isSimulated(meta.source)
+    ? [simulatedBadge(), ...(meta.plant ? [` · ${meta.plant} plant`] : [])] : []));
   $("#run-clock").textContent = meta.clock === "simulated" ? "The simulator's clock: the test's hours (the plot's axis) "
     + "ran in the minutes between the start and end on the wall clock (UTC in run.json); every time here is test time." : "";
   $("#run-summary").className = `outcome-${meta.outcome}`;
