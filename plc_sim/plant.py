@@ -41,7 +41,8 @@ def check_ambient(ambient_c: float) -> None:
 
 
 def check_seed(seed: int) -> None:
-    """ValueError unless ``seed`` can seed the noise and the lab (numpy's generators take 0 … 2**63)."""
+    """ValueError unless ``seed`` can seed the noise and the lab: numpy's generators take no negative
+    seed, and below 2**63 it stays a 64-bit integer wherever run.json's simulator key is read."""
     if not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise ValueError(f"seed {seed!r}: the simulator's seed is a whole number from 0 to {2**63 - 1}")
 

@@ -26,7 +26,7 @@ from rig_daq.record import NotARunFolder, RunNotReadable, RunStillRunning
 from .access import FAILURES_ALLOWED, OPEN, RULES, AuditLog, SignInGuard
 from .headers import Audited, SecurityHeaders
 from .limits import BodyLimit
-from .manager import RunManager
+from .manager import Busy, RunManager
 from .routes import catalog as catalog_routes
 from .routes import plans as plans_routes
 from .routes import protocol as protocol_routes
@@ -113,6 +113,11 @@ def create_app(manager: RunManager, users: Directory | str, warnings: list[str] 
     async def refused(request: Request, exc: RequestError) -> JSONResponse:
         """A request the rig cannot run: the reasons as ever, and each by its field for a form."""
         return JsonAnswer({"detail": str(exc), "fields": exc.fields}, status_code=422)
+
+    @app.exception_handler(Busy)
+    async def busy(request: Request, exc: Busy) -> JSONResponse:
+        """A second test while one runs, however it was asked for (a wheel and power, or a plan's cell)."""
+        return JsonAnswer({"detail": str(exc)}, status_code=409)
 
     for area in (protocol_routes, users_routes, runs_routes, catalog_routes, plans_routes):
         area.add_routes(app, service)

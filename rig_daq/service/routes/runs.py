@@ -20,7 +20,6 @@ from rig_daq.protocol.request import NOTES_MAX_CHARS, OPERATOR_MAX_CHARS
 from rig_daq.thermal import all_wheels
 
 from ..exports import made_for_download
-from ..manager import Busy
 from .context import MAX_POINTS, Service
 
 STREAM_CHUNK = 32_768  # bytes a write, about: a late joiner's catch-up shares each turn of the event loop
@@ -89,18 +88,16 @@ def add_routes(api: FastAPI, service: Service) -> None:
     def start(body: RunRequest, request: Request) -> Created:
         fields = body.model_dump()
         plan = fields.pop("plan")
+        if plan is not None:
+            manager.check_idle()   # Busy (409, the app's handler) before the plan is read, as for any second test
+        planned = None if plan is None else planned_cell(service, plan, fields)
+        if planned is None and (fields["wheel"] is None or fields["braking_power_w"] is None):
+            raise RequestError("give wheel and braking_power_w, or plan", {
+                k: "required without plan" for k in ("wheel", "braking_power_w") if fields[k] is None})
+        test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
         try:
-            if plan is not None:
-                manager.check_idle()   # a second test is refused as one: 409, before the plan is read
-            planned = None if plan is None else planned_cell(service, plan, fields)
-            if planned is None and (fields["wheel"] is None or fields["braking_power_w"] is None):
-                raise RequestError("give wheel and braking_power_w, or plan", {
-                    k: "required without plan" for k in ("wheel", "braking_power_w") if fields[k] is None})
-            test_request = TestRequest(**{k: v for k, v in fields.items() if k != "faults"})
             meta = manager.start(test_request, fields["faults"], by=request.state.user,
                                  plan=None if planned is None else planned.run_json())
-        except Busy as exc:
-            raise HTTPException(409, str(exc)) from None
         except OSError as exc:
             raise HTTPException(503, f"the rig cannot be reached: {exc}") from None
         return Created(id=meta["id"], url=str(request.url_for("get_run", run_id=meta["id"])),
