@@ -30,6 +30,7 @@ RIG_MAX_BRAKING_POWER_W = 4000.0
 BRAKE_LIMIT_CEILING_C = 400.0
 TYRE_LIMIT_CEILING_C = 120.0
 ANSWER_COPIES = 16     # a query's memory over its answer's bound (512 MB over 32 MB held; 256 MB crashed its worker)
+RIG_OPEN_TIMEOUT_S = 60.0   # a start (POST /runs) waits this long for the rig to open; the client waits longer
 MIN_TOKEN_CHARS = 16   # a service token shorter than this is guessed in hours at the sign-in's pace
 
 

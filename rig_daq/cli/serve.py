@@ -11,11 +11,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rig_daq.config import ProtocolConfig, RigConfig, check_token, load_config, with_rig, with_store
+from rig_daq.config import RIG_OPEN_TIMEOUT_S, ProtocolConfig, RigConfig, check_token, load_config, with_rig, with_store
 
 from .output import emit_json, estimate_words, table
 
 DEFAULT_URL = "http://127.0.0.1:8000"
+ANSWER_TIMEOUT_S = 10.0   # connect, and an answer to anything but a start
+START_TIMEOUT_S = RIG_OPEN_TIMEOUT_S + 15.0   # a start's answer: the service waits for the rig to open first
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -162,7 +164,7 @@ def _client(args: argparse.Namespace):
     if args.ca is not None and not args.ca.is_file():
         raise ValueError(f"--ca {args.ca}: no such file")
     verify = ssl.create_default_context(cafile=str(args.ca)) if args.ca is not None else True
-    return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=10.0,
+    return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=ANSWER_TIMEOUT_S,
                         verify=verify)
 
 
@@ -176,12 +178,18 @@ def _ca_hint(args: argparse.Namespace, exc: Exception) -> str:
     return f"; the server's certificate is not signed by the CA in --ca {args.ca}, or names another host"
 
 
-def _call(args: argparse.Namespace, method: str, path: str, **kwargs) -> dict | list | None:
+def _call(args: argparse.Namespace, method: str, path: str, read_s: float | None = None,
+          **kwargs) -> dict | list | None:
+    """The server's answer; ``read_s``: how long to wait for it once connected (ANSWER_TIMEOUT_S)."""
     import httpx
 
+    read_s = ANSWER_TIMEOUT_S if read_s is None else read_s
     try:
         with _client(args) as client:
-            response = client.request(method, path, **kwargs)
+            response = client.request(method, path, timeout=httpx.Timeout(ANSWER_TIMEOUT_S, read=read_s), **kwargs)
+    except httpx.ReadTimeout:
+        raise OSError(f"the server at {args.url} did not answer {method} {path} within {read_s:g} s; "
+                      "`rig-daq status` says whether it did what was asked") from None
     except httpx.HTTPError as exc:
         raise OSError(f"cannot reach the server at {args.url}: {exc}{_ca_hint(args, exc)}") from None
     if response.status_code >= 400:
@@ -198,7 +206,7 @@ def _start(args: argparse.Namespace) -> int:
     body = {"wheel": args.wheel, "braking_power_w": args.power, "free_roll_h": args.free_roll_h,
             "braking_h": args.braking_h, "operator": args.operator, "notes": args.notes, "faults": args.fault,
             "allow_warm_start": args.allow_warm_start, "plan": args.plan, "specimen": args.specimen}
-    created = _call(args, "POST", "/runs", json=body)
+    created = _call(args, "POST", "/runs", json=body, read_s=START_TIMEOUT_S)
     if args.json:
         emit_json(created)
     else:

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rig_daq.config import RigConfig
+from rig_daq.config import RIG_OPEN_TIMEOUT_S, RigConfig
 from rig_daq.live import Broadcaster
 from rig_daq.notify import RunWarnings, outbox_of, tell_ended
 from rig_daq.notify.sender import Sender, drain
@@ -56,7 +56,7 @@ class _Start:
 
 
 class RunManager:
-    start_timeout_s = 60.0   # a start waits this long for the rig to open
+    start_timeout_s = RIG_OPEN_TIMEOUT_S   # a start waits this long for the rig to open
 
     def __init__(self, config: RigConfig, data_dir: str | Path, sim: bool, speed: float | None = None,
                  config_path: str | None = None, plant: str = "lumped") -> None:
