@@ -2,6 +2,8 @@
 
 import contextlib
 import fcntl
+import io
+import json
 import os
 import re
 import shutil
@@ -52,23 +54,25 @@ class Ran(NamedTuple):
     stderr: str
 
 
-@pytest.fixture
-def cli(capsys, monkeypatch):
+def run_main(*args: object) -> Ran:
     """`rig-daq ARGS…` in this process, without two seconds of interpreter start a call: the command's
-    own paths and messages. The token variable of the shell running the tests is not the command's."""
+    own paths and messages, its output caught here (for fixtures wider than a test; a test takes `cli`)."""
     from rig_daq.cli.main import main
 
-    monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
-
-    def call(*args: object) -> Ran:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             code = main([str(a) for a in args])
         except SystemExit as exc:   # argparse's usage errors
             code = int(exc.code or 0)
-        out, err = capsys.readouterr()
-        return Ran(code, out, err)
+    return Ran(code, out.getvalue(), err.getvalue())
 
-    return call
+
+@pytest.fixture
+def cli(monkeypatch):
+    """`run_main` for a test. The token variable of the shell running the tests is not the command's."""
+    monkeypatch.delenv("RIG_DAQ_TOKEN", raising=False)
+    return run_main
 
 
 @contextlib.contextmanager
@@ -85,6 +89,39 @@ def made_once(tmp_path_factory: pytest.TempPathFactory, name: str):
             folder.mkdir()
         yield folder, not done.exists()
         done.touch()
+
+
+
+# -- short simulated tests, made once for every worker of the session --------------------------------
+def sim_run(out: Path, rig: str, *extra: object, wheel: str = "single-aluminium", power: int = 4000,
+            braking_h: float = 0.03) -> Path:
+    """A short `rig-daq run --sim` test (in this process, a few seconds); its run folder."""
+    done = run_main("run", "--sim", "--wheel", wheel, "--power", power, "--out", out, "--free-roll-h", 0.02,
+                    "--braking-h", braking_h, "--rig", rig, "--json", "--quiet", *extra)
+    assert done.returncode in (0, 3), done.stderr
+    return out / json.loads(done.stdout)["id"]
+
+
+def _shared_run(tmp_path_factory: pytest.TempPathFactory, name: str, *extra: object, **options: object) -> Path:
+    with made_once(tmp_path_factory, f"run-{name}") as (data, to_make):
+        if to_make:
+            sim_run(data, "lab-a", *extra, **options)
+    return next(p for p in data.iterdir() if (p / "run.json").is_file())
+
+
+@pytest.fixture(scope="session")
+def completed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short simulated test that completed (read only: every worker shares it): the export and
+    schema tests' real run."""
+    return _shared_run(tmp_path_factory, "completed", "--operator", "T. Ndlovu")
+
+
+@pytest.fixture(scope="session")
+def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Stopped by a brake limit lowered to 40 °C (reason given), a minute or so into braking."""
+    folder = _shared_run(tmp_path_factory, "aborted", "--brake-limit", 40, braking_h=0.2)
+    assert json.loads((folder / "run.json").read_text())["outcome"] == "aborted"
+    return folder
 
 
 def unavailable(what: str) -> None:

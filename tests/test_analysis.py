@@ -1,8 +1,6 @@
 """Analysis: run folders → power-averaged curves → joint fit → report (spec §4.2)."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -91,10 +89,9 @@ def test_five_dof_fit_runs(problem):
     assert result.rmse_pct < 1.0 and set(result.parameters["dual-steel"].as_dict()) >= {"U_vs", "C_v"}
 
 
-def test_analyze_cli_writes_report_and_json(folders, tmp_path):
+def test_analyze_cli_writes_report_and_json(folders, tmp_path, cli):
     out = tmp_path / "report"
-    done = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(out),
-                           "--json"], capture_output=True, text=True, timeout=300)
+    done = cli("analyze", *folders, "--out", out, "--json")
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert {"method", "rmse_pct", "parameters", "steady_state_2500w", "weights", "fit_s"} <= set(summary)
@@ -107,10 +104,9 @@ def test_analyze_cli_writes_report_and_json(folders, tmp_path):
     assert "![fit_dual-steel](fit_dual-steel.png)" in (out / "report.md").read_text()
 
 
-def test_bad_input_is_refused_and_nothing_written(folders, tmp_path):
+def test_bad_input_is_refused_and_nothing_written(folders, tmp_path, cli):
     def analyze(*args):
-        return subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, args), "--out",
-                               str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+        return cli("analyze", *args, "--out", tmp_path / "out")
     not_a_run = tmp_path / "photos"
     not_a_run.mkdir()
     r = analyze(not_a_run)
@@ -151,7 +147,7 @@ def test_fast_annealing_gives_the_reference_answer_for_a_seed(problem, seed):
     assert np.array_equal(fast.u, plain.u) and fast.rmse_pct == pytest.approx(plain.rmse_pct, rel=1e-10)
 
 
-def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_path):
+def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_path, cli):
     """`rig-daq analyze runs/*` with a drill run among them (braking 60 s) and runs of 0.5 h beside
     the 4 h ones: the drill run is left out with its reason, and the 4 h curves are not cut to 0.5 h."""
     data = tmp_path / "more"
@@ -170,8 +166,7 @@ def test_drill_runs_are_left_out_and_each_length_is_fitted_whole(folders, tmp_pa
     four = [f for f, m in metas.items() if m["wheel"] in ("dual-steel", "single-steel")
             and m["setpoints"]["braking_power_w"] == 2000]
     assert len(four) == 2
-    out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, [drill, sensor, *half, *four]), "--out",
-                          str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=300)
+    out = cli("analyze", drill, sensor, *half, *four, "--out", tmp_path / "out", "--json")
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
     left, spoiled = summary["skipped"]

@@ -20,32 +20,22 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 
-@pytest.fixture(scope="module")
-def real_run(tmp_path_factory):
-    """A short simulated test through the CLI: every file written the way a lab's run writes it."""
-    out = tmp_path_factory.mktemp("runs")
-    done = rig_daq("run", "--sim", "--wheel", "single-aluminium", "--power", "4000", "--out", str(out),
-                   "--free-roll-h", "0.02", "--braking-h", "0.05", "--json", "--quiet")
-    assert done.returncode == 0, done.stderr
-    return out / json.loads(done.stdout)["id"]
-
-
-def test_schema_json_describes_every_column_of_a_real_run(real_run):
+def test_schema_json_describes_every_column_of_a_real_run(completed):
     out = rig_daq("schema", "--json")
     assert out.returncode == 0, out.stderr
     described = json.loads(out.stdout)
     assert set(described) >= {"files", "run_json"}
-    csvs = sorted(p.name for p in real_run.glob("*.csv"))
+    csvs = sorted(p.name for p in completed.glob("*.csv"))
     assert csvs == sorted(described["files"])
     for name in csvs:
-        header = list(pd.read_csv(real_run / name, nrows=0).columns)
+        header = list(pd.read_csv(completed / name, nrows=0).columns)
         columns = described["files"][name]
         assert header == [c["name"] for c in columns], f"{name} writes a column the schema lacks, or misses one"
         for c in columns:
             assert set(c) >= {"name", "unit", "dtype", "description"} and c["description"]
             if c["dtype"] == "float64":
                 assert c["unit"], f"{name}.{c['name']} is a number without a unit"
-    frame = pd.read_csv(real_run / "plc.csv")
+    frame = pd.read_csv(completed / "plc.csv")
     for c in described["files"]["plc.csv"]:   # each dtype is what pandas reads back
         if c["dtype"] == "float64":
             assert pd.api.types.is_float_dtype(frame[c["name"]]) or frame[c["name"]].isna().all()
@@ -53,8 +43,8 @@ def test_schema_json_describes_every_column_of_a_real_run(real_run):
             assert set(frame[c["name"]].unique()) <= {0, 1}
 
 
-def test_run_json_carries_the_schema_version_and_only_described_keys(real_run):
-    meta = json.loads((real_run / "run.json").read_text())
+def test_run_json_carries_the_schema_version_and_only_described_keys(completed):
+    meta = json.loads((completed / "run.json").read_text())
     assert meta["schema_version"] == schema.SCHEMA_VERSION == 3
     assert meta["source"] == "simulated"
     assert set(meta) <= set(RunMeta.keys())

@@ -1,40 +1,16 @@
-"""Finished runs to export and report: a completed and an aborted `rig-daq run --sim` (seconds each),
-and a run folder written by hand whose values the tests know."""
+"""Helpers of the export tests, and a run folder written by hand whose values the tests know (the
+completed and aborted simulated runs they export are tests/conftest.py's)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
-from tests.conftest import made_once
-from tests.store.conftest import rig_daq, sim_run
+from tests.conftest import rig_daq
 
 RECORD_SUFFIXES = (".parquet",)   # derived files: not the record, not exported
-
-
-def _made_once(tmp_path_factory: pytest.TempPathFactory, name: str, *extra: object, **options: object) -> Path:
-    with made_once(tmp_path_factory, f"export-{name}") as (data, to_make):
-        if to_make:
-            sim_run(data, "lab-a", *extra, **options)
-    return next(p for p in data.iterdir() if (p / "run.json").is_file())
-
-
-@pytest.fixture(scope="session")
-def completed(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A short simulated test that completed (read only: every worker shares it)."""
-    return _made_once(tmp_path_factory, "completed", "--operator", "T. Ndlovu")
-
-
-@pytest.fixture(scope="session")
-def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Stopped by a brake limit lowered to 40 °C (reason given), a minute or so into braking."""
-    folder = _made_once(tmp_path_factory, "aborted", "--brake-limit", 40, braking_h=0.2)
-    assert json.loads((folder / "run.json").read_text())["outcome"] == "aborted"
-    return folder
 
 
 def same_values(csv: Any, other: Any, dtype: str) -> bool:

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from rig_daq.record import PartialRowWarning, RunFolderError, read_csv
-from tests.store.conftest import rig_daq
+from tests.conftest import rig_daq
 
 
 @pytest.fixture

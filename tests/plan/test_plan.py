@@ -169,22 +169,28 @@ def test_the_terminal_asks_for_the_wheel_when_it_changes(tmp_path, monkeypatch, 
 
 @pytest.fixture(scope="module")
 def night(tmp_path_factory):
-    """`rig-daq run --plan` against the simulator, cell by cell, to the fit at the end, with a store."""
-    from tests.conftest import rig_daq
+    """`rig-daq run --plan` against the simulator, cell by cell, to the fit at the end, with a store:
+    made once for every worker (read only); the steps' exit codes and output kept in steps.json."""
+    from tests.conftest import Ran, made_once, run_main
 
-    data, store = tmp_path_factory.mktemp("plan") / "runs", tmp_path_factory.mktemp("store")
-    made = rig_daq("plan", "new", "night", "--wheels", "dual-steel,single-aluminium", "--powers", "2000",
-                   "--free-roll-h", SHORT["free_roll_h"], "--braking-h", SHORT["braking_h"], "--rig", "rig-a",
-                   "--data-dir", data)
-    assert made.returncode == 0, made.stderr
-    steps = {"made": made}
-    base = ("run", "--sim", "--plan", "night", "--out", data, "--rig", "rig-a", "--store", store, "--quiet")
-    steps["unconfirmed"] = rig_daq(*base)
-    steps["first"] = rig_daq(*base, "--wheel", "dual-steel")
-    steps["wrong wheel"] = rig_daq(*base, "--wheel", "dual-steel")
-    steps["tripped"] = rig_daq(*base, "--wheel", "single-aluminium", "--brake-limit", "30")
-    steps["again"] = rig_daq(*base, "--json")
-    steps["past the end"] = rig_daq(*base)
+    with made_once(tmp_path_factory, "plan-night") as (root, to_make):
+        data, store = root / "runs", root / "store"
+        if to_make:
+            store.mkdir()
+            made = run_main("plan", "new", "night", "--wheels", "dual-steel,single-aluminium", "--powers", "2000",
+                            "--free-roll-h", SHORT["free_roll_h"], "--braking-h", SHORT["braking_h"], "--rig",
+                            "rig-a", "--data-dir", data)
+            assert made.returncode == 0, made.stderr
+            steps = {"made": made}
+            base = ("run", "--sim", "--plan", "night", "--out", data, "--rig", "rig-a", "--store", store, "--quiet")
+            steps["unconfirmed"] = run_main(*base)
+            steps["first"] = run_main(*base, "--wheel", "dual-steel")
+            steps["wrong wheel"] = run_main(*base, "--wheel", "dual-steel")
+            steps["tripped"] = run_main(*base, "--wheel", "single-aluminium", "--brake-limit", "30")
+            steps["again"] = run_main(*base, "--json")
+            steps["past the end"] = run_main(*base)
+            (root / "steps.json").write_text(json.dumps({k: list(v) for k, v in steps.items()}))
+    steps = {k: Ran(*v) for k, v in json.loads((root / "steps.json").read_text()).items()}
     return data, store, steps
 
 

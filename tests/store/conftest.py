@@ -2,27 +2,17 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
 
 from rig_daq.store import settle
 from rig_testdata.synth import synthesize_run
-from tests.conftest import rig_daq
+from tests.conftest import sim_run  # noqa: F401  (the store tests' short simulated test)
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-
-
-def sim_run(out: Path, rig: str, *extra: object, wheel: str = "single-aluminium", power: int = 4000,
-            braking_h: float = 0.03) -> Path:
-    """A short `rig-daq run --sim` test (about ten seconds); its run folder."""
-    done = rig_daq("run", "--sim", "--wheel", wheel, "--power", power, "--out", out, "--free-roll-h", 0.02,
-                   "--braking-h", braking_h, "--rig", rig, "--json", "--quiet", *extra)
-    assert done.returncode in (0, 3), done.stderr
-    return out / json.loads(done.stdout)["id"]
 
 
 def synthetic(data: Path, n: int, rig: str, store: Path | None = None, hours: float = 0.5) -> list[Path]:

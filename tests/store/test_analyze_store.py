@@ -7,11 +7,11 @@ import shutil
 
 import pytest
 
-from .conftest import rig_daq, synthetic
+from .conftest import synthetic
 
 
 @pytest.mark.long
-def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store, dask_scheduler):
+def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store, dask_scheduler, cli):
     address = dask_scheduler
     folders = synthetic(tmp_path / "rig-1", 4, "L1", store=store, hours=1.0) + \
         synthetic(tmp_path / "rig-2", 4, "L2", store=store, hours=1.0)
@@ -19,9 +19,9 @@ def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path
         csv.unlink()
     (store / "rig=L1" / "x-not-a-run").mkdir()   # a stray folder is no run
     where = "source = 'synthetic' AND rig IN ('L1', 'L2')"
-    picked = rig_daq("runs", "--store", store, "--where", where, "--json")
+    picked = cli("runs", "--store", store, "--where", where, "--json")
     assert picked.returncode == 0 and len(json.loads(picked.stdout)) == 8
-    stored = rig_daq("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "1",
+    stored = cli("analyze", "--store", store, "--where", where, "--method", "anneal", "--solutions", "1",
                      "--scheduler", address, "--out", tmp_path / "from-store", "--json")
     assert stored.returncode == 0, stored.stderr
     summary = json.loads(stored.stdout)
@@ -31,12 +31,12 @@ def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path
     for folder in folders:                         # the same runs from the rigs' own CSVs, no twins
         for twin in folder.glob("*.parquet"):
             twin.unlink()
-    local = rig_daq("analyze", *folders, "--method", "anneal", "--solutions", "1", "--scheduler", address,
+    local = cli("analyze", *folders, "--method", "anneal", "--solutions", "1", "--scheduler", address,
                     "--out", tmp_path / "from-csv", "--json")
     assert local.returncode == 0, local.stderr
     assert json.loads(local.stdout)["campaign"]["best"] == summary["campaign"]["best"]
     shutil.rmtree(store / "rig=L1" / "x-not-a-run")
-    none = rig_daq("analyze", "--store", store, "--where", "wheel = 'dual-cfrp'", "--out", tmp_path / "none")
+    none = cli("analyze", "--store", store, "--where", "wheel = 'dual-cfrp'", "--out", tmp_path / "none")
     assert none.returncode == 2 and "no stored run" in none.stderr and not (tmp_path / "none").exists()
 
 

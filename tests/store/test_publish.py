@@ -7,41 +7,46 @@ import json
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from rig_daq.store import StoreError, checksum, publish
+from tests.conftest import made_once
 
-from .conftest import rig_daq, sim_run
+from .conftest import sim_run
 
 
 @pytest.fixture(scope="module")
 def published(tmp_path_factory):
-    """Three simulated tests: two on rig A, one on rig B, each published to the one store at its end."""
-    root = tmp_path_factory.mktemp("lab")
-    store = root / "store"
-    store.mkdir()
-    runs = [sim_run(root / "rig-a", "rig-A", "--store", store), sim_run(root / "rig-a", "rig-A", "--store", store,
-                                                                         wheel="dual-steel", power=2500),
-            sim_run(root / "rig-b", "rig-B", "--store", store, wheel="single-steel", power=1000)]
-    return store, runs
+    """Three simulated tests: two on rig A, one on rig B, each published to the one store at its end
+    (made once for every worker: read only)."""
+    with made_once(tmp_path_factory, "store-published") as (root, to_make):
+        store = root / "store"
+        if to_make:
+            store.mkdir()
+            runs = [sim_run(root / "rig-a", "rig-A", "--store", store),
+                    sim_run(root / "rig-a", "rig-A", "--store", store, wheel="dual-steel", power=2500),
+                    sim_run(root / "rig-b", "rig-B", "--store", store, wheel="single-steel", power=1000)]
+            (root / "runs.json").write_text(json.dumps([str(r) for r in runs]))
+    return store, [Path(r) for r in json.loads((root / "runs.json").read_text())]
 
 
-def test_three_tests_from_two_rigs_in_one_store(published):
+def test_three_tests_from_two_rigs_in_one_store(published, cli):
     store, runs = published
     assert sorted(p.name for p in store.iterdir()) == ["rig=rig-A", "rig=rig-B"]
-    out = rig_daq("sql", "--store", store, "SELECT rig, count(*) AS runs FROM runs GROUP BY rig ORDER BY rig",
+    out = cli("sql", "--store", store, "SELECT rig, count(*) AS runs FROM runs GROUP BY rig ORDER BY rig",
                   "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout) == [{"rig": "rig-A", "runs": 2}, {"rig": "rig-B", "runs": 1}]
-    out = rig_daq("sql", "--store", store, "SELECT r.run_id, r.shoe_max_c, max(t.shoe_c) AS from_stream FROM runs r "
+    out = cli("sql", "--store", store, "SELECT r.run_id, r.shoe_max_c, max(t.shoe_c) AS from_stream FROM runs r "
                   "JOIN thermocouples t USING (rig, run_id) GROUP BY ALL", "--json")
     rows = {r["run_id"]: r for r in json.loads(out.stdout)}
     for run in runs:
         expected = pd.read_csv(run / "thermocouples.csv")["shoe_c"].max()
         assert rows[run.name]["shoe_max_c"] == expected == rows[run.name]["from_stream"]
-    table = rig_daq("runs", "--store", store, "--where", "rig = 'rig-A'")
+    table = cli("runs", "--store", store, "--where", "rig = 'rig-A'")
     assert table.returncode == 0 and sum(run.name in table.stdout for run in runs[:2]) == 2
     assert runs[2].name not in table.stdout
 
@@ -63,7 +68,7 @@ def test_publishing_twice_changes_nothing_and_a_different_run_under_its_id_is_re
     assert not [p for p in (store / "rig=rig-A").iterdir() if p.name.startswith(".")]
 
 
-def test_a_store_out_of_reach_never_fails_a_test_and_sync_publishes_later(tmp_path):
+def test_a_store_out_of_reach_never_fails_a_test_and_sync_publishes_later(tmp_path, cli):
     share = tmp_path / "share"               # the lab's share, not mounted yet
     run = sim_run(tmp_path / "data", "rig-C", "--store", share)
     meta = json.loads((run / "run.json").read_text())
@@ -78,7 +83,7 @@ def test_a_store_out_of_reach_never_fails_a_test_and_sync_publishes_later(tmp_pa
     else:
         subprocess.run(readonly, check=True, capture_output=True)
     try:
-        out = rig_daq("store", "sync", tmp_path / "data", "--store", share)
+        out = cli("store", "sync", tmp_path / "data", "--store", share)
         assert out.returncode == 1 and "not published" in out.stderr and run.name in out.stderr
         assert not any(share.iterdir())
     finally:
@@ -86,22 +91,22 @@ def test_a_store_out_of_reach_never_fails_a_test_and_sync_publishes_later(tmp_pa
             os.chmod(share, 0o700)
         else:
             subprocess.run(["umount", str(share)], check=True)
-    out = rig_daq("store", "sync", tmp_path / "data", "--store", share)
+    out = cli("store", "sync", tmp_path / "data", "--store", share)
     assert out.returncode == 0, out.stderr
     assert "1 runs published" in out.stdout and (share / "rig=rig-C" / run.name / "run.parquet").exists()
-    again = rig_daq("store", "sync", tmp_path / "data", "--store", share)
+    again = cli("store", "sync", tmp_path / "data", "--store", share)
     assert again.returncode == 0 and "0 runs published" in again.stdout
     assert checksum(share / "rig=rig-C" / run.name) == checksum(run)
 
 
-def test_bad_stores_and_queries_are_refused_clearly(tmp_path):
-    out = rig_daq("sql", "--store", tmp_path / "nowhere", "SELECT 1")
+def test_bad_stores_and_queries_are_refused_clearly(tmp_path, cli):
+    out = cli("sql", "--store", tmp_path / "nowhere", "SELECT 1")
     assert out.returncode == 2 and "does not exist" in out.stderr and "Traceback" not in out.stderr
     (tmp_path / "empty").mkdir()
-    out = rig_daq("sql", "--store", tmp_path / "empty", "SELEC count(*) FROM runs")
+    out = cli("sql", "--store", tmp_path / "empty", "SELEC count(*) FROM runs")
     assert out.returncode == 2 and "syntax error" in out.stderr.lower()
-    out = rig_daq("sql", "--store", tmp_path / "empty", "SELECT count(*) AS n FROM runs", "--json")
+    out = cli("sql", "--store", tmp_path / "empty", "SELECT count(*) AS n FROM runs", "--json")
     assert out.returncode == 0 and json.loads(out.stdout) == [{"n": 0}]
-    out = rig_daq("run", "--sim", "--wheel", "dual-steel", "--power", "1000", "--out", tmp_path / "d", "--rig",
+    out = cli("run", "--sim", "--wheel", "dual-steel", "--power", "1000", "--out", tmp_path / "d", "--rig",
                   "no/slashes")
     assert out.returncode == 2 and "--rig = 'no/slashes'" in out.stderr

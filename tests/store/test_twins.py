@@ -13,14 +13,19 @@ from rig_daq.record import read_meta
 from rig_daq.schema import FILES
 from rig_daq.store import StoreError, write_twins
 from rig_daq.store.catalog import Catalog
+from tests.conftest import made_once
 
-from .conftest import rig_daq, sim_run
+from .conftest import sim_run
 
 
 @pytest.fixture(scope="module")
 def tripped(tmp_path_factory):
-    """A simulated test stopped by the brake limit after brake-on (single aluminium at 4 kW, the limit lowered)."""
-    return sim_run(tmp_path_factory.mktemp("runs"), "R7", "--brake-limit", "30", braking_h=0.1)
+    """A simulated test stopped by the brake limit after brake-on (single aluminium at 4 kW, the limit
+    lowered), made once for every worker (read only: a test that damages it damages a copy)."""
+    with made_once(tmp_path_factory, "store-tripped") as (data, to_make):
+        if to_make:
+            sim_run(data, "R7", "--brake-limit", "30", braking_h=0.1)
+    return next(p for p in data.iterdir() if (p / "run.json").is_file())
 
 
 def test_each_twin_read_back_by_pyarrow_equals_its_csv(tripped):
@@ -60,7 +65,7 @@ def test_the_run_row_holds_the_key_figures_the_csvs_give(tripped):
     assert row["rows_thermocouples"] == len(tcs) and row["brake_limit_c"] == 30.0
 
 
-def test_a_damaged_twin_is_named_with_how_to_rebuild_it(tmp_path, tripped):
+def test_a_damaged_twin_is_named_with_how_to_rebuild_it(tmp_path, tripped, cli):
     import shutil
 
     copy = tmp_path / "data" / tripped.name
@@ -71,14 +76,14 @@ def test_a_damaged_twin_is_named_with_how_to_rebuild_it(tmp_path, tripped):
     shutil.copytree(tripped, other)
     (other / "run.json").write_text((other / "run.json").read_text().replace(tripped.name, "other-run"))
     write_twins(other)
-    out = rig_daq("sql", "--store", tmp_path / "data", "SELECT count(*) FROM plc")
+    out = cli("sql", "--store", tmp_path / "data", "SELECT count(*) FROM plc")
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-1] == str(len(pd.read_csv(other / "plc.csv")))
     (hint,) = [line for line in out.stderr.splitlines() if "warning:" in line]
     assert f"run {tripped.name} left out" in hint
     command = hint.split("rig-daq ", 2)[-1].rstrip(")").split()   # the hint's command, run as written
     assert command[:2] == ["store", "rebuild"], hint
-    assert rig_daq(*command).returncode == 0
+    assert cli(*command).returncode == 0
     shutil.rmtree(other)
     with Catalog([tmp_path / "data"]) as catalog:
         assert catalog.query("SELECT count(*) FROM plc").rows == [[len(pd.read_csv(copy / "plc.csv"))]]
@@ -98,7 +103,7 @@ def test_a_run_folder_missing_a_csv_or_still_running_is_refused(tmp_path, trippe
         write_twins(copy)
 
 
-def test_sync_never_publishes_a_broken_parquet_file(tmp_path, tripped):
+def test_sync_never_publishes_a_broken_parquet_file(tmp_path, tripped, cli):
     """A twin damaged after it was made (newer than its CSV, so it looks fresh) is made anew before
     the run is published: the store only ever gets files that open with the schema's columns and rows."""
     import shutil
@@ -112,7 +117,7 @@ def test_sync_never_publishes_a_broken_parquet_file(tmp_path, tripped):
     damaged = copy / "thermocouples.parquet"
     damaged.write_bytes(damaged.read_bytes()[:100])
     assert twin_problems(copy) and "cannot be read" in twin_problems(copy)[0]
-    done = rig_daq("store", "sync", data, "--store", store)
+    done = cli("store", "sync", data, "--store", store)
     assert done.returncode == 0, done.stderr
     (published,) = [p for p in store.glob("rig=*/*") if p.is_dir()]
     assert twin_problems(published) == []
