@@ -19,6 +19,7 @@ import pytest
 from plc_sim.harness import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
+SESSION_COMPILE = "RIG_DAQ_TESTS_SESSION_COMPILE"   # what the session's start said as it made the fit's cost ready
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -31,6 +32,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
                           timeout=600, cwd=ROOT)
     if done.returncode != 0:
         pytest.exit(f"the annealing cost did not compile: {done.stderr[-2000:]}", returncode=1)
+    # what it said, for tests/test_compiled_fit.py (the workers inherit it): on a clean clone, CI's, the
+    # compile of the session is the one that test checks, so it need not compile a second time
+    os.environ[SESSION_COMPILE] = done.stderr
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -1,8 +1,7 @@
-"""`rig-daq model …` as a user runs it: a real process, its output and its files."""
+"""`rig-daq model …` as a user runs it: a real process, its output and its files (the usage errors in
+this process, through the same main)."""
 
 import json
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
@@ -97,9 +96,9 @@ def test_limit_json():
     (["model", "max-tyre", "--wheel", "single-cfrp", "--power", "1", "--hours", "1", "--initial", "30"],
      "tested wheels"),
 ])
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, fragment, tmp_path):
-    out = subprocess.run([sys.executable, "-m", "rig_daq", *args], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=60)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, fragment, tmp_path, cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)   # the relative --csv x.csv
+    out = cli(*args)
     assert out.returncode == 2
     assert fragment in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1

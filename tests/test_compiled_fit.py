@@ -4,6 +4,9 @@ loads it rather than compiling again (rig_daq.analysis.fastcost)."""
 import os
 import subprocess
 import sys
+from pathlib import Path
+
+from tests.conftest import SESSION_COMPILE
 
 
 def _ready(env: dict) -> str:
@@ -14,10 +17,17 @@ def _ready(env: dict) -> str:
 
 
 def test_compiled_once_then_loaded_from_the_cache_folder(tmp_path):
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
-    first = _ready(env)
-    assert "compiling the fit, once: " in first and str(tmp_path / "numba") in first
-    assert any((tmp_path / "numba").rglob("*.nbi"))       # numba's index of the cached build
+    """On a clean clone (CI's) the session's start compiled it (tests/conftest.py): that compile is the
+    first here, in the package's cache. Where an earlier session left it compiled, a cache of its own."""
+    said = os.environ.get(SESSION_COMPILE, "")
+    if "compiling the fit, once: " in said:
+        cache, env = Path(said.split("(kept in ")[1].split(" for the next ones)")[0]), dict(os.environ)
+    else:
+        cache = tmp_path / "numba"
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+        first = _ready(env)
+        assert "compiling the fit, once: " in first and str(cache) in first
+    assert any(cache.rglob("*.nbi"))                      # numba's index of the cached build
     assert _ready(env) == ""                              # the next process says nothing: nothing compiled
 
 
