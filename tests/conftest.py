@@ -19,6 +19,9 @@ import pytest
 from plc_sim.harness import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
+# a plan's fit runs at nice 10 (rig_daq/plan/finish.py): beside the suite's two busy workers it gets about a
+# tenth of a core (the plan page once waited 120 s in vain), so a wait for it is long; it ends with the fit
+FIT_WAIT_S = 600.0
 SESSION_COMPILE = "RIG_DAQ_TESTS_SESSION_COMPILE"   # what the session's start said as it made the fit's cost ready
 
 

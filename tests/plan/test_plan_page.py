@@ -6,7 +6,7 @@ import time
 
 from rig_daq.config import ProtocolConfig
 from rig_daq.plan import new_plan
-from tests.conftest import screenshot, until, watched
+from tests.conftest import FIT_WAIT_S, screenshot, until, watched
 
 
 def start_next(page, wheel, before):
@@ -41,7 +41,7 @@ def test_a_plan_is_run_from_its_page_to_its_fit(served, browser, tmp_path):
     done = page.text_content("#plan-matrix .cell[data-status=done]")
     assert "shoe max" in done and "°C" in done
     start_next(page, "single-aluminium", " (the last test ran dual-steel)")
-    page.wait_for_selector("#plan-fit:has-text('fitted: overall RMSE')", timeout=120_000)
+    page.wait_for_selector("#plan-fit:has-text('fitted: overall RMSE')", timeout=FIT_WAIT_S * 1000)
     page.wait_for_selector("#plan-report:not([hidden])")
     assert "RMSE" in page.text_content("#plan-report")
     assert page.eval_on_selector_all("#plan-matrix .cell", "cells => cells.map(c => c.dataset.status)") == \
@@ -69,7 +69,7 @@ def test_a_plan_is_run_from_its_page_to_its_fit(served, browser, tmp_path):
     page.click("#plan-matrix form.accept button")
     page.wait_for_selector("#plan-matrix .cell[data-status=done]")
     assert "accepted by service-token (admin): the brake limit, lowered to 30 °C" in page.text_content("#plan-matrix")
-    page.wait_for_selector("#plan-fit:has-text('not fitted')", timeout=60_000)   # too short a braking: said
+    page.wait_for_selector("#plan-fit:has-text('not fitted')", timeout=FIT_WAIT_S * 1000)   # too short a braking: said
     said = page.text_content("#plan-fit")
     assert "the braking phase lasts only" in said and str(tmp_path) not in said    # runs named, not the server's paths
     page.goto(f"{base}/#plan=night")

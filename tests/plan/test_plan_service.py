@@ -11,14 +11,14 @@ import tomllib
 from rig_daq.config import ProtocolConfig, parse_config
 from rig_daq.plan import load_plan, new_plan
 from rig_daq.plan.file import editing, save_plan
-from tests.conftest import free_port
+from tests.conftest import FIT_WAIT_S, free_port
 from tests.notify.test_notify import Hooks
 from tests.service.conftest import LiveServer
 
 SHORT = {"free_roll_h": 0.05, "braking_h": 0.1}
 
 
-def wait_for(get, done, timeout_s=120.0):
+def wait_for(get, done, timeout_s=FIT_WAIT_S):
     """``get()`` until ``done(answer)``: a state, polled."""
     deadline = time.monotonic() + timeout_s
     while not done(answer := get()):
