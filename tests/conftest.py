@@ -98,7 +98,6 @@ def made_once(tmp_path_factory: pytest.TempPathFactory, name: str):
         done.touch()
 
 
-
 # -- short simulated tests, made once for every worker of the session --------------------------------
 def sim_run(out: Path, rig: str, *extra: object, wheel: str = "single-aluminium", power: int = 4000,
             braking_h: float = 0.03) -> Path:

@@ -8,7 +8,6 @@ import pytest
 
 from rig_daq.store import settle
 from rig_testdata.synth import synthesize_run
-from tests.conftest import sim_run  # noqa: F401  (the store tests' short simulated test)
 
 ROOT = Path(__file__).resolve().parents[2]
 

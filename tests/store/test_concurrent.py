@@ -11,8 +11,9 @@ from plc_sim.harness import SERVICE_SIM_DEFAULTS
 from plc_sim.rig import scaled_camera
 from rig_daq.store.catalog import Catalog
 from rig_testdata.legacy_export import export_run
+from tests.conftest import sim_run
 
-from .conftest import ROOT, sim_run, synthetic
+from .conftest import ROOT, synthetic
 
 STREAMS = ("plc", "thermocouples", "loadcell", "thermal", "events")
 WHOLE = ("SELECT r.rig, r.run_id, " + ", ".join(f"r.rows_{s} = coalesce({s}.n, 0) AS {s}_whole" for s in STREAMS)

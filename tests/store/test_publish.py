@@ -13,9 +13,7 @@ import pandas as pd
 import pytest
 
 from rig_daq.store import StoreError, checksum, publish
-from tests.conftest import made_once
-
-from .conftest import sim_run
+from tests.conftest import made_once, sim_run
 
 
 @pytest.fixture(scope="module")

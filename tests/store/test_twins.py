@@ -13,9 +13,7 @@ from rig_daq.record import read_meta
 from rig_daq.schema import FILES
 from rig_daq.store import StoreError, write_twins
 from rig_daq.store.catalog import Catalog
-from tests.conftest import made_once
-
-from .conftest import sim_run
+from tests.conftest import made_once, sim_run
 
 
 @pytest.fixture(scope="module")
