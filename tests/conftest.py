@@ -233,10 +233,12 @@ def dask_cluster():
                 proc.wait()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def dask_scheduler():
-    """One cluster for each pytest worker's campaigns (its workers compile or load the cost once); a
-    test that kills a worker starts a cluster of its own with dask_cluster()."""
+    """One cluster for a module's campaigns (its workers load the cost once); a test that kills a worker
+    starts a cluster of its own with dask_cluster(). Not the session's: the campaigns are long tests, run
+    first, and an idle scheduler and two workers then took 2.7 % of a core for the rest of the session
+    (about 45 CPU-s of a 30 min run), more than the 5 CPU-s of starting a cluster per module."""
     with dask_cluster() as (address, _):
         yield address
 
