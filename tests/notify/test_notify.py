@@ -7,10 +7,8 @@ import csv
 import email
 import email.policy
 import json
-import threading
 import time
 import tomllib
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pandas as pd
 import pytest
@@ -22,49 +20,11 @@ from rig_daq.protocol import TestRequest
 from rig_daq.service.manager import RunManager
 from tests.conftest import free_port
 
+from .conftest import Hooks, Inbox
+
 SHORT = TestRequest("dual-steel", 2500, 0.01, 0.05)      # a drill 1 min into braking stops it
 DRILL = ["e-stop@braking+1m"]
 PUBLIC = "https://rig-7.lab.example:8000"
-
-
-class Inbox:
-    """aiosmtpd's handler: every mail it accepts."""
-
-    def __init__(self):
-        self.mails = []
-
-    async def handle_DATA(self, server, session, envelope):  # noqa: N802 (aiosmtpd's name)
-        self.mails.append(envelope)
-        return "250 OK"
-
-
-class Hooks(ThreadingHTTPServer):
-    """A chat tool's webhook on loopback: keeps each JSON body; answers ``status`` after ``delay_s``."""
-
-    daemon_threads = True
-
-    def __init__(self, port, delay_s=0.0, status=200):
-        self.bodies, self.delay_s, self.status = [], delay_s, status
-        outer = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def do_POST(self):  # noqa: N802 (http.server's name)
-                body = self.rfile.read(int(self.headers["Content-Length"]))
-                time.sleep(outer.delay_s)   # a slow chat server: the sender's timeout, not the test's
-                if outer.status < 300:
-                    outer.bodies.append(json.loads(body))
-                self.send_response(outer.status)
-                self.end_headers()
-
-            def log_message(self, *args):
-                pass
-
-        super().__init__(("127.0.0.1", port), Handler)
-        threading.Thread(target=self.serve_forever, daemon=True).start()
-
-    def close(self):
-        self.shutdown()
-        self.server_close()
 
 
 def rig_toml(smtp_port, hook_port, timeout_s=2, smtp_login=""):

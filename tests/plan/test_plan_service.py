@@ -12,7 +12,7 @@ from rig_daq.config import ProtocolConfig, parse_config
 from rig_daq.plan import load_plan, new_plan
 from rig_daq.plan.file import editing, save_plan
 from tests.conftest import FIT_WAIT_S, free_port
-from tests.notify.test_notify import Hooks
+from tests.notify.conftest import Hooks
 from tests.service.conftest import LiveServer
 
 SHORT = {"free_roll_h": 0.05, "braking_h": 0.1}
