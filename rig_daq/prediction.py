@@ -13,11 +13,6 @@ from typing import Any
 
 import numpy as np
 
-# the model's root finder, loaded before a test starts, not at its first prediction (rig_daq.thermal
-# imports it where it is used, so the simulator's processes need not). A prediction holds the power
-# constant, so the model runs in closed form: scipy.signal's filter (1 s of import) is not needed.
-import scipy.optimize  # noqa: F401
-
 from rig_daq.config import PROTOCOL_BRAKE_LIMIT_C, PROTOCOL_TYRE_LIMIT_C
 from rig_daq.schema import RunMeta
 from rig_daq.thermal import DEFAULT_AMBIENT_C, wheel_model

@@ -92,16 +92,20 @@ def test_the_product_loads_without_the_simulator():
 def test_the_cli_starts_without_the_heavy_libraries():
     """`rig-daq status` answers at once: building the command line loads no numerical, plotting, bus
     or web library (each command loads its own when it runs), and the test's path still loads the
-    thermal model before a test starts, never at its first prediction."""
+    thermal model before a test starts, never at its first prediction; a prediction needs no scipy
+    (0.7 s of import in every test's process otherwise)."""
     heavy = ("scipy", "pandas", "matplotlib", "numpy", "can", "asammdf", "pyarrow", "duckdb", "numba", "dask",
              "fastapi", "uvicorn", "httpx", "rich", "PIL")
     code = f"import sys, rig_daq.cli.main; print(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r})))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
-    code = "import sys, rig_daq.protocol; print('rig_daq.thermal.network' in sys.modules, 'scipy' in sys.modules)"
+    code = ("import sys, rig_daq.protocol; from rig_daq.prediction import Predictor; "
+            "print('rig_daq.thermal.network' in sys.modules); "
+            "p = Predictor('dual-cfrp', {'shoe': 300.0, 'tyre': 80.0}).predict(None, 4000.0, 4 * 3600.0); "
+            "print(p['limit'], 'scipy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.stdout.split() == ["True", "True"], out.stderr
+    assert out.stdout.split() == ["True", "brake", "False"], out.stderr
 
 
 def test_readme_shows_the_safety_table_and_every_drill():

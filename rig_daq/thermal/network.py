@@ -7,7 +7,7 @@ length with inputs held constant is exact (the matrix exponential, one exp per m
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -259,8 +259,6 @@ class ThermalNetwork:
         horizon = 40.0 / self.rates_per_s.min()
         grid = np.concatenate([[0.0], np.geomspace(1e-3 / self.rates_per_s.max(), horizon, 6000)])
         path = temperature(grid)
-        from scipy.optimize import brentq  # here, not at the top: as lfilter above
-
         out: dict[str, float | None] = {}
         for state, limit in limits_c.items():
             j = self._index[state]
@@ -272,6 +270,22 @@ class ThermalNetwork:
                 out[state] = None
                 continue
             k = int(above[0])
-            out[state] = float(brentq(lambda s, j=j, lim=limit: temperature(s)[j] - lim,
-                                      grid[k - 1], grid[k], xtol=1e-6, rtol=1e-12))
+            out[state] = _first_crossing(lambda t, j=j: temperature(t)[:, j], limit, grid[k - 1], grid[k])
         return out
+
+
+def _first_crossing(path: Callable[[np.ndarray], np.ndarray], limit: float, below_s: float, above_s: float,
+                    points: int = 1001, tol_s: float = 1e-6) -> float:
+    """Where ``path`` (vectorised over time) first reaches ``limit`` between a time below it and one
+    at or above it: the bracket cut on a grid of ``points`` until it is under ``tol_s`` wide.
+
+    Not scipy.optimize.brentq: importing scipy.optimize costs 0.7 s (scipy.linalg and the rest of
+    the package) in each test's process, which otherwise needs no scipy, for this one root.
+    """
+    a, b = float(below_s), float(above_s)
+    while b - a > tol_s:
+        times = np.linspace(a, b, points)
+        reached = np.nonzero(path(times[1:]) >= limit)[0]
+        k = int(reached[0]) + 1 if reached.size else points - 1   # rounding at b: keep b
+        a, b = float(times[k - 1]), float(times[k])
+    return b
