@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import threading
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -51,35 +52,52 @@ def test_a_query_asking_for_the_machines_memory_is_stopped_and_the_service_goes_
     assert grown_mb < 200, f"the service grew {grown_mb:.0f} MB"               # the query's memory was elsewhere
 
 
+# The viewer's flood from a process of its own, as from the viewer's machine: 45 threads in the test's
+# process (the service's too) took its GIL from the server's event loop, which a real client never does.
+FLOOD = """
+import json, sys, threading, httpx
+url, token, sql, n = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+statuses = []
+def one():   # one query each: the bound is the claim, not how many run after it
+    with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=60.0) as viewer:
+        statuses.append(viewer.post("/catalog/sql", json={"sql": sql}).status_code)
+threads = [threading.Thread(target=one) for _ in range(n)]
+for t in threads:
+    t.start()
+for t in threads:
+    t.join()
+print(json.dumps(statuses))
+"""
+
+
 def test_heavy_queries_never_hold_up_an_abort(hostile):
     server, tokens = hostile
     heavy = "SELECT sum(a.range * b.range) FROM range(30000) a, range(30000) b"
     with server.client(tokens["operator"]) as operator:
         run_id = operator.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 4,
                                               "braking_h": 4}).json()["id"]
-        statuses: list[int] = []
-
-        def flood() -> None:   # one query each: the bound is the claim, not how many run after it
-            with server.client(tokens["viewer"]) as viewer:
-                statuses.append(viewer.post("/catalog/sql", json={"sql": heavy}).status_code)
-
-        floods = [threading.Thread(target=flood) for _ in range(45)]   # as the probe: 45–50 at once
-        for t in floods:
-            t.start()
-        slots, end = server.app.state.queries.slots, time.monotonic() + 30
-        while slots.running < 1 and time.monotonic() < end:   # the flood under way
-            time.sleep(0.01)
-        assert slots.running == 1   # one viewer: one query at once
-        started = time.monotonic()
-        abort = operator.post(f"/runs/{run_id}/abort")
-        abort_s = time.monotonic() - started
-        rig = operator.get("/rig")
-        for t in floods:
-            t.join()
+        flood = subprocess.Popen([sys.executable, "-c", FLOOD, server.url, tokens["viewer"], heavy, "45"],
+                                 stdout=subprocess.PIPE, text=True)   # as the probe: 45–50 at once
+        try:
+            slots, end = server.app.state.queries.slots, time.monotonic() + 60
+            while slots.running < 1 and time.monotonic() < end:   # the flood under way
+                time.sleep(0.01)
+            assert slots.running == 1   # one viewer: one query at once
+            started = time.monotonic()
+            abort = operator.post(f"/runs/{run_id}/abort")
+            abort_s = time.monotonic() - started
+            rig = operator.get("/rig")
+            out, _ = flood.communicate(timeout=120)
+        finally:
+            if flood.poll() is None:
+                flood.kill()
+                flood.wait()
+    statuses = json.loads(out)
     assert abort.status_code == 200 and abort.json()["abort_requested"] is True
     assert abort_s < 2.0, f"abort took {abort_s:.1f} s behind the queries"
     assert rig.status_code == 200
-    assert 429 in statuses and set(statuses) <= {200, 400, 429}, statuses    # past the bound: refused, not queued
+    # past the bound: refused, not queued
+    assert len(statuses) == 45 and 429 in statuses and set(statuses) <= {200, 400, 429}, statuses
     server.manager.wait(120)
 
 
