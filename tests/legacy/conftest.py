@@ -13,7 +13,6 @@ from drivers.config import CameraConfig
 from plc_sim.harness import SERVICE_SIM_DEFAULTS
 from plc_sim.rig import scaled_camera
 from tests.conftest import made_once
-from tests.conftest import run_main as run_cli  # noqa: F401  (the legacy tests' command, in this process)
 
 WHEELS = ("dual-steel", "single-steel")
 POWER_W = 2500

@@ -12,9 +12,9 @@ from pathlib import Path
 from pypdf import PdfReader
 
 from rig_testdata.legacy_export import export_run
-from tests.conftest import open_run_page, until, watched
+from tests.conftest import open_run_page, run_main, until, watched
 
-from .conftest import import_args, run_cli
+from .conftest import import_args
 
 
 def test_an_imported_test_opens_on_the_run_page_and_compares(served, browser, sim_runs: dict,  # noqa: F811
@@ -22,7 +22,7 @@ def test_an_imported_test_opens_on_the_run_page_and_compares(served, browser, si
     base, link = served
     data_dir = tmp_path / "runs"   # the one `served` gave `rig-daq serve --data-dir`
     files = export_run(sim_runs["dual-steel"], tmp_path / "legacy", {"thermocouples": -3.0, "camera": 7.0})
-    done = run_cli(*import_args(files, "dual-steel", sim_map, data_dir, "--operator", "T. Ndlovu"))
+    done = run_main(*import_args(files, "dual-steel", sim_map, data_dir, "--operator", "T. Ndlovu"))
     assert done.returncode == 0, done.stderr
     run_id = next(p.name for p in data_dir.iterdir() if p.name.endswith("-imported"))
     simulated = sim_runs["dual-steel"].name

@@ -16,15 +16,16 @@ import pytest
 
 from rig_daq.live_history import from_run_folder
 from rig_testdata.legacy_export import epoch_s, export_run
+from tests.conftest import run_main
 
-from .conftest import BRAKING_ROWS, import_args, run_cli
+from .conftest import BRAKING_ROWS, import_args
 
 OFFSETS = {"thermocouples": -3.0, "camera": 7.0}
 
 
 def _import(run: Path, wheel: str, sim_map: Path, tmp: Path, **formats: object) -> tuple[dict, Path, dict]:
     files = export_run(run, tmp / "legacy", OFFSETS, **formats)
-    done = run_cli(*import_args(files, wheel, sim_map, tmp / "imported", "--json"))
+    done = run_main(*import_args(files, wheel, sim_map, tmp / "imported", "--json"))
     assert done.returncode == 0, done.stderr
     meta = json.loads(done.stdout)
     return files, tmp / "imported" / meta["id"], meta
@@ -114,7 +115,7 @@ def test_analyze_gives_the_same_fit(sim_runs: dict, sim_map: Path, tmp_path: Pat
         folders.append(folder)
     fits = []
     for runs, out in ((list(sim_runs.values()), tmp_path / "fit-original"), (folders, tmp_path / "fit-imported")):
-        done = run_cli("analyze", *runs, "--out", out, "--json")
+        done = run_main("analyze", *runs, "--out", out, "--json")
         assert done.returncode == 0, done.stderr
         fits.append(json.loads(done.stdout))
     original, imported = fits

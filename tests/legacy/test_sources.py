@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 from rig_testdata.legacy_export import TC_CHANNELS, export_run
+from tests.conftest import run_main
 
-from .conftest import BRAKING_ROWS, POWER_W, run_cli
+from .conftest import BRAKING_ROWS, POWER_W
 
 
 def _csv_logs(run: Path, folder: Path, offset_s: float, overlap: bool = False) -> list[Path]:
@@ -33,7 +34,7 @@ def test_two_csv_logs_are_joined(sim_runs: dict, sim_map: Path, tmp_path: Path) 
     run = sim_runs["dual-steel"]
     files = export_run(run, tmp_path / "legacy", {"camera": 7.0})
     logs = _csv_logs(run, tmp_path, -3.0)
-    done = run_cli("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
+    done = run_main("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
                    "--thermocouples", *logs, "--camera", files["camera"], "--map", sim_map, "--out", tmp_path / "out",
                    "--json")
     assert done.returncode == 0, done.stderr
@@ -55,7 +56,7 @@ def test_overlapping_logs_are_refused(sim_runs: dict, sim_map: Path, tmp_path: P
     run = sim_runs["dual-steel"]
     files = export_run(run, tmp_path / "legacy", {})
     logs = _csv_logs(run, tmp_path, 0.0, overlap=True)
-    done = run_cli("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
+    done = run_main("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
                    "--thermocouples", *logs, "--map", sim_map, "--out", tmp_path / "out")
     assert done.returncode == 2
     assert "tc_part2.csv: overlaps tc_part1.csv" in done.stderr
@@ -64,7 +65,7 @@ def test_overlapping_logs_are_refused(sim_runs: dict, sim_map: Path, tmp_path: P
 
 def test_plc_log_alone_imports_with_a_warning(sim_runs: dict, sim_map: Path, tmp_path: Path) -> None:
     files = export_run(sim_runs["dual-steel"], tmp_path / "legacy", {})
-    done = run_cli("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
+    done = run_main("import", "--wheel", "dual-steel", "--braking-power", POWER_W, "--plc", files["plc"],
                    "--out", tmp_path / "out")
     assert done.returncode == 0, done.stderr
     assert "warning: no thermocouples given" in done.stdout and "warning: no camera given" in done.stdout
@@ -72,7 +73,7 @@ def test_plc_log_alone_imports_with_a_warning(sim_runs: dict, sim_map: Path, tmp
     plc = pd.read_csv(folder / "plc.csv")
     # losses held at the free-roll mean without a tyre reading
     assert plc["braking_power_w"].notna().sum() > BRAKING_ROWS
-    analysis = run_cli("analyze", folder, folder, "--out", tmp_path / "fit")
+    analysis = run_main("analyze", folder, folder, "--out", tmp_path / "fit")
     assert analysis.returncode == 2 and "beam_c" in analysis.stderr
 
 
