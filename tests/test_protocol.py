@@ -13,15 +13,11 @@ from rig_daq.rig.simulated import simulated_rig
 from rig_daq.runfolder import active_run, recover_interrupted
 
 
-def run_test(tmp_path, wheel, power, free_roll_h, braking_h, inject=None, **request):
-    """Run a test on the lockstep simulator; ``inject(test, sim)`` is called every simulated second."""
+def run_test(tmp_path, wheel, power, free_roll_h, braking_h, **request):
+    """Run a test on the lockstep simulator in this process."""
     with simulated_rig(wheel=wheel) as io:
-        test = AlpineTest(io, TestRequest(wheel, power, free_roll_h, braking_h, **request), tmp_path)
-        if inject is not None:
-            test.progress = lambda status: inject(test, io.simulator)
-        meta = test.run()
-        sim = io.simulator
-        return meta, tmp_path / meta["id"], sim.plc, sim.plant
+        meta = AlpineTest(io, TestRequest(wheel, power, free_roll_h, braking_h, **request), tmp_path).run()
+        return meta, tmp_path / meta["id"]
 
 
 WARM_FREE_ROLL_H = 0.25   # the free-roll power's 10 min mean after the loss fit's first 5 min
@@ -137,34 +133,6 @@ def test_dual_cfrp_at_4kw_is_stopped_by_the_brake_limit(tmp_path):
     assert end["braking_power_w"] == 0 and end["pressure_bar"] < 0.1
 
 
-def inject_at(braking_s, fault):
-    def inject(test, sim):
-        if test.phase.value == "braking" and test.t - test.phase_started >= braking_s and not getattr(sim, "hit", 0):
-            sim.hit = 1
-            fault(sim)
-    return inject
-
-
-@pytest.mark.parametrize("fault, reason", [
-    (lambda sim: sim.drop_s7(), "PLC unreachable"),
-    (lambda sim: sim.open_thermocouple("shoe"), "thermocouple shoe: open circuit"),
-    (lambda sim: sim.stop_camera(), "camera silent"),
-    (lambda sim: sim.freeze_thermocouple("beam"), "thermocouple beam: frozen"),
-])
-def test_faults_mid_braking_end_in_the_safe_state(tmp_path, fault, reason):
-    meta, folder, plc, plant = run_test(tmp_path, "dual-steel", 2500, 0.2, 0.5, inject=inject_at(120, fault))
-    assert meta["outcome"] == "aborted" and reason in meta["abort_reason"], meta["abort_reason"]
-    plc_rows = read(folder, "plc.csv")
-    assert plc_rows["t_s"].iloc[-1] >= 0.2 * 3600 + 120 - 5          # data up to the fault is on disk
-    if reason == "PLC unreachable":
-        assert plc.safe_state and plc.alarm_watchdog                  # the PLC released on its own
-        for _ in range(300):
-            plant.step(0.1, plc.inputs)
-    assert plant.pressure_bar < 0.1 and plant.braking_power_w == 0.0
-    run = json.loads((folder / "run.json").read_text())
-    assert run["abort_reason"] == meta["abort_reason"] and run["abort_t_s"] > 0.2 * 3600
-
-
 def test_request_checks_and_limits():
     config = ProtocolConfig()
     with pytest.raises(RequestError, match="braking power must be > 0 and <= 4000 W"):
@@ -191,9 +159,10 @@ def test_request_checks_and_limits():
 
 
 def test_lowered_limit_stops_earlier_and_is_recorded(tmp_path):
-    meta, folder, _, _ = run_test(tmp_path, "dual-steel", 4000, 0.1, 1.0, brake_limit_c=150.0)
-    assert meta["outcome"] == "aborted" and "above the 150 °C limit" in meta["abort_reason"]
-    assert meta["limits"] == {"brake_c": 150.0, "tyre_c": 80.0, "raised": False, "override": None}
+    meta, folder = run_test(tmp_path, "dual-steel", 4000, 0.01, 1.0, brake_limit_c=100.0)
+    assert meta["outcome"] == "aborted" and "above the 100 °C limit" in meta["abort_reason"]
+    assert meta["limits"] == {"brake_c": 100.0, "tyre_c": 80.0, "raised": False, "override": None}
+    assert braking_started_s(folder) < meta["abort_t_s"] < braking_started_s(folder) + 3600   # earlier: in braking
 
 
 def test_bad_request_creates_nothing(tmp_path):

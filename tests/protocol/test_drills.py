@@ -30,6 +30,7 @@ REASONS = {
     "camera-stop": "camera silent for", "camera-corrupt": "camera silent for",
 }
 SAFE_STOP = ["safe stop: brake released", "safe stop: wheel stopped", "safe stop: axle unloaded"]
+OUT_OF_REACH = ("plc-drop", "plc-freeze", "heartbeat-stop")   # the service's heartbeat no longer reaches the PLC
 
 
 def test_every_drill_kind_has_an_expected_reason():
@@ -98,6 +99,13 @@ def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(rig, tmp_
     meta = drilled(rig, tmp_path, kind)
     assert meta["outcome"] == "aborted"
     assert_drilled(meta, tmp_path / meta["id"], kind)
+    if kind in OUT_OF_REACH:   # the service cannot release the brake: the PLC lets go on its own watchdog
+        sim = rig.simulator
+        for _ in range(300):   # 30 s more of the rig, nobody writing to the PLC
+            rig.clock.sleep(0.1)
+        end = sim.snapshot()
+        assert end["safe_state"] and end["alarm_watchdog"], end
+        assert end["pressure_bar"] < 0.1 and end["braking_power_w"] == 0.0, end
 
 
 @pytest.mark.parametrize("kind", THROUGH_THE_CLI)
