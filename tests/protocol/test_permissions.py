@@ -23,7 +23,7 @@ def umask(request):
 def test_every_file_of_a_run_folder_has_the_folders_permissions(tmp_path, umask):
     with simulated_rig(wheel="dual-steel") as io:
         export = io.camera.directory
-        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.05, 0.05), tmp_path).run()
+        meta = AlpineTest(io, TestRequest("dual-steel", 2500, 0.01, 0.02), tmp_path).run()
         run = tmp_path / meta["id"]
         assert stat.S_IMODE(next(export.glob("IR_*.jpg")).stat().st_mode) == 0o666 & ~umask
     modes = {p.relative_to(run).as_posix(): stat.S_IMODE(p.stat().st_mode) for p in run.rglob("*") if p.is_file()}
