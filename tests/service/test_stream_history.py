@@ -63,7 +63,7 @@ def test_every_subscriber_ends_with_every_sample_however_late_it_joins(api, live
 
 def test_the_history_is_thinned_to_the_points_asked_and_keeps_the_newest_row(api, live):
     run_id = api.post("/runs", json={**SHORT, "free_roll_h": 4.0, "braking_h": 4.0}).json()["id"]
-    wait_running(api, run_id, 1800.0)
+    wait_running(api, run_id, 600.0)   # 600 PLC rows and more thermocouple rows for 50 points
     with api.stream("GET", f"/runs/{run_id}/stream?points=50", timeout=60) as response:
         lines = response.iter_lines()
         assert next(lines) == "event: run"
@@ -131,7 +131,7 @@ def test_the_page_needs_no_token_its_data_does(live):
 
 
 def test_since_now_gives_only_new_items(api, live):
-    run_id = api.post("/runs", json=LONGER).json()["id"]
+    run_id = api.post("/runs", json=SHORT).json()["id"]
     wait_running(api, run_id, 300.0)
     events = read_stream(api, run_id, "?since=now")
     live.manager.wait(60)
