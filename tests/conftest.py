@@ -9,6 +9,8 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -22,22 +24,50 @@ ROOT = Path(__file__).resolve().parents[1]
 # a plan's fit runs at nice 10 (rig_daq/plan/finish.py): beside the suite's two busy workers it gets about a
 # tenth of a core (the plan page once waited 120 s in vain), so a wait for it is long; it ends with the fit
 FIT_WAIT_S = 600.0
-SESSION_COMPILE = "RIG_DAQ_TESTS_SESSION_COMPILE"   # what the session's start said as it made the fit's cost ready
+SESSION_COMPILE = "RIG_DAQ_TESTS_SESSION_COMPILE"   # a file: what the session's start said compiling the fit's cost
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Once, before any pytest worker starts: the compiled annealing cost built (or found) in the
-    package's cache, so the tests' processes and Dask workers load it rather than several compiling it
-    at once on a fresh clone (tests/test_compiled_fit.py compiles in a cache of its own)."""
+    package's cache, in the background, so the tests' processes and Dask workers load it rather than
+    several compiling it at once on a fresh clone (tests/test_compiled_fit.py compiles in a cache of its
+    own). The tests that anneal wait for it (`compiled_fit`); the others start at once: on a clean clone
+    the compile is ~30 s of one core, which the suite's first tests no longer wait for."""
     if hasattr(session.config, "workerinput"):
         return
-    done = subprocess.run([sys.executable, "-m", "rig_daq.analysis.fastcost"], capture_output=True, text=True,
-                          timeout=600, cwd=ROOT)
-    if done.returncode != 0:
-        pytest.exit(f"the annealing cost did not compile: {done.stderr[-2000:]}", returncode=1)
-    # what it said, for tests/test_compiled_fit.py (the workers inherit it): on a clean clone, CI's, the
-    # compile of the session is the one that test checks, so it need not compile a second time
-    os.environ[SESSION_COMPILE] = done.stderr
+    said = Path(tempfile.mkdtemp(prefix="rig-daq-tests-compile-")) / "said.json"
+    os.environ[SESSION_COMPILE] = str(said)   # the workers inherit it
+    compiling = subprocess.Popen([sys.executable, "-m", "rig_daq.analysis.fastcost"], stdin=subprocess.DEVNULL,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+    def said_when_done() -> None:
+        _, err = compiling.communicate(timeout=900)
+        part = said.with_suffix(".part")
+        part.write_text(json.dumps({"returncode": compiling.returncode, "stderr": err}))
+        os.replace(part, said)   # whole or not there
+
+    threading.Thread(target=said_when_done, name="session-compile", daemon=True).start()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    said = Path(os.environ.get(SESSION_COMPILE, "/nonexistent/said.json"))
+    if not hasattr(session.config, "workerinput") and said.exists():   # else the compile goes on, to its end
+        shutil.rmtree(said.parent, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def compiled_fit() -> str:
+    """For the tests that anneal (in their process, a CLI's or a Dask worker's): waits for the session
+    start's compile of the fit's cost; what it said on stderr."""
+    said = Path(os.environ[SESSION_COMPILE])
+    deadline = time.monotonic() + 900
+    while not said.exists():   # written whole once the compile has ended
+        assert time.monotonic() < deadline, "the session's compile of the fit's cost did not end in 900 s"
+        time.sleep(0.1)
+    done = json.loads(said.read_text())
+    if done["returncode"] != 0:
+        pytest.fail(f"the annealing cost did not compile: {done['stderr'][-2000:]}")
+    return done["stderr"]
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

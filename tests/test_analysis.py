@@ -12,6 +12,8 @@ from rig_daq.analysis.runs import AnalysisError, load_run, power_average
 from rig_daq.thermal import WheelModel, max_tyre_model, wheel_parameters
 from rig_testdata.synth import synthesize_run
 
+pytestmark = pytest.mark.usefixtures("compiled_fit")   # its fits anneal: on the session's one compile
+
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
 POWERS = (1000, 2000, 3000, 4000)
 

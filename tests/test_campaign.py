@@ -16,6 +16,8 @@ from rig_daq.analysis.runs import load_run, power_average
 from rig_testdata.synth import synthesize_run
 from tests.conftest import dask_cluster, free_port
 
+pytestmark = pytest.mark.usefixtures("compiled_fit")   # its fits anneal: on the session's one compile
+
 WHEELS = ("dual-steel", "dual-aluminium", "single-steel", "single-aluminium")
 SHORT = {"t0_sim": 1.0, "decay": 2e-2}          # ~1,000 moves a solution (the spec schedule (§4.2) is in bench/fit.py)
 

@@ -6,8 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tests.conftest import SESSION_COMPILE
-
 
 def _ready(env: dict) -> str:
     done = subprocess.run([sys.executable, "-m", "rig_daq.analysis.fastcost"], env=env, capture_output=True,
@@ -16,10 +14,10 @@ def _ready(env: dict) -> str:
     return done.stderr
 
 
-def test_compiled_once_then_loaded_from_the_cache_folder(tmp_path):
+def test_compiled_once_then_loaded_from_the_cache_folder(tmp_path, compiled_fit):
     """On a clean clone (CI's) the session's start compiled it (tests/conftest.py): that compile is the
     first here, in the package's cache. Where an earlier session left it compiled, a cache of its own."""
-    said = os.environ.get(SESSION_COMPILE, "")
+    said = compiled_fit
     if "compiling the fit, once: " in said:
         cache, env = Path(said.split("(kept in ")[1].split(" for the next ones)")[0]), dict(os.environ)
     else:

@@ -18,6 +18,8 @@ import pytest
 
 from tests.conftest import ROOT, wait_for_health
 
+pytestmark = pytest.mark.usefixtures("compiled_fit")   # README's analyze anneals: on the session's one compile
+
 SHORT = " --free-roll-h 0.05 --braking-h 0.1"
 ELSEWHERE = {   # README's line: why it is not run here, and what runs it
     "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/rig-daq run --sim --wheel dual-steel --power "

@@ -9,6 +9,8 @@ import pytest
 
 from .conftest import synthetic
 
+pytestmark = pytest.mark.usefixtures("compiled_fit")   # its fits anneal: on the session's one compile
+
 
 @pytest.mark.long
 def test_a_campaign_on_the_cluster_reads_the_stored_runs_on_its_workers(tmp_path, store, dask_scheduler, cli):
