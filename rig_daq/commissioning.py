@@ -119,11 +119,17 @@ def _heartbeat(plc: PlcClient, address: str, sizes: dict[str, int], seconds: flo
 
 
 # -- load cell ---------------------------------------------------------------------------------
+FLOAT32_TINY = 2.0 ** -126   # float32's smallest normal number
+
+
 def _plausible(force_n: float, scale: float, limit_n: float) -> bool:
-    """Within what the rig can carry, and not a value no scale shows: a non-zero reading below a
-    thousandth of a kilogram is what a float read with its words swapped looks like (1e-40…)."""
+    """Within what the rig can carry, and not a value no scale sends: a non-zero float32 below the
+    smallest normal one is what a round reading looks like with its words swapped (2000.0 kg reads
+    2.5e-41). An unloaded cell's noise near zero (0.0067 N, say) is a reading like any other; a
+    thousandth of a kilogram was the bound once, and failed the check of a working cell."""
     kg = force_n / scale
-    return math.isfinite(force_n) and -0.1 * limit_n <= force_n <= 1.5 * limit_n and (kg == 0 or abs(kg) >= 1e-3)
+    return math.isfinite(force_n) and -0.1 * limit_n <= force_n <= 1.5 * limit_n and \
+        (kg == 0 or abs(kg) >= FLOAT32_TINY)
 
 
 def check_loadcell(config: RigConfig) -> Finding:

@@ -4,6 +4,7 @@ device missing or misconfigured, that device is ✗ with the words that say what
 import dataclasses
 import json
 import os
+import struct
 import subprocess
 import sys
 import time
@@ -173,6 +174,18 @@ def test_load_cell_with_the_wrong_word_order_names_the_right_one(tmp_path, confi
         server.close()
     assert not finding.ok and "implausible axle force" in finding.detail
     assert 'with word_order = "big" it reads 19613 N' in finding.next_step
+
+
+def test_an_unloaded_cells_noise_near_zero_is_a_reading_and_swapped_words_are_not():
+    """The standalone simulator's unloaded cell once sent 0.006734 N (20 N of noise around 0), and the
+    check called it implausible; a round force read with its words swapped is a denormal float32."""
+    from rig_daq.commissioning import _plausible
+    g, limit = 9.80665, 25000.0
+    assert _plausible(0.006734, g, limit) and _plausible(-0.0004, g, limit) and _plausible(0.0, g, limit)
+    sent = struct.pack(">f", 2000.0)                               # 2000 kg, high word first
+    swapped = struct.unpack(">f", sent[2:] + sent[:2])[0]          # read low word first
+    assert 0 < abs(swapped) < 1e-38 and not _plausible(swapped * g, g, limit)
+    assert not _plausible(30000.0 * 1.5, g, limit) and not _plausible(float("nan"), g, limit)
 
 
 @pytest.mark.parametrize("extra, words", [
