@@ -15,6 +15,7 @@ from datetime import UTC, date, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from snap7.error import S7Error
 
 from drivers.camera import read_export
@@ -119,7 +120,7 @@ def _heartbeat(plc: PlcClient, address: str, sizes: dict[str, int], seconds: flo
 
 
 # -- load cell ---------------------------------------------------------------------------------
-FLOAT32_TINY = 2.0 ** -126   # float32's smallest normal number
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)   # float32's smallest normal number
 
 
 def _plausible(force_n: float, scale: float, limit_n: float) -> bool:

@@ -50,9 +50,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
 
 def pytest_sessionfinish(session: pytest.Session) -> None:
-    said = Path(os.environ.get(SESSION_COMPILE, "/nonexistent/said.json"))
-    if not hasattr(session.config, "workerinput") and said.exists():   # else the compile goes on, to its end
-        shutil.rmtree(said.parent, ignore_errors=True)
+    said = os.environ.get(SESSION_COMPILE)
+    if said and not hasattr(session.config, "workerinput") and Path(said).exists():   # else it goes on, to its end
+        shutil.rmtree(Path(said).parent, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
