@@ -76,8 +76,9 @@ def driveline_slope_w_per_c(wheel: str) -> float:
         drift = wheel_spec(name).braking_power_w
         m = wheel_model(name)
         t = np.arange(0.0, 4 * HOUR + 1, 30.0)
-        tyre = m.simulate(t, profiles.linear_drift(t, drift["start"], drift["at_4h"]))["tyre_c"]
-        slopes.append((drift["at_4h"] - drift["start"]) / (tyre.iloc[-1] - tyre.iloc[0]))
+        # the array, not the DataFrame: the scan loop's process imports no pandas (~0.5 s a simulator)
+        tyre = m.simulate_array(t, profiles.linear_drift(t, drift["start"], drift["at_4h"]))[:, m.states.index("tyre")]
+        slopes.append((drift["at_4h"] - drift["start"]) / (tyre[-1] - tyre[0]))
     return fmean(slopes)
 
 

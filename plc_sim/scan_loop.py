@@ -78,7 +78,7 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
             if running and rig.t_s < service_t + lead_s - 1e-9 and may_scan(rig, service_t):
                 scans_ahead(rig, times, lead_s, sync_s)
             else:
-                time.sleep(1e-5)   # lead used up (or not started): wait for the service; poll() is ms-grained
+                time.sleep(2e-4)   # lead used up (or not started): the service needs ~3 ms for the lead's 8 ticks
     finally:
         rig.close()
         memory.close()
