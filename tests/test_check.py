@@ -13,10 +13,19 @@ import pytest
 import snap7
 from snap7 import SrvArea
 
-from drivers.config import CameraConfig
+from drivers.config import CameraConfig, LoadCellConfig
 from drivers.s7.dbmap import BLOCKS, COMMANDS, MEASUREMENTS
 from plc_sim.s7_server import S7Server
-from rig_daq.commissioning import check_camera, check_can, check_data_folder, check_loadcell, check_ni, check_plc
+from rig_daq.commissioning import (
+    FLOAT32_TINY,
+    _plausible,
+    check_camera,
+    check_can,
+    check_data_folder,
+    check_loadcell,
+    check_ni,
+    check_plc,
+)
 from rig_daq.config import RigConfig, load_config
 from tests.conftest import free_port, standalone_rig_toml
 
@@ -179,8 +188,6 @@ def test_load_cell_with_the_wrong_word_order_names_the_right_one(tmp_path, confi
 def test_an_unloaded_cells_noise_near_zero_is_a_reading_and_swapped_words_are_not():
     """The standalone simulator's unloaded cell once sent 0.006734 N (20 N of noise around 0), and the
     check called it implausible; a round force read with its words swapped is a denormal float32."""
-    from drivers.config import LoadCellConfig
-    from rig_daq.commissioning import FLOAT32_TINY, _plausible
     g, limit = LoadCellConfig().scale, RigConfig().limits.axle_force_n.high   # as check_loadcell takes them
     assert _plausible(0.006734, g, limit) and _plausible(-0.0004, g, limit) and _plausible(0.0, g, limit)
     sent = struct.pack(">f", 2000.0)                               # 2000 kg, high word first

@@ -108,7 +108,6 @@ def test_the_cli_starts_without_the_heavy_libraries():
     assert out.stdout.split() == ["True", "brake", "False"], out.stderr
 
 
-
 def test_the_simulators_plant_loads_no_pandas_or_scipy():
     """Every simulated test starts a scan loop's process, which builds the plant (its driveline
     slope from the thermal model): pandas or scipy there would be 0.5 s or more at each start."""
@@ -119,6 +118,7 @@ def test_the_simulators_plant_loads_no_pandas_or_scipy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
 
 def test_readme_shows_the_safety_table_and_every_drill():
     from plc_sim.drills import DRILLS
