@@ -120,6 +120,20 @@ def test_the_simulators_plant_loads_no_pandas_or_scipy():
     assert out.stdout.strip() == "[]"
 
 
+def test_a_fit_loads_no_scipy_signal():
+    """Every process that fits (analyze, a campaign's workers, a plan's fit) steps the models'
+    recurrences in numpy (rig_daq.thermal.recurrence): scipy.signal and the scipy.stats it
+    imports would be ~1.5 s more at each start."""
+    code = ("import sys, numpy as np; from rig_daq.analysis.report import fit_max_tyre; "
+            "from rig_daq.thermal import wheel_model; t = np.arange(0.0, 8 * 3600 + 1); "
+            "m = wheel_model('dual-steel'); m.simulate_array(t, np.full(t.size, 2500.0)); "
+            "m.simulate_array(np.cumsum(np.full(20000, 1.5) + (np.arange(20000) % 3)), 2500.0 + np.zeros(20000)); "
+            "g = t[::30]; fit_max_tyre(g, 20 * (1 - np.exp(-g / 3000)), np.full(g.size, 2500.0)); "
+            "print(sorted(m for m in sys.modules if m.split('.')[:2] in (['scipy', 'signal'], ['scipy', 'stats'])))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
 def test_readme_shows_the_safety_table_and_every_drill():
     from plc_sim.drills import DRILLS
     from rig_daq.config import ProtocolConfig

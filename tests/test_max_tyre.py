@@ -66,3 +66,32 @@ def test_no_fit_for_derived_wheels_and_bad_constants():
         max_tyre_model("dual-cfrp")
     with pytest.raises(ValueError, match="> 0"):
         MaxTyreModel(0.0, 10.0, 1.0)
+
+
+def _per_step_reference(model, t, power):
+    """The state space of spec §5 stepped by its matrix exponential (scipy.linalg), one step at a time."""
+    from scipy.linalg import expm
+
+    t1, t2, k = model.tau1_s, model.tau2_s, model.K_w_per_c
+    block = np.zeros((3, 3))
+    block[:2, :2] = [[-1.0 / t1, 0.0], [1.0 / t2, -1.0 / t2]]
+    block[0, 2] = 1.0 / (k * t1)
+    x, out = np.zeros(2), np.zeros(t.size)
+    for i, dt in enumerate(np.diff(t)):
+        m = expm(block * dt)
+        x = m[:2, :2] @ x + m[:2, 2] * power[i]
+        out[i + 1] = x[1]
+    return out
+
+
+@pytest.mark.parametrize("taus", [(5140.0, 211.9), (211.9, 5140.0), (3297.0, 3297.0), (3297.0 * (1 + 1e-8), 3297.0),
+                                  (10.0, 50000.0)])
+def test_a_profile_on_any_grid_is_the_state_space_stepped_exactly(taus):
+    """rise_c against the matrix exponential of each step: uniform and uneven grids, distinct,
+    equal and all but equal time constants (the fit's starts and bounds)."""
+    rng = np.random.default_rng(7)
+    model = MaxTyreModel(*taus, 43.86)
+    for t in (np.arange(0.0, 4 * 3600 + 1, 30.0), np.cumsum(rng.uniform(0.5, 90.0, 400))):
+        power = rng.uniform(0.0, 4000.0, t.size)
+        reference = _per_step_reference(model, t, power)
+        np.testing.assert_allclose(model.rise_c(t, power), reference, rtol=1e-11, atol=1e-11 * reference.max())

@@ -14,6 +14,7 @@ import numpy as np
 
 from .network import as_power_profile, as_time_grid
 from .parameters import check_wheel, max_tyre_validated_up_to_c, tested_wheels, wheel_spec
+from .recurrence import first_order
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -48,37 +49,25 @@ class MaxTyreModel:
         s1, s2 = -1.0 / t1, -1.0 / t2
         return gain * (s2 / (s1 - s2) * np.exp(s1 * t) - s1 / (s1 - s2) * np.exp(s2 * t) + 1.0)
 
-    def _state_space(self) -> tuple[np.ndarray, np.ndarray]:
-        t1, t2 = self.tau1_s, self.tau2_s
-        a = np.array([[-1.0 / t1, 0.0], [1.0 / t2, -1.0 / t2]])
-        b = np.array([[1.0 / (self.K_w_per_c * t1)], [0.0]])
-        return a, b
-
     def rise_c(self, t_s: object, braking_power_w: object) -> np.ndarray:
-        """ΔT on ``t_s`` for any power profile held over each interval, from rest at t_s[0]."""
+        """ΔT on ``t_s`` for any power profile held over each interval, from rest at t_s[0].
+
+        Exact on any grid, for every pair of time constants: the first lag m (τ1) and the rise y
+        (τ2, driven by m) over a step h with u = P/K held: m' = a1·m + (1 − a1)·u and
+        y' = a2·y + (1 − a2)·u + q·(m − u), q = τ1·(a1 − a2)/(τ1 − τ2) = (h/τ2)·(a1 − a2)/δ with
+        δ = h·(τ1 − τ2)/(τ1·τ2): (h/τ)·exp(−h/τ) at τ1 = τ2, and no digits lost near it (expm1).
+        """
         t = as_time_grid(t_s)
-        p = as_power_profile(braking_power_w, t.size)
-        a, b = self._state_space()
-        c = np.array([[0.0, 1.0]])
+        u = as_power_profile(braking_power_w, t.size)[:-1] / self.K_w_per_c
         h = np.diff(t)
-        if h.size and np.allclose(h, h[0], rtol=1e-9, atol=0.0):
-            # here, not at the top: scipy.signal costs ~1 s to import in every simulator process
-            from scipy.signal import cont2discrete, lfilter, ss2tf
-
-            ad, bd, cd, dd, _ = cont2discrete((a, b, c, np.zeros((1, 1))), h[0], method="zoh")
-            num, den = ss2tf(ad, bd, cd, dd)
-            return lfilter(num[0], den, p)
-        from scipy.linalg import expm  # here too: scipy.linalg is 0.3 s of the scan loop's import otherwise
-
-        out = np.zeros(t.size)
-        x = np.zeros(2)
-        block = np.zeros((3, 3))
-        block[:2, :2], block[:2, 2:] = a, b
-        for k, dt in enumerate(h):
-            m = expm(block * dt)
-            x = m[:2, :2] @ x + m[:2, 2] * p[k]
-            out[k + 1] = x[1]
-        return out
+        r1, r2 = h / self.tau1_s, h / self.tau2_s
+        delta = r2 - r1
+        # a1 − a2, written so that neither factor overflows whichever τ is the longer
+        gap = np.where(delta >= 0.0, -np.exp(-r1) * np.expm1(-delta), np.exp(-r2) * np.expm1(delta))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q = np.where(delta == 0.0, r2 * np.exp(-r2), r2 * gap / delta)
+        m = first_order(r1, -np.expm1(-r1) * u, 0.0)
+        return first_order(r2, -np.expm1(-r2) * u + q * (m[:-1] - u), 0.0)
 
     def simulate(self, t_s: object, braking_power_w: object, initial_c: float) -> pd.Series:
         """Absolute maximum tyre temperature (°C) = initial + ΔT, indexed by ``t_s``."""

@@ -15,13 +15,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .parameters import DEFAULT_AMBIENT_C
+from .recurrence import first_order
 
 if TYPE_CHECKING:
     import pandas as pd
-
-# Largest λ·(t_end − t_start) for the one-pass closed form; exp(500) ≈ 1e217 is far from overflow.
-_MAX_DECADES = 500.0
-
 
 @dataclass(frozen=True)
 class Link:
@@ -215,30 +212,10 @@ class ThermalNetwork:
             target = self._modal_target(float(as_power_profile(braking_power_w, 1)[0]), ambient_c)
             return (target + np.exp(np.multiply.outer(t[0] - t, lam)) * (z0 - target)) @ self._P.T
         target = self._modal_target(as_power_profile(braking_power_w, t.size), ambient_c)
-        # z_k+1 = target_k + a_k·(z_k − target_k), a_k = exp(−λ·h_k), per mode.
+        # z_k+1 = a_k·z_k + (1 − a_k)·target_k, a_k = exp(−λ·h_k), per mode (thermal.recurrence)
         uniform = h.size > 0 and h.max() - h.min() <= 1e-9 * h[0]
-        gain = -np.expm1(-lam * h[0]) if uniform else -np.expm1(-np.multiply.outer(h, lam))  # 1 − a
-        if lam.max() * (t[-1] - t[0]) <= _MAX_DECADES:
-            # Closed form in one vectorised pass, any grid: E_k = exp(−λ·(t_k − t_0)),
-            # z_n = E_n·(z_0 + Σ_j<n (1 − a_j)·target_j / E_j+1).
-            E = np.exp(np.multiply.outer(t[0] - t, lam))
-            Z = np.empty_like(E)
-            Z[0] = 0.0
-            np.cumsum(target[:-1] * gain / E[1:], axis=0, out=Z[1:])
-            Z += z0
-            Z *= E
-        elif uniform:
-            # Stiff or long, uniform grid: each mode's first-order recursion in C (scipy's lfilter,
-            # imported here: scipy.signal costs ~1 s to import in every simulator process).
-            from scipy.signal import lfilter
-
-            Z = np.column_stack([lfilter([0.0, g], [1.0, g - 1.0], target[:, i], zi=[z0[i]])[0]
-                                 for i, g in enumerate(gain)])
-        else:
-            Z = np.empty_like(target)
-            Z[0] = z0
-            for k in range(h.size):
-                Z[k + 1] = target[k] + (1.0 - gain[k]) * (Z[k] - target[k])
+        rate = lam * h[0] if uniform else np.multiply.outer(h, lam)   # one row for every step, or a row a step
+        Z = first_order(rate, -np.expm1(-rate) * target[:-1], z0)
         return Z @ self._P.T
 
     def time_to_limit(self, braking_power_w: float, limits_c: Mapping[str, float],
