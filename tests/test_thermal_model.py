@@ -199,7 +199,8 @@ def test_bad_power_and_initial_are_refused():
 @pytest.mark.parametrize("overrides, hours", [({}, 4), ({}, 200), ({"U_vs": 1e6}, 4)])
 @pytest.mark.parametrize("uniform", [True, False])
 def test_every_stepping_path_matches_the_closed_form(overrides, hours, uniform):
-    """Array input (recursion: one-pass, lfilter or loop) against the scalar closed form."""
+    """Array input (thermal.recurrence: one window, windows past its 500 e-folds over 200 h, stiff modes
+    with U_vs = 1e6) against the scalar closed form, on uniform and uneven grids."""
     m = wheel_model("dual-steel", dof=5, **overrides)
     t = np.arange(0, hours * HOUR + 1, 60.0)
     if not uniform:
