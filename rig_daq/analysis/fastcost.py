@@ -131,6 +131,49 @@ def curves_sse(u: np.ndarray, low: np.ndarray, high: np.ndarray, curves: np.ndar
     return out
 
 
+
+@numba.njit(cache=True)
+def anneal_moves(state: tuple, first: int, ks: np.ndarray, normals: np.ndarray, uniforms: np.ndarray,
+                 t0_sim: float, decay: float, touches: np.ndarray, touched: np.ndarray, count: int,
+                 low: np.ndarray, high: np.ndarray, index: np.ndarray, const: np.ndarray, dof: int,
+                 ambient: np.ndarray, h: np.ndarray, power: np.ndarray, target: np.ndarray,
+                 offsets: np.ndarray) -> float:
+    """Moves ``first``, ``first`` + 1, … of `fit.anneal_once` on ``state`` (u, sse, best_u, width,
+    tried, accepted, costs: [cost, best]), in place: the same loop, compiled, on the same drawn
+    numbers (move i: parameter ks[i], step normals[i]·width, acceptance uniforms[i]). Parameter k's
+    curves are touched[touches[k]:touches[k + 1]]. Returns the cost."""
+    u, sse, best_u, width, tried, accepted, costs = state
+    n = u.size
+    cost, best = costs[0], costs[1]
+    trial = u.copy()
+    for m in range(ks.size):
+        i = first + m
+        temperature = t0_sim * math.exp(-decay * i)
+        k = ks[m]
+        trial[:] = u
+        trial[k] = min(1.0, max(0.0, trial[k] + normals[m] * width[k]))
+        parts = curves_sse(trial, low, high, touched[touches[k]:touches[k + 1]], index, const, dof, ambient, h,
+                           power, target, offsets, sse)
+        trial_cost = math.sqrt(parts.sum() / count)
+        tried[k] += 1
+        if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= uniforms[m]:
+            u[:] = trial
+            cost = trial_cost
+            sse[:] = parts
+            accepted[k] += 1
+            if cost < best:
+                best_u[:] = u
+                best = cost
+        if i % (20 * n) == 20 * n - 1:
+            for j in range(n):
+                rate = accepted[j] / max(tried[j], 1.0)
+                grow = 1.25 if rate > 0.4 else (0.8 if rate < 0.2 else 1.0)
+                width[j] = min(0.5, max(1e-5, width[j] * grow))
+                tried[j], accepted[j] = 0.0, 0.0
+    costs[0], costs[1] = cost, best
+    return cost
+
+
 _ready = False
 
 
@@ -159,9 +202,15 @@ def ready(say: Callable[[str], None] | None = _on_stderr) -> float:
         curves_sse(np.full(n, 0.5), np.zeros(n), pw, np.zeros(1, np.int64), np.arange(n).reshape(1, n),
                    np.zeros((1, n)), dof, np.full(1, ambient), np.full(1, h), power, target,
                    np.array([0, power.size]), np.zeros(1))
+        state = (np.full(n, 0.5), np.zeros(1), np.full(n, 0.5), np.full(n, 0.1), np.zeros(n), np.zeros(n),
+                 np.ones(2))   # every parameter moves the one curve
+        anneal_moves(state, 0, np.zeros(2, np.int64), np.zeros(2), np.zeros(2), 1.0, 1e-2, np.arange(n + 1),
+                     np.zeros(n, np.int64), 4 * (power.size - 1), np.zeros(n), pw, np.arange(n).reshape(1, n),
+                     np.zeros((1, n)), dof, np.full(1, ambient), np.full(1, h), power, target,
+                     np.array([0, power.size]))
     took = time.perf_counter() - started
     _ready = True
-    misses = sum(wheel_sse.stats.cache_misses.values()) + sum(curves_sse.stats.cache_misses.values())
+    misses = sum(sum(f.stats.cache_misses.values()) for f in (wheel_sse, curves_sse, anneal_moves))
     if misses and say is not None:
         say(f"compiling the fit, once: {took:.1f} s (kept in {compiled.CACHE_DIR} for the next ones)")
     return took
@@ -210,6 +259,8 @@ class FastCost:
         self._offsets = np.cumsum([0] + [d[2].size for d in self._data]).astype(np.int64)
         self._touches = [np.array(t, dtype=np.int64) for t in self.touches]
         self._every = np.arange(len(self.wheels), dtype=np.int64)
+        self._touched = np.concatenate(self._touches).astype(np.int64)   # anneal_moves: parameter k's curves
+        self._touch_at = np.cumsum([0] + [t.size for t in self._touches]).astype(np.int64)
 
     def wheel_sse(self, x: np.ndarray, wheel: int) -> float:
         index, const = self._index[wheel], self._const[wheel]
@@ -225,6 +276,13 @@ class FastCost:
         """The cost of ``u`` from scratch; remembers each wheel's part."""
         self.sse = self._sse(u, self._every)
         return math.sqrt(self.sse.sum() / self.count)
+
+    def anneal(self, state: tuple, first: int, ks: np.ndarray, normals: np.ndarray, uniforms: np.ndarray,
+               t0_sim: float, decay: float) -> float:
+        """`anneal_moves` on this problem's curves (``state``: see there); returns the cost."""
+        return anneal_moves(state, first, ks, normals, uniforms, t0_sim, decay, self._touch_at, self._touched,
+                            self.count, self._low, self._high, self._index_all, self._const_all, self.dof,
+                            self._ambient, self._h, self._power, self._target, self._offsets)
 
     def trial(self, u: np.ndarray, k: int) -> tuple[float, np.ndarray]:
         """The cost of ``u`` (differing from the remembered one in parameter k) and its wheel parts."""

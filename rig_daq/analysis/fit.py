@@ -22,6 +22,7 @@ from rig_daq.thermal.parameters import fit_bounds, spec_weights
 from .fastcost import FastCost
 from .runs import COMPONENTS, BrakingRun, WheelData
 
+ANNEAL_BLOCK = 8192   # moves whose random numbers are drawn at once (64 kB each)
 SHARED_4 = ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis")
 PER_WHEEL_4 = ("U_sr", "U_rt", "U_ra", "U_ta")
 SHARED_5 = ("U_ba", "U_sb", "U_sa", "C_s", "Q_friction", "Q_hysteresis", "U_vs", "C_v")
@@ -154,8 +155,9 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     range, each parameter's own width adapted from its own acceptance rate (Corana et al., 1987),
     so that sensitive parameters take small steps and insensitive ones large steps.
 
-    ``fast``: the cost from fastcost.FastCost (compiled, one wheel re-evaluated per move); False
-    evaluates `Problem.rmse` whole every time (the reference the tests compare with).
+    ``fast``: the moves compiled (fastcost.anneal_moves, one wheel re-evaluated per move); False
+    runs them here and evaluates `Problem.rmse` whole every time (the reference the tests compare
+    with). Both draw each block's moves' numbers the same way, so a seed gives one answer.
     """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -166,27 +168,32 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     n = len(u)
     width, tried, accepted = np.full(n, step), np.zeros(n), np.zeros(n)
     iterations = int(math.ceil(math.log(t0_sim / t_min) / decay))
-    for i in range(iterations):
-        temperature = t0_sim * math.exp(-decay * i)
-        k = int(rng.integers(n))
-        trial = u.copy()
-        trial[k] = min(1.0, max(0.0, trial[k] + rng.normal(0.0, width[k])))
+    for first in range(0, iterations, ANNEAL_BLOCK):   # the moves' numbers drawn a block at a time
+        size = min(ANNEAL_BLOCK, iterations - first)
+        ks, normals, uniforms = rng.integers(n, size=size), rng.standard_normal(size), rng.random(size)
         if evaluator is not None:
-            trial_cost, trial_parts = evaluator.trial(trial, k)
-        else:
+            costs = np.array([cost, best])   # u, best_u, width, tried, accepted and costs change in place
+            cost = evaluator.anneal((u, evaluator.sse, best_u, width, tried, accepted, costs), first, ks, normals,
+                                    uniforms, t0_sim, decay)
+            best = float(costs[1])
+            continue
+        for m in range(size):   # the reference: the same moves, the whole cost each time (Problem.rmse)
+            i = first + m
+            temperature = t0_sim * math.exp(-decay * i)
+            k = int(ks[m])
+            trial = u.copy()
+            trial[k] = min(1.0, max(0.0, trial[k] + normals[m] * width[k]))
             trial_cost = problem.rmse(trial)
-        tried[k] += 1
-        if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= rng.random():
-            u, cost = trial, trial_cost
-            if evaluator is not None:
-                evaluator.sse = trial_parts
-            accepted[k] += 1
-            if cost < best:
-                best_u, best = u.copy(), cost
-        if i % (20 * n) == 20 * n - 1:
-            rate = accepted / np.maximum(tried, 1)
-            width = np.clip(width * np.where(rate > 0.4, 1.25, np.where(rate < 0.2, 0.8, 1.0)), 1e-5, 0.5)
-            tried[:], accepted[:] = 0, 0
+            tried[k] += 1
+            if trial_cost <= cost or math.exp(-(trial_cost - cost) / temperature) >= uniforms[m]:
+                u, cost = trial, trial_cost
+                accepted[k] += 1
+                if cost < best:
+                    best_u, best = u.copy(), cost
+            if i % (20 * n) == 20 * n - 1:
+                rate = accepted / np.maximum(tried, 1)
+                width = np.clip(width * np.where(rate > 0.4, 1.25, np.where(rate < 0.2, 0.8, 1.0)), 1e-5, 0.5)
+                tried[:], accepted[:] = 0, 0
     return FitResult("anneal", problem.parameters(best_u), best, time.perf_counter() - start, iterations + 1, best_u)
 
 
