@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from drivers.s7.tia import export
-
 
 def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("plc", help="the PLC side: export the data blocks for TIA Portal",
@@ -21,6 +19,8 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from drivers.s7.tia import export  # here: it imports snap7 (~0.15 s), which no other command here needs
+
     for path in export(args.out):
         print(path)
     return 0
