@@ -16,7 +16,7 @@ from rig_daq.protocol import AlpineTest, TestRequest
 from rig_daq.rig.simulated import DrillSchedule, simulated_rig
 from tests.conftest import rig_daq
 
-FREE_ROLL_H, BRAKING_H = 0.1, 0.3
+FREE_ROLL_H, BRAKING_H = 0.02, 0.3   # a drill at braking+1m: the free roll only has to reach braking
 SHORT = ["--free-roll-h", str(FREE_ROLL_H), "--braking-h", str(BRAKING_H)]
 THROUGH_THE_CLI = ("plc-drop", "e-stop")   # a servers' fault and a scan loop's, each in its own process
 REASONS = {
