@@ -131,7 +131,6 @@ def curves_sse(u: np.ndarray, low: np.ndarray, high: np.ndarray, curves: np.ndar
     return out
 
 
-
 @numba.njit(cache=True)
 def anneal_moves(state: tuple, first: int, ks: np.ndarray, normals: np.ndarray, uniforms: np.ndarray,
                  t0_sim: float, decay: float, touches: np.ndarray, touched: np.ndarray, count: int,

@@ -20,6 +20,7 @@ from .recurrence import first_order
 if TYPE_CHECKING:
     import pandas as pd
 
+
 @dataclass(frozen=True)
 class Link:
     """A heat path between two bodies; positive flow is from ``hot`` to ``cold``."""
