@@ -84,9 +84,7 @@ def test_the_product_loads_without_the_simulator():
     code = ("import sys, rig_daq.protocol, rig_daq.acquisition, rig_daq.runfolder, rig_daq.service.app, "
             "rig_daq.analysis, rig_daq.rig.lab, rig_daq.cli.main, rig_daq.schema, rig_daq.config; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'plc_sim'))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    assert printed_by_a_fresh_process(code) == "[]"
 
 
 def test_the_cli_starts_without_the_heavy_libraries():
@@ -97,15 +95,12 @@ def test_the_cli_starts_without_the_heavy_libraries():
     heavy = ("scipy", "pandas", "matplotlib", "numpy", "can", "asammdf", "pyarrow", "duckdb", "numba", "dask",
              "fastapi", "uvicorn", "httpx", "rich", "PIL")
     code = f"import sys, rig_daq.cli.main; print(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r})))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    assert printed_by_a_fresh_process(code) == "[]"
     code = ("import sys, rig_daq.protocol; from rig_daq.prediction import Predictor; "
             "print('rig_daq.thermal.network' in sys.modules); "
             "p = Predictor('dual-cfrp', {'shoe': 300.0, 'tyre': 80.0}).predict(None, 4000.0, 4 * 3600.0); "
             "print(p['limit'], 'scipy' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.stdout.split() == ["True", "brake", "False"], out.stderr
+    assert printed_by_a_fresh_process(code).split() == ["True", "brake", "False"]
 
 
 def test_the_simulators_plant_loads_no_pandas_or_scipy():
@@ -115,9 +110,7 @@ def test_the_simulators_plant_loads_no_pandas_or_scipy():
             "[SimOptions(wheel=w, plant=p).new_plant() for w in ('dual-steel', 'dual-cfrp') "
             "for p in ('lumped', 'physical')]; "
             "print(sorted({m.split('.')[0] for m in sys.modules} & {'pandas', 'scipy'}))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    assert printed_by_a_fresh_process(code) == "[]"
 
 
 def test_a_fit_loads_no_scipy_signal():
@@ -130,9 +123,15 @@ def test_a_fit_loads_no_scipy_signal():
             "m.simulate_array(np.cumsum(np.full(20000, 1.5) + (np.arange(20000) % 3)), 2500.0 + np.zeros(20000)); "
             "g = t[::30]; fit_max_tyre(g, 20 * (1 - np.exp(-g / 3000)), np.full(g.size, 2500.0)); "
             "print(sorted(m for m in sys.modules if m.split('.')[:2] in (['scipy', 'signal'], ['scipy', 'stats'])))")
+    assert printed_by_a_fresh_process(code) == "[]"
+
+
+def printed_by_a_fresh_process(code: str) -> str:
+    """What ``python -c code`` prints, run from the repository in a new interpreter (nothing imported yet)."""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    return out.stdout.strip()
+
 
 def test_readme_shows_the_safety_table_and_every_drill():
     from plc_sim.drills import DRILLS
