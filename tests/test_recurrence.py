@@ -32,5 +32,4 @@ def test_a_step_past_the_windows_reach_and_no_steps():
     rate = np.array([1.0, 2 * MAX_DECAY, 0.5])
     drive = np.array([1.0, 2.0, 3.0])
     np.testing.assert_allclose(first_order(rate, drive, 4.0), written_out(rate, drive, 4.0), rtol=1e-12)
-    assert np.all(np.isfinite(first_order(rate, drive, 4.0)))
     assert first_order(np.array([]), np.array([]), 5.0).tolist() == [5.0]

@@ -256,10 +256,10 @@ class FastCost:
         self._power = np.ascontiguousarray(np.concatenate([d[2] for d in self._data]))
         self._target = np.ascontiguousarray(np.hstack([d[3] for d in self._data]))
         self._offsets = np.cumsum([0] + [d[2].size for d in self._data]).astype(np.int64)
-        self._touches = [np.array(t, dtype=np.int64) for t in self.touches]
         self._every = np.arange(len(self.wheels), dtype=np.int64)
-        self._touched = np.concatenate(self._touches).astype(np.int64)   # anneal_moves: parameter k's curves
-        self._touch_at = np.cumsum([0] + [t.size for t in self._touches]).astype(np.int64)
+        # ``touches`` laid end to end for the compiled code: parameter k's curves are touched[at[k]:at[k + 1]]
+        self._touched = np.array([c for curves in self.touches for c in curves], dtype=np.int64)
+        self._touch_at = np.cumsum([0] + [len(curves) for curves in self.touches]).astype(np.int64)
 
     def wheel_sse(self, x: np.ndarray, wheel: int) -> float:
         index, const = self._index[wheel], self._const[wheel]
@@ -285,7 +285,7 @@ class FastCost:
 
     def trial(self, u: np.ndarray, k: int) -> tuple[float, np.ndarray]:
         """The cost of ``u`` (differing from the remembered one in parameter k) and its wheel parts."""
-        sse = self._sse(u, self._touches[k])
+        sse = self._sse(u, self._touched[self._touch_at[k]:self._touch_at[k + 1]])
         return math.sqrt(sse.sum() / self.count), sse
 
 
