@@ -9,6 +9,7 @@ from drivers.pycan import can
 from drivers.thermocouples.canmod import HR_BOTTOM, HR_TOP, STANDARD, module_layout
 
 STATUS_CODE = {"ok": 0, "cold_junction_error": 1, "open_circuit": 2, "out_of_range": 3}
+Payload = tuple[int, bytes]   # (CAN id, data): one frame as it goes on the bus
 
 
 class CanModuleSender:
@@ -22,18 +23,29 @@ class CanModuleSender:
         self.high_resolution = high_resolution
         layout = module_layout(config or CanThermocoupleConfig())
         self._frames = [layout.frames[n] for n in ((HR_TOP, HR_BOTTOM) if high_resolution else (STANDARD,))]
+        # the simulator's socketcand server takes a frame's id and data as they are (the 10 Hz path: no
+        # can.Message made only to be taken apart again); a python-can bus takes messages
+        self._send_payload = getattr(bus, "send_payload", None)
+
+    def payloads(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float) -> list[Payload]:
+        """``readings``: {connector: (°C, status name)}; a connector not given reads open circuit."""
+        coded = {c: (temp if status == "ok" else 0.0, STATUS_CODE[status]) for c, (temp, status) in readings.items()}
+        return [(f.frame_id, f.encode(coded, cold_junction_c)) for f in self._frames]
 
     def frames(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float,
                timestamp: float = 0.0) -> list[can.Message]:
-        """``readings``: {connector: (°C, status name)}; a connector not given reads open circuit."""
-        coded = {c: (temp if status == "ok" else 0.0, STATUS_CODE[status]) for c, (temp, status) in readings.items()}
-        return [can.Message(arbitration_id=f.frame_id, data=f.encode(coded, cold_junction_c), is_extended_id=False,
-                            timestamp=timestamp) for f in self._frames]
+        return [can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+                for frame_id, data in self.payloads(readings, cold_junction_c)]
 
     def send(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float,
-             timestamp: float = 0.0) -> list[can.Message]:
-        """Sends the frames; returns them."""
-        msgs = self.frames(readings, cold_junction_c, timestamp)
-        for msg in msgs:
-            self.bus.send(msg)
-        return msgs
+             timestamp: float = 0.0) -> list[Payload]:
+        """Sends the frames; returns them as (CAN id, data)."""
+        payloads = self.payloads(readings, cold_junction_c)
+        if self._send_payload is not None:
+            for frame_id, data in payloads:
+                self._send_payload(frame_id, data, timestamp)
+        else:
+            for frame_id, data in payloads:
+                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
+                                          timestamp=timestamp))
+        return payloads

@@ -173,7 +173,7 @@ class SimulatedRig:
         sent = self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
                                     timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
         if self.wire is not None:
-            self.wire.frame(self.t_s, [(m.arbitration_id, bytes(m.data)) for m in sent])
+            self.wire.frame(self.t_s, sent)
 
     def camera_targets(self) -> dict[str, float]:
         return {"tyre_avg_c": self.plant.temperature("tyre"), "tyre_max_c": self.plant.max_tyre_c,

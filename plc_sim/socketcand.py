@@ -61,8 +61,15 @@ class SocketcandServer:
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
-        stamp = msg.timestamp or time.time()   # the sender's stamp if it set one (a simulated clock's)
-        line = f"< frame {ident} {stamp:.6f} {bytes(msg.data).hex().upper()} >".encode()
+        self._line(ident, bytes(msg.data), msg.timestamp)
+
+    def send_payload(self, frame_id: int, data: bytes, timestamp: float = 0.0) -> None:
+        """`send` of a standard (11-bit) frame from its id and data, without a can.Message."""
+        self._line(f"{frame_id:03X}", data, timestamp)
+
+    def _line(self, ident: str, data: bytes, stamp: float) -> None:
+        stamp = stamp or time.time()   # the sender's stamp if it set one (a simulated clock's)
+        line = f"< frame {ident} {stamp:.6f} {data.hex().upper()} >".encode()
         if self._corked is not None:
             self._corked.append(line)
         else:

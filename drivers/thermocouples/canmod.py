@@ -70,6 +70,7 @@ class FrameCodec:
         self.signals = tuple((s.name, s.start, (1 << s.length) - 1, float(s.scale), float(s.offset))
                              for s in message.signals)   # (name, start bit, mask, scale, offset)
         self.names = tuple(name for name, *_ in self.signals)
+        self._packing = tuple(signal[1:] for signal in self.signals)   # (start bit, mask, scale, offset)
 
     def unpack(self, data: bytes) -> list[float]:
         """The signals' physical values, in ``names``' order (the 10 Hz path: no dict)."""
@@ -80,9 +81,12 @@ class FrameCodec:
 
     def pack(self, values: Sequence[float]) -> bytes:
         """The payload for the signals' physical values in ``names``' order, clipped to their ranges."""
-        raw = 0
-        for (_, start, mask, scale, offset), value in zip(self.signals, values, strict=True):
-            raw |= min(max(round((value - offset) / scale), 0), mask) << start
+        if len(values) != len(self._packing):
+            raise ValueError(f"{self.message.name} has {len(self._packing)} signals, got {len(values)} values")
+        raw = 0   # the simulator's 10 Hz path: the length checked once, no min() or max() call per signal
+        for (start, mask, scale, offset), value in zip(self._packing, values, strict=False):
+            r = round((value - offset) / scale)
+            raw |= (0 if r < 0 else mask if r > mask else r) << start
         return raw.to_bytes(8, "little")
 
     def decode(self, data: bytes) -> dict[str, float]:

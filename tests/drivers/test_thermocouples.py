@@ -149,6 +149,8 @@ def test_fast_frame_codec_agrees_with_cantools():
             assert fast.encode(values) == message.encode(values, scaling=True, strict=False)
             data = bytes(rng.randrange(256) for _ in range(8))
             assert fast.decode(data) == pytest.approx(message.decode(data, decode_choices=False))
+        with pytest.raises(ValueError, match=f"{len(message.signals)} signals, got 1 values"):
+            fast.pack([0.0])
 
 
 def test_the_ni_source_reports_its_cold_junction_with_every_sample():

@@ -157,11 +157,12 @@ def test_socketcand_server_holds_corked_frames_until_flush():
         for n in range(3):
             server.send(can.Message(arbitration_id=0x101 + n, data=bytes([n] * 8), is_extended_id=False,
                                     timestamp=1.0 + n))
+        server.send_payload(0x104, bytes([3] * 8), 4.0)        # the scan loop's way: id and data, no Message
         assert bus.recv(timeout=0.2) is None                   # held
         server.flush()
-        got = [bus.recv(timeout=2.0) for _ in range(3)]
-        assert [(m.arbitration_id, bytes(m.data), m.timestamp) for m in got] == \
-            [(0x101 + n, bytes([n] * 8), 1.0 + n) for n in range(3)]
+        got = [bus.recv(timeout=2.0) for _ in range(4)]
+        assert [(m.arbitration_id, bytes(m.data), m.timestamp, m.is_extended_id) for m in got] == \
+            [(0x101 + n, bytes([n] * 8), 1.0 + n, False) for n in range(4)]
         server.send(can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False, timestamp=9.0))
         assert bus.recv(timeout=2.0).arbitration_id == 0x7FF   # not corked any more: sent at once
     finally:
