@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import select
 import time
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -51,9 +52,13 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
     if realtime:   # the watchdog counts real seconds, as a PLC does: at ×50 a service a few ms late is no fault
         rig.plc.watchdog_clock = time.monotonic
     running = False
+    # the requests' pipe looked at with one poll object: Connection.poll() builds a selector each
+    # time, ~5 µs of every turn of this loop (a hang-up counts too: recv() then says EOF)
+    requests = select.poll()
+    requests.register(conn.fileno(), select.POLLIN)
     try:
         while True:
-            if conn.poll():
+            if requests.poll(0):
                 try:
                     request, args = conn.recv()
                 except EOFError:   # the service is gone: stop (its PLC connection went with it)

@@ -13,8 +13,8 @@ import mmap
 import os
 import struct
 import threading
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ class AreaLock:
         self._fd = fd
         self._open = threading.Event()
         self._open.set()
+        self._held = _Held(self)
 
     def acquire(self, blocking: bool = True, timeout: float = -1) -> bool:
         self._open.wait()
@@ -64,19 +65,46 @@ class AreaLock:
     def __exit__(self, *exc: object) -> None:
         self.release()
 
-    @contextmanager
-    def held(self) -> Iterator[None]:
-        self._take()
-        try:
-            yield
-        finally:
-            self.release()
+    def held(self) -> _Held:
+        """The lock as a context manager that skips the gate."""
+        return self._held
+
+    def holding(self, area: bytearray | memoryview) -> _Holding:
+        """`held`, giving ``area`` to the ``with`` block."""
+        return _Holding(self, area)
 
     def freeze(self) -> None:
         self._open.clear()
 
     def thaw(self) -> None:
         self._open.set()
+
+
+class _Held:
+    """`AreaLock.held`: a class, not a generator context manager, as every scan takes it twice
+    (contextlib's costs ~3 µs a use, the lock's own take and release ~2 µs)."""
+
+    __slots__ = ("lock",)
+
+    def __init__(self, lock: AreaLock) -> None:
+        self.lock = lock
+
+    def __enter__(self) -> None:
+        self.lock._take()
+
+    def __exit__(self, *exc: object) -> None:
+        self.lock.release()
+
+
+class _Holding(_Held):
+    __slots__ = ("area",)
+
+    def __init__(self, lock: AreaLock, area: bytearray | memoryview) -> None:
+        self.lock, self.area = lock, area
+
+    def __enter__(self) -> bytearray | memoryview:
+        self.lock._take()
+        return self.area
 
 
 def _layout(blocks: tuple[DataBlock, ...]) -> tuple[dict[int, tuple[int, int]], int, int]:
@@ -105,11 +133,9 @@ class PlcMemory:
         with self.lock.held():
             block.encode(values, self.areas[block.number])
 
-    @contextmanager
-    def locked(self, block: DataBlock) -> Iterator[bytearray | memoryview]:
+    def locked(self, block: DataBlock) -> AbstractContextManager[bytearray | memoryview]:
         """Hold the DBs while a scan cycle updates one, so a client never reads half a cycle."""
-        with self.lock.held():
-            yield self.areas[block.number]
+        return self.lock.holding(self.areas[block.number])
 
 
 class SharedMemory(PlcMemory):

@@ -101,6 +101,12 @@ class DataBlock:
         return struct.Struct(fmt), fields
 
     @cached_property
+    def _packing(self) -> tuple[frozenset[str], tuple[tuple[str, type], ...]]:
+        """Every field's name (a whole block's values hold them all), and the non-BOOL fields' names
+        in the struct's order with the type each is packed as."""
+        return frozenset(self.names), tuple((f.name, float if f.kind == "REAL" else int) for f in self._numbers[1])
+
+    @cached_property
     def _bits(self) -> tuple[Field, ...]:
         return tuple(f for f in self.fields if f.kind == "BOOL")
 
@@ -123,12 +129,16 @@ class DataBlock:
     def encode(self, values: Mapping[str, Any], buf: bytearray | None = None) -> bytearray:
         """Write ``values`` into ``buf`` (a new zeroed image if None); other fields keep their bytes."""
         buf = bytearray(self.size) if buf is None else buf
-        packer, fields = self._numbers
-        if all(f.name in values for f in self.fields):   # the whole block: one struct call, bits by byte
-            bit_bytes = [(at, buf[at] & ~mask & 0xFF | sum(1 << bit for name, bit in bits if values[name]))
-                      for at, mask, bits in self._bit_bytes]
-            packer.pack_into(buf, 0, *[float(values[f.name]) if f.kind == "REAL" else int(values[f.name])
-                                       for f in fields])
+        names, casts = self._packing
+        if names <= values.keys():   # the whole block: one struct call, bits by byte
+            bit_bytes = []
+            for at, mask, bits in self._bit_bytes:
+                byte = buf[at] & ~mask & 0xFF
+                for name, bit in bits:
+                    if values[name]:
+                        byte |= 1 << bit
+                bit_bytes.append((at, byte))
+            self._numbers[0].pack_into(buf, 0, *[cast(values[name]) for name, cast in casts])
             for at, byte in bit_bytes:
                 buf[at] = byte
             return buf
