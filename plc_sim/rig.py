@@ -115,6 +115,7 @@ class SimulatedRig:
         self.camera_noise_c = s["camera_noise_c"]
         self.loadcell_noise_n = s["loadcell_noise_n"]
         self.channels = dict(config.can_thermocouples.channels)
+        self._wired_thermocouples = tuple((n, c) for n, c in self.channels.items() if n in THERMOCOUPLES)
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, dt_s: float) -> None:
@@ -159,17 +160,14 @@ class SimulatedRig:
                     self._next_camera_s += self.camera_interval_s
 
     def _send_thermocouples(self) -> None:
-        readings = self.thermocouples.read_c(self.plant)
-        frozen = self.faults.thermocouple_frozen or {}
-        offset = self.faults.thermocouple_offset_c or {}
-        frames = {}
-        for name, channel in self.channels.items():
-            if name not in THERMOCOUPLES:
-                continue
-            if name in self.faults.thermocouple_open:
-                frames[channel] = (0.0, "open_circuit")
-            else:
-                frames[channel] = (frozen.get(name, readings[name]) + offset.get(name, 0.0), "ok")
+        readings, faults = self.thermocouples.read_c(self.plant), self.faults
+        if faults.thermocouple_open or faults.thermocouple_frozen or faults.thermocouple_offset_c:
+            frozen, offset = faults.thermocouple_frozen or {}, faults.thermocouple_offset_c or {}
+            frames = {channel: (0.0, "open_circuit") if name in faults.thermocouple_open else
+                      (frozen.get(name, readings[name]) + offset.get(name, 0.0), "ok")
+                      for name, channel in self._wired_thermocouples}
+        else:   # the 10 Hz path of a test without a thermocouple drill
+            frames = {channel: (readings[name], "ok") for name, channel in self._wired_thermocouples}
         sent = self.can_sender.send(frames, cold_junction_c=self.plant.ambient_c,
                                     timestamp=self.t_s if self.options.can_sim_timestamps else 0.0)
         if self.wire is not None:
