@@ -72,7 +72,7 @@ class DataBlock:
     writer: Literal["service", "plc"]
     fields: tuple[Field, ...]
 
-    @property
+    @cached_property
     def size(self) -> int:
         return max(f.offset + f.size for f in self.fields)
 
