@@ -4,7 +4,8 @@ their ratio, so a change is judged against its baseline on the same machine at t
     python bench/against.py REF [--rounds 2] [--pattern REGEX] -- BENCH.py [ARGS…]
 
 REF is checked out into a temporary git worktree and the bench run there with that tree first on
-PYTHONPATH (this tree's installed dependencies serve both). ``--pattern`` picks the figure from
+PYTHONPATH (this tree's installed dependencies serve both); a bench REF does not have is this tree's,
+run on REF's code. ``--pattern`` picks the figure from
 each run's output (default: bench/protocol.py's "wall 27.3 s").
 """
 
@@ -26,7 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(tree: Path, bench: list[str], pattern: re.Pattern[str]) -> float:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, str(tree / "bench" / bench[0]), *bench[1:]], cwd=tree, env=env,
+    script = tree / "bench" / bench[0]
+    if not script.exists():   # a bench newer than REF: this tree's, on REF's code
+        script = ROOT / "bench" / bench[0]
+    out = subprocess.run([sys.executable, str(script), *bench[1:]], cwd=tree, env=env,
                          capture_output=True, text=True, check=False)
     found = pattern.search(out.stdout)
     if out.returncode != 0 or found is None:
