@@ -3,7 +3,7 @@ import { $, apiJson, AuthError, session, TOKEN_KEY } from "./core.js";
 import { abortRun, askExpected, fillForm, live, pollRig, start } from "./live.js";
 import { exportRun, filtersFromAddress, filtersToAddress, RUNS_PAGE, runsState, showRun, showRuns } from "./runs.js";
 import { showCompare } from "./compare.js";
-import { planState, showPlan, showPlans, startNext } from "./plans.js";
+import { planState, showPlan, showPlans, startNext, typingInMatrix } from "./plans.js";
 
 // -- log in and routes --------------------------------------------------------------------------
 export function showLogin(message) {
@@ -99,10 +99,8 @@ export async function main() {
   });
   window.addEventListener("hashchange", route);
   // a plan's cells change as its tests run and end: the page follows them
-  setInterval(() => {   // not while an operator types a reason into the matrix: drawn anew, it would be lost
-    const typing = document.activeElement?.closest("#plan-matrix")
-      || [...document.querySelectorAll("#plan-matrix form.accept input")].some((i) => i.value);
-    if (session.token && !$("#plan-view").hidden && !typing) showPlan(planState.name).catch(() => {});
+  setInterval(() => {   // not while an operator types a reason into the matrix (plans.js)
+    if (session.token && !$("#plan-view").hidden && !typingInMatrix()) showPlan(planState.name, { poll: true }).catch(() => {});
   }, 3000);
   setInterval(() => { if (session.token && !$("#live-view").hidden) pollRig(); }, 1000);
   if (!session.token) { showLogin(); return; }

@@ -77,7 +77,15 @@ function acceptForm(c) {
   return form;
 }
 
-export async function showPlan(name) {
+// an operator typing a reason into the matrix: drawn anew, the words would be lost
+export function typingInMatrix() {
+  return Boolean(document.activeElement?.closest("#plan-matrix")
+    || [...document.querySelectorAll("#plan-matrix form.accept input")].some((i) => i.value));
+}
+
+// ``poll``: the page's own refresh, which leaves the matrix alone while an operator types into it, also
+// when the typing began while the plan was being fetched
+export async function showPlan(name, { poll = false } = {}) {
   planState.name = name;
   let plan;
   try {
@@ -86,6 +94,7 @@ export async function showPlan(name) {
     if (!(err instanceof AuthError)) $("#plan-title").textContent = `Plan ${name}: ${err.message}`;
     return;
   }
+  if (poll && typingInMatrix()) return;
   $("#plan-title").textContent = `Plan ${plan.name}`;
   const total = plan.cells.length;
   $("#plan-summary").textContent = `rig ${plan.rig} · ${plan.counts.done} of ${total} cells done · ${plan.counts.aborted} aborted · `
