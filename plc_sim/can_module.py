@@ -32,11 +32,6 @@ class CanModuleSender:
         coded = {c: (temp if status == "ok" else 0.0, STATUS_CODE[status]) for c, (temp, status) in readings.items()}
         return [(f.frame_id, f.encode(coded, cold_junction_c)) for f in self._frames]
 
-    def frames(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float,
-               timestamp: float = 0.0) -> list[can.Message]:
-        return [can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
-                for frame_id, data in self.payloads(readings, cold_junction_c)]
-
     def send(self, readings: Mapping[str, tuple[float, str]], cold_junction_c: float,
              timestamp: float = 0.0) -> list[Payload]:
         """Sends the frames; returns them as (CAN id, data)."""
