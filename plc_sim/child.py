@@ -1,11 +1,15 @@
 """A helper process of the simulator: `python -m MODULE FD PATH`, requests over a socket pair.
 
 A fresh interpreter rather than multiprocessing's spawn, which would re-run the caller's
-``__main__`` (a script without a main guard could not use the simulator).
+``__main__`` (a script without a main guard could not use the simulator); or, where
+``PLC_SIM_ZYGOTE`` names one, forked from a process that has its imports done (plc_sim.zygote).
 """
 
 from __future__ import annotations
 
+import os
+import select
+import signal
 import socket
 import subprocess
 import sys
@@ -14,9 +18,63 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from . import zygote
+
 
 class SimulatorGone(RuntimeError):
     """A simulator process ended, or stopped answering, while the service still used it."""
+
+
+class Forked:
+    """A process the zygote forked, through its pidfd: the zygote reaps it, so no exit status here."""
+
+    def __init__(self, pid: int, pidfd: int) -> None:
+        self.pid, self._pidfd = pid, pidfd
+        self._ended = False
+
+    def running(self) -> bool:
+        if not self._ended and select.select([self._pidfd], [], [], 0)[0]:
+            self._ended = True
+            os.close(self._pidfd)
+        return not self._ended
+
+    def wait(self, timeout: float) -> None:
+        if self.running() and not select.select([self._pidfd], [], [], timeout)[0]:
+            raise subprocess.TimeoutExpired(f"simulator process {self.pid}", timeout)
+        self.running()
+
+    def kill(self) -> None:
+        if self.running():
+            signal.pidfd_send_signal(self._pidfd, signal.SIGKILL)
+
+
+class Started:
+    """A process started as a fresh interpreter (subprocess.Popen), seen as a Forked one is."""
+
+    def __init__(self, process: subprocess.Popen) -> None:
+        self.pid, self._process = process.pid, process
+
+    def running(self) -> bool:
+        return self._process.poll() is None
+
+    def wait(self, timeout: float) -> None:
+        self._process.wait(timeout=timeout)
+
+    def kill(self) -> None:
+        self._process.kill()
+
+
+def _start(module: str, fd: int, path: str | Path) -> Forked | Started:
+    """``module``'s process on ``fd``: from the zygote that ``PLC_SIM_ZYGOTE`` names, else a fresh interpreter."""
+    socket_path = os.environ.get(zygote.VARIABLE)
+    if socket_path:
+        try:
+            return Forked(*zygote.fork(socket_path, module, fd, Path(path)))
+        except OSError:   # gone or not there (a stale variable): the process starts as it would without
+            pass
+    # a session of its own: Ctrl-C stops the test, and the test then stops the simulated rig
+    return Started(subprocess.Popen([sys.executable, "-m", module, str(fd), str(path)], pass_fds=[fd],
+                                    start_new_session=True))
 
 
 class Child:
@@ -25,10 +83,10 @@ class Child:
     def __init__(self, module: str, path: str | Path, greeting: Any, what: str, timeout_s: float = 60.0) -> None:
         self.what = what
         parent, child = socket.socketpair()
-        # a session of its own: Ctrl-C stops the test, and the test then stops the simulated rig
-        self.process = subprocess.Popen([sys.executable, "-m", module, str(child.fileno()), str(path)],
-                                        pass_fds=[child.fileno()], start_new_session=True)
-        child.close()
+        try:
+            self.process = _start(module, child.fileno(), path)
+        finally:
+            child.close()
         self.conn = Connection(parent.detach())
         self.conn.send(greeting)
         self.started = self.reply("starting", timeout_s)
@@ -52,7 +110,7 @@ class Child:
         return self.reply(name, timeout_s)
 
     def alive(self) -> bool:
-        return self.process.poll() is None
+        return self.process.running()
 
     def close(self) -> None:
         if self.alive():
@@ -61,7 +119,7 @@ class Child:
                 self.process.wait(timeout=10)
             except (OSError, subprocess.TimeoutExpired):
                 self.process.kill()
-                self.process.wait(timeout=5)
+                self.process.wait(5)
         if not self.conn.closed:
             self.conn.close()
 

@@ -36,7 +36,8 @@ def pin(cpu: int | None) -> None:
         os.sched_setaffinity(0, {cpu})   # before any thread starts: they inherit it
 
 
-def _scan_loop(conn: Connection, memory_path: Path) -> None:
+def main(conn: Connection, memory_path: Path) -> None:
+    """The scan loop on the parent's connection, over the PLC memory at ``memory_path``."""
     config, options, lead_s, sync_s, cpu, realtime = conn.recv()
     pin(cpu)
     _precise_waits()
@@ -91,4 +92,4 @@ def _scan_loop(conn: Connection, memory_path: Path) -> None:
 
 
 if __name__ == "__main__":
-    _scan_loop(*connection_from_argv())
+    main(*connection_from_argv())

@@ -80,7 +80,8 @@ class Servers:
 
 CALLS = remote_calls(Servers)   # what the servers' process answers
 
-def serve(conn: Connection, memory_path: Path) -> None:
+def main(conn: Connection, memory_path: Path) -> None:
+    """The servers on the parent's connection, over the PLC memory at ``memory_path``."""
     config, cpu = conn.recv()
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})   # the service's CPU: these run while it waits for them
@@ -108,4 +109,4 @@ def serve(conn: Connection, memory_path: Path) -> None:
 
 
 if __name__ == "__main__":
-    serve(*connection_from_argv())
+    main(*connection_from_argv())

@@ -70,6 +70,20 @@ def compiled_fit() -> str:
     return done["stderr"]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def simulator_zygote(tmp_path_factory: pytest.TempPathFactory):
+    """One zygote per pytest worker (plc_sim.zygote): every simulated test this worker runs, in its
+    process or in a `rig-daq` it starts, forks its simulator's two processes from it rather than
+    importing them anew (~2 s of CPU a test). README's examples run without it, as a user's shell does."""
+    from plc_sim.zygote import VARIABLE, Zygote
+
+    zygote = Zygote(tmp_path_factory.mktemp("zygote"))
+    os.environ[VARIABLE] = zygote.socket_path
+    yield zygote
+    del os.environ[VARIABLE]
+    zygote.close()
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The tests marked ``long`` first, the rest in their order: each starts while the other worker has
     short tests left to share, so the run does not end with one worker waiting on a long test."""

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from plc_sim.zygote import VARIABLE as ZYGOTE
 from tests.conftest import ROOT, wait_for_health
 
 pytestmark = pytest.mark.usefixtures("compiled_fit")   # README's analyze anneals: on the session's one compile
@@ -87,6 +88,7 @@ def test_every_readme_example_runs_as_written(tmp_path):
     (tmp_path / "var").mkdir()
     env = {**os.environ, "PATH": f"{Path(sys.prefix) / 'bin'}{os.pathsep}{os.environ['PATH']}"}
     env.pop("RIG_DAQ_TOKEN", None)
+    env.pop(ZYGOTE, None)   # the simulator's processes start as fresh interpreters, as from a user's shell
     background: list[subprocess.Popen] = []
     scheduler, ran = "tcp://127.0.0.1:8786", []
     try:

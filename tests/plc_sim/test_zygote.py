@@ -1,0 +1,75 @@
+"""The simulator's processes forked from a zygote (plc_sim.zygote), and started as fresh interpreters
+where no zygote answers: the same rig either way; a zygote forks nothing else and ends with its owner."""
+
+import os
+import select
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from plc_sim import zygote
+from plc_sim.zygote import VARIABLE, ZygoteRefused
+from rig_daq.rig.simulated import simulated_rig
+
+
+def _parent(pid: int) -> int:
+    return int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+
+
+def _lockstep_seconds(io, seconds: int) -> dict:
+    io.plc.write_setpoints(axle_force_n=20000.0)
+    io.plc.write_commands(load_on=True)
+    for _ in range(seconds):
+        for _ in range(10):
+            io.clock.sleep(0.1)
+        io.plc.beat()
+    return io.plc.read_measurements()
+
+
+def test_the_processes_are_the_zygotes_children_in_a_session_of_their_own_and_run_the_rig(simulator_zygote):
+    assert os.environ[VARIABLE] == simulator_zygote.socket_path
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        pids = io.simulator.pids()
+        for pid in pids.values():
+            assert _parent(pid) == simulator_zygote.process.pid
+            assert os.getsid(pid) == pid                        # Ctrl-C in the test's terminal misses them
+        assert _lockstep_seconds(io, 5)["scan_count"] == 50     # DB12 of exactly second 5, over snap7
+        assert io.simulator.snapshot()["axle_force_n"] > 1000   # the write went through the servers' process
+    assert not any(os.path.exists(f"/proc/{pid}") for pid in pids.values())   # ended and reaped: no zombies
+
+
+def test_without_a_zygote_answering_they_start_as_fresh_interpreters(monkeypatch, tmp_path):
+    monkeypatch.setenv(VARIABLE, str(tmp_path / "no-such.sock"))   # a stale variable: nothing listens there
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        assert {_parent(pid) for pid in io.simulator.pids().values()} == {os.getpid()}
+        assert _lockstep_seconds(io, 2)["scan_count"] == 20
+
+
+def test_a_zygote_forks_only_the_simulators_processes(simulator_zygote, tmp_path):
+    ours, theirs = socket.socketpair()
+    try:
+        with pytest.raises(ZygoteRefused, match="forks only plc_sim.scan_loop, plc_sim.servers"):
+            zygote.fork(simulator_zygote.socket_path, "os", theirs.fileno(), tmp_path / "memory")
+        theirs.close()
+        assert ours.recv(1) == b""          # no process holds the connection given: none was forked
+    finally:
+        ours.close()
+    assert simulator_zygote.process.poll() is None                 # and the zygote serves on
+
+
+def test_a_zygote_ends_with_its_owner(tmp_path):
+    owner = subprocess.Popen([sys.executable, "-c", (
+        "import pathlib, sys; from plc_sim.zygote import Zygote; "
+        f"z = Zygote(pathlib.Path({str(tmp_path)!r})); print(z.process.pid, flush=True); sys.stdin.read()")],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    zygote_pid = int(owner.stdout.readline())
+    pidfd = os.pidfd_open(zygote_pid)
+    try:
+        owner.kill()                                    # no close(): only its end of the pipe goes
+        owner.wait(timeout=10)
+        assert select.select([pidfd], [], [], 30)[0], "the zygote outlived its owner by 30 s"
+    finally:
+        os.close(pidfd)
+    assert not (tmp_path / "zygote.sock").exists()
