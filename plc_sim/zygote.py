@@ -120,6 +120,9 @@ def _serve_one(asker: socket.socket, entries: dict, listener: socket.socket, own
 def serve(socket_path: str, owner_fd: int) -> None:
     """Fork the simulator's processes on request until the owner's end of ``owner_fd`` closes."""
     entries = {name: importlib.import_module(name).main for name in MODULES}
+    threads = len(os.listdir("/proc/self/task"))
+    if threads != 1:   # a fork copies only this thread: a lock another one held would stay held in the child
+        sys.exit(f"the simulator's zygote has {threads} threads after its imports; it forks only with one")
     signal.signal(signal.SIGCHLD, signal.SIG_IGN)   # the kernel reaps the children: no zombies
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the owner's Ctrl-C is the owner's to handle
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
@@ -146,8 +149,11 @@ class Zygote:
     def __init__(self, folder: Path, timeout_s: float = 60.0) -> None:
         self.socket_path = str(folder / "zygote.sock")
         self._owner_r, self._owner_w = os.pipe()
+        # numpy's OpenBLAS starts a thread per core at import unless told one: the zygote must have one
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
         self.process = subprocess.Popen([sys.executable, "-m", __name__, self.socket_path, str(self._owner_r)],
-                                        pass_fds=[self._owner_r], stdin=subprocess.DEVNULL, start_new_session=True)
+                                        pass_fds=[self._owner_r], stdin=subprocess.DEVNULL, start_new_session=True,
+                                        env=env)
         os.close(self._owner_r)
         deadline = time.monotonic() + timeout_s
         while not os.path.exists(self.socket_path):   # bound once its imports are done
