@@ -10,7 +10,7 @@ the variable is unset or the zygote does not answer.
 Not multiprocessing's forkserver: its children re-run the caller's ``__main__`` (plc_sim.child says why
 that is avoided), and it serves one process, not every process of a session. The zygote stays
 single-threaded (a fork copies only the forking thread), and a child gets the asker's standard streams,
-working folder and environment, its own session, and the zygote's imports.
+working folder, environment, priority and cores, its own session, and the zygote's imports.
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ def fork(socket_path: str, module: str, conn_fd: int, memory_path: Path) -> tupl
     The pidfd (os.pidfd_open's) becomes readable when the process has ended; the zygote reaps it.
     Raises OSError when the zygote cannot be reached, ZygoteRefused when it answers with an error."""
     request = json.dumps({"module": module, "memory_path": str(memory_path), "cwd": os.getcwd(),
-                          "env": dict(os.environ)}).encode()
+                          "env": dict(os.environ), "nice": os.getpriority(os.PRIO_PROCESS, 0),
+                          "cpus": sorted(os.sched_getaffinity(0))}).encode()
     with socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET) as asker:
         asker.settimeout(10.0)
         asker.connect(socket_path)
@@ -68,6 +69,11 @@ def _child(entry, conn_fd: int, streams: list[int], request: dict) -> None:
             os.dup2(fd, target)
             os.close(fd)
         os.chdir(request["cwd"])
+        try:   # the asker's priority and cores, as a Popen's child has them
+            os.setpriority(os.PRIO_PROCESS, 0, request["nice"])
+        except PermissionError:   # less nice than the zygote, and no right to be: the zygote's
+            pass
+        os.sched_setaffinity(0, request["cpus"])
         os.environ.clear()
         os.environ.update(request["env"])
         sys.argv = [request["module"], str(conn_fd), request["memory_path"]]

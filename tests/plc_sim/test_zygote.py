@@ -6,6 +6,7 @@ import select
 import socket
 import subprocess
 import sys
+import threading
 
 import pytest
 
@@ -38,6 +39,22 @@ def test_the_processes_are_the_zygotes_children_in_a_session_of_their_own_and_ru
         assert _lockstep_seconds(io, 5)["scan_count"] == 50     # DB12 of exactly second 5, over snap7
         assert io.simulator.snapshot()["axle_force_n"] > 1000   # the write went through the servers' process
     assert not any(os.path.exists(f"/proc/{pid}") for pid in pids.values())   # ended and reaped: no zombies
+
+
+def test_a_forked_process_has_the_askers_priority(simulator_zygote):
+    got = {}
+
+    def nicer_asker() -> None:   # a thread's own niceness (Linux): the rest of this worker keeps its own
+        os.setpriority(os.PRIO_PROCESS, 0, os.getpriority(os.PRIO_PROCESS, 0) + 3)
+        with simulated_rig(wheel="dual-steel", process=True) as io:
+            got.update({pid: os.getpriority(os.PRIO_PROCESS, pid) for pid in io.simulator.pids().values()})
+            got["asker"] = os.getpriority(os.PRIO_PROCESS, 0)
+
+    thread = threading.Thread(target=nicer_asker)
+    thread.start()
+    thread.join(timeout=60)
+    asker = got.pop("asker")
+    assert asker == os.getpriority(os.PRIO_PROCESS, 0) + 3 and set(got.values()) == {asker}, got
 
 
 def test_without_a_zygote_answering_they_start_as_fresh_interpreters(monkeypatch, tmp_path):
