@@ -10,7 +10,7 @@ the variable is unset or the zygote does not answer.
 Not multiprocessing's forkserver: its children re-run the caller's ``__main__`` (plc_sim.child says why
 that is avoided), and it serves one process, not every process of a session. The zygote stays
 single-threaded (a fork copies only the forking thread), and a child gets the asker's standard streams,
-working folder, environment, priority and cores, its own session, and the zygote's imports.
+working folder, environment, umask, priority and cores, its own session, and the zygote's imports.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def fork(socket_path: str, module: str, conn_fd: int, memory_path: Path) -> tupl
     Raises OSError when the zygote cannot be reached, ZygoteRefused when it answers with an error."""
     request = json.dumps({"module": module, "memory_path": str(memory_path), "cwd": os.getcwd(),
                           "env": dict(os.environ), "nice": os.getpriority(os.PRIO_PROCESS, 0),
-                          "cpus": sorted(os.sched_getaffinity(0))}).encode()
+                          "cpus": sorted(os.sched_getaffinity(0)), "umask": _umask()}).encode()
     with socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET) as asker:
         asker.settimeout(10.0)
         asker.connect(socket_path)
@@ -59,12 +59,22 @@ def fork(socket_path: str, module: str, conn_fd: int, memory_path: Path) -> tupl
     return reply["pid"], fds[0]
 
 
+def _umask() -> int:
+    """This process's umask, read without setting it (os.umask would change it for every thread meanwhile)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("Umask:"):
+            return int(line.split()[1], 8)
+    raise OSError("no Umask line in /proc/self/status")
+
+
 def _child(entry, conn_fd: int, streams: list[int], request: dict) -> None:
     """In the forked process: the asker's streams, folder and environment, then the entry point."""
     code = 0
     try:
         os.setsid()   # as subprocess's start_new_session: Ctrl-C stops the test, which stops the rig
         signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)   # a fresh interpreter's
+        os.umask(request["umask"])
         for target, fd in enumerate(streams):
             os.dup2(fd, target)
             os.close(fd)

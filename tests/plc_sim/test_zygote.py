@@ -1,8 +1,10 @@
 """The simulator's processes forked from a zygote (plc_sim.zygote), and started as fresh interpreters
 where no zygote answers: the same rig either way; a zygote forks nothing else and ends with its owner."""
 
+import json
 import os
 import select
+import signal
 import socket
 import subprocess
 import sys
@@ -55,6 +57,20 @@ def test_a_forked_process_has_the_askers_priority(simulator_zygote):
     thread.join(timeout=60)
     asker = got.pop("asker")
     assert asker == os.getpriority(os.PRIO_PROCESS, 0) + 3 and set(got.values()) == {asker}, got
+
+
+def test_a_forked_process_has_the_askers_umask_and_takes_ctrl_c_as_a_fresh_interpreter(simulator_zygote):
+    """An asker with umask 077 (a process of its own: a umask is the whole process's)."""
+    script = ("import os, json; os.umask(0o077); from rig_daq.rig.simulated import simulated_rig\n"
+              "with simulated_rig(wheel='dual-steel', process=True) as io:\n"
+              "    print(json.dumps([open(f'/proc/{p}/status').read() for p in io.simulator.pids().values()]))")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    for status in json.loads(done.stdout.splitlines()[-1]):
+        fields = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
+        assert int(fields["PPid"]) == simulator_zygote.process.pid
+        assert fields["Umask"].strip() == "0077"
+        assert not int(fields["SigIgn"], 16) & (1 << (signal.SIGINT - 1))   # SIGINT not ignored
 
 
 def test_without_a_zygote_answering_they_start_as_fresh_interpreters(monkeypatch, tmp_path):
