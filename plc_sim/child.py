@@ -31,17 +31,19 @@ class Forked:
     def __init__(self, pid: int, pidfd: int) -> None:
         self.pid, self._pidfd = pid, pidfd
         self._ended = False
+        self._exit = select.poll()   # not select(): a busy process's descriptors can pass 1024
+        self._exit.register(pidfd, select.POLLIN)
 
-    def running(self) -> bool:
-        if not self._ended and select.select([self._pidfd], [], [], 0)[0]:
+    def running(self, timeout_s: float = 0.0) -> bool:
+        if not self._ended and self._exit.poll(int(timeout_s * 1000)):
             self._ended = True
+            self._exit.unregister(self._pidfd)
             os.close(self._pidfd)
         return not self._ended
 
     def wait(self, timeout: float) -> None:
-        if self.running() and not select.select([self._pidfd], [], [], timeout)[0]:
+        if self.running(timeout):
             raise subprocess.TimeoutExpired(f"simulator process {self.pid}", timeout)
-        self.running()
 
     def kill(self) -> None:
         if self.running():

@@ -3,6 +3,7 @@ where no zygote answers: the same rig either way; a zygote forks nothing else an
 
 import json
 import os
+import resource
 import select
 import signal
 import socket
@@ -13,6 +14,7 @@ import threading
 import pytest
 
 from plc_sim import zygote
+from plc_sim.child import SimulatorGone
 from plc_sim.zygote import VARIABLE, ZygoteRefused
 from rig_daq.rig.simulated import simulated_rig
 
@@ -71,6 +73,28 @@ def test_a_forked_process_has_the_askers_umask_and_takes_ctrl_c_as_a_fresh_inter
         assert int(fields["PPid"]) == simulator_zygote.process.pid
         assert fields["Umask"].strip() == "0077"
         assert not int(fields["SigIgn"], 16) & (1 << (signal.SIGINT - 1))   # SIGINT not ignored
+
+
+def test_a_forked_process_is_watched_past_descriptor_1024(simulator_zygote):
+    """A pytest worker or a service holds many descriptors: a pidfd numbered past select()'s 1024."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard != resource.RLIM_INFINITY and hard < 1200:
+        pytest.skip(f"this machine allows {hard} descriptors a process")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, 1200), hard))
+    held = []
+    try:
+        while not held or held[-1] < 1100:
+            held.append(os.open(os.devnull, os.O_RDONLY))
+        with simulated_rig(wheel="dual-steel", process=True) as io:
+            assert io.simulator.alive() and _lockstep_seconds(io, 1)["scan_count"] == 10
+            os.kill(io.simulator.pids()["scan loop"], signal.SIGKILL)
+            with pytest.raises(SimulatorGone):
+                for _ in range(100):
+                    io.clock.sleep(1.0)
+    finally:
+        for fd in held:
+            os.close(fd)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
 
 
 def test_without_a_zygote_answering_they_start_as_fresh_interpreters(monkeypatch, tmp_path):
