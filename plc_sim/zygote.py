@@ -21,6 +21,7 @@ import os
 import select
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -153,6 +154,11 @@ def serve(socket_path: str, owner_fd: int) -> None:
                 break
             asker, _ = listener.accept()
             asker.settimeout(5.0)   # an asker that connects and says nothing holds up no other
+            _, uid, _ = struct.unpack("3i", asker.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, 12))
+            if uid != os.getuid():   # another login's config would be written with this one's rights
+                asker.send(json.dumps({"error": f"forks only for user {os.getuid()}, not {uid}"}).encode())
+                asker.close()
+                continue
             _serve_one(asker, entries, listener, owner_fd)
     finally:
         listener.close()
@@ -163,6 +169,7 @@ class Zygote:
     """A zygote of this process's: started here, ended when this process ends or closes it."""
 
     def __init__(self, folder: Path, timeout_s: float = 60.0) -> None:
+        folder.chmod(0o700)   # the socket's folder: this login's only
         self.socket_path = str(folder / "zygote.sock")
         self._owner_r, self._owner_w = os.pipe()
         # numpy's OpenBLAS starts a thread per core at import unless told one: the zygote must have one

@@ -130,3 +130,22 @@ def test_a_zygote_ends_with_its_owner(tmp_path):
     finally:
         os.close(pidfd)
     assert not (tmp_path / "zygote.sock").exists()
+
+
+def test_a_zygote_forks_for_no_other_login(simulator_zygote, tmp_path):
+    """Its folder is this login's only, and an asker of another user id gets no fork."""
+    assert oct(os.stat(os.path.dirname(simulator_zygote.socket_path)).st_mode & 0o777) == "0o700"
+    if os.geteuid() != 0:
+        pytest.skip("asking as another user needs root (CI runs as root)")
+    os.chmod(os.path.dirname(simulator_zygote.socket_path), 0o711)   # let "nobody" reach the socket
+    try:
+        code = ("import os, socket; from plc_sim import zygote; os.setuid(65534); a, b = socket.socketpair()\n"
+                "try:\n    zygote.fork(os.environ['PLC_SIM_ZYGOTE'], 'plc_sim.servers', b.fileno(), '/tmp/m')\n"
+                "except (zygote.ZygoteRefused, PermissionError) as e:\n    print('refused:', e)")
+        os.chmod(simulator_zygote.socket_path, 0o777)
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd="/")
+    finally:
+        os.chmod(os.path.dirname(simulator_zygote.socket_path), 0o700)
+    # refused at the folders above the socket (pytest's are root's only), or past them by the zygote, by name
+    assert done.stdout.startswith("refused:") and ("Permission denied" in done.stdout
+                                                   or "forks only for user 0, not 65534" in done.stdout), done
