@@ -341,15 +341,38 @@ def wait_for_health(base: str, server: subprocess.Popen, timeout_s: float = 60.0
 
 
 @pytest.fixture(scope="session")
-def browser():
-    """One headless Chromium for the pytest run (each test opens contexts of its own in it)."""
+def chromium():
+    """One headless Chromium for the pytest run; a test takes `browser`."""
     _need_browser()
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        yield chromium
-        chromium.close()
+        launched = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield launched
+        launched.close()
+
+
+class _Contexts:
+    """The session's Chromium as a test sees it: ``new_context`` only, each context kept to be closed."""
+
+    def __init__(self, chromium) -> None:
+        self._chromium, self.opened = chromium, []
+
+    def new_context(self, **options):
+        context = self._chromium.new_context(**options)
+        self.opened.append(context)
+        return context
+
+
+@pytest.fixture
+def browser(chromium):
+    """The session's Chromium for one test: the contexts it opens are closed at its end. Left open, a
+    test's pages went on for the rest of the run, following streams and retrying a stopped service: the
+    7 pages test_dashboard.py leaves kept Chromium at 9 % of a core while later tests ran."""
+    contexts = _Contexts(chromium)
+    yield contexts
+    for context in contexts.opened:
+        context.close()
 
 
 def watched(context):
