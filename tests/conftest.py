@@ -86,15 +86,8 @@ def simulator_zygote(tmp_path_factory: pytest.TempPathFactory):
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The tests marked ``long`` first, the rest in their order: each starts while the other worker has
-    short tests left to share, so the run does not end with one worker waiting on a long test. Of the
-    long ones, those that mostly wait on real time (``long(waits=True)``) come last: worksteal gives
-    this list's first half to one worker, so the long tests run there one after the other, and the other
-    worker starts on page and service tests that also wait (the cores idled a third of the time then)."""
-    def order(item: pytest.Item) -> int:
-        long = item.get_closest_marker("long")
-        return 2 if long is None else int(bool(long.kwargs.get("waits")))
-
-    items.sort(key=order)
+    short tests left to share, so the run does not end with one worker waiting on a long test."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
 
 
 def rig_daq(*args: object, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:

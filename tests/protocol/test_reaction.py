@@ -23,7 +23,7 @@ PACE = 4.0       # up to braking. A thermocouple trips after 3 simulated s witho
 #                  (at ×8, 1 run in 30 next to a CPU burner tripped on a stale beam before braking)
 
 
-@pytest.mark.long(waits=True)
+@pytest.mark.long
 def test_brake_limit_at_real_time_reaches_the_plc_within_budget(tmp_path):
     (trip,) = reaction.trips("brake", 1, pace=PACE, data_dir=tmp_path)
     (run,) = [p for p in tmp_path.iterdir() if (p / "run.json").exists()]
