@@ -106,7 +106,10 @@ def _child(entry, conn_fd: int, streams: list[int], request: dict) -> None:
 def _serve_one(asker: socket.socket, entries: dict, listener: socket.socket, owner_fd: int) -> None:
     fds: list[int] = []
     try:
-        data, fds, _, _ = socket.recv_fds(asker, _MAX_REQUEST, 4)
+        data, fds, _, _ = socket.recv_fds(asker, _MAX_REQUEST, 4)   # read first: the answer is then heard
+        _, uid, _ = struct.unpack("3i", asker.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, 12))
+        if uid != os.getuid():   # another login's config would be written with this one's rights
+            raise PermissionError(f"forks only for user {os.getuid()}, not {uid}")
         request = json.loads(data)
         entry = entries.get(request.get("module"))
         if entry is None or len(fds) != 4:
@@ -154,11 +157,6 @@ def serve(socket_path: str, owner_fd: int) -> None:
                 break
             asker, _ = listener.accept()
             asker.settimeout(5.0)   # an asker that connects and says nothing holds up no other
-            _, uid, _ = struct.unpack("3i", asker.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, 12))
-            if uid != os.getuid():   # another login's config would be written with this one's rights
-                asker.send(json.dumps({"error": f"forks only for user {os.getuid()}, not {uid}"}).encode())
-                asker.close()
-                continue
             _serve_one(asker, entries, listener, owner_fd)
     finally:
         listener.close()

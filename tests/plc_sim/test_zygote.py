@@ -5,11 +5,14 @@ import json
 import os
 import resource
 import select
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -132,20 +135,23 @@ def test_a_zygote_ends_with_its_owner(tmp_path):
     assert not (tmp_path / "zygote.sock").exists()
 
 
-def test_a_zygote_forks_for_no_other_login(simulator_zygote, tmp_path):
-    """Its folder is this login's only, and an asker of another user id gets no fork."""
+def test_a_zygote_forks_for_no_other_login(simulator_zygote):
+    """Its folder is this login's only, and an asker of another user id that reaches the socket all the
+    same (its folder opened on purpose, under /tmp) gets no fork, by the zygote's own check."""
     assert oct(os.stat(os.path.dirname(simulator_zygote.socket_path)).st_mode & 0o777) == "0o700"
     if os.geteuid() != 0:
         pytest.skip("asking as another user needs root (CI runs as root)")
-    os.chmod(os.path.dirname(simulator_zygote.socket_path), 0o711)   # let "nobody" reach the socket
+    folder = Path(tempfile.mkdtemp(prefix="rig-daq-zygote-test-"))   # under /tmp, which anyone may cross
+    own = zygote.Zygote(folder)
     try:
-        code = ("import os, socket; from plc_sim import zygote; os.setuid(65534); a, b = socket.socketpair()\n"
-                "try:\n    zygote.fork(os.environ['PLC_SIM_ZYGOTE'], 'plc_sim.servers', b.fileno(), '/tmp/m')\n"
-                "except (zygote.ZygoteRefused, PermissionError) as e:\n    print('refused:', e)")
-        os.chmod(simulator_zygote.socket_path, 0o777)
-        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd="/")
+        folder.chmod(0o711)
+        os.chmod(own.socket_path, 0o777)   # so "nobody" reaches the zygote itself
+        code = ("import os, sys, socket; from plc_sim import zygote; os.setuid(65534); a, b = socket.socketpair()\n"
+                "try:\n    zygote.fork(sys.argv[1], 'plc_sim.servers', b.fileno(), '/tmp/m')\n"
+                "except zygote.ZygoteRefused as e:\n    print('refused:', e)")
+        done = subprocess.run([sys.executable, "-c", code, own.socket_path], capture_output=True, text=True,
+                              timeout=60, cwd="/")
     finally:
-        os.chmod(os.path.dirname(simulator_zygote.socket_path), 0o700)
-    # refused at the folders above the socket (pytest's are root's only), or past them by the zygote, by name
-    assert done.stdout.startswith("refused:") and ("Permission denied" in done.stdout
-                                                   or "forks only for user 0, not 65534" in done.stdout), done
+        own.close()
+        shutil.rmtree(folder, ignore_errors=True)
+    assert done.stdout.strip() == "refused: PermissionError: forks only for user 0, not 65534", done
