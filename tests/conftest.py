@@ -352,26 +352,13 @@ def chromium():
         launched.close()
 
 
-class _Contexts:
-    """The session's Chromium as a test sees it: ``new_context`` only, each context kept to be closed."""
-
-    def __init__(self, chromium) -> None:
-        self._chromium, self.opened = chromium, []
-
-    def new_context(self, **options):
-        context = self._chromium.new_context(**options)
-        self.opened.append(context)
-        return context
-
-
 @pytest.fixture
 def browser(chromium):
     """The session's Chromium for one test: the contexts it opens are closed at its end. Left open, a
     test's pages went on for the rest of the run, following streams and retrying a stopped service: the
     7 pages test_dashboard.py leaves kept Chromium at 9 % of a core while later tests ran."""
-    contexts = _Contexts(chromium)
-    yield contexts
-    for context in contexts.opened:
+    yield chromium
+    for context in chromium.contexts:   # this test's: the tests before it closed theirs
         context.close()
 
 
