@@ -46,7 +46,8 @@ def fork(socket_path: str, module: str, conn_fd: int, memory_path: Path) -> tupl
     Raises OSError when the zygote cannot be reached, ZygoteRefused when it answers with an error."""
     request = json.dumps({"module": module, "memory_path": str(memory_path), "cwd": os.getcwd(),
                           "env": dict(os.environ), "nice": os.getpriority(os.PRIO_PROCESS, 0),
-                          "cpus": sorted(os.sched_getaffinity(0)), "umask": _umask()}).encode()
+                          "cpus": sorted(os.sched_getaffinity(0)), "umask": _umask(),
+                          "policy": os.sched_getscheduler(0)}).encode()
     with socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET) as asker:
         asker.settimeout(10.0)
         asker.connect(socket_path)
@@ -85,6 +86,8 @@ def _child(entry, conn_fd: int, streams: list[int], request: dict) -> None:
         except PermissionError:   # less nice than the zygote, and no right to be: the zygote's
             pass
         os.sched_setaffinity(0, request["cpus"])
+        if request["policy"] in (os.SCHED_OTHER, os.SCHED_BATCH, os.SCHED_IDLE):   # a batch job's children are ones
+            os.sched_setscheduler(0, request["policy"], os.sched_param(0))
         os.environ.clear()
         os.environ.update(request["env"])
         sys.argv = [request["module"], str(conn_fd), request["memory_path"]]

@@ -64,14 +64,18 @@ def test_a_forked_process_has_the_askers_priority(simulator_zygote):
     assert asker == os.getpriority(os.PRIO_PROCESS, 0) + 3 and set(got.values()) == {asker}, got
 
 
-def test_a_forked_process_has_the_askers_umask_and_takes_ctrl_c_as_a_fresh_interpreter(simulator_zygote):
-    """An asker with umask 077 (a process of its own: a umask is the whole process's)."""
-    script = ("import os, json; os.umask(0o077); from rig_daq.rig.simulated import simulated_rig\n"
+def test_a_forked_process_has_the_askers_umask_and_policy_and_takes_ctrl_c_as_a_fresh_interpreter(simulator_zygote):
+    """An asker with umask 077 that runs as a batch job, as the service's worker does (a process of its
+    own: a umask is the whole process's)."""
+    script = ("import os, json; os.umask(0o077); os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))\n"
+              "from rig_daq.rig.simulated import simulated_rig\n"
               "with simulated_rig(wheel='dual-steel', process=True) as io:\n"
-              "    print(json.dumps([open(f'/proc/{p}/status').read() for p in io.simulator.pids().values()]))")
+              "    print(json.dumps([(open(f'/proc/{p}/status').read(), os.sched_getscheduler(p))\n"
+              "                      for p in io.simulator.pids().values()]))")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
-    for status in json.loads(done.stdout.splitlines()[-1]):
+    for status, policy in json.loads(done.stdout.splitlines()[-1]):
+        assert policy == os.SCHED_BATCH
         fields = dict(line.split(":\t", 1) for line in status.splitlines() if ":\t" in line)
         assert int(fields["PPid"]) == simulator_zygote.process.pid
         assert fields["Umask"].strip() == "0077"

@@ -93,13 +93,24 @@ def _policies(pid):
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux's scheduling policies")
-def test_a_simulated_test_faster_than_real_time_runs_as_a_batch_job_and_so_does_its_simulator(api, live):
+def test_a_simulated_test_faster_than_real_time_runs_as_a_batch_job_and_so_does_its_simulator(api, live,
+                                                                                               simulator_zygote):
+    """The simulator's two processes are the worker's children from a user's shell, the zygote's in the
+    suite: those it forked since this test's start (a service of another test keeps its own)."""
+    zygote = Path(f"/proc/{simulator_zygote.process.pid}/task")
+
+    def forked() -> set[int]:
+        return {int(c) for task in zygote.iterdir() for c in (task / "children").read_text().split()}
+
+    before = forked()
     run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
     wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
     policies = _policies(live.manager._worker.process.pid)
+    for child in forked() - before:
+        policies.update(_policies(child))
     api.post(f"/runs/{run_id}/abort")
     live.manager.wait(60)
-    assert len(policies) >= 5, policies   # the worker's threads, the scan loop and the servers
+    assert len({entry.split("/")[0] for entry in policies}) == 3, policies   # the worker, the scan loop, the servers
     assert set(policies.values()) == {os.SCHED_BATCH}, policies
     assert os.sched_getscheduler(0) == os.SCHED_OTHER   # the service itself is not one
     assert api.get(f"/runs/{run_id}").json()["outcome"] == "aborted"
