@@ -4,7 +4,9 @@ know, fails here. The rules, each said once below: a synopsis's optional `[…]`
 `run --sim` of the protocol's 8 h runs on short phases (the suite's one 8 h test is
 tests/test_protocol.py), the client's `start` on 0.5 + 0.5 h, which the example's `abort` ends; a
 placeholder (RUN_ID, FILE, SCHEDULER, /var/lib/rig-daq) is filled in; what needs the lab (the rig,
-a machine of the cluster, the old rig's files) is named with the test that covers it instead."""
+a machine of the cluster, the old rig's files) is named with the test that covers it instead. The
+first example starts its simulator's processes as fresh interpreters, as from a user's shell; the
+others fork theirs from the suite's zygote (plc_sim.zygote: the same processes, ~3 CPU-s a run less)."""
 
 import os
 import re
@@ -84,11 +86,13 @@ def test_every_readme_example_runs_as_written(tmp_path):
     commands = [c for _, c in listed]
     assert len(commands) >= 40, commands
     assert not set(ELSEWHERE) - set(commands), set(ELSEWHERE) - set(commands)   # no stale reason
+    first = next(c for c in commands if c not in ELSEWHERE)
+    assert first.startswith("rig-daq run --sim "), first   # the one whose simulator starts as from a user's shell
     (tmp_path / ".venv").symlink_to(sys.prefix)                       # the set-up command's venv
     (tmp_path / "var").mkdir()
     env = {**os.environ, "PATH": f"{Path(sys.prefix) / 'bin'}{os.pathsep}{os.environ['PATH']}"}
     env.pop("RIG_DAQ_TOKEN", None)
-    env.pop(ZYGOTE, None)   # the simulator's processes start as fresh interpreters, as from a user's shell
+    shell = {k: v for k, v in env.items() if k != ZYGOTE}   # a user's shell: no zygote
     background: list[subprocess.Popen] = []
     scheduler, ran = "tcp://127.0.0.1:8786", []
     try:
@@ -121,8 +125,8 @@ def test_every_readme_example_runs_as_written(tmp_path):
                 assert watched.read_text() and watch.poll() is None, watched.read_text()
                 ran.append(line)
                 continue
-            done = subprocess.run(line, shell=True, executable="/bin/bash", cwd=tmp_path, env=env,
-                                  capture_output=True, text=True, timeout=600)
+            done = subprocess.run(line, shell=True, executable="/bin/bash", cwd=tmp_path,
+                                  env=env if ran else shell, capture_output=True, text=True, timeout=600)
             assert done.returncode == EXIT.get(command, 0), \
                 f"{section}: {line}\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
             ran.append(line)

@@ -110,6 +110,8 @@ def test_the_standalone_simulator_keeps_its_heat_and_the_next_test_is_refused(tm
             assert time.monotonic() < deadline, "the simulator wrote no rig.toml"
         else:
             pytest.fail("the simulator ended before it wrote its rig.toml")
+        with (tmp_path / "rig.toml").open("a") as toml:   # targets held 1 s, not 5: 8 s less of real time
+            toml.write("\n[protocol]\nsettle_s = 1.0\n")
         args = ["run", "--config", tmp_path / "rig.toml", "--wheel", "dual-steel", "--power", "4000",
                 "--free-roll-h", "0.003", "--braking-h", "0.003", "--json", "--quiet"]
         first = rig_daq(*args, "--out", tmp_path / "first")
