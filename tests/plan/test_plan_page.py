@@ -63,8 +63,9 @@ def test_a_plan_is_run_from_its_page_to_its_fit(served, browser, tmp_path):
             time.sleep(0.2)
     page.goto(f"{base}/#plan=trial")
     page.wait_for_selector("#plan-matrix .cell[data-status=aborted] form.accept")
+    held = page.evaluate("window.rigStats.planPollsHeld")
     page.fill("#plan-matrix form.accept input[name=reason]", "the brake limit, lowered to 30 °C, is the result")
-    page.wait_for_timeout(3500)                                      # a poll of the page meanwhile keeps the words
+    until(page, f"window.rigStats.planPollsHeld > {held}")            # a poll of the page meanwhile keeps the words
     assert page.input_value("#plan-matrix form.accept input[name=reason]").startswith("the brake limit")
     page.click("#plan-matrix form.accept button")
     page.wait_for_selector("#plan-matrix .cell[data-status=done]")

@@ -15,7 +15,8 @@ export const MARKED = new Set(["fault", "limit", "operator", "gap", "drill"]);
 export const $ = (selector) => document.querySelector(selector);
 export const stats = window.rigStats = { firstDraw: null, frames: 0, frameMs: [], rows: 0, maxRows: MAX_ROWS,   // bench/dashboard.py
   resizeListeners: 0,   // window listeners the plots hold (one per plot on the page, tests)
-  runsShown: 0 };       // Runs lists drawn: a test waits for the next, not for a row of the last one
+  runsShown: 0,         // Runs lists drawn: a test waits for the next, not for a row of the last one
+  planPollsHeld: 0 };   // a plan's refreshes left undrawn while an operator typed into its matrix (tests)
 export const resizers = new Map();   // plot container → its window resize listener: a new plot there replaces the old one's
 export const session = { token: sessionStorage.getItem(TOKEN_KEY), protocol: null };   // who, and GET /protocol
 window.rigSession = session;   // the tests change the token under the page, as a new service token would

@@ -1,5 +1,5 @@
 // rig-daq dashboard: signing in, and the routes between the views.
-import { $, apiJson, AuthError, session, TOKEN_KEY } from "./core.js";
+import { $, apiJson, AuthError, session, stats, TOKEN_KEY } from "./core.js";
 import { abortRun, askExpected, fillForm, live, pollRig, start } from "./live.js";
 import { exportRun, filtersFromAddress, filtersToAddress, RUNS_PAGE, runsState, showRun, showRuns } from "./runs.js";
 import { showCompare } from "./compare.js";
@@ -100,7 +100,9 @@ export async function main() {
   window.addEventListener("hashchange", route);
   // a plan's cells change as its tests run and end: the page follows them
   setInterval(() => {   // not while an operator types a reason into the matrix (plans.js)
-    if (session.token && !$("#plan-view").hidden && !typingInMatrix()) showPlan(planState.name, { poll: true }).catch(() => {});
+    if (!session.token || $("#plan-view").hidden) return;
+    if (typingInMatrix()) stats.planPollsHeld += 1;
+    else showPlan(planState.name, { poll: true }).catch(() => {});
   }, 3000);
   setInterval(() => { if (session.token && !$("#live-view").hidden) pollRig(); }, 1000);
   if (!session.token) { showLogin(); return; }

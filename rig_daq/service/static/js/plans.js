@@ -1,6 +1,6 @@
 // rig-daq dashboard: the test plans (GET /plans) and one plan's matrix of cells (GET /plans/NAME): each cell's
 // state and key figures linking to its run, "start next" for an operator (POST /runs {plan}), the fit once done.
-import { $, api, apiJson, AuthError, element, fmt, session, unit } from "./core.js";
+import { $, api, apiJson, AuthError, element, fmt, session, stats, unit } from "./core.js";
 
 export const planState = { name: null };
 
@@ -94,7 +94,7 @@ export async function showPlan(name, { poll = false } = {}) {
     if (!(err instanceof AuthError)) $("#plan-title").textContent = `Plan ${name}: ${err.message}`;
     return;
   }
-  if (poll && typingInMatrix()) return;
+  if (poll && typingInMatrix()) { stats.planPollsHeld += 1; return; }
   $("#plan-title").textContent = `Plan ${plan.name}`;
   const total = plan.cells.length;
   $("#plan-summary").textContent = `rig ${plan.rig} · ${plan.counts.done} of ${total} cells done · ${plan.counts.aborted} aborted · `
