@@ -27,6 +27,17 @@ FIT_WAIT_S = 600.0
 SESSION_COMPILE = "RIG_DAQ_TESTS_SESSION_COMPILE"   # a file: what the session's start said compiling the fit's cost
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set (this machine and CI set it):
+    before xdist starts its workers, so they and every process a test starts inherit it. pytest's
+    rewritten test modules are then written once, by the process that collects first, and read by the
+    others (8.2 → 5.6–6.1 CPU-s a worker's collection); our packages' `.pyc` once, not in each of the
+    suite's ~150 interpreters (~0.25 CPU-s each). They land in the clone's `__pycache__` folders, which
+    git ignores; site-packages was compiled at install (`--compile-bytecode`)."""
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    sys.dont_write_bytecode = False
+
+
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Once, before any pytest worker starts: the compiled annealing cost built (or found) in the
     package's cache, in the background, so the tests' processes and Dask workers load it rather than

@@ -1,15 +1,15 @@
 """Schemathesis fuzzes every operation of the OpenAPI schema of a live server: no 5xx.
 
 Cases come from schemathesis' Hypothesis strategies, driven here with @given: its pytest
-plugin does not load under pytest 9 ('Function' object has no attribute '_nodeid').
+plugin fails under pytest 9 ('Function' object has no attribute '_nodeid'), so it is not loaded
+(pyproject.toml's addopts), and both are imported in the test: only the process that runs it
+pays for their imports and pytest's rewriting of them (~3 CPU-s a process).
 """
 
 import dataclasses
 import itertools
 
 import pytest
-import schemathesis
-from hypothesis import HealthCheck, given, settings
 
 from rig_daq.config import RigConfig, StoreConfig
 from rig_daq.service.users import ROLES, Directory, UsersFile
@@ -22,6 +22,8 @@ from .conftest import TOKEN, LiveServer
 def test_no_server_errors_on_any_operation(tmp_path):
     """Every operation, with a user of every role and a wrong token, against a service with a store of
     runs (the catalog, compare, exports and reports have something to read) and a test running."""
+    import schemathesis
+
     users = UsersFile(tmp_path / "users.json")
     tokens = [users.add(f"{role}1", role) for role in ROLES]
     store = tmp_path / "store"
@@ -51,6 +53,8 @@ def test_no_server_errors_on_any_operation(tmp_path):
 
 
 def fuzz_operation(server, operation, seen, tokens):
+    from hypothesis import HealthCheck, given, settings
+
     turn = itertools.count()
 
     @given(case=operation.as_strategy())
