@@ -2,11 +2,13 @@
 
 import contextlib
 import fcntl
+import functools
 import io
 import json
 import os
 import re
 import shutil
+import ssl
 import subprocess
 import sys
 import tempfile
@@ -335,20 +337,32 @@ def served(tmp_path):
         server.wait(timeout=60)
 
 
+@functools.cache
+def tls_context() -> ssl.SSLContext:
+    """httpx's default TLS context (certifi's bundle), made once for the tests' clients: httpx makes one
+    for each client it opens, 42 ms of CPU here (0.7 ms a client with this one), and the service tests
+    open hundreds, each for a request or two over plain HTTP."""
+    import httpx
+
+    return httpx.create_ssl_context()
+
+
 def wait_for_health(base: str, server: subprocess.Popen, timeout_s: float = 60.0) -> None:
-    """Until the service at ``base`` answers /health (its process still alive)."""
+    """Until the service at ``base`` answers /health (its process still alive): one client for the
+    polls (a poll with a client of its own took 42 ms of CPU every 50 ms, beside the service starting)."""
     import httpx
 
     deadline = time.monotonic() + timeout_s
-    while True:
-        assert server.poll() is None, f"the service ended with {server.returncode}"
-        try:
-            if httpx.get(f"{base}/health", timeout=2).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        assert time.monotonic() < deadline, f"{base} did not answer /health within {timeout_s:g} s"
-        time.sleep(0.05)
+    with httpx.Client(timeout=2, verify=tls_context()) as client:
+        while True:
+            assert server.poll() is None, f"the service ended with {server.returncode}"
+            try:
+                if client.get(f"{base}/health").status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            assert time.monotonic() < deadline, f"{base} did not answer /health within {timeout_s:g} s"
+            time.sleep(0.05)
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from rig_daq.config import RigConfig
 from rig_daq.service.access import proxy_options
 from rig_daq.service.app import create_app
 from rig_daq.service.manager import RunManager
-from tests.conftest import free_port
+from tests.conftest import free_port, tls_context
 
 TOKEN = "test-token-0123456789"
 
@@ -50,7 +50,7 @@ class LiveServer:
 
     def client(self, token=TOKEN):
         headers = {"Authorization": f"Bearer {token}"} if token else {}
-        return httpx.Client(base_url=self.url, headers=headers, timeout=30.0)
+        return httpx.Client(base_url=self.url, headers=headers, timeout=30.0, verify=tls_context())
 
 
 @pytest.fixture
