@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import secrets
@@ -163,9 +164,17 @@ def _client(args: argparse.Namespace):
         raise ValueError("set RIG_DAQ_TOKEN to your token (rig-daq users add … made it, or the server's)")
     if args.ca is not None and not args.ca.is_file():
         raise ValueError(f"--ca {args.ca}: no such file")
-    verify = ssl.create_default_context(cafile=str(args.ca)) if args.ca is not None else True
     return httpx.Client(base_url=args.url, headers={"Authorization": f"Bearer {token}"}, timeout=ANSWER_TIMEOUT_S,
-                        verify=verify)
+                        verify=_trust(args.ca))
+
+
+@functools.cache
+def _trust(ca: Path | None) -> ssl.SSLContext:
+    """The TLS context of the command's calls, made once: httpx would make one for each call's client
+    (~40 ms of CPU, loading a CA bundle), and `status` or `abort` makes two calls."""
+    import httpx
+
+    return ssl.create_default_context(cafile=str(ca)) if ca is not None else httpx.create_ssl_context()
 
 
 def _ca_hint(args: argparse.Namespace, exc: Exception) -> str:
