@@ -6,10 +6,15 @@ way round, an export or a catalog query could delay a tick. The worker is a fres
 for the service's life, and runs one test at a time. Every 20 ms it sends the test's items, already
 encoded, and its latest status, in one message. The service's Broadcaster keeps them for the streams.
 When the service's process is gone (killed), the worker stops the running test safely, then exits.
+The worker is forked from the product's fork server, which has imported its libraries (rig_daq.forks),
+with the service's environment, umask, priority and cores, in a session of its own; where there is no
+fork server (Windows), it is a fresh interpreter.
 """
 
 from __future__ import annotations
 
+import atexit
+import multiprocessing.process
 import os
 import pickle
 import signal
@@ -19,6 +24,7 @@ import sys
 import threading
 import time
 import traceback
+import weakref
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -26,6 +32,7 @@ from pathlib import Path
 from queue import Queue
 from typing import Any
 
+from rig_daq import forks
 from rig_daq.live import sse
 from rig_daq.protocol.phases import MANUAL_ABORT, Phase
 from rig_daq.schema import Limits, Person
@@ -84,11 +91,17 @@ class Worker:
 
     def __init__(self, rig: OpenRig, timeout_s: float = 60.0) -> None:
         parent, child = socket.socketpair()
-        # a session of its own: Ctrl-C reaches the service, whose shutdown stops the test safely
-        self.process = subprocess.Popen([sys.executable, "-m", __name__, str(child.fileno())],
-                                        pass_fds=[child.fileno()], start_new_session=True)
-        child.close()
         self.conn = Connection(parent.detach())
+        forkserver = forks.context()
+        self.process: subprocess.Popen | Forked
+        if forkserver is None:
+            # a session of its own: Ctrl-C reaches the service, whose shutdown stops the test safely
+            self.process = subprocess.Popen([sys.executable, "-m", __name__, str(child.fileno())],
+                                            pass_fds=[child.fileno()], start_new_session=True)
+        else:
+            self.process = Forked(forkserver.Process(target=_forked, args=(child, _asker()), name="rig-daq-test"),
+                                  self.conn)
+        child.close()
         self._send_lock = threading.Lock()
         self.send(rig)
         if not isinstance(self.receive(timeout_s), Ready):
@@ -124,7 +137,67 @@ class Worker:
             self.process.wait(timeout=5)
 
 
+class Forked:
+    """The worker forked from the fork server, with the calls the service and its tests make of a Popen."""
+
+    def __init__(self, process: multiprocessing.process.BaseProcess, conn: Connection) -> None:
+        self._process = process
+        process.start()
+        self.pid = process.pid
+        _LIVE[self] = conn
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        if self._process.exitcode is None:
+            raise subprocess.TimeoutExpired(f"the test process {self.pid}", timeout or 0.0)
+        return self._process.exitcode
+
+    def send_signal(self, sig: int) -> None:
+        if self._process.exitcode is None:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+# multiprocessing joins a process's children as it exits, before its descriptors close: a worker the
+# service did not end (a crash past its shutdown) would wait for the connection's end, and the service's
+# exit for it. Their connections are closed first: each worker then stops its test safely, as it does when
+# the service is killed, and the service's exit waits for that.
+_LIVE: weakref.WeakKeyDictionary[Forked, Connection] = weakref.WeakKeyDictionary()
+
+
+@atexit.register
+def _close_connections() -> None:
+    for conn in list(_LIVE.values()):
+        conn.close()
+
+
+def _asker() -> dict[str, Any]:
+    """What a fresh interpreter would have inherited from the service (its folder: multiprocessing's)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return {"env": dict(os.environ), "umask": umask, "nice": os.getpriority(os.PRIO_PROCESS, 0),
+            "cpus": sorted(os.sched_getaffinity(0)), "policy": os.sched_getscheduler(0)}
+
+
 # -- the worker's end ----------------------------------------------------------------------------
+
+def _forked(child: socket.socket, asker: dict[str, Any]) -> None:
+    """The forked worker: the service's environment, umask, priority and cores, a session of its own
+    (as start_new_session gives the fresh interpreter), then the worker's loop."""
+    os.setsid()
+    os.environ.clear()
+    os.environ.update(asker["env"])
+    os.umask(asker["umask"])
+    os.setpriority(os.PRIO_PROCESS, 0, asker["nice"])
+    os.sched_setaffinity(0, asker["cpus"])
+    os.sched_setscheduler(0, asker["policy"], os.sched_param(0))
+    serve(Connection(child.detach()))
+
 
 class Outbox:
     """The test's broadcaster in the worker: items encoded here, sent in batches with the status."""
@@ -246,13 +319,18 @@ def as_batch_job(kind: str, options: dict[str, Any]) -> bool:
 
 
 def main() -> None:
+    """`python -m rig_daq.service.worker FD`, where there is no fork server."""
+    serve(Connection(int(sys.argv[1])))
+
+
+def serve(conn: Connection) -> None:
+    """Open the rig the service names, then run its tests one at a time until the service is gone."""
     from rig_daq.rig import make_rig
 
     # systemd's stop signals every process of the unit: the worker's test is stopped by the service
     # (an abort, or its connection's end), never cut short by a signal of its own
     for stop in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop, signal.SIG_IGN)
-    conn = Connection(int(sys.argv[1]))
     opening: OpenRig = conn.recv()
     as_batch_job(opening.kind, opening.options)   # before the worker starts threads and processes of its own
     rig = make_rig(opening.kind, opening.config, **opening.options)

@@ -11,9 +11,9 @@ Retry-After) rather than a queue that holds threads. A query past its time has i
 (a new one takes the next query).
 
 Processes, not threads, because DuckDB cannot bound everything in process: a vector of 2048 rows of
-one-megabyte strings is made whole before its memory limit sees it (4 GB in 6 s, measured). Where the
-platform has it, the workers are forked from multiprocessing's fork server, which has imported their
-libraries once (rig_daq.query_fork); elsewhere (Windows) each is spawned, a fresh interpreter.
+one-megabyte strings is made whole before its memory limit sees it (4 GB in 6 s, measured). The workers
+are forked from the fork server that has imported their libraries (rig_daq.forks); where a platform has
+none (Windows), each is spawned, a fresh interpreter.
 """
 
 from __future__ import annotations
@@ -31,24 +31,13 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from rig_daq import forks
 from rig_daq.config import StoreConfig
 
 from .catalog import Catalog, QueryError, QueryLimits, Result
 from .twins import StoreError
 
 STARTUP_S = 60.0   # a worker's imports, on a loaded machine
-PRELOAD = "rig_daq.query_fork"
-
-
-def _context() -> multiprocessing.context.BaseContext:
-    """The fork server's, with the workers' imports preloaded; spawn where there is none. Not a fork of the
-    service itself: it has threads, and a fork copies only the forking one. The fork server is one for
-    the process (multiprocessing's), so a process that hosts several services starts it once."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([PRELOAD])
-    return context
 
 
 class Busy(RuntimeError):
@@ -155,7 +144,7 @@ def _serve(conn: Connection, limits: PoolLimits, temp_dir: str) -> None:
 
 class _Worker:
     def __init__(self, limits: PoolLimits, temp_dir: str) -> None:
-        context = _context()
+        context = forks.context() or multiprocessing.get_context("spawn")
         self.conn, child = context.Pipe()
         self.process = context.Process(target=_serve, args=(child, limits, temp_dir), name="rig-daq-query",
                                        daemon=True)

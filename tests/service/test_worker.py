@@ -2,14 +2,19 @@
 when that process dies under a test, and the items it relays."""
 
 import json
+import multiprocessing
 import os
 import signal
+import subprocess
 import threading
 import time
+from multiprocessing import forkserver
 from pathlib import Path
 
 import pytest
 
+from plc_sim.zygote import VARIABLE as ZYGOTE
+from rig_daq import forks
 from rig_daq.config import RigConfig
 from rig_daq.live import Broadcaster, encode, sse
 from rig_daq.service.messages import OpenRig
@@ -124,5 +129,49 @@ def test_the_lab_rig_and_a_simulator_at_real_time_pace_keep_the_normal_policy():
     worker = Worker(OpenRig("sim", RigConfig(), {"speed": 1.0, "process": True}))
     try:
         assert os.sched_getscheduler(worker.process.pid) == os.SCHED_OTHER
+    finally:
+        worker.close()
+
+
+def _status(pid: int, field: str) -> str:
+    return Path(f"/proc/{pid}/status").read_text().split(f"{field}:")[1].split()[0]
+
+
+def test_the_test_process_is_forked_with_what_the_service_would_have_given_a_fresh_one(api, live, monkeypatch,
+                                                                                         tmp_path):
+    """Forked from the fork server (one thread, the worker's imports done), in a session of its own, with
+    the service's umask, priority, cores and environment: a zygote variable that names no zygote, set in
+    the service after the fork server started, makes its simulator's processes fresh interpreters, its own."""
+    forks.context()
+    forkserver.ensure_running()                                   # started before the variable is set
+    monkeypatch.setenv(ZYGOTE, str(tmp_path / "no-zygote.sock"))
+    old_umask = os.umask(0o027)
+    try:
+        run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
+        wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
+    finally:
+        os.umask(old_umask)
+    pid = live.manager._worker.process.pid
+    server = int(_status(pid, "PPid"))
+    children = [int(c) for task in Path(f"/proc/{pid}/task").iterdir() for c in (task / "children").read_text().split()]
+    names = sorted(Path(f"/proc/{c}/cmdline").read_text().split("\0")[1:3] for c in children)   # python -m …
+    api.post(f"/runs/{run_id}/abort")
+    live.manager.wait(60)
+    assert server != os.getpid() and len(list(Path(f"/proc/{server}/task").iterdir())) == 1
+    assert os.getsid(pid) == pid                                   # Ctrl-C at the service's terminal misses it
+    assert _status(pid, "Umask") == "0027"
+    assert os.sched_getaffinity(pid) == os.sched_getaffinity(0)
+    # the environment's stale zygote: fresh interpreters, not forked
+    assert names == [["-m", "plc_sim.scan_loop"], ["-m", "plc_sim.servers"]], names
+    assert api.get(f"/runs/{run_id}").json()["outcome"] == "aborted"
+
+
+def test_without_a_fork_server_the_test_process_is_a_fresh_interpreter(monkeypatch):
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])   # as on Windows
+    worker = Worker(OpenRig("sim", RigConfig(), {"speed": 1.0, "process": True}))     # answered Ready
+    try:
+        assert isinstance(worker.process, subprocess.Popen)
+        assert worker.process.args[1:3] == ["-m", "rig_daq.service.worker"]
+        assert int(_status(worker.process.pid, "PPid")) == os.getpid()
     finally:
         worker.close()

@@ -1,11 +1,12 @@
 """The catalog's query workers are forked from one fork server that has imported their libraries
-(rig_daq.query_fork), which has one thread; where a platform has no fork server, each is spawned."""
+(rig_daq.forks), which has one thread; where a platform has no fork server, each is spawned."""
 
 import multiprocessing
 import os
 from pathlib import Path
 
-from rig_daq.store.query_pool import PRELOAD, QueryPool
+from rig_daq.forks import PRELOAD
+from rig_daq.store.query_pool import QueryPool
 
 
 def _parent(pid: int) -> int:

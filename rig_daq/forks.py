@@ -1,0 +1,25 @@
+"""The product's worker processes (the catalog's queries, the service's test) forked from multiprocessing's
+fork server, which has imported their libraries once (rig_daq.preload): a fork is ready in ~0.1 s, where a
+fresh interpreter spends about a second of CPU on those imports before it can answer.
+
+Not a fork of the service itself: it has threads, and a fork copies only the forking one. The server is
+one per process (multiprocessing's), so a process that hosts several services (a test suite's worker)
+starts it once; it ends with that process. Where a platform has no fork server (Windows), None: each
+process is a fresh interpreter, as before.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from multiprocessing.context import BaseContext
+
+PRELOAD = "rig_daq.preload"
+
+
+def context() -> BaseContext | None:
+    """The fork server's context, its imports set; None where there is no fork server."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return None
+    forkserver = multiprocessing.get_context("forkserver")
+    forkserver.set_forkserver_preload([PRELOAD])
+    return forkserver
