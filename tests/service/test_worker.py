@@ -6,6 +6,7 @@ import multiprocessing
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from multiprocessing import forkserver
@@ -175,3 +176,16 @@ def test_without_a_fork_server_the_test_process_is_a_fresh_interpreter(monkeypat
         assert int(_status(worker.process.pid, "PPid")) == os.getpid()
     finally:
         worker.close()
+
+
+def test_a_service_that_exits_without_ending_its_worker_does_not_wait_for_it(tmp_path):
+    """multiprocessing joins a process's children as it exits: a worker the service left running (a crash
+    past its shutdown) is told first, by its connection's end, and ends as when the service is killed."""
+    code = ("from rig_daq.config import RigConfig; from rig_daq.service.messages import OpenRig; "
+            "from rig_daq.service.worker import Worker; "
+            "w = Worker(OpenRig('sim', RigConfig(), {'speed': 1.0, 'process': True})); "
+            "print(w.process.pid, flush=True)")
+    service = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=tmp_path)
+    worker = int(service.stdout.readline())
+    assert service.wait(timeout=60) == 0
+    wait_for(lambda: not Path(f"/proc/{worker}").exists() or _status(worker, "State") == "Z", 30, "the worker's end")
