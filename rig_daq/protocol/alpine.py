@@ -51,6 +51,16 @@ def safe_stop_steps(p: ProtocolConfig) -> tuple[tuple[str, Callable[[dict], bool
             ("axle unloaded", lambda m: m["axle_force_n"] < p.unloaded_force_n, p.unload_timeout_s))
 
 
+def _unused_id(data_dir: Path, run_id: str) -> str:
+    """``run_id``, else ``run_id-2``, ``-3``…: the id is stamped to the second, and a test can end within
+    the second it started (refused by its start-up checks, aborted at once) with the next one started."""
+    n, free = 1, run_id
+    while (data_dir / free).exists():
+        n += 1
+        free = f"{run_id}-{n}"
+    return free
+
+
 class AlpineTest:
     """One test run. `run()` returns the final run.json content."""
 
@@ -69,7 +79,8 @@ class AlpineTest:
         self.tell: Callable[[float, str, str], None] | None = None   # each event as it is written (the terminal)
         self.hooks = list(hooks)
         rig = io.config.rig.resolved
-        run_id = run_id or f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-{request.braking_power_w:g}W"
+        run_id = run_id or _unused_id(Path(data_dir), f"{datetime.now(UTC):%Y%m%dT%H%M%SZ}-{rig}-{request.wheel}-"
+                                                     f"{request.braking_power_w:g}W")
         r = self.request
         self.folder = RunFolder.create(data_dir, RunMeta(
             id=run_id, rig=rig, lab=io.config.rig.lab or None, operator=r.operator, specimen=r.specimen,
