@@ -95,7 +95,8 @@ def test_kill_mid_braking(tmp_path):
 
 def test_stopping_the_service_stops_the_test_safely(tmp_path):
     """`systemctl stop` sends SIGTERM (the unit's KillSignal is SIGINT): either way the running
-    test is stopped safely and its run.json says why, before the process ends."""
+    test is stopped safely and its run.json says why, before the process ends, and it ends as after
+    Ctrl-C: exit 0, its exit handlers run (its fork server's socket folder removed from its TMPDIR)."""
     service = _serve(tmp_path, subprocess.PIPE)
     try:
         run_id = _braking(service)
@@ -106,7 +107,8 @@ def test_stopping_the_service_stops_the_test_safely(tmp_path):
     finally:
         if service.poll() is None:
             service.kill()
-    assert service.returncode in (0, -signal.SIGTERM), err[-2000:]   # uvicorn re-raises the signal it handled
+    assert service.returncode == 0, err[-2000:]   # uvicorn re-raises the signal it handled, under Ctrl-C's handler
+    assert list((tmp_path / "tmp").iterdir()) == []
     meta = json.loads((tmp_path / "runs" / run_id / "run.json").read_text())
     assert meta["outcome"] == "aborted" and meta["abort_reason"] == "the service was stopped (SIGTERM or Ctrl-C)"
     events = pd.read_csv(tmp_path / "runs" / run_id / "events.csv")["message"].tolist()
@@ -124,9 +126,11 @@ def _serve(tmp_path, stdout):
     import httpx
 
     port = free_port()
+    (tmp_path / "tmp").mkdir()
     service = subprocess.Popen([sys.executable, "-m", "rig_daq", "serve", "--sim", "--plant", "physical", "--speed",
                                 "300", "--port", str(port), "--data-dir", str(tmp_path / "runs")],
-                               env={**os.environ, "RIG_DAQ_TOKEN": TOKEN}, stdout=stdout, stderr=subprocess.PIPE,
+                               env={**os.environ, "RIG_DAQ_TOKEN": TOKEN, "TMPDIR": str(tmp_path / "tmp")},
+                               stdout=stdout, stderr=subprocess.PIPE,
                                text=True)
     service.client = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {TOKEN}"},
                                   timeout=30)

@@ -7,6 +7,7 @@ import functools
 import json
 import os
 import secrets
+import signal
 import ssl
 import subprocess
 import sys
@@ -149,6 +150,10 @@ def _serve(args: argparse.Namespace) -> int:
     # SIGTERM (systemctl stop) or Ctrl-C: the app's shutdown stops a running test safely first
     app = create_app(manager, directory, warnings, api_docs=args.api_docs)
     app.state.queries.warm()   # a query worker ready: the first Runs page does not wait for its imports
+    # uvicorn ends a graceful shutdown by raising the signal again under the handler it found: SIGTERM's
+    # default would end the process before any exit handler ran (the fork server's socket folder would stay
+    # in /tmp: rig_daq.forks). Under Ctrl-C's handler, the process ends as after Ctrl-C (exit 0)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     uvicorn.run(app, host=host, port=port,
                 log_level="warning", **proxy_options(service.proxies),
                 timeout_graceful_shutdown=5,   # open streams must not hold the shutdown up

@@ -1,14 +1,14 @@
-"""The service's tests run in a process of their own: `python -m rig_daq.service.worker FD`.
+"""The service's tests run in a process of their own, forked from the fork server (rig_daq.forks).
 
 The web server and the acquisition no longer share a GIL. Beside a test thread, each socket write of
 the event loop waited for the GIL, so GET /rig waited behind the streams (bench/api.py). The other
-way round, an export or a catalog query could delay a tick. The worker is a fresh interpreter, kept
-for the service's life, and runs one test at a time. Every 20 ms it sends the test's items, already
+way round, an export or a catalog query could delay a tick. The worker is kept for the service's life
+and runs one test at a time. Every 20 ms it sends the test's items, already
 encoded, and its latest status, in one message. The service's Broadcaster keeps them for the streams.
 When the service's process is gone (killed), the worker stops the running test safely, then exits.
-The worker is forked from the product's fork server, which has imported its libraries (rig_daq.forks),
-with the service's environment, umask, priority and cores, in a session of its own; where there is no
-fork server (Windows), it is a fresh interpreter.
+It is forked with its libraries imported and with what a fresh interpreter would have inherited from the
+service (environment, umask, priority, cores, policy), in a session of its own; where a platform has no
+fork server (Windows), it is one: `python -m rig_daq.service.worker FD`.
 """
 
 from __future__ import annotations
