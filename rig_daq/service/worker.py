@@ -177,9 +177,11 @@ def _close_connections() -> None:
 
 
 def _asker() -> dict[str, Any]:
-    """What a fresh interpreter would have inherited from the service (its folder: multiprocessing's)."""
-    umask = os.umask(0)
-    os.umask(umask)
+    """What a fresh interpreter would have inherited from the service (its folder: multiprocessing's).
+    As plc_sim.zygote asks for its children (the layering keeps the two apart): the umask read from
+    /proc, not set and set back, which would change it for the service's other threads meanwhile."""
+    umask = next(int(line.split()[1], 8) for line in Path("/proc/self/status").read_text().splitlines()
+                 if line.startswith("Umask:"))
     return {"env": dict(os.environ), "umask": umask, "nice": os.getpriority(os.PRIO_PROCESS, 0),
             "cpus": sorted(os.sched_getaffinity(0)), "policy": os.sched_getscheduler(0)}
 
@@ -195,7 +197,8 @@ def _forked(child: socket.socket, asker: dict[str, Any]) -> None:
     os.umask(asker["umask"])
     os.setpriority(os.PRIO_PROCESS, 0, asker["nice"])
     os.sched_setaffinity(0, asker["cpus"])
-    os.sched_setscheduler(0, asker["policy"], os.sched_param(0))
+    if asker["policy"] in (os.SCHED_OTHER, os.SCHED_BATCH, os.SCHED_IDLE):   # a real-time one needs its priority
+        os.sched_setscheduler(0, asker["policy"], os.sched_param(0))
     serve(Connection(child.detach()))
 
 
