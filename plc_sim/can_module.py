@@ -12,6 +12,18 @@ STATUS_CODE = {"ok": 0, "cold_junction_error": 1, "open_circuit": 2, "out_of_ran
 Payload = tuple[int, bytes]   # (CAN id, data): one frame as it goes on the bus
 
 
+class SentFrame(can.Message):
+    """A frame made for one send and never changed after: python-can's virtual bus deep-copies each
+    message for each receiver (its guard against a sender that reuses and changes one), which was
+    about a seventh of the in-process simulator's scan (`bench/protocol.py --in-process`: 120 → 104
+    µs a scan); this frame is its own copy."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict | None) -> SentFrame:
+        return self
+
+
 class CanModuleSender:
     """Sends what a CANmod.temp would for given connector readings: in standard mode one frame of
     all four connectors at 1 °C, in high-resolution mode the top (TL, TR) and bottom (BL, BR) frames.
@@ -41,6 +53,6 @@ class CanModuleSender:
                 self._send_payload(frame_id, data, timestamp)
         else:
             for frame_id, data in payloads:
-                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
-                                          timestamp=timestamp))
+                self.bus.send(SentFrame(arbitration_id=frame_id, data=data, is_extended_id=False,
+                                        timestamp=timestamp))
         return payloads

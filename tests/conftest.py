@@ -97,10 +97,35 @@ def simulator_zygote(tmp_path_factory: pytest.TempPathFactory):
     zygote.close()
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The tests marked ``long`` first, the rest in their order: each starts while the other worker has
-    short tests left to share, so the run does not end with one worker waiting on a long test."""
-    items.sort(key=lambda item: item.get_closest_marker("long") is None)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The order the workers start in. xdist's worksteal gives each worker one consecutive part of this
+    list (the first part to one, the rest to the other), then lets a worker that ran out take half of
+    what the other has left. The first part starts with the ``long`` tests, which use more than one core
+    (a simulator's processes beside the service, a cluster's workers), the busiest first (``cores``: the
+    cores it keeps busy, its CPU-s over its wall time run alone); the second starts with the
+    ``waits`` tests, which wait in real time with their core idle (a standalone simulator at ×60, a PLC
+    that does not answer), so that each runs beside a long one and that core is used. Before, both
+    kinds were in the first part, one after the other, beside short tests on the other worker (busy CPU
+    there: 43–80 % of the two cores). A test that is both (the reaction test, timed on the wire) comes
+    last of the long ones, beside short tests, as it did. Each worker starts a long test while the other
+    has short tests left to share, so the run does not end with one worker waiting on a long test."""
+    def has(item: pytest.Item, name: str) -> bool:
+        return item.get_closest_marker(name) is not None
+
+    def cores(item: pytest.Item) -> float:   # the busiest long tests first, beside the waits
+        return -item.get_closest_marker("long").kwargs.get("cores", 1.0)
+
+    first = sorted((i for i in items if has(i, "long") and not has(i, "waits")), key=cores) + \
+        [i for i in items if has(i, "long") and has(i, "waits")]
+    waits = [i for i in items if has(i, "waits") and not has(i, "long")]
+    short = [i for i in items if not has(i, "long") and not has(i, "waits")]
+    workers = getattr(config, "workerinput", {}).get("workercount", 1)   # (a worker's own dist option is "no")
+    if workers < 2:
+        items[:] = first + waits + short
+        return
+    at = len(items) // workers   # where the second worker's part begins (xdist.scheduler.worksteal)
+    fill = max(0, at - len(first))
+    items[:] = first + short[:fill] + waits + short[fill:]
 
 
 def rig_daq(*args: object, timeout: float = 300, env: dict | None = None) -> subprocess.CompletedProcess:

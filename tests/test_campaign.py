@@ -40,7 +40,7 @@ def own_cluster():
         yield made
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.6)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_a_campaign_is_the_same_on_the_cluster_locally_and_serially(problem, dask_scheduler):
     address = dask_scheduler
     seeds = list(range(10, 14))   # two a worker
@@ -75,6 +75,7 @@ def test_a_worker_killed_mid_campaign_costs_only_time(problem, own_cluster):
     assert all(np.array_equal(r.u, s.u) for r, s in zip(results, serial, strict=True))
 
 
+@pytest.mark.waits   # a connect timeout waited out: ~8 s, little CPU
 def test_an_unreachable_scheduler_is_said_within_seconds_and_nothing_is_written(folders, tmp_path):
     out = subprocess.run([sys.executable, "-m", "rig_daq", "analyze", *map(str, folders), "--out", str(tmp_path / "r"),
                           "--method", "anneal", "--solutions", "4", "--scheduler", f"tcp://127.0.0.1:{free_port()}"],

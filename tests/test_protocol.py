@@ -48,7 +48,7 @@ def read(folder, name):
     return pd.read_csv(folder / name)
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.6)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_dual_steel_full_protocol_completes_with_complete_files_and_drift(tmp_path):
     out = subprocess.run([sys.executable, "-m", "rig_daq", "run", "--sim", "--wheel", "dual-steel", "--power", "2500",
                           "--out", str(tmp_path), "--json", "--operator", "ci"],
@@ -96,7 +96,7 @@ def test_dual_steel_at_4kw_stays_under_both_limits_by_the_model():
     assert curve["t_s"][-1] == pytest.approx(4 * 3600, abs=60)
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.7)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     seen = []
     meta, folder, end = run_to_the_limit(tmp_path, "single-aluminium", 4000, seen)
@@ -121,7 +121,7 @@ def test_single_aluminium_at_4kw_is_stopped_by_the_tyre_limit(tmp_path):
     assert end["speed_kmh"] < 0.5 and end["axle_force_n"] < 500
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.7)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_dual_cfrp_at_4kw_is_stopped_by_the_brake_limit(tmp_path):
     meta, folder, end = run_to_the_limit(tmp_path, "dual-cfrp", 4000)
     assert meta["outcome"] == "aborted" and meta["abort_reason"].startswith("brake temperature")

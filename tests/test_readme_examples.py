@@ -80,7 +80,7 @@ def as_run(command: str, run_id: str | None, scheduler: str) -> str:
     return command.replace("RUN_ID", run_id) if run_id else command
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.1)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_every_readme_example_runs_as_written(tmp_path):
     listed = examples()
     commands = [c for _, c in listed]

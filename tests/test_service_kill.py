@@ -9,6 +9,7 @@ import sys
 import time
 
 import pandas as pd
+import pytest
 
 from drivers.config import PlcConfig
 from drivers.s7 import PlcClient, PlcUnavailable
@@ -37,6 +38,7 @@ def rig_toml(path, s7, modbus, can_port, export_dir):
                         tail="[protocol]\nsettle_s = 1.0\nfree_roll_average_min = 0.1\n")
 
 
+@pytest.mark.waits   # the standalone simulator at ×60 beside a service on real time: ~25 s, little CPU
 def test_kill_mid_braking(tmp_path):
     s7, modbus, can_port = free_port(), free_port(), free_port()
     export, out, config = tmp_path / "export", tmp_path / "runs", tmp_path / "rig.toml"

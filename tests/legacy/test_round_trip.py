@@ -107,7 +107,7 @@ def _with_zone(sim_map: Path, tmp_path: Path, zone: object) -> Path:
     return path
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=1.5)   # CPU-s / wall s, serially (bench/suite_cpu.py)
 def test_analyze_gives_the_same_fit(sim_runs: dict, sim_map: Path, tmp_path: Path) -> None:
     folders = []
     for wheel, run in sim_runs.items():

@@ -93,6 +93,7 @@ def servers():
     hooks.close()
 
 
+@pytest.mark.waits   # servers that answer late or not at all: ~10 s of real time, little CPU
 def test_slow_and_dead_servers_delay_nothing_and_get_the_word_after_a_restart(tmp_path, cli):
     """The same test with no one to tell, and with a webhook 10 s per reply and no mail server: the
     same samples at the same stamps and the same safe stop; the word waits in the outbox (`rig-daq

@@ -15,6 +15,7 @@ from tests.conftest import free_port
 from .conftest import make_rig
 
 
+@pytest.mark.waits   # the standalone simulator in real time: ~6 s, little CPU
 def test_standalone_simulator_serves_s7_and_modbus(tmp_path):
     s7_port, modbus_port = free_port(), free_port()
     proc = subprocess.Popen(

@@ -92,7 +92,7 @@ def test_a_warm_start_needs_a_reason_in_words(reason):
     assert set(info.value.fields) == {"allow_warm_start"}
 
 
-@pytest.mark.long   # about a minute of the service's real time, little CPU: best started beside the 8 h test
+@pytest.mark.waits   # about 45 s of the service's real time, little CPU: started beside a long test
 def test_the_standalone_simulator_keeps_its_heat_and_the_next_test_is_refused(tmp_path):
     """Two `rig-daq run --config rig.toml` in a row against `python -m plc_sim` (×60): the second finds
     the brake still hot from the first and starts nothing."""

@@ -94,7 +94,9 @@ def assert_drilled(meta, folder, kind):
         assert last["braking_pressure_bar"] < 0.1 and last["speed_kmh"] < 0.5 and last["axle_force_n"] < 500
 
 
-@pytest.mark.parametrize("kind", sorted(DRILLS))
+# the freeze waits out its read timeouts, ~20 s of real time and little CPU: started beside a long test
+@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.waits) if k == "plc-freeze" else k
+                                  for k in sorted(DRILLS)])
 def test_drill_ends_in_the_safe_state_with_its_reason_and_data_on_disk(rig, tmp_path, kind):
     meta = drilled(rig, tmp_path, kind)
     assert meta["outcome"] == "aborted"

@@ -24,6 +24,7 @@ PACE = 4.0       # up to braking. A thermocouple trips after 3 simulated s witho
 
 
 @pytest.mark.long
+@pytest.mark.waits   # real time, little CPU, and timed: after the other long tests, beside short ones
 def test_brake_limit_at_real_time_reaches_the_plc_within_budget(tmp_path):
     (trip,) = reaction.trips("brake", 1, pace=PACE, data_dir=tmp_path)
     (run,) = [p for p in tmp_path.iterdir() if (p / "run.json").exists()]

@@ -18,7 +18,7 @@ from tests.store.conftest import synthetic
 from .conftest import TOKEN, LiveServer
 
 
-@pytest.mark.long
+@pytest.mark.long(cores=0.7)   # CPU-s / wall s, serially (bench/suite_cpu.py): after the busier ones
 def test_no_server_errors_on_any_operation(tmp_path):
     """Every operation, with a user of every role and a wrong token, against a service with a store of
     runs (the catalog, compare, exports and reports have something to read) and a test running."""
