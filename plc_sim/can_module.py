@@ -13,10 +13,11 @@ Payload = tuple[int, bytes]   # (CAN id, data): one frame as it goes on the bus
 
 
 class SentFrame(can.Message):
-    """A frame made for one send and never changed after: python-can's virtual bus deep-copies each
-    message for each receiver (its guard against a sender that reuses and changes one), which was
+    """A frame made for one send, whose data nobody changes after: python-can's virtual bus deep-copies
+    each message for each receiver (its guard against a sender that reuses and changes one), which was
     about a seventh of the in-process simulator's scan (`bench/protocol.py --in-process`: 120 → 104
-    µs a scan); this frame is its own copy."""
+    µs a scan). This frame is its own copy; the bus still sets its timestamp, channel and receive flag,
+    the same for every receiver."""
 
     __slots__ = ()
 

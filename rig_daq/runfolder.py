@@ -119,17 +119,22 @@ class CsvLog:
                 self._fd = -1
 
 
-def file_mode() -> int:
-    """The permissions of every file in a run folder: what this process's umask gives a new file
-    (0644 under umask 022; 0640 under the systemd unit's UMask=0027, for the rig-daq group). Linux
-    says the umask in /proc; elsewhere reading it means setting it, for an instant, process-wide."""
+def umask() -> int:
+    """This process's umask. Linux says it in /proc; elsewhere reading it means setting it, for an
+    instant, process-wide (for every thread)."""
     try:
-        mask = int(next(line.split()[1] for line in Path("/proc/self/status").read_text().splitlines()
+        return int(next(line.split()[1] for line in Path("/proc/self/status").read_text().splitlines()
                         if line.startswith("Umask:")), 8)
     except (OSError, StopIteration, ValueError):
         mask = os.umask(0o022)
         os.umask(mask)
-    return 0o666 & ~mask
+        return mask
+
+
+def file_mode() -> int:
+    """The permissions of every file in a run folder: what this process's umask gives a new file
+    (0644 under umask 022; 0640 under the systemd unit's UMask=0027, for the rig-daq group)."""
+    return 0o666 & ~umask()
 
 
 OURS = ".rig-daq-written"   # the mark a folder that rig-daq writes whole carries: only such a folder is replaced

@@ -35,6 +35,7 @@ from typing import Any
 from rig_daq import forks
 from rig_daq.live import sse
 from rig_daq.protocol.phases import MANUAL_ABORT, Phase
+from rig_daq.runfolder import umask
 from rig_daq.schema import Limits, Person
 
 from .messages import Cancel, Cancelled, Done, Failed, Go, Items, Opened, OpenRig, Ready, RunTest, Started, StopTest
@@ -177,12 +178,10 @@ def _close_connections() -> None:
 
 
 def _asker() -> dict[str, Any]:
-    """What a fresh interpreter would have inherited from the service (its folder: multiprocessing's).
-    As plc_sim.zygote asks for its children (the layering keeps the two apart): the umask read from
-    /proc, not set and set back, which would change it for the service's other threads meanwhile."""
-    umask = next(int(line.split()[1], 8) for line in Path("/proc/self/status").read_text().splitlines()
-                 if line.startswith("Umask:"))
-    return {"env": dict(os.environ), "umask": umask, "nice": os.getpriority(os.PRIO_PROCESS, 0),
+    """What a fresh interpreter would have inherited from the service (its folder: multiprocessing's),
+    as plc_sim.zygote asks for its children (the layering keeps the two apart). Linux only (the fork
+    server's): the umask is read from /proc, not set and set back under the service's other threads."""
+    return {"env": dict(os.environ), "umask": umask(), "nice": os.getpriority(os.PRIO_PROCESS, 0),
             "cpus": sorted(os.sched_getaffinity(0)), "policy": os.sched_getscheduler(0)}
 
 
