@@ -19,7 +19,6 @@ from scipy.optimize import least_squares
 from rig_daq.thermal import DEFAULT_AMBIENT_C, ThermalParameters, WheelModel, wheel_parameters
 from rig_daq.thermal.parameters import fit_bounds, spec_weights
 
-from .fastcost import FastCost
 from .runs import COMPONENTS, BrakingRun, WheelData
 
 ANNEAL_BLOCK = 8192   # moves whose random numbers are drawn at once (64 kB each)
@@ -162,6 +161,8 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.0, 1.0, len(problem.names))
+    if fast:   # here, not at the top: numba is ~1 s of import that a least-squares fit has no use for
+        from .fastcost import FastCost
     evaluator = FastCost(problem) if fast else None
     cost = evaluator.rmse(u) if evaluator is not None else problem.rmse(u)
     best_u, best = u.copy(), cost

@@ -134,8 +134,11 @@ class AlpineTest:
     # -- the sequence -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         # what exists now (modules, drivers, the run's objects) lives to the end of the test: frozen,
-        # a full collection no longer walks it (65 ms in the simulator's scan loop: a reaction's delay)
-        gc.collect()
+        # a full collection no longer walks it (65 ms in the simulator's scan loop: a reaction's delay).
+        # The young garbage is collected first; not the old (a full collection walks the whole heap: 0.17 s
+        # in a test suite's worker, each test), whose cycles, at most what an earlier test left in a
+        # service, are the collector's again when this test ends
+        gc.collect(1)
         gc.freeze()
         try:
             with library_log(self.folder.path):   # the libraries' own warnings: run.log, not the terminal
