@@ -21,13 +21,6 @@ from .rig import SIM_CALLS, SimulatedRig
 from .shared import SharedMemory
 
 PR_SET_TIMERSLACK = 29
-# the scan loop's wait for the service's clock: 0.2 ms while it moves (a lockstep run: the service needs
-# ~3 ms for the lead's 8 ticks); 2 ms once it has stood still for STILL_NAPS of them (~20 ms: a service
-# between tests, or before its test starts, polled every 0.2 ms for 14 % of a core), 0.2 ms again as it
-# moves. Not sooner: a lockstep service kept off its core for a few ms by other work must find the scan
-# loop awake when it comes back (a nap that doubled at each still look slowed the suite's simulated runs)
-NAP_S = (2e-4, 2e-3)
-STILL_NAPS = 100
 
 
 def _precise_waits() -> None:
@@ -60,7 +53,6 @@ def main(conn: Connection, memory_path: Path) -> None:
     if realtime:   # the watchdog counts real seconds, as a PLC does: at ×50 a service a few ms late is no fault
         rig.plc.watchdog_clock = time.monotonic
     running = False
-    still = 0   # the naps in a row that found the service's clock where it was
     # the requests' pipe looked at with one poll object: Connection.poll() builds a selector each
     # time, ~5 µs of every turn of this loop (a hang-up counts too: recv() then says EOF)
     requests = select.poll()
@@ -91,10 +83,8 @@ def main(conn: Connection, memory_path: Path) -> None:
             rig.plc.publish(sync_point(service_t, sync_s))
             if running and rig.t_s < service_t + lead_s - 1e-9 and may_scan(rig, service_t):
                 scans_ahead(rig, times, lead_s, sync_s)
-                still = 0
-            else:   # lead used up (or not started): the service needs ~3 ms for the lead's 8 ticks
-                time.sleep(NAP_S[still >= STILL_NAPS])
-                still = still + 1 if times[0] == service_t else 0
+            else:
+                time.sleep(2e-4)   # lead used up (or not started): the service needs ~3 ms for the lead's 8 ticks
     finally:
         rig.close()
         memory.close()
