@@ -126,14 +126,14 @@ def test_a_fit_loads_no_scipy_signal():
     assert printed_by_a_fresh_process(code) == "[]"
 
 
-def test_a_least_squares_fit_loads_no_numba():
+def test_a_least_squares_fit_loads_no_numba(tmp_path):
     """`rig-daq analyze` by least squares (its default), a plan's fit: numba is ~1 s of import that only
     the annealing cost needs (rig_daq.analysis.fastcost, imported where an anneal starts)."""
-    code = ("import sys, tempfile; from rig_testdata.synth import synthesize_run; "
+    code = ("import sys; from rig_testdata.synth import synthesize_run; "
             "from rig_daq.analysis.fit import Problem, fit_lsq; "
             "from rig_daq.analysis.runs import load_run, power_average; "
             "import rig_daq.analysis.campaign, rig_daq.analysis.report; "
-            "f = synthesize_run(tempfile.mkdtemp(), 'dual-steel', 2000, seed=1); "
+            f"f = synthesize_run({str(tmp_path)!r}, 'dual-steel', 2000, seed=1); "
             "fit_lsq(Problem(power_average([load_run(f)]))); print('numba' in sys.modules)")
     assert printed_by_a_fresh_process(code) == "False"
 

@@ -161,9 +161,11 @@ def anneal_once(problem: Problem, seed: int = 0, t0_sim: float = 1000.0, t_min: 
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.0, 1.0, len(problem.names))
-    if fast:   # here, not at the top: numba is ~1 s of import that a least-squares fit has no use for
+    evaluator = None
+    if fast:   # imported here, not at the top: numba is ~1 s of import that a least-squares fit has no use for
         from .fastcost import FastCost
-    evaluator = FastCost(problem) if fast else None
+
+        evaluator = FastCost(problem)
     cost = evaluator.rmse(u) if evaluator is not None else problem.rmse(u)
     best_u, best = u.copy(), cost
     n = len(u)
