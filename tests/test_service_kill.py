@@ -143,8 +143,10 @@ def _braking(service):
     """Start a 4 h braking test and wait for its braking phase; its run id."""
     client = service.client
     wait_for(lambda: _answers(client), 30, "the service")
-    run_id = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
-                                        "braking_h": 4}).json()["id"]
+    started = client.post("/runs", json={"wheel": "dual-steel", "braking_power_w": 2500, "free_roll_h": 0.02,
+                                         "braking_h": 4})
+    assert started.status_code == 201, started.text
+    run_id = started.json()["id"]
     wait_for(lambda: client.get(f"/runs/{run_id}").json()["phase"] == "braking", 60, "braking")
     assert client.get("/rig").json()["clock"]["plant"] == "physical"   # the page says which simulator
     return run_id

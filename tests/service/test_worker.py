@@ -178,6 +178,24 @@ def test_without_a_fork_server_the_test_process_is_a_fresh_interpreter(monkeypat
         worker.close()
 
 
+def test_a_temporary_folder_too_long_for_the_fork_servers_socket_starts_a_fresh_interpreter(tmp_path):
+    """Python before 3.13.4 puts the fork server's socket under TMPDIR however long it is: past AF_UNIX's
+    108 bytes every start was answered 503 "AF_UNIX path too long" (a suite's tmp_path under xdist once
+    its session count reached 100). The test's process is then a fresh interpreter, and the log says why."""
+    deep = tmp_path / ("t" * (forks.SUN_PATH_MAX - forks.LISTENER - len(str(tmp_path))))
+    deep.mkdir()   # room for the socket's name, none for the folder multiprocessing makes around it
+    code = ("from rig_daq.config import RigConfig; from rig_daq.service.messages import OpenRig; "
+            "from rig_daq.service.worker import Worker; "
+            "w = Worker(OpenRig('sim', RigConfig(), {'speed': 1.0, 'process': True})); "
+            "print(type(w.process).__name__, w.process.args[1:3]); w.close()")
+    done = subprocess.run([sys.executable, "-c", code], env={**os.environ, "TMPDIR": str(deep)}, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["Popen", "['-m',", "'rig_daq.service.worker']"], done.stdout
+    assert f"{deep}/pymp-" in done.stderr and "too long for the fork server's socket" in done.stderr, done.stderr
+    assert list(deep.iterdir()) == []   # multiprocessing's folder removed at the process's exit
+
+
 def test_a_service_that_exits_without_ending_its_worker_does_not_wait_for_it(tmp_path):
     """multiprocessing joins a process's children as it exits: a worker the service left running (a crash
     past its shutdown) is told first, by its connection's end, and ends as when the service is killed."""
