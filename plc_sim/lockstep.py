@@ -5,6 +5,7 @@ how far ahead of the service the scan loop may run, and the paced step of the re
 from __future__ import annotations
 
 import math
+import select
 import time
 from typing import TYPE_CHECKING
 
@@ -13,6 +14,9 @@ if TYPE_CHECKING:
     from .rig import SimulatedRig
 
 SCANS_PER_WRITE = 4   # scans whose CAN frames the scan loop sends in one write while ahead
+NAP_S = 2e-4          # the scan loop's wait for the service: it needs ~3 ms for the lead's 8 ticks
+STILL_NAPS = 100      # naps (~25 ms) of a clock standing still before the scan loop sleeps until woken
+WOKEN_WITHIN_MS = 20  # the longest such sleep: what a wake-up lost to a race could cost the service
 
 
 def sync_point(service_t: float, sync_s: float) -> float:
@@ -55,3 +59,14 @@ def scans_ahead(rig: SimulatedRig, times: memoryview, lead_s: float, sync_s: flo
     finally:
         bus.flush()
     times[1] = rig.t_s
+
+
+def sleep_until_woken(times: memoryview, requests: select.poll) -> None:
+    """Sleep until a request comes or the service's clock moves: the service, seeing ``times[2]`` set
+    as it moves its clock, sends a wake-up (plc_sim.remote). A test stopped between two runs, a service
+    stalled on its disk: the nap's polling was ~14 % of a core for a clock standing still."""
+    still_at = times[0]
+    times[2] = 1.0
+    if times[0] == still_at:   # it did not move meanwhile: its next move sees the flag
+        requests.poll(WOKEN_WITHIN_MS)
+    times[2] = 0.0

@@ -56,7 +56,7 @@ class RemoteRig:
         os.close(handle)
         self._memory_path = Path(name)
         self._memory = SharedMemory.create(self._memory_path)
-        self.times = self._memory.clocks   # [service clock, scan loop clock]
+        self.times = self._memory.clocks   # [service clock, scan loop clock, scan loop asleep until woken]
         self.pace = self._memory.pace
         self.realtime = realtime is not None
         if realtime is not None:
@@ -115,6 +115,15 @@ class RemoteRig:
                                     f"the clock at {self.pace.now():.1f} s)")
             time.sleep(0.001)
 
+    def wake(self) -> None:
+        """Wake the scan loop where it sleeps until the service's clock moves (plc_sim.lockstep)."""
+        self.times[2] = 0.0
+        if self._sim is not None:
+            try:
+                self._sim.conn.send(("wake", ()))
+            except OSError:   # it has ended: the clock's wait for it says so (SimulatorGone)
+                pass
+
     @property
     def t_s(self) -> float:
         return self.times[1]
@@ -167,6 +176,8 @@ class ProcessSimClock:
         self._t += dt_s
         times, target = self.rig.times, self._t - 1e-9
         times[0] = self._t
+        if times[2]:   # the scan loop sleeps until woken: the clock stood still (a stall, a test's end)
+            self.rig.wake()
         spins = 0
         while times[1] < target:
             spins += 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import math
 import os
 import select
 import time
@@ -16,7 +17,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 
 from .child import answer, connection_from_argv
-from .lockstep import may_scan, paced_step, scans_ahead, sync_point
+from .lockstep import NAP_S, STILL_NAPS, may_scan, paced_step, scans_ahead, sleep_until_woken, sync_point
 from .rig import SIM_CALLS, SimulatedRig
 from .shared import SharedMemory
 
@@ -42,7 +43,7 @@ def main(conn: Connection, memory_path: Path) -> None:
     pin(cpu)
     _precise_waits()
     memory = SharedMemory(memory_path)
-    times = memory.clocks   # [service clock, scan loop clock]
+    times = memory.clocks   # [service clock, scan loop clock, asleep until woken]
     try:
         rig = SimulatedRig(config, options, memory=memory)
     except Exception as exc:  # reported to the parent, which raises it there
@@ -53,6 +54,7 @@ def main(conn: Connection, memory_path: Path) -> None:
     if realtime:   # the watchdog counts real seconds, as a PLC does: at ×50 a service a few ms late is no fault
         rig.plc.watchdog_clock = time.monotonic
     running = False
+    still_at, naps = -math.inf, 0   # the service's clock as last seen, and the naps it has stood there
     # the requests' pipe looked at with one poll object: Connection.poll() builds a selector each
     # time, ~5 µs of every turn of this loop (a hang-up counts too: recv() then says EOF)
     requests = select.poll()
@@ -64,6 +66,8 @@ def main(conn: Connection, memory_path: Path) -> None:
                     request, args = conn.recv()
                 except EOFError:   # the service is gone: stop (its PLC connection went with it)
                     break
+                if request == "wake":   # the service's clock moved while this loop slept (sleep_until_woken)
+                    continue
                 if request == "close":
                     break
                 if request == "run":
@@ -83,8 +87,14 @@ def main(conn: Connection, memory_path: Path) -> None:
             rig.plc.publish(sync_point(service_t, sync_s))
             if running and rig.t_s < service_t + lead_s - 1e-9 and may_scan(rig, service_t):
                 scans_ahead(rig, times, lead_s, sync_s)
+            elif service_t != still_at:   # lead used up (or not started): wait for the service
+                still_at, naps = service_t, 0
+                time.sleep(NAP_S)
+            elif naps < STILL_NAPS:
+                naps += 1
+                time.sleep(NAP_S)
             else:
-                time.sleep(2e-4)   # lead used up (or not started): the service needs ~3 ms for the lead's 8 ticks
+                sleep_until_woken(times, requests)
     finally:
         rig.close()
         memory.close()

@@ -108,14 +108,14 @@ class _Holding(_Held):
 
 
 def _layout(blocks: tuple[DataBlock, ...]) -> tuple[dict[int, tuple[int, int]], int, int]:
-    """DB offsets and sizes, then the offset of the doubles (force, service clock, scan clock, the
-    real-time pace's anchor: plc_sim.pace), total."""
+    """DB offsets and sizes, then the offset of the doubles (force, service clock, scan clock, the scan
+    loop's asleep flag, the real-time pace's anchor: plc_sim.pace), total."""
     offsets, at = {}, 0
     for block in blocks:
         offsets[block.number] = (at, block.size)
         at += block.size
     doubles_at = (at + 7) // 8 * 8
-    return offsets, doubles_at, doubles_at + (3 + PACE_SLOTS) * _DOUBLE.size
+    return offsets, doubles_at, doubles_at + (4 + PACE_SLOTS) * _DOUBLE.size
 
 
 class PlcMemory:
@@ -154,10 +154,11 @@ class SharedMemory(PlcMemory):
         self._view = view = memoryview(self._map)
         self.areas = {n: view[at:at + length] for n, (at, length) in offsets.items()}
         self._force = view[doubles_at:doubles_at + _DOUBLE.size]
-        # [service clock, scan loop clock], s: 8 aligned bytes each, so a store is never torn
+        # [service clock s, scan loop clock s, 1.0 while the scan loop sleeps until woken (plc_sim.lockstep)]:
+        # 8 aligned bytes each, so a store is never torn
         clocks_at = doubles_at + _DOUBLE.size
-        self.clocks = view[clocks_at:clocks_at + 2 * _DOUBLE.size].cast("d")
-        self.pace = Pace(view[clocks_at + 2 * _DOUBLE.size:size].cast("d"))
+        self.clocks = view[clocks_at:clocks_at + 3 * _DOUBLE.size].cast("d")
+        self.pace = Pace(view[clocks_at + 3 * _DOUBLE.size:size].cast("d"))
         self.lock = AreaLock(self._fd)
 
     @classmethod

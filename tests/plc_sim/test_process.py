@@ -2,6 +2,7 @@
 the scan loop in step, exact reads at whole seconds, faults across the process boundary."""
 
 import json
+import os
 import threading
 import time
 
@@ -104,6 +105,33 @@ def test_each_read_sees_the_frames_stamped_up_to_it_though_scans_are_sent_in_one
             assert [s.t_s for s in readings.values()] == pytest.approx([clock.now()] * len(readings))
         work = io.simulator.scan_work()
         assert work["scans"] >= 200 and work["busy_s"] > 0
+
+
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as stat:
+        fields = stat.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_scan_loop_whose_clock_stands_still_sleeps_until_the_service_moves_it():
+    """Between two tests, or while the service is stalled, the scan loop stops its 0.2 ms naps (~14 %
+    of a core): once the clock has stood still ~25 ms it sleeps until the service's next tick wakes it."""
+    with simulated_rig(wheel="dual-steel", process=True) as io:
+        clock, scan_loop = io.clock, io.simulator
+        for _ in range(20):
+            clock.sleep(0.1)
+        deadline = time.monotonic() + 10
+        while not scan_loop.times[2]:   # the flag the service's clock looks at: asleep until woken
+            assert time.monotonic() < deadline, "the scan loop never slept until woken"
+            time.sleep(0.005)
+        pid, window_s = scan_loop.pids()["scan loop"], 0.5
+        before = _cpu_s(pid)
+        time.sleep(window_s)              # the window its CPU is measured over, the clock standing still
+        assert _cpu_s(pid) - before < 0.03, _cpu_s(pid) - before     # its naps: ~0.07 CPU-s in 0.5 s
+        for tick in range(1, 21):
+            clock.sleep(0.1)              # the first wakes it; every tick finds its scans done
+            assert scan_loop.t_s >= clock.now() - 1e-9 and not scan_loop.times[2], tick
+        assert io.plc.read_measurements()["scan_count"] == 40           # DB12 of exactly second 4
 
 
 def test_a_camera_export_is_in_the_folder_when_the_service_clock_reaches_it_not_a_lead_early():
