@@ -212,6 +212,23 @@ def aborted(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+CI_INSTALL = "RIG_DAQ_TESTS_CI_INSTALL"   # .ci/run's apt, beside the suite: a file with its exit code once it ends
+
+
+def ci_installed(timeout_s: float = 900.0) -> None:
+    """Until .ci/run's apt (Chromium, systemd) has ended, where it runs beside the Python install and the
+    suite's first tests; a failed install fails the test that needs it, with apt's words."""
+    done = os.environ.get(CI_INSTALL)
+    if not done:
+        return
+    deadline = time.monotonic() + timeout_s
+    while not os.path.exists(done):
+        assert time.monotonic() < deadline, f".ci/run's apt did not end within {timeout_s:g} s"
+        time.sleep(0.2)
+    if (rc := Path(done).read_text().strip()) != "0":
+        pytest.fail(f".ci/run's apt-get failed ({rc}):\n{(Path(done).parent / 'log').read_text()[-3000:]}")
+
+
 def unavailable(what: str) -> None:
     """One skip policy: a test that needs what this machine lacks skips here, and fails under CI
     (CI=true), where .ci/run provides everything the tests need."""
@@ -326,11 +343,13 @@ def dask_scheduler():
 
 
 # -- the dashboard in a real browser (headless Chromium through Playwright) ------------------------
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+def chromium_path() -> str | None:
+    ci_installed()
+    return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 def _need_browser() -> None:
-    missing = "Chromium (apt-get install chromium)" if CHROMIUM is None else None
+    missing = "Chromium (apt-get install chromium)" if chromium_path() is None else None
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:
@@ -397,7 +416,7 @@ def chromium():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        launched = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        launched = p.chromium.launch(executable_path=chromium_path(), args=["--no-sandbox"])
         yield launched
         launched.close()
 

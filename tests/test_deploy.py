@@ -8,13 +8,14 @@ import sys
 from pathlib import Path
 
 from rig_daq.config import load_config
-from tests.conftest import unavailable
+from tests.conftest import ci_installed, unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT = ROOT / "deploy" / "linux" / "rig-daq.service"
 
 
 def systemd_analyze():
+    ci_installed()
     tool = shutil.which("systemd-analyze")
     if tool is None:
         unavailable("systemd-analyze is not installed (Debian package systemd)")
