@@ -4,26 +4,24 @@ on its disk): the scan loop's CPU over that time, and how long the service's fir
     python bench/still_clock.py [--still-s 5] [--rounds 20]
     python bench/against.py 6632e1d --pattern "still ([0-9.]+) CPU-s" -- still_clock.py   # against its naps
 
-Prints "still X CPU-s in S s" (the scan loop's own CPU, /proc) and the first tick's wait after each of
+Prints "still X CPU-s in S s" (the scan loop's own CPU, psutil) and the first tick's wait after each of
 ``--rounds`` stillnesses of 0.1 s (median and most, ms), then the machine.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 
+import psutil
 from _timing import machine
 
 from rig_daq.rig.simulated import simulated_rig
 
 
 def cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return sum(psutil.Process(pid).cpu_times()[:2])   # user + system
 
 
 def main() -> None:

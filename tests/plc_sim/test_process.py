@@ -2,11 +2,11 @@
 the scan loop in step, exact reads at whole seconds, faults across the process boundary."""
 
 import json
-import os
 import threading
 import time
 
 import pandas as pd
+import psutil
 import pytest
 import snap7
 
@@ -108,9 +108,7 @@ def test_each_read_sees_the_frames_stamped_up_to_it_though_scans_are_sent_in_one
 
 
 def _cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return sum(psutil.Process(pid).cpu_times()[:2])   # user + system
 
 
 def test_a_scan_loop_whose_clock_stands_still_sleeps_until_the_service_moves_it():
