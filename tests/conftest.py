@@ -169,7 +169,9 @@ def made_once(tmp_path_factory: pytest.TempPathFactory, name: str):
     """A folder every xdist worker of this session shares: yields (folder, whether it is still to be
     made); the first worker makes it under the lock while the others wait, then all read it. Tests
     must only read it."""
-    root = tmp_path_factory.getbasetemp().parent   # the session's, above each worker's own
+    root = tmp_path_factory.getbasetemp()   # the session's: above each xdist worker's own, else its own
+    if "PYTEST_XDIST_WORKER" in os.environ:   # (without xdist, its parent is every session's: stale folders)
+        root = root.parent
     with open(root / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         folder, done = root / name, root / f"{name}.done"
