@@ -25,10 +25,10 @@ pytestmark = pytest.mark.usefixtures("compiled_fit")   # README's analyze anneal
 
 SHORT = " --free-roll-h 0.05 --braking-h 0.1"
 ELSEWHERE = {   # README's line: why it is not run here, and what runs it
-    "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/rig-daq run --sim --wheel dual-steel --power "
-    "2500 --out runs": "the first set-up command: CI's image runs it; its 8 h test is tests/test_protocol.py's",
-    "python3 -m venv .venv && .venv/bin/pip install uv && .venv/bin/uv pip install --compile-bytecode -e '.[dev]' "
-    "&& .venv/bin/pytest -q -n 2 --dist worksteal --durations=30":
+    "/usr/bin/python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/rig-daq run --sim --wheel dual-steel "
+    "--power 2500 --out runs": "the first set-up command: CI's image runs it; its 8 h test is tests/test_protocol.py's",
+    "/usr/bin/python3 -m venv .venv && .venv/bin/pip install uv && .venv/bin/uv pip install --compile-bytecode "
+    "-e '.[dev]' && .venv/bin/pytest -q -n 2 --dist worksteal --durations=30":
         "the second set-up command: .ci/run runs it, and with it this test",
     'rig-daq run --config rig.toml --wheel dual-steel --power 2500 --out D:/tests --operator "T. Ndlovu"':
         "the lab's rig (tests/test_check.py runs --config against the standalone simulator)",
