@@ -19,6 +19,7 @@ class OpenRig:
     kind: str
     config: Any
     options: dict[str, Any]
+    temp: str | None = None   # the worker's temporary folder, the service's: removed as the worker ends
 
 
 @dataclass(frozen=True)

@@ -17,16 +17,18 @@ import atexit
 import multiprocessing.process
 import os
 import pickle
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import traceback
 import weakref
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection
 from pathlib import Path
 from queue import Queue
@@ -91,6 +93,9 @@ class Worker:
     """Start the worker, then send it commands and read what it sends."""
 
     def __init__(self, rig: OpenRig, timeout_s: float = 60.0) -> None:
+        # the simulator's camera exports and whatever else the worker keeps for a while: in a folder of the
+        # service's, which it removes as the worker ends, killed or not (the worker's own would outlive a kill)
+        self.temp = tempfile.mkdtemp(prefix="rig-daq-test-")
         parent, child = socket.socketpair()
         self.conn = Connection(parent.detach())
         forkserver = forks.context()
@@ -104,10 +109,13 @@ class Worker:
                                   self.conn)
         child.close()
         self._send_lock = threading.Lock()
-        self.send(rig)
-        if not isinstance(self.receive(timeout_s), Ready):
+        try:
+            self.send(replace(rig, temp=self.temp))
+            if not isinstance(self.receive(timeout_s), Ready):
+                raise WorkerGone("the test process did not start")
+        except WorkerGone:
             self.close()
-            raise WorkerGone("the test process did not start")
+            raise
 
     def send(self, message: object) -> None:
         with self._send_lock:
@@ -136,6 +144,8 @@ class Worker:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait(timeout=5)
+        finally:
+            shutil.rmtree(self.temp, ignore_errors=True)
 
 
 class Forked:
@@ -334,6 +344,8 @@ def serve(conn: Connection) -> None:
     for stop in (signal.SIGINT, signal.SIGTERM):
         signal.signal(stop, signal.SIG_IGN)
     opening: OpenRig = conn.recv()
+    if opening.temp is not None:
+        tempfile.tempdir = opening.temp
     as_batch_job(opening.kind, opening.options)   # before the worker starts threads and processes of its own
     rig = make_rig(opening.kind, opening.config, **opening.options)
     outbox = Outbox(conn)
@@ -347,6 +359,8 @@ def serve(conn: Connection) -> None:
             if runner is not None and runner.thread.is_alive():
                 runner.abort(StopTest(PARENT_GONE))   # the rig stops safely and the files are closed first
                 runner.thread.join()
+            if opening.temp is not None:   # the service's folder for this worker: a service gone cannot remove it
+                shutil.rmtree(opening.temp, ignore_errors=True)
             return
         match message:
             case RunTest():

@@ -36,7 +36,8 @@ def wait_for(predicate, timeout_s, what):
 def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api, live):
     run_id = api.post("/runs", json={**SHORT, "braking_h": 4}).json()["id"]
     wait_for(lambda: api.get("/rig").json()["phase"] == "braking", 60, "braking")
-    worker = live.manager._worker.process
+    worker, temp = live.manager._worker.process, Path(live.manager._worker.temp)
+    wait_for(lambda: any(temp.glob("rig-daq-sim-*/IR_*.jpg")), 30, "the simulator's camera exports in its folder")
     events = []
     reader = threading.Thread(target=read_stream, args=(api, run_id), kwargs={"into": events}, daemon=True)
     reader.start()
@@ -55,6 +56,7 @@ def test_a_worker_that_dies_marks_its_run_interrupted_and_the_next_test_runs(api
     assert not (live.manager.data_dir / run_id / "run.lock").exists()
     rig = api.get("/rig").json()
     assert rig["state"] == "idle" and "the test process ended" in rig["last_error"]
+    assert not temp.exists()                             # what the killed worker kept in /tmp went with it
     # the simulator's processes went with the worker (EOF on their connections); a new worker runs the next test
     response = api.post("/runs", json=SHORT)
     assert response.status_code == 201, response.text
@@ -202,8 +204,10 @@ def test_a_service_that_exits_without_ending_its_worker_does_not_wait_for_it(tmp
     code = ("from rig_daq.config import RigConfig; from rig_daq.service.messages import OpenRig; "
             "from rig_daq.service.worker import Worker; "
             "w = Worker(OpenRig('sim', RigConfig(), {'speed': 1.0, 'process': True})); "
-            "print(w.process.pid, flush=True)")
+            "print(w.process.pid, w.temp, flush=True)")
     service = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=tmp_path)
-    worker = int(service.stdout.readline())
+    pid, temp = service.stdout.readline().split()
+    worker = int(pid)
     assert service.wait(timeout=60) == 0
     wait_for(lambda: not Path(f"/proc/{worker}").exists() or _status(worker, "State") == "Z", 30, "the worker's end")
+    assert not Path(temp).exists()   # the service's folder for it: the worker, left alone, removed it as it ended
