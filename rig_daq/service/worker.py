@@ -93,9 +93,6 @@ class Worker:
     """Start the worker, then send it commands and read what it sends."""
 
     def __init__(self, rig: OpenRig, timeout_s: float = 60.0) -> None:
-        # the simulator's camera exports and whatever else the worker keeps for a while: in a folder of the
-        # service's, which it removes as the worker ends, killed or not (the worker's own would outlive a kill)
-        self.temp = tempfile.mkdtemp(prefix="rig-daq-test-")
         parent, child = socket.socketpair()
         self.conn = Connection(parent.detach())
         forkserver = forks.context()
@@ -109,6 +106,10 @@ class Worker:
                                   self.conn)
         child.close()
         self._send_lock = threading.Lock()
+        # the simulator's camera exports and whatever else the worker keeps for a while: in a folder of the
+        # service's, which it removes as the worker ends, killed or not (the worker's own would outlive a kill);
+        # made once the process is started, so that a start that fails leaves none
+        self.temp = tempfile.mkdtemp(prefix="rig-daq-test-")
         try:
             self.send(replace(rig, temp=self.temp))
             if not isinstance(self.receive(timeout_s), Ready):
