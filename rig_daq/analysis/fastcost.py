@@ -261,12 +261,6 @@ class FastCost:
         self._touched = np.array([c for curves in self.touches for c in curves], dtype=np.int64)
         self._touch_at = np.cumsum([0] + [len(curves) for curves in self.touches]).astype(np.int64)
 
-    def wheel_sse(self, x: np.ndarray, wheel: int) -> float:
-        index, const = self._index[wheel], self._const[wheel]
-        pw = np.where(index >= 0, x[np.maximum(index, 0)], const)
-        ambient, h, power, target = self._data[wheel]
-        return wheel_sse(pw, self.dof, ambient, h, power, target)
-
     def _sse(self, u: np.ndarray, curves: np.ndarray) -> np.ndarray:
         return curves_sse(u, self._low, self._high, curves, self._index_all, self._const_all, self.dof,
                           self._ambient, self._h, self._power, self._target, self._offsets, self.sse)
